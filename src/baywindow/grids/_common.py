@@ -1,0 +1,73 @@
+"""Helpers shared by the maps: input checks and time stamps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Per-cell time stamps are uint16 ticks of this many seconds, wrapping every 6553.6 s.
+STAMP_TICK = 0.1
+STAMP_WRAP = 65536
+
+
+def stamp_ticks(stamp: float) -> np.uint16:
+    """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks)."""
+    value = float(stamp)
+    if not np.isfinite(value):
+        raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
+    return np.uint16(int(round(value / STAMP_TICK)) % STAMP_WRAP)
+
+
+def age_ticks(stamps: np.ndarray, now: float) -> np.ndarray:
+    """Age in ticks of every stored stamp at time ``now`` (modular, so wrap-safe)."""
+    return (np.int64(stamp_ticks(now)) - stamps.astype(np.int64)) % STAMP_WRAP
+
+
+def check_points(points: object, name: str = "points") -> np.ndarray:
+    """Validate an ``(N, 3)`` cloud and return it as C-contiguous float64 (no copy if it is one).
+
+    Raises
+    ------
+    ValueError
+        On a wrong shape or a non-numeric dtype (NaN and inf are allowed here: the kernels
+        drop and count them).
+    """
+    arr = np.asarray(points)
+    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating)
+                                   or np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name} has dtype {arr.dtype}: expected real numbers")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} has shape {arr.shape}: expected (N, 3)")
+    return np.ascontiguousarray(arr, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class InsertStats:
+    """What one ``insert`` did with its cloud.
+
+    Attributes
+    ----------
+    received : int
+        Points passed in.
+    nonfinite : int
+        Dropped: a NaN or inf coordinate.
+    too_far : int
+        Dropped: farther than ``max_range`` from ``base_link``.
+    filtered : int
+        Dropped by the neighbour filter (closer than half a resolution to the last kept point).
+    assigned : int
+        Kept points that landed in at least one cell.
+    outside : int
+        Kept points that landed in no cell.
+    cells_written : int
+        Distinct cells written.
+    """
+
+    received: int = 0
+    nonfinite: int = 0
+    too_far: int = 0
+    filtered: int = 0
+    assigned: int = 0
+    outside: int = 0
+    cells_written: int = 0

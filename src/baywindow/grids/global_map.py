@@ -1,0 +1,200 @@
+"""The global floor and ceiling maps, fixed in the ``map`` frame, and their occupancy grid."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import GlobalMapConfig
+from ..geometry import Pose2D, cells_per_side
+from . import _kernels as K
+from ._common import stamp_ticks
+from .bay_window import SlidingBayWindowMap
+from .omni import OmniMap
+
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap"]
+
+UNKNOWN = np.int8(-1)
+FREE = np.int8(0)
+OCCUPIED = np.int8(100)
+
+
+class GlobalElevationMap:
+    """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1, DESIGN §5).
+
+    The grids are ``width × length`` metres centred on the ``map`` origin, ``round(W/r) + 1``
+    cells a side (dissertation table 5). Row index grows with +y, column index with +x; cell
+    ``(row, col)`` has its centre at ``(x0 + col·r, y0 + row·r)`` — use :meth:`cell_of` and
+    :meth:`position_of` rather than that formula.
+
+    Storage (6 bytes per cell, against the dissertation's 8):
+
+    ============ ====== =======================================================================
+    layer        dtype  meaning
+    ============ ====== =======================================================================
+    floor        int16  height above the floor of the highest reading, millimetres; 0 where
+                        cleared as observed-free; −32768 never observed
+    ceiling      int16  ``ceiling_height − height`` of the lowest reading above
+                        ``ceiling_threshold``, millimetres (larger = closer to the robot);
+                        −32768 never observed
+    stamp        uint16 time of the last update, 0.1 s ticks modulo 6553.6 s
+    ============ ====== =======================================================================
+
+    :attr:`floor` and :attr:`ceiling` give them decoded, float32 metres with NaN for unknown.
+
+    Parameters
+    ----------
+    config : GlobalMapConfig
+        Size, resolution, the floor/ceiling split and the occupancy threshold.
+    """
+
+    def __init__(self, config: GlobalMapConfig) -> None:
+        if not isinstance(config, GlobalMapConfig):
+            raise TypeError(f"config is a {type(config).__name__}: expected a GlobalMapConfig")
+        self.config = config
+        self.resolution = config.map_resolution
+        self.cols = cells_per_side(config.width, self.resolution)
+        self.rows = cells_per_side(config.length, self.resolution)
+        self.x0 = -0.5 * (self.cols - 1) * self.resolution
+        self.y0 = -0.5 * (self.rows - 1) * self.resolution
+        self.floor_mm = np.full((self.rows, self.cols), K.UNKNOWN_MM, dtype=np.int16)
+        self.ceiling_mm = np.full((self.rows, self.cols), K.UNKNOWN_MM, dtype=np.int16)
+        self.stamp = np.zeros((self.rows, self.cols), dtype=np.uint16)
+        self._fov = np.empty((3, 0, 2))
+        self._fov_counts = np.zeros(3, dtype=np.int64)
+        self.last_cleared = 0
+
+    # ------------------------------------------------------------------ access
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Grid shape ``(rows, cols)``: rows along +y, columns along +x."""
+        return (self.rows, self.cols)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the layers (as in dissertation table 5)."""
+        return self.floor_mm.nbytes + self.ceiling_mm.nbytes + self.stamp.nbytes
+
+    @staticmethod
+    def _decode(mm: np.ndarray) -> np.ndarray:
+        out = mm.astype(np.float32) / np.float32(1000.0)
+        out[mm == K.UNKNOWN_MM] = np.nan
+        return out
+
+    @property
+    def floor(self) -> np.ndarray:
+        """Floor heights, float32 metres, NaN where never observed (a new array)."""
+        return self._decode(self.floor_mm)
+
+    @property
+    def ceiling(self) -> np.ndarray:
+        """Ceiling values ``ceiling_height − height``, float32 metres, NaN where unknown."""
+        return self._decode(self.ceiling_mm)
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
+        """The ``(row, col)`` of the cell holding map position ``(x, y)``, or ``None``."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError(f"position ({x!r}, {y!r}): must be finite")
+        col = math.floor((x - self.x0) / self.resolution + 0.5)
+        row = math.floor((y - self.y0) / self.resolution + 0.5)
+        if 0 <= row < self.rows and 0 <= col < self.cols:
+            return int(row), int(col)
+        return None
+
+    def position_of(self, row: int, col: int) -> tuple[float, float]:
+        """Map position ``(x, y)`` of the centre of cell ``(row, col)``, metres."""
+        if not (0 <= row < self.rows and 0 <= col < self.cols):
+            raise ValueError(f"cell ({row}, {col}) outside the {self.rows} × {self.cols} grid")
+        return self.x0 + col * self.resolution, self.y0 + row * self.resolution
+
+    def clear(self) -> None:
+        """Forget everything: every cell unknown."""
+        self.floor_mm.fill(K.UNKNOWN_MM)
+        self.ceiling_mm.fill(K.UNKNOWN_MM)
+        self.stamp.fill(0)
+
+    def occupancy(self) -> np.ndarray:
+        """The floor map as a tri-state occupancy grid for 2D navigation.
+
+        Returns
+        -------
+        ndarray, shape (rows, cols), int8
+            −1 unknown (never observed), 0 free, 100 occupied (floor height above
+            ``obstacle_threshold``). Row-major with rows along +y, row 0 at ``y0``.
+        """
+        occ = np.where(self.floor_mm > round(self.config.obstacle_threshold * 1000.0),
+                       OCCUPIED, FREE).astype(np.int8)
+        occ[self.floor_mm == K.UNKNOWN_MM] = UNKNOWN
+        return occ
+
+    # ------------------------------------------------------------------ integration
+    def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
+                  stamp: float = 0.0) -> int:
+        """Fold a local map into the global maps; return the number of local points assigned.
+
+        For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): first the
+        field of view is cleared on the floor grid — per pane, the polygon through the robot's
+        position and, column by column, the closest obstacle of that column (or, if it has
+        none, its closest floor reading); cells whose centre lies inside become observed-free.
+        Then every read cell becomes a point in ``map``: below ``ceiling_threshold`` it goes to
+        the floor grid (value = height, the largest wins), otherwise to the ceiling grid
+        (value = ``ceiling_height − height``, the largest wins).
+
+        For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
+        carry their own positions): every global cell its readings reach forgets what it held
+        and takes the largest of them — the omni grid is the newer belief for its area.
+        """
+        if not isinstance(pose, Pose2D):
+            raise TypeError(f"pose is a {type(pose).__name__}: expected a Pose2D")
+        st = stamp_ticks(stamp)
+        cfg = self.config
+        if isinstance(local_map, SlidingBayWindowMap):
+            self.last_cleared = self._clear_field_of_view(local_map, pose, st)
+            pts = local_map.to_points()
+            pts = pose.transform_points(pts)
+            pts[:, 2] += cfg.base_height
+            overwrite = False
+        elif isinstance(local_map, OmniMap):
+            self.last_cleared = 0
+            pts = local_map.to_points()
+            overwrite = True
+        else:
+            raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
+                            "SlidingBayWindowMap or an OmniMap")
+        return K.global_assign(pts, pts.shape[0], self.floor_mm, self.ceiling_mm, self.stamp,
+                               self.x0, self.y0, self.resolution, cfg.ceiling_threshold,
+                               cfg.ceiling_height, overwrite, st)
+
+    def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D) -> list[np.ndarray]:
+        """The field-of-view polygons of :meth:`integrate`, one ``(V, 2)`` array per pane, in
+        ``map`` (the first vertex is the robot's position)."""
+        lm = local_map
+        cfg = self.config
+        if self._fov.shape[1] < lm.cols:
+            self._fov = np.empty((3, lm.cols, 2))
+        K.bay_column_vertices(lm._origins, lm._col_axes, lm._normals,
+                              lm.config.map_elevation, lm.resolution, lm.elevation_layer,
+                              lm.res_col, lm.res_row, lm.has_residuals, lm.flags,
+                              cfg.base_height, cfg.obstacle_threshold, cfg.ceiling_threshold,
+                              self._fov, self._fov_counts)
+        polys = []
+        for k in range(3):
+            n = int(self._fov_counts[k])
+            poly = np.empty((n + 1, 2))
+            poly[0] = (pose.x, pose.y)
+            poly[1:] = pose.transform_points(self._fov[k, :n])
+            polys.append(poly)
+        return polys
+
+    def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, st) -> int:
+        n = 0
+        for poly in self.field_of_view(local_map, pose):
+            n += K.fill_polygon(self.floor_mm, self.stamp, poly, poly.shape[0], self.x0,
+                                self.y0, self.resolution, np.int16(0), st)
+        return n
+
+    def __repr__(self) -> str:
+        known = int(np.count_nonzero(self.floor_mm != K.UNKNOWN_MM))
+        return (f"GlobalElevationMap({self.rows} × {self.cols} cells at {self.resolution} m, "
+                f"{known} floor cells known, {self.nbytes} B)")

@@ -1,0 +1,188 @@
+"""Laser scans and their conversion to points in ``base_link``.
+
+``base_link → laser`` is ``translation(mount) · Rz(θ) · Rx(−90°)`` for a vertically mounted
+sensor (the URG-04LX on its side, turned about z by the motor angle θ) and
+``translation(mount) · Ry(θ)`` for a horizontally mounted one (tilted about y). A beam of range
+``ρ`` at angle ``β`` is ``(ρ cos β, ρ sin β, 0)`` in ``laser``, so in ``base_link``:
+
+* vertical:   ``(ρ cos β cos θ, ρ cos β sin θ, −ρ sin β) + mount``
+* horizontal: ``(ρ cos β cos θ, ρ sin β, −ρ cos β sin θ) + mount``
+
+The motor turns while the sensor scans (100 ms per URG-04LX scan), so every beam gets its own
+motor angle, interpolated linearly in time between the angles at the first and the last beam,
+or given per beam.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .config import SensorConfig
+
+__all__ = ["LaserScan", "scan_to_points"]
+
+
+@dataclass(frozen=True)
+class LaserScan:
+    """One 2D laser scan, with the fields of a ROS ``sensor_msgs/LaserScan``.
+
+    Attributes
+    ----------
+    ranges : ndarray, shape (N,)
+        Ranges, metres. NaN, inf, values outside ``[range_min, range_max]`` and the URG's error
+        codes (values below 20 mm, which are below ``range_min``) are invalid beams.
+    angle_min : float
+        Angle of the first beam in the ``laser`` frame, radians.
+    angle_increment : float
+        Angle between beams, radians.
+    time_increment : float
+        Time between beams, seconds (≈ 97.7 µs on a URG-04LX).
+    range_min, range_max : float
+        Valid range limits, metres.
+    stamp : float
+        Time of the first beam, seconds.
+    scan_time : float
+        Time between scans, seconds (0 if unknown).
+    """
+
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    time_increment: float = 0.0
+    range_min: float = 0.02
+    range_max: float = 5.6
+    stamp: float = 0.0
+    scan_time: float = 0.0
+    intensities: np.ndarray | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        ranges = np.asarray(self.ranges)
+        if ranges.ndim != 1:
+            raise ValueError(f"LaserScan.ranges has shape {ranges.shape}: expected (N,)")
+        if not np.issubdtype(ranges.dtype, np.floating):
+            if np.issubdtype(ranges.dtype, np.integer):
+                ranges = ranges.astype(np.float64)
+            else:
+                raise ValueError(f"LaserScan.ranges has dtype {ranges.dtype}: expected floats")
+        object.__setattr__(self, "ranges", ranges)
+        for name in ("angle_min", "angle_increment", "time_increment", "range_min", "range_max",
+                     "stamp", "scan_time"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not math.isfinite(float(value)):
+                raise ValueError(f"LaserScan.{name} = {value!r}: expected a finite number")
+            object.__setattr__(self, name, float(value))
+        if not 0.0 <= self.range_min < self.range_max:
+            raise ValueError(f"LaserScan.range_min = {self.range_min!r}: must be ≥ 0 and below "
+                             f"range_max = {self.range_max!r}")
+
+    def __len__(self) -> int:
+        return int(self.ranges.shape[0])
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles in the ``laser`` frame, radians."""
+        return self.angle_min + self.angle_increment * np.arange(len(self))
+
+    @property
+    def beam_times(self) -> np.ndarray:
+        """Time of every beam, seconds."""
+        return self.stamp + self.time_increment * np.arange(len(self))
+
+    @property
+    def valid(self) -> np.ndarray:
+        """Boolean mask of the beams that hold a distance."""
+        r = self.ranges
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(r) & (r >= self.range_min) & (r <= self.range_max)
+
+
+@njit(cache=True)
+def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                    mount, horizontal, out, beam_out):
+    """Kernel: valid beams → points in base_link. Returns the number of points written."""
+    n = ranges.shape[0]
+    k = 0
+    for i in range(n):
+        rho = ranges[i]
+        if not (rho >= range_min and rho <= range_max):  # False for NaN
+            continue
+        if not math.isfinite(rho):
+            continue
+        beta = angle_min + angle_increment * i
+        theta = motor[i]
+        cb, sb = math.cos(beta), math.sin(beta)
+        ct, st = math.cos(theta), math.sin(theta)
+        if horizontal:
+            out[k, 0] = rho * cb * ct + mount[0]
+            out[k, 1] = rho * sb + mount[1]
+            out[k, 2] = -rho * cb * st + mount[2]
+        else:
+            out[k, 0] = rho * cb * ct + mount[0]
+            out[k, 1] = rho * cb * st + mount[1]
+            out[k, 2] = -rho * sb + mount[2]
+        beam_out[k] = i
+        k += 1
+    return k
+
+
+def scan_to_points(
+    scan: LaserScan,
+    sensor: SensorConfig,
+    motor_angle: float | np.ndarray,
+    motor_angle_end: float | None = None,
+    *,
+    return_beams: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Convert a scan to points in ``base_link``, one per valid beam, in beam order.
+
+    Parameters
+    ----------
+    scan : LaserScan
+        The scan; invalid beams (NaN, inf, outside ``[range_min, range_max]``, error codes) are
+        dropped, never mapped.
+    sensor : SensorConfig
+        Mount position and mounting (vertical or horizontal).
+    motor_angle : float or ndarray, shape (N,)
+        Motor angle, **radians**: at the first beam (a float), or one per beam (an array).
+    motor_angle_end : float, optional
+        Motor angle at the last beam, radians; the angle of every beam is interpolated linearly
+        between ``motor_angle`` and this. Omitted: the motor is taken as still during the scan
+        (or ``motor_angle`` is per beam).
+    return_beams : bool
+        Also return the index of the beam behind every point.
+
+    Returns
+    -------
+    points_base : ndarray, shape (M, 3), float64
+        Points in ``base_link``, metres, ``M ≤ N``.
+    beams : ndarray, shape (M,), int64
+        Only with ``return_beams``: the beam index of each point.
+    """
+    n = len(scan)
+    if np.ndim(motor_angle) == 0:
+        start = float(motor_angle)
+        end = start if motor_angle_end is None else float(motor_angle_end)
+        if not (math.isfinite(start) and math.isfinite(end)):
+            raise ValueError(f"motor angle ({start!r}, {end!r}): must be finite")
+        motor = np.linspace(start, end, n) if n > 1 else np.full(n, start)
+    else:
+        if motor_angle_end is not None:
+            raise ValueError("motor_angle_end goes with a scalar motor_angle, not a per-beam array")
+        motor = np.ascontiguousarray(motor_angle, dtype=np.float64)
+        if motor.shape != (n,):
+            raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
+        if not np.all(np.isfinite(motor)):
+            raise ValueError("per-beam motor angles must be finite")
+    ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
+    mount = np.array([sensor.mount_x, sensor.mount_y, sensor.mount_z], dtype=np.float64)
+    out = np.empty((n, 3), dtype=np.float64)
+    beams = np.empty(n, dtype=np.int64)
+    k = _scan_to_points(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                        scan.range_max, motor, mount, sensor.mounting == "horizontal", out, beams)
+    if return_beams:
+        return out[:k], beams[:k]
+    return out[:k]
