@@ -197,8 +197,8 @@ class LocalMapConfig(_Section):
         for key in ("width", "length"):
             cells = round(getattr(self, key) / self.map_resolution) + 1
             if cells > 4001:
-                _fail(self.SECTION, key, getattr(self, key),
-                      f"gives {cells} cells at map_resolution {self.map_resolution}; "
+                _fail(self.SECTION, "map_resolution", self.map_resolution,
+                      f"gives {cells} cells across {key} = {getattr(self, key)!r}; "
                       "at most 4001 per side")
         if self.max_range <= self.map_distance:
             _fail(self.SECTION, "max_range", self.max_range,
@@ -255,8 +255,8 @@ class GlobalMapConfig(_Section):
                       f"larger than {key} = {getattr(self, key)!r}")
             cells = round(getattr(self, key) / self.map_resolution) + 1
             if cells > 20001:
-                _fail(self.SECTION, key, getattr(self, key),
-                      f"gives {cells} cells at map_resolution {self.map_resolution}; "
+                _fail(self.SECTION, "map_resolution", self.map_resolution,
+                      f"gives {cells} cells across {key} = {getattr(self, key)!r}; "
                       "at most 20001 per side")
         if not self.ceiling_threshold < self.ceiling_height:
             _fail(self.SECTION, "ceiling_threshold", self.ceiling_threshold,

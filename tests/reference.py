@@ -1,0 +1,189 @@
+"""Slow, obvious numpy versions of every numba kernel, for the tests to check them against.
+
+Each function mirrors one kernel of ``baywindow.grids._kernels`` or ``baywindow.scan`` but is
+written for clarity: vectorised numpy where the work is parallel, a plain loop where it is
+sequential by nature (the neighbour filter walks the cloud in scan order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+RESIDUAL_SCALE = 65534.0
+UNKNOWN_MM = -32768
+
+
+def neighbour_filter(points, radius, max_range):
+    """Indices kept by the sequential neighbour filter, and the drop counts."""
+    finite = np.all(np.isfinite(points), axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        near = np.sum(points**2, axis=1) <= max_range**2
+    keep, last = [], None
+    for i in np.flatnonzero(finite & near):
+        if last is None or np.sum((points[i] - last) ** 2) >= radius**2:
+            keep.append(i)
+            last = points[i]
+    return np.array(keep, dtype=np.int64), int((~finite).sum()), int((finite & ~near).sum())
+
+
+def pane_arrays(bay):
+    o = np.array([p.origin for p in bay.panes])
+    u = np.array([p.col_axis for p in bay.panes])
+    n = np.array([p.normal for p in bay.panes])
+    lo = np.array([p.edge_lo for p in bay.panes])
+    hi = np.array([p.edge_hi for p in bay.panes])
+    return o, u, n, lo, hi
+
+
+def bay_candidates(bay, points):
+    """Every (point, pane, row, col, h, tc, tv) assignment candidate, vectorised."""
+    o, u, n, lo, hi = pane_arrays(bay)
+    r, rows, cols = bay.resolution, bay.rows, bay.cols
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    inv_r = 1.0 / r  # the kernels multiply by 1/r; so does the reference, for equal rounding
+    tv = (z - bay.config.map_elevation) * inv_r + 0.5 * (rows - 1)
+    i = np.floor(tv + 0.5).astype(np.int64)
+    out = []
+    for k in range(3):
+        in_sector = (lo[k, 0] * y - lo[k, 1] * x >= 0) & (x * hi[k, 1] - y * hi[k, 0] >= 0)
+        dx, dy = x - o[k, 0], y - o[k, 1]
+        tc = (dx * u[k, 0] + dy * u[k, 1]) * inv_r + 0.5 * (cols - 1)
+        j = np.floor(tc + 0.5).astype(np.int64)
+        h = dx * n[k, 0] + dy * n[k, 1]
+        ok = in_sector & (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+        idx = np.flatnonzero(ok)
+        out.append(np.column_stack([idx, np.full(idx.size, k), i[idx], j[idx], h[idx],
+                                    tc[idx] - j[idx], tv[idx] - i[idx]]))
+    return np.concatenate(out) if out else np.empty((0, 7))
+
+
+def bay_insert(bay, points, stamp_tick=0):
+    """Expected layers after one insert of ``points`` into an empty bay window."""
+    keep, _, _ = neighbour_filter(points, 0.5 * bay.resolution, bay.config.max_range)
+    cand = bay_candidates(bay, points[keep])
+    shape = (bay.rows, 3, bay.cols)
+    elev = np.full(shape, np.nan, dtype=np.float32)
+    rc = np.zeros(shape, dtype=np.int16)
+    rr = np.zeros(shape, dtype=np.int16)
+    flags = np.zeros(shape, dtype=np.uint8)
+    stamp = np.zeros(shape, dtype=np.uint16)
+    if cand.shape[0]:
+        order, k, i, j = cand[:, 0], cand[:, 1].astype(int), cand[:, 2].astype(int), \
+            cand[:, 3].astype(int)
+        h = cand[:, 4]
+        cell = (i * 3 + k) * bay.cols + j
+        # per cell: the largest h; among equal h the earliest point
+        srt = np.lexsort((order, -h, cell))
+        first = np.ones(srt.size, dtype=bool)
+        first[1:] = cell[srt][1:] != cell[srt][:-1]
+        win = srt[first]
+        elev[i[win], k[win], j[win]] = h[win]
+        rc[i[win], k[win], j[win]] = np.round(cand[win, 5] * RESIDUAL_SCALE).astype(np.int16)
+        rr[i[win], k[win], j[win]] = np.round(cand[win, 6] * RESIDUAL_SCALE).astype(np.int16)
+        flags[i[win], k[win], j[win]] = 1
+        stamp[i[win], k[win], j[win]] = stamp_tick
+        # the winning input point of every read cell, in storage order (row, pane, col)
+        by_cell = np.argsort(cell[win], kind="stable")
+        winners = points[keep][order[win][by_cell].astype(np.int64)]
+    else:
+        winners = np.empty((0, 3))
+    return elev, rc, rr, flags, stamp, winners
+
+
+def bay_to_points(bay):
+    """Points of the read cells in storage order (row, pane, col)."""
+    o, u, n, _, _ = pane_arrays(bay)
+    i, k, j = np.nonzero(bay.flags & 1)
+    c = j - 0.5 * (bay.cols - 1)
+    v = i - 0.5 * (bay.rows - 1)
+    if bay.has_residuals:
+        c = c + bay.res_col[i, k, j] / RESIDUAL_SCALE
+        v = v + bay.res_row[i, k, j] / RESIDUAL_SCALE
+    c, v = c * bay.resolution, v * bay.resolution
+    h = bay.elevation_layer[i, k, j].astype(np.float64)
+    xy = o[k, :2] + c[:, None] * u[k, :2] + h[:, None] * n[k, :2]
+    return np.column_stack([xy, bay.config.map_elevation + v])
+
+
+def inside_polygon(px, py, poly):
+    """Even-odd crossing test of points against a polygon (vectorised over points)."""
+    inside = np.zeros(np.shape(px), dtype=bool)
+    nv = poly.shape[0]
+    for v in range(nv):
+        xa, ya = poly[v]
+        xb, yb = poly[(v + 1) % nv]
+        crosses = (ya > py) != (yb > py)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_int = xa + (py - ya) * (xb - xa) / (yb - ya)
+        inside ^= crosses & (px < x_int)
+    return inside
+
+
+def fill_polygon(shape, poly, x0, y0, resolution):
+    """Mask of the cells whose centre lies inside ``poly``."""
+    if poly.shape[0] < 3:
+        return np.zeros(shape, dtype=bool)
+    rows, cols = np.indices(shape)
+    return inside_polygon(x0 + cols * resolution, y0 + rows * resolution, poly)
+
+
+def global_assign(points, shape, x0, y0, resolution, ceiling_threshold, ceiling_height,
+                  floor=None, ceiling=None, overwrite=False):
+    """Expected floor and ceiling int16 layers after assigning map-frame points."""
+    floor = np.full(shape, UNKNOWN_MM, np.int16) if floor is None else floor.copy()
+    ceiling = np.full(shape, UNKNOWN_MM, np.int16) if ceiling is None else ceiling.copy()
+    pts = points[np.all(np.isfinite(points), axis=1)]
+    col = np.floor((pts[:, 0] - x0) * (1.0 / resolution) + 0.5).astype(np.int64)
+    row = np.floor((pts[:, 1] - y0) * (1.0 / resolution) + 0.5).astype(np.int64)
+    ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+    pts, row, col = pts[ok], row[ok], col[ok]
+    is_floor = pts[:, 2] < ceiling_threshold
+    for grid, sel, value in ((floor, is_floor, pts[:, 2]),
+                             (ceiling, ~is_floor, ceiling_height - pts[:, 2])):
+        mm = np.clip(np.round(value[sel] * 1000.0), -32767, 32767).astype(np.int16)
+        if overwrite:
+            grid[row[sel], col[sel]] = UNKNOWN_MM
+        np.maximum.at(grid, (row[sel], col[sel]), mm)
+    return floor, ceiling
+
+
+def scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, motor, mount,
+                   horizontal):
+    """Vectorised scan conversion: points of the valid beams and their indices."""
+    beta = angle_min + angle_increment * np.arange(ranges.size)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(ranges) & (ranges >= range_min) & (ranges <= range_max)
+    rho, b, t = ranges[ok], beta[ok], motor[ok]
+    if horizontal:
+        p = np.column_stack([rho * np.cos(b) * np.cos(t), rho * np.sin(b),
+                             -rho * np.cos(b) * np.sin(t)])
+    else:
+        p = np.column_stack([rho * np.cos(b) * np.cos(t), rho * np.cos(b) * np.sin(t),
+                             -rho * np.sin(b)])
+    return p + mount, np.flatnonzero(ok)
+
+
+def omni_insert(omni, points, pose):
+    """Expected logical floor and ceiling grids of an empty OmniMap after one insert at
+    ``pose`` (the grid anchored at that pose)."""
+    g = omni.global_config
+    keep, _, _ = neighbour_filter(points, 0.5 * omni.resolution, omni.config.max_range)
+    p = points[keep]
+    c, s = np.cos(pose.yaw), np.sin(pose.yaw)
+    cx, cy = omni.center
+    mx = c * p[:, 0] - s * p[:, 1] + (pose.x - cx)
+    my = s * p[:, 0] + c * p[:, 1] + (pose.y - cy)
+    inv_r = 1.0 / omni.resolution
+    j = np.floor(mx * inv_r + 0.5 * (omni.cols - 1) + 0.5).astype(np.int64)
+    i = np.floor(my * inv_r + 0.5 * (omni.rows - 1) + 0.5).astype(np.int64)
+    ok = (i >= 0) & (i < omni.rows) & (j >= 0) & (j < omni.cols)
+    height = p[:, 2] + g.base_height
+    floor = np.full((omni.rows, omni.cols), -np.inf)
+    ceiling = np.full((omni.rows, omni.cols), -np.inf)
+    is_floor = height < g.ceiling_threshold
+    np.maximum.at(floor, (i[ok & is_floor], j[ok & is_floor]), height[ok & is_floor])
+    np.maximum.at(ceiling, (i[ok & ~is_floor], j[ok & ~is_floor]),
+                  g.ceiling_height - height[ok & ~is_floor])
+    floor[np.isinf(floor)] = np.nan
+    ceiling[np.isinf(ceiling)] = np.nan
+    return floor.astype(np.float32), ceiling.astype(np.float32)

@@ -1,0 +1,271 @@
+"""The sliding bay window: hand-worked cells, the kernels against the numpy reference,
+property tests, and bad input."""
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+import reference as ref
+from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
+from baywindow.grids import _kernels as K
+from conftest import float_tol
+
+
+@pytest.fixture
+def bay():
+    return SlidingBayWindowMap(LocalMapConfig())
+
+
+# ----------------------------------------------------------------- worked out by hand
+# Defaults: d = 4, e = 1, α = 67.5° (sin 0.92388, cos 0.38268), r = 0.1, W = L = 3: 31 × 31.
+# Left pane centre o = (4 − 1.5 sin α, 1.5 + 1.5 cos α, 1) = (2.61418, 2.07403, 1),
+# u = (−0.92388, 0.38268, 0), n = (−0.38268, −0.92388, 0). Sectors: front ±21.18°,
+# left [20.10°, 66.10°], right the mirror image.
+HAND = [
+    # point                       expected cells                               elevation(s)
+    ((3.0, 0.0, 1.0), [("front", 15, 15)], [1.0]),            # 1 m in front of the centre
+    ((5.0, 0.0, 1.0), [("front", 15, 15)], [-1.0]),           # 1 m behind the front pane
+    ((3.0, 0.0, 0.0), [("front", 5, 15)], [1.0]),             # on the floor, 10 rows down
+    ((3.5, 0.52, 2.43), [("front", 29, 20)], [0.5]),          # rounding to the nearest centre
+    ((2.42284, 1.61209, 1.0), [("left", 15, 15)], [0.5]),     # o_left + 0.5 n_left
+    ((2.42284, -1.61209, 1.0), [("right", 15, 15)], [0.5]),   # its mirror image
+    # near the left hinge (azimuth 20.26°): both panes. Front c = 1.44 → col 29;
+    # left c = u·(p − o) = −1.43058 → col 1, h = n·(p − o) = 0.09371
+    ((3.9, 1.44, 1.0), [("front", 15, 29), ("left", 15, 1)], [0.1, 0.09371]),
+    ((3.9, -1.44, 1.0), [("right", 15, 29), ("front", 15, 1)], [0.09371, 0.1]),
+    ((-1.0, 0.0, 1.0), [], []),                               # behind the robot
+    ((1.0, 3.0, 1.0), [], []),                                # azimuth 71.6°: no sector
+    ((3.0, 0.0, 2.6), [], []),                                # above the window (z > 2.55)
+    ((3.0, 0.0, -0.56), [], []),                              # below it
+]
+
+
+@pytest.mark.parametrize(("point", "cells", "elevations"), HAND)
+def test_hand_worked_cells(bay, point, cells, elevations):
+    assert bay.cells_of(point) == cells
+    assert bay.cell_of(point) == (cells[0] if cells else None)
+    written = bay.insert(np.array([point]))
+    assert written == len(cells)
+    for (pane, i, j), h in zip(cells, elevations, strict=True):
+        assert bay.elevation(pane)[i, j] == pytest.approx(h, abs=1e-5)
+    assert bay.read_count == len(cells)
+    if cells:
+        back = bay.to_points()
+        assert np.allclose(back, point, atol=1e-5)
+
+
+def test_closest_reading_wins_then_next_insert_overwrites(bay):
+    bay.insert(np.array([[3.0, 0.0, 1.0], [2.0, 0.3, 0.5], [2.0, 0.0, 1.0], [3.5, 0.0, 1.0]]))
+    assert bay.elevation("front")[15, 15] == pytest.approx(2.0)  # x = 2 is closest
+    bay.insert(np.array([[3.5, 0.0, 1.0]]))
+    assert bay.elevation("front")[15, 15] == pytest.approx(0.5)  # a new insert overwrites
+    assert bay.elevation("front")[10, 18] == pytest.approx(2.0)  # untouched cells keep data
+
+
+@pytest.mark.parametrize(("res", "cells", "dissertation_kb"),
+                         [(0.2, 16, 10.2), (0.1, 31, 35.58), (0.05, 61, 135.18),
+                          (0.025, 121, 540.66)])
+def test_table4_sizes_and_memory(res, cells, dissertation_kb):
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    assert bay.shape == (cells, 3, cells)
+    assert bay.nbytes == 3 * cells * cells * 11
+    assert bay.nbytes < dissertation_kb * 1000  # smaller while holding five layers, not three
+    no_res = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, error_compensation=False))
+    assert no_res.nbytes == 3 * cells * cells * 7
+
+
+def test_strip_is_right_front_left(bay):
+    bay.insert(np.array([[2.42284, -1.61209, 1.0], [3.0, 0.0, 1.0], [2.42284, 1.61209, 1.0]]))
+    strip = bay.strip()
+    assert strip.shape == (31, 93)
+    assert np.flatnonzero(np.isfinite(strip[15])).tolist() == [15, 46, 77]
+
+
+def test_position_of_by_hand(bay):
+    assert np.allclose(bay.position_of("front", 15, 15), [4, 0, 1])
+    assert np.allclose(bay.position_of("front", 0, 30), [4, 1.5, -0.5])
+    assert np.allclose(bay.position_of("left", 15, 0), [4, 1.5, 1])  # the hinge
+    with pytest.raises(ValueError, match="outside"):
+        bay.position_of("front", 31, 0)
+    with pytest.raises(ValueError, match="pane"):
+        bay.position_of("back", 0, 0)
+
+
+# ----------------------------------------------------------------- against the reference
+def room_like_cloud(rng, n):
+    """Points spread over and around the window, in random (not sequential) order."""
+    return np.column_stack([rng.uniform(-1, 7, n), rng.uniform(-5, 5, n), rng.uniform(-1, 3, n)])
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 3000),
+       st.sampled_from([0.025, 0.05, 0.1, 0.2]), st.floats(0, 1), st.booleans())
+def test_insert_matches_reference(seed, n, res, angle, residuals):
+    cfg = LocalMapConfig(map_resolution=res, map_angle=angle, error_compensation=residuals)
+    bay = SlidingBayWindowMap(cfg)
+    rng = np.random.default_rng(seed)
+    pts = room_like_cloud(rng, n)
+    pts[rng.random(n) < 0.5] *= 0.3  # some dense runs, so the filter has work
+    bay.insert(pts, stamp=12.3)
+    elev, rc, rr, flags, stamp, winners = ref.bay_insert(bay, pts, stamp_tick=123)
+    assert np.array_equal(bay.elevation_layer, elev, equal_nan=True)
+    assert np.array_equal(bay.flags, flags)
+    assert np.array_equal(bay.stamp, stamp)
+    if residuals:
+        assert np.array_equal(bay.res_col, rc) and np.array_equal(bay.res_row, rr)
+        back = bay.to_points()
+        assert np.all(np.abs(back - winners) <= float_tol(res, winners))
+    assert np.allclose(bay.to_points(), ref.bay_to_points(bay), rtol=0, atol=1e-12)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(0, 2000), st.floats(0.01, 0.5))
+def test_neighbour_filter_matches_reference(seed, n, radius):
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0, 0.05, (n, 3)), axis=0)
+    bad = rng.random(n)
+    pts[bad < 0.05] = np.nan
+    pts[(bad > 0.05) & (bad < 0.08)] *= 1e4
+    keep = np.empty(n, dtype=np.int64)
+    n_kept, n_nonfinite, n_far = K.neighbour_filter(pts, radius, 30.0, keep)
+    exp, exp_nf, exp_far = ref.neighbour_filter(pts, radius, 30.0)
+    assert np.array_equal(keep[:n_kept], exp)
+    assert (n_nonfinite, n_far) == (exp_nf, exp_far)
+
+
+# ----------------------------------------------------------------- properties
+window_points = st.tuples(st.floats(-2, 8), st.floats(-6, 6), st.floats(-1, 3))
+
+
+@given(window_points, st.sampled_from([0.025, 0.05, 0.1, 0.2]), st.floats(0, 1))
+def test_cell_and_position_agree(p, res, angle):
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, map_angle=angle))
+    cells = bay.cells_of(p)
+    assume(cells)
+    for pane, i, j in cells:
+        centre = bay.position_of(pane, i, j)
+        u = bay.pane(pane).col_axis
+        assert abs(u @ (np.array(p) - centre)) <= res / 2 + 1e-9
+        assert abs(p[2] - centre[2]) <= res / 2 + 1e-9
+        assert (pane, i, j) in bay.cells_of(centre)  # a cell centre maps to its own cell
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 500), st.sampled_from([0.025, 0.05, 0.1]))
+def test_to_points_gives_back_the_winning_readings(seed, n, res):
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    pts = room_like_cloud(np.random.default_rng(seed), n)
+    bay.insert(pts)
+    back = bay.to_points()
+    assert back.shape == (bay.read_count, 3)
+    # every point that comes back is one of the inserted ones, to float precision
+    d = np.abs(back[:, None, :] - pts[None, :, :])
+    match = np.all(d <= float_tol(res, pts)[None, :, :], axis=2)
+    assert np.all(match.any(axis=1))
+
+
+@given(arrays(np.float64, st.tuples(st.integers(0, 300), st.just(3)),
+              elements=st.one_of(st.floats(-10, 10), st.sampled_from(
+                  [np.nan, np.inf, -np.inf, 1e3, -1e3, 1e300]))))
+def test_only_finite_values_enter_the_layers(pts):
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(pts)
+    read = bay.read_mask()
+    assert np.all(np.isfinite(bay.elevation_layer[read]))
+    assert np.all(np.isnan(bay.elevation_layer[~read]))
+    assert np.all(np.abs(bay.layer("res_col")) <= bay.resolution / 2)
+    assert np.all(np.abs(bay.layer("res_row")) <= bay.resolution / 2)
+    st_ = bay.last_insert
+    assert st_.received == len(pts)
+    assert st_.nonfinite + st_.too_far + st_.filtered + st_.assigned + st_.outside == len(pts)
+
+
+# ----------------------------------------------------------------- bad input
+def snapshot(bay):
+    return [a.copy() for a in (bay.elevation_layer, bay.res_col, bay.res_row, bay.flags,
+                               bay.stamp)]
+
+
+def unchanged(bay, snap):
+    return all(np.array_equal(a, b, equal_nan=True) for a, b in zip(snapshot(bay), snap,
+                                                                    strict=True))
+
+
+@pytest.fixture
+def filled():
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(np.array([[3.0, 0.0, 1.0], [2.42284, 1.61209, 1.0]]))
+    return bay
+
+
+def test_empty_cloud(filled):
+    snap = snapshot(filled)
+    assert filled.insert(np.empty((0, 3))) == 0
+    assert filled.last_insert.received == 0
+    assert unchanged(filled, snap)
+
+
+def test_nan_and_inf_are_dropped_and_counted(filled):
+    pts = np.array([[np.nan, 0, 1], [3.0, np.inf, 1], [3.0, 0.0, -np.inf], [3.1, 0.5, 1.0]])
+    assert filled.insert(pts) == 1
+    assert filled.last_insert.nonfinite == 3
+    assert filled.read_count == 3
+
+
+def test_points_a_kilometre_away_are_dropped_and_counted(filled):
+    snap = snapshot(filled)
+    assert filled.insert(np.array([[1000.0, 0.0, 1.0], [0.0, -1000.0, 1.0]])) == 0
+    assert filled.last_insert.too_far == 2
+    assert unchanged(filled, snap)
+
+
+@pytest.mark.parametrize("bad", [
+    np.zeros((4, 2)), np.zeros(3), np.zeros((2, 3, 1)), np.array([["a", "b", "c"]]),
+    np.array([[1 + 2j, 0, 0]]), np.array([[None, 1, 2]], dtype=object),
+    np.array([[True, False, True]]), [[1.0, 2.0]], "points",
+])
+def test_wrong_shape_or_dtype_is_rejected(filled, bad):
+    snap = snapshot(filled)
+    with pytest.raises(ValueError, match=r"points has (shape|dtype)"):
+        filled.insert(bad)
+    assert unchanged(filled, snap)
+
+
+def test_other_dtypes_are_converted(filled):
+    assert filled.insert(np.array([[3, 0, 1]], dtype=np.int32)) == 1
+    assert filled.insert(np.array([[3.0, 0.0, 1.0]], dtype=np.float32)) == 1
+    assert filled.insert([[3.0, 0.0, 1.0]]) == 1
+    assert filled.insert(np.asfortranarray(np.array([[3.0, 0.0, 1.0], [3, 1, 1]]))) == 2
+
+
+def test_bad_arguments(filled):
+    with pytest.raises(TypeError, match="LocalMapConfig"):
+        SlidingBayWindowMap({"map_resolution": 0.1})
+    with pytest.raises(ValueError, match="stamp"):
+        filled.insert(np.zeros((1, 3)), stamp=float("nan"))
+    with pytest.raises(ValueError, match="point"):
+        filled.cell_of([1.0, 2.0])
+    with pytest.raises(ValueError, match="layer"):
+        filled.layer("colour")
+
+
+def test_clear_and_ageing(filled):
+    filled.insert(np.array([[3.0, 0.5, 1.0]]), stamp=10.0)
+    assert filled.clear_older_than(now=10.0, max_age=5.0) == 2  # the two readings at t = 0
+    assert filled.read_count == 1
+    filled.clear()
+    assert filled.read_count == 0 and np.all(np.isnan(filled.elevation_layer))
+
+
+def test_move_transform_keeps_world_positions():
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    pts = np.array([[3.0, 0.0, 1.0], [3.2, 0.7, 0.4], [2.42284, 1.61209, 1.0]])
+    bay.insert(pts)
+    delta = Pose2D(0.3, 0.1, 0.05)
+    bay.move(delta)
+    expected = delta.inverse_transform_points(pts)
+    back = bay.to_points()
+    for p in expected:
+        assert np.min(np.linalg.norm(back - p, axis=1)) < 1e-5
+    snap = snapshot(bay)
+    bay.move(Pose2D())
+    assert unchanged(bay, snap)

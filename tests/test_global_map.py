@@ -1,0 +1,184 @@
+"""The global floor/ceiling maps: kernels against the reference, worked cases, occupancy."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import reference as ref
+from baywindow import (
+    Config,
+    GlobalElevationMap,
+    GlobalMapConfig,
+    LocalMapConfig,
+    OmniMap,
+    Pose2D,
+    SlidingBayWindowMap,
+)
+from baywindow.grids import _kernels as K
+
+
+def wall_cloud(x=3.0, y_half=1.0, top=1.0, step=0.02):
+    """A wall across the robot's path at distance x, from the floor up to `top`."""
+    ys, zs = np.meshgrid(np.arange(-y_half, y_half + 1e-9, step), np.arange(0.0, top, step))
+    return np.column_stack([np.full(ys.size, x), ys.ravel(), zs.ravel()])
+
+
+@pytest.mark.parametrize(("res", "cells", "dissertation_kb"),
+                         [(0.4, 51, 21.18), (0.2, 101, 81.98), (0.1, 201, 356.36),
+                          (0.05, 401, 1310.72)])
+def test_table5_sizes_and_memory(res, cells, dissertation_kb):
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
+    assert g.shape == (cells, cells)
+    assert g.nbytes == cells * cells * 6
+    assert g.nbytes <= 0.75 * dissertation_kb * 1000
+
+
+def test_cells_and_positions_by_hand():
+    g = GlobalElevationMap(GlobalMapConfig())
+    assert g.cell_of(0.0, 0.0) == (50, 50)
+    assert g.cell_of(1.0, 0.0) == (50, 55)  # x → column
+    assert g.cell_of(0.0, 1.0) == (55, 50)  # y → row
+    assert g.cell_of(10.0, -10.0) == (0, 100)
+    assert g.cell_of(10.2, 0.0) is None
+    assert g.position_of(55, 50) == pytest.approx((0.0, 1.0))
+    with pytest.raises(ValueError, match="outside"):
+        g.position_of(101, 0)
+
+
+@given(st.floats(-10.09, 10.09), st.floats(-10.09, 10.09), st.sampled_from([0.05, 0.2, 0.4]))
+def test_cell_and_position_agree(x, y, res):
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
+    cell = g.cell_of(x, y)
+    if cell is not None:
+        cx, cy = g.position_of(*cell)
+        assert abs(cx - x) <= res / 2 + 1e-9 and abs(cy - y) <= res / 2 + 1e-9
+        assert g.cell_of(cx, cy) == cell
+
+
+def random_polygon(rng, n):
+    """A star-shaped polygon around a random centre (often non-convex)."""
+    c = rng.uniform(-8, 8, 2)
+    ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+    rad = rng.uniform(0.2, 5, n)
+    return c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.sampled_from([0.05, 0.2, 0.4]))
+def test_fill_polygon_matches_reference(seed, n, res):
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
+    poly = random_polygon(np.random.default_rng(seed), n)
+    n_set = K.fill_polygon(g.floor_mm, g.stamp, poly, n, g.x0, g.y0, res, np.int16(0),
+                           np.uint16(7))
+    expected = ref.fill_polygon(g.shape, poly, g.x0, g.y0, res)
+    assert np.array_equal(g.floor_mm == 0, expected)
+    assert n_set == expected.sum()
+    assert np.array_equal(g.stamp == 7, expected)
+
+
+def test_fill_polygon_by_hand():
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=1.0, width=10, length=10))
+    # a 2 m × 2 m square from (0, 0) to (2, 2): centres x ∈ {0, 1}, y ∈ {0, 1} are inside
+    # (the crossing rule includes the left/bottom edges and excludes the right/top ones)
+    sq = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    K.fill_polygon(g.floor_mm, g.stamp, sq, 4, g.x0, g.y0, 1.0, np.int16(0), np.uint16(0))
+    assert sorted(zip(*np.nonzero(g.floor_mm == 0), strict=True)) == [(5, 5), (5, 6), (6, 5),
+                                                                      (6, 6)]
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(0, 3000), st.booleans())
+def test_global_assign_matches_reference(seed, n, overwrite):
+    cfg = GlobalMapConfig(map_resolution=0.2)
+    g = GlobalElevationMap(cfg)
+    rng = np.random.default_rng(seed)
+    g.floor_mm[:] = rng.integers(-32768, 1500, g.shape, dtype=np.int16)
+    g.ceiling_mm[:] = rng.integers(-32768, 1500, g.shape, dtype=np.int16)
+    pts = np.column_stack([rng.uniform(-11, 11, n), rng.uniform(-11, 11, n),
+                           rng.uniform(-0.5, 2.5, n)])
+    pts[rng.random(n) < 0.02] = np.nan
+    exp_f, exp_c = ref.global_assign(pts, g.shape, g.x0, g.y0, 0.2, 1.0, 2.0, g.floor_mm,
+                                     g.ceiling_mm, overwrite)
+    K.global_assign(pts, n, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.2, 1.0, 2.0,
+                    overwrite, np.uint16(1))
+    assert np.array_equal(g.floor_mm, exp_f) and np.array_equal(g.ceiling_mm, exp_c)
+
+
+def test_wall_in_front_clears_the_way_and_is_occupied():
+    c = Config()
+    bay = SlidingBayWindowMap(c.local_map)
+    bay.insert(wall_cloud())
+    g = GlobalElevationMap(c.global_map)
+    g.integrate(bay, Pose2D())
+    occ = g.occupancy()
+    assert occ.dtype == np.int8 and set(np.unique(occ)) <= {-1, 0, 100}
+    for x in (0.4, 1.0, 2.0, 2.6):        # between the robot and the wall: free
+        assert occ[g.cell_of(x, 0.0)] == 0
+    for y in (-0.8, 0.0, 0.8):            # the wall: occupied, its height kept
+        assert occ[g.cell_of(3.0, y)] == 100
+    # the wall reaches 0.98 m; the neighbour filter (5 cm) keeps every third 2 cm row: 0.96
+    assert g.floor[g.cell_of(3.0, 0.0)] == pytest.approx(0.96, abs=1e-3)
+    assert occ[g.cell_of(3.6, 0.0)] == -1  # behind the wall: never seen
+    assert occ[g.cell_of(-1.0, 0.0)] == -1  # behind the robot
+    assert g.last_cleared > 0
+
+
+def test_pose_rotates_the_local_map_into_map():
+    c = Config()
+    bay = SlidingBayWindowMap(c.local_map)
+    bay.insert(wall_cloud())
+    g = GlobalElevationMap(c.global_map)
+    g.integrate(bay, Pose2D(1.0, 2.0, math.pi / 2))  # robot at (1, 2) looking along +y
+    occ = g.occupancy()
+    assert occ[g.cell_of(1.0, 5.0)] == 100   # the wall is 3 m ahead: at y = 5
+    assert occ[g.cell_of(1.0, 3.5)] == 0
+    assert occ[g.cell_of(4.0, 2.0)] == -1
+
+
+def test_ceiling_split_and_values():
+    c = Config()
+    bay = SlidingBayWindowMap(c.local_map)
+    # a tabletop at 0.8 m (x from 2 to 3) and a beam at 1.6 m further on
+    xs, ys = np.meshgrid(np.arange(2.0, 3.0, 0.03), np.arange(-0.5, 0.5, 0.03))
+    table = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.8)])
+    beam = np.column_stack([np.full(30, 3.5), np.linspace(-0.5, 0.5, 30), np.full(30, 1.6)])
+    bay.insert(np.concatenate([table, beam]))
+    g = GlobalElevationMap(c.global_map)
+    g.integrate(bay, Pose2D())
+    assert g.ceiling[g.cell_of(3.5, 0.0)] == pytest.approx(0.4, abs=1e-3)  # 2.0 − 1.6
+    assert np.isnan(g.floor[g.cell_of(3.5, 0.0)]) or g.floor[g.cell_of(3.5, 0.0)] < 0.1
+    # at ceiling_threshold 0.6 the tabletop is ceiling (the floor under it navigable)
+    g2 = GlobalElevationMap(GlobalMapConfig(ceiling_threshold=0.6, obstacle_threshold=0.1))
+    g2.integrate(bay, Pose2D())
+    assert g2.ceiling[g2.cell_of(2.0, 0.0)] == pytest.approx(1.2, abs=1e-3)
+    assert g2.occupancy()[g2.cell_of(2.0, 0.0)] != 100
+
+
+def test_bad_arguments():
+    g = GlobalElevationMap(GlobalMapConfig())
+    with pytest.raises(TypeError, match="Pose2D"):
+        g.integrate(SlidingBayWindowMap(LocalMapConfig()), (0, 0, 0))
+    with pytest.raises(TypeError, match="local_map"):
+        g.integrate(np.zeros((3, 3)), Pose2D())
+    with pytest.raises(TypeError, match="GlobalMapConfig"):
+        GlobalElevationMap(LocalMapConfig())
+    with pytest.raises(ValueError, match="finite"):
+        g.cell_of(float("nan"), 0.0)
+
+
+def test_omni_map_feeds_the_global_map():
+    c = Config()
+    omni = OmniMap(c.local_map, c.global_map)
+    pts = np.array([[1.0, 0.0, 0.5], [1.0, 0.5, 0.0], [0.0, -1.0, 1.5]])
+    omni.insert(pts, Pose2D(2.0, 1.0, math.pi / 2))
+    g = GlobalElevationMap(c.global_map)
+    assert g.integrate(omni, Pose2D(2.0, 1.0, math.pi / 2)) == 3
+    occ = g.occupancy()
+    assert occ[g.cell_of(2.0, 2.0)] == 100            # (1, 0) ahead, rotated 90°: (2, 2)
+    assert g.floor[g.cell_of(1.5, 2.0)] == pytest.approx(0.0)
+    assert g.ceiling[g.cell_of(3.0, 1.0)] == pytest.approx(0.5)
+    # the omni grid is the newer belief: a cell it reaches again forgets its old value
+    omni.insert(np.array([[1.0, 0.0, 0.02]]), Pose2D(2.0, 1.0, math.pi / 2))
+    g.integrate(omni, Pose2D(2.0, 1.0, math.pi / 2))
+    assert g.occupancy()[g.cell_of(2.0, 2.0)] == 0
