@@ -104,9 +104,9 @@ def test_unknown_key_and_section():
 
 
 def test_mode_and_mounting_must_agree():
-    with pytest.raises(ConfigError, match="sensor.mounting"):
+    with pytest.raises(ConfigError, match=r"sensor\.mounting"):
         Config.from_dict({"motor": {"mode": "H_WINDOW"}})
-    with pytest.raises(ConfigError, match="sensor.mounting"):
+    with pytest.raises(ConfigError, match=r"sensor\.mounting"):
         Config.from_dict({"sensor": {"mounting": "horizontal"}})
     c = Config.from_dict({"motor": {"mode": "H_WINDOW"}, "sensor": {"mounting": "horizontal"}})
     assert c.motor.mode == "H_WINDOW"
@@ -114,11 +114,11 @@ def test_mode_and_mounting_must_agree():
 
 def test_bad_files_name_the_file(tmp_path):
     missing = tmp_path / "nope.yaml"
-    with pytest.raises(ConfigError, match="nope.yaml.*cannot read"):
+    with pytest.raises(ConfigError, match=r"nope\.yaml.*cannot read"):
         Config.from_yaml(missing)
     broken = tmp_path / "broken.yaml"
     broken.write_text("local_map: [unclosed\n")
-    with pytest.raises(ConfigError, match="broken.yaml.*not valid YAML"):
+    with pytest.raises(ConfigError, match=r"broken\.yaml.*not valid YAML"):
         Config.from_yaml(broken)
     bad = tmp_path / "bad.yaml"
     bad.write_text("global_map:\n  ceiling_threshold: 2.5\n")

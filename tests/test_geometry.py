@@ -48,9 +48,9 @@ def test_transform_and_inverse_transform(p, pts):
 
 
 def test_pose_rejects_bad_values():
-    with pytest.raises(ValueError, match="Pose2D.x"):
+    with pytest.raises(ValueError, match=r"Pose2D\.x"):
         Pose2D(float("nan"), 0, 0)
-    with pytest.raises(TypeError, match="Pose2D.yaw"):
+    with pytest.raises(TypeError, match=r"Pose2D\.yaw"):
         Pose2D(0, 0, "north")
 
 
@@ -81,7 +81,7 @@ def test_panes_by_hand():
 
 
 def test_flat_and_square_windows():
-    r, f, lft = bay_window_panes(LocalMapConfig(map_angle=0.0))
+    _, _, lft = bay_window_panes(LocalMapConfig(map_angle=0.0))
     assert np.allclose(lft.normal, [-1, 0, 0]) and np.allclose(lft.origin, [4, 3, 1])
-    r, f, lft = bay_window_panes(LocalMapConfig(map_angle=1.0))
+    _r, _f, lft = bay_window_panes(LocalMapConfig(map_angle=1.0))
     assert np.allclose(lft.normal, [0, -1, 0]) and np.allclose(lft.origin, [2.5, 1.5, 1])

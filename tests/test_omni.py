@@ -85,7 +85,7 @@ def test_no_drift_over_a_hundred_metres():
         checked += 1
     assert checked > n // 3
     # the centre is the start plus a whole number of cells, within half a cell of the robot
-    cx, cy = omni.center
+    cx, _cy = omni.center
     assert abs(cx - n * step) <= 0.05 + 1e-9
     cells = (cx - step) / 0.1
     assert abs(cells - round(cells)) < 1e-9

@@ -48,7 +48,7 @@ def test_invalid_beams_are_dropped():
 
 def test_motor_angle_is_interpolated_per_beam():
     ranges = np.full(682, 3.0)
-    pts, beams = scan_to_points(urg_scan(ranges), SensorConfig(), 0.0, 0.1, return_beams=True)
+    pts, _beams = scan_to_points(urg_scan(ranges), SensorConfig(), 0.0, 0.1, return_beams=True)
     motor = np.linspace(0.0, 0.1, 682)
     exp, _ = ref.scan_to_points(ranges, -340 * STEP, STEP, 0.02, 5.6, motor, np.zeros(3), False)
     assert np.allclose(pts, exp, atol=1e-12)

@@ -18,7 +18,7 @@ from .config import Config
 from .geometry import bay_window_panes
 from .scan import LaserScan, scan_to_points
 
-__all__ = ["Box", "Room", "default_room", "sweep_scans", "synthetic_cloud"]
+__all__ = ["Box", "Room", "default_room", "sequential_cloud", "sweep_scans", "synthetic_cloud"]
 
 #: URG-04LX geometry (from its PP reply: ARES 1024, AMIN 44, AMAX 725, AFRT 384).
 URG_STEP = 2.0 * math.pi / 1024.0
@@ -122,3 +122,33 @@ def synthetic_cloud(config: Config | None = None, *, sweeps: int = 1, noise: flo
     clouds = [scan_to_points(scan, config.sensor, a, b)
               for scan, a, b in sweep_scans(config, room, sweeps=sweeps, noise=noise, seed=seed)]
     return np.concatenate(clouds)
+
+
+def sequential_cloud(n_points: int, config: Config | None = None, *, noise: float = 0.01,
+                     seed: int = 0) -> np.ndarray:
+    """About ``n_points`` points of the default room in scan order, as a fast sensor makes them.
+
+    Whole 682-beam scans of a vertically mounted sensor whose azimuth steps evenly across the
+    bay window's sector (back and forth), cast all at once; misses are dropped and the cloud cut
+    at ``n_points``. For benchmarks: a realistic sequential cloud of any size, quickly.
+    """
+    config = config or Config()
+    room = default_room(config.global_map.base_height)
+    panes = bay_window_panes(config.local_map)
+    lim = max(abs(panes[0].azimuth_lo), abs(panes[2].azimuth_hi))
+    n_scans = max(1, int(math.ceil(1.15 * n_points / URG_BEAMS)))  # margin for misses
+    phase = np.linspace(0.0, 2.0, n_scans, endpoint=False) if n_scans > 1 else np.zeros(1)
+    motor = lim * (1.0 - 2.0 * np.abs(1.0 - phase))  # a triangle wave over the sector
+    beta = URG_ANGLE_MIN + URG_STEP * np.arange(URG_BEAMS)
+    th = np.repeat(motor, URG_BEAMS)
+    b = np.tile(beta, n_scans)
+    cb = np.cos(b)
+    dirs = np.column_stack([cb * np.cos(th), cb * np.sin(th), -np.sin(b)])
+    s = config.sensor
+    mount = np.array([s.mount_x, s.mount_y, s.mount_z])
+    rho = room.cast(mount, dirs, 5.6)
+    if noise > 0.0:
+        rho = rho * (1.0 + noise * np.random.default_rng(seed).standard_normal(rho.shape))
+    ok = np.isfinite(rho)
+    pts = mount + dirs[ok] * rho[ok, None]
+    return np.ascontiguousarray(pts[:n_points])
