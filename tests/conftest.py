@@ -13,9 +13,14 @@ settings.load_profile("ci")
 
 
 def float_tol(resolution: float, points: np.ndarray) -> np.ndarray:
-    """Tolerance of "exact up to float precision" for positions rebuilt from the layers:
-    float32 elevation (≈ 6e-8 relative) and int16 residuals (r/131068)."""
-    return 1e-5 * resolution + 2e-7 * np.abs(points)
+    """Tolerance of "exact up to float precision" for positions rebuilt from the layers.
+
+    Per coordinate: the float32 elevation (≈ 6e-8 relative, so 2e-7·|p|) and the int16 column
+    residual (a step of r/65534, carried out along the ray from the robot by the factor
+    (D − h)/D ≤ |p| / D, D ≥ 1 m here: so 1e-5·r·(1 + |p|)), |p| the point's distance in metres.
+    """
+    dist = np.linalg.norm(points, axis=-1, keepdims=True)
+    return 1e-5 * resolution * (1.0 + dist) + 2e-7 * (np.abs(points) + dist)
 
 
 @pytest.fixture

@@ -35,9 +35,22 @@ def pane_arrays(bay):
     return o, u, n, lo, hi
 
 
+def central_projection(bay, k, x, y):
+    """Column coordinate c (m) where the ray from the robot through (x, y) meets pane k, the
+    elevation h, and whether the point is in front of the robot — the same arithmetic as the
+    kernel, so that rounding is equal."""
+    o, u, n, _, _ = pane_arrays(bay)
+    dist = -(n[k] @ o[k])
+    den = -(x * n[k, 0] + y * n[k, 1])
+    ok = den > 1e-12 * dist
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = (x * u[k, 0] + y * u[k, 1]) * (dist / den) - (u[k] @ o[k])
+    return c, dist - den, ok
+
+
 def bay_candidates(bay, points):
     """Every (point, pane, row, col, h, tc, tv) assignment candidate, vectorised."""
-    o, u, n, lo, hi = pane_arrays(bay)
+    _, _, _, lo, hi = pane_arrays(bay)
     r, rows, cols = bay.resolution, bay.rows, bay.cols
     x, y, z = points[:, 0], points[:, 1], points[:, 2]
     inv_r = 1.0 / r  # the kernels multiply by 1/r; so does the reference, for equal rounding
@@ -46,11 +59,10 @@ def bay_candidates(bay, points):
     out = []
     for k in range(3):
         in_sector = (lo[k, 0] * y - lo[k, 1] * x >= 0) & (x * hi[k, 1] - y * hi[k, 0] >= 0)
-        dx, dy = x - o[k, 0], y - o[k, 1]
-        tc = (dx * u[k, 0] + dy * u[k, 1]) * inv_r + 0.5 * (cols - 1)
-        j = np.floor(tc + 0.5).astype(np.int64)
-        h = dx * n[k, 0] + dy * n[k, 1]
-        ok = in_sector & (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+        c, h, front = central_projection(bay, k, x, y)
+        tc = c * inv_r + 0.5 * (cols - 1)
+        j = np.floor(np.where(front, tc, -1.0) + 0.5).astype(np.int64)
+        ok = in_sector & front & (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
         idx = np.flatnonzero(ok)
         out.append(np.column_stack([idx, np.full(idx.size, k), i[idx], j[idx], h[idx],
                                     tc[idx] - j[idx], tv[idx] - i[idx]]))
@@ -90,18 +102,23 @@ def bay_insert(bay, points, stamp_tick=0):
     return elev, rc, rr, flags, stamp, winners
 
 
-def bay_to_points(bay):
-    """Points of the read cells in storage order (row, pane, col)."""
+def bay_to_points(bay, which=1):
+    """Points of the cells whose flags meet ``which`` (1 read, 2 derived, 3 both), in storage
+    order (row, pane, col); a hosted reading's home is the column its flag names."""
     o, u, n, _, _ = pane_arrays(bay)
-    i, k, j = np.nonzero(bay.flags & 1)
-    c = j - 0.5 * (bay.cols - 1)
+    i, k, j = np.nonzero(bay.flags & which)
+    f = bay.flags[i, k, j]
+    home = j - ((f & 4) > 0) + ((f & 8) > 0)
+    c = home - 0.5 * (bay.cols - 1)
     v = i - 0.5 * (bay.rows - 1)
     if bay.has_residuals:
         c = c + bay.res_col[i, k, j] / RESIDUAL_SCALE
         v = v + bay.res_row[i, k, j] / RESIDUAL_SCALE
     c, v = c * bay.resolution, v * bay.resolution
     h = bay.elevation_layer[i, k, j].astype(np.float64)
-    xy = o[k, :2] + c[:, None] * u[k, :2] + h[:, None] * n[k, :2]
+    dist = -np.sum(n * o, axis=1)[k]
+    on_pane = o[k, :2] + c[:, None] * u[k, :2]          # where the cell's ray meets the pane
+    xy = on_pane * ((dist - h) / dist)[:, None]          # back along the ray to the reading
     return np.column_stack([xy, bay.config.map_elevation + v])
 
 

@@ -21,20 +21,25 @@ def bay():
 # ----------------------------------------------------------------- worked out by hand
 # Defaults: d = 4, e = 1, α = 67.5° (sin 0.92388, cos 0.38268), r = 0.1, W = L = 3: 31 × 31.
 # Left pane centre o = (4 − 1.5 sin α, 1.5 + 1.5 cos α, 1) = (2.61418, 2.07403, 1),
-# u = (−0.92388, 0.38268, 0), n = (−0.38268, −0.92388, 0). Sectors: front ±21.18°,
-# left [20.10°, 66.10°], right the mirror image.
+# u = (−0.92388, 0.38268, 0), n = (−0.38268, −0.92388, 0), distance to its plane
+# D = −n·o = 4 cos α + 1.5 sin α = 2.91655, u·o = −1.62150. Sectors: front ±21.18°,
+# left [20.10°, 66.10°], right the mirror image. A point p goes to the column where the ray
+# from the robot through it meets the pane: c = (u·p)·D/(D − h) − u·o, h = n·(p − o).
 HAND = [
     # point                       expected cells                               elevation(s)
     ((3.0, 0.0, 1.0), [("front", 15, 15)], [1.0]),            # 1 m in front of the centre
     ((5.0, 0.0, 1.0), [("front", 15, 15)], [-1.0]),           # 1 m behind the front pane
     ((3.0, 0.0, 0.0), [("front", 5, 15)], [1.0]),             # on the floor, 10 rows down
-    ((3.5, 0.52, 2.43), [("front", 29, 20)], [0.5]),          # rounding to the nearest centre
-    ((2.42284, 1.61209, 1.0), [("left", 15, 15)], [0.5]),     # o_left + 0.5 n_left
-    ((2.42284, -1.61209, 1.0), [("right", 15, 15)], [0.5]),   # its mirror image
-    # near the left hinge (azimuth 20.26°): both panes. Front c = 1.44 → col 29;
-    # left c = u·(p − o) = −1.43058 → col 1, h = n·(p − o) = 0.09371
-    ((3.9, 1.44, 1.0), [("front", 15, 29), ("left", 15, 1)], [0.1, 0.09371]),
-    ((3.9, -1.44, 1.0), [("right", 15, 29), ("front", 15, 1)], [0.09371, 0.1]),
+    # h = 0.5; c = 0.52 · 4/3.5 = 0.594 → 20.94 → col 21; z 2.43 → 29.3 → row 29
+    ((3.5, 0.52, 2.43), [("front", 29, 21)], [0.5]),
+    # o_left + 0.5 n_left: h = 0.5; u·p = u·o, so c = (D/(D − 0.5) − 1)·u·o = −0.3355 → col 12
+    ((2.42284, 1.61209, 1.0), [("left", 15, 12)], [0.5]),
+    ((2.42284, -1.61209, 1.0), [("right", 15, 18)], [0.5]),   # its mirror image
+    # near the left hinge (azimuth 20.26°): both panes. Front: h = 0.1, c = 1.44·4/3.9 =
+    # 1.4769 → col 30. Left: h = n·(p − o) = 0.09371, u·p = −3.05207,
+    # c = −3.05207·2.91655/2.82284 + 1.62150 = −1.5319 → col 0
+    ((3.9, 1.44, 1.0), [("front", 15, 30), ("left", 15, 0)], [0.1, 0.09371]),
+    ((3.9, -1.44, 1.0), [("right", 15, 30), ("front", 15, 0)], [0.09371, 0.1]),
     ((-1.0, 0.0, 1.0), [], []),                               # behind the robot
     ((1.0, 3.0, 1.0), [], []),                                # azimuth 71.6°: no sector
     ((3.0, 0.0, 2.6), [], []),                                # above the window (z > 2.55)
@@ -61,7 +66,8 @@ def test_closest_reading_wins_then_next_insert_overwrites(bay):
     assert bay.elevation("front")[15, 15] == pytest.approx(2.0)  # x = 2 is closest
     bay.insert(np.array([[3.5, 0.0, 1.0]]))
     assert bay.elevation("front")[15, 15] == pytest.approx(0.5)  # a new insert overwrites
-    assert bay.elevation("front")[10, 18] == pytest.approx(2.0)  # untouched cells keep data
+    # (2, 0.3, 0.5): c = 0.3 · 4/2 = 0.6 → column 21; untouched cells keep their data
+    assert bay.elevation("front")[10, 21] == pytest.approx(2.0)
 
 
 @pytest.mark.parametrize(("res", "cells", "dissertation_kb"),
@@ -80,7 +86,7 @@ def test_strip_is_right_front_left(bay):
     bay.insert(np.array([[2.42284, -1.61209, 1.0], [3.0, 0.0, 1.0], [2.42284, 1.61209, 1.0]]))
     strip = bay.strip()
     assert strip.shape == (31, 93)
-    assert np.flatnonzero(np.isfinite(strip[15])).tolist() == [15, 46, 77]
+    assert np.flatnonzero(np.isfinite(strip[15])).tolist() == [18, 46, 62 + 12]  # see HAND
 
 
 def test_position_of_by_hand(bay):
@@ -142,10 +148,16 @@ def test_cell_and_position_agree(p, res, angle):
     bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, map_angle=angle))
     cells = bay.cells_of(p)
     assume(cells)
+    p = np.array(p)
     for pane, i, j in cells:
         centre = bay.position_of(pane, i, j)
-        u = bay.pane(pane).col_axis
-        assert abs(u @ (np.array(p) - centre)) <= res / 2 + 1e-9
+        geo = bay.pane(pane)
+        # where the ray from the robot through p meets the pane's plane
+        dist = -geo.normal @ geo.origin
+        h = geo.normal @ (p - geo.origin)
+        hit = p[:2] * dist / (dist - h)
+        assert abs(geo.col_axis[:2] @ (hit - centre[:2])) <= res / 2 + 1e-9
+        assert abs(geo.normal[:2] @ (hit - centre[:2])) < 1e-9  # the hit is on the plane
         assert abs(p[2] - centre[2]) <= res / 2 + 1e-9
         assert (pane, i, j) in bay.cells_of(centre)  # a cell centre maps to its own cell
 

@@ -168,6 +168,11 @@ class LocalMapConfig(_Section):
         transform compensation does not accumulate rounding error [true].
     compensation : {"transform", "shift"}
         Motion compensation method of the bay window (DESIGN §3) ["transform"].
+    gap_repair : bool
+        With the transform compensation: keep a reading that loses its cell to a closer one in
+        the free column beside it, and fill the one- or two-column gaps a move opens inside a
+        surface with derived values, so that no empty column appears [true]. Off reproduces
+        the dissertation's plain transform.
     max_range : float
         Points farther than this from ``base_link`` (3D distance) are dropped and counted before
         assignment, metres [30.0]. It keeps wild points (a reflection reported a kilometre away)
@@ -183,6 +188,7 @@ class LocalMapConfig(_Section):
     length: float = 3.0
     error_compensation: bool = True
     compensation: Literal["transform", "shift"] = "transform"
+    gap_repair: bool = True
     max_range: float = 30.0
 
     def __post_init__(self) -> None:

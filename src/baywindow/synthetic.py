@@ -18,7 +18,8 @@ from .config import Config
 from .geometry import bay_window_panes
 from .scan import LaserScan, scan_to_points
 
-__all__ = ["Box", "Room", "default_room", "sequential_cloud", "sweep_scans", "synthetic_cloud"]
+__all__ = ["Box", "Room", "closed_room", "default_room", "sequential_cloud", "sweep_scans",
+           "synthetic_cloud"]
 
 #: URG-04LX geometry (from its PP reply: ARES 1024, AMIN 44, AMAX 725, AFRT 384).
 URG_STEP = 2.0 * math.pi / 1024.0
@@ -77,6 +78,23 @@ def default_room(base_height: float = 0.0) -> Room:
     )
 
 
+def closed_room(base_height: float = 0.0, half_size: float = 3.8) -> Room:
+    """A square room centred on the robot, walls ``half_size`` metres away (just inside the
+    default bay window's 4 m), 2.6 m high, with a crate, a pillar and a cabinet: the
+    dissertation's first scene (figure 29a), sized so that its walls stand in front of the
+    panes and stay in the window while the robot turns."""
+    z0 = -base_height
+    h = half_size
+    return Room(
+        walls=Box((-h, -h, z0), (h, h, z0 + 2.6)),
+        obstacles=(
+            Box((2.6, 0.4, z0), (3.2, 1.0, z0 + 0.8)),      # crate
+            Box((2.2, -1.8, z0), (2.5, -1.5, z0 + 2.6)),    # pillar
+            Box((0.8, 2.9, z0), (1.6, 3.8, z0 + 1.9)),      # cabinet against the left wall
+        ),
+    )
+
+
 def sweep_scans(config: Config, room: Room, *, sweeps: int = 1, noise: float = 0.0,
                 seed: int = 0) -> Iterator[tuple[LaserScan, float, float]]:
     """Scans of a vertically mounted URG-04LX swept across the bay window's sector.
@@ -125,7 +143,7 @@ def synthetic_cloud(config: Config | None = None, *, sweeps: int = 1, noise: flo
 
 
 def sequential_cloud(n_points: int, config: Config | None = None, *, noise: float = 0.01,
-                     seed: int = 0) -> np.ndarray:
+                     seed: int = 0, room: Room | None = None) -> np.ndarray:
     """About ``n_points`` points of the default room in scan order, as a fast sensor makes them.
 
     Whole 682-beam scans of a vertically mounted sensor whose azimuth steps evenly across the
@@ -133,7 +151,7 @@ def sequential_cloud(n_points: int, config: Config | None = None, *, noise: floa
     at ``n_points``. For benchmarks: a realistic sequential cloud of any size, quickly.
     """
     config = config or Config()
-    room = default_room(config.global_map.base_height)
+    room = room or default_room(config.global_map.base_height)
     panes = bay_window_panes(config.local_map)
     lim = max(abs(panes[0].azimuth_lo), abs(panes[2].azimuth_hi))
     n_scans = max(1, int(math.ceil(1.15 * n_points / URG_BEAMS)))  # margin for misses

@@ -19,6 +19,18 @@ def stamp_ticks(stamp: float) -> np.uint16:
     return np.uint16(int(round(value / STAMP_TICK)) % STAMP_WRAP)
 
 
+def stamp_array(stamp: object, n: int) -> np.ndarray:
+    """Seconds (a scalar, or one per point) → uint16 ticks for the kernels (length 1 or n)."""
+    if np.ndim(stamp) == 0:
+        return np.array([stamp_ticks(stamp)], dtype=np.uint16)
+    arr = np.asarray(stamp, dtype=np.float64)
+    if arr.shape != (n,):
+        raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("stamp holds non-finite times")
+    return (np.round(arr / STAMP_TICK).astype(np.int64) % STAMP_WRAP).astype(np.uint16)
+
+
 def age_ticks(stamps: np.ndarray, now: float) -> np.ndarray:
     """Age in ticks of every stored stamp at time ``now`` (modular, so wrap-safe)."""
     return (np.int64(stamp_ticks(now)) - stamps.astype(np.int64)) % STAMP_WRAP

@@ -1,18 +1,9 @@
-"""Numba kernels of the maps: plain functions on plain arrays, no validation.
+"""Numba kernels shared by the maps, and those of the global and omnidirectional maps.
 
-Each kernel has a public wrapper (a map method) that validates the input, converts dtypes and
-carries the documentation, and a slow, obvious numpy twin in ``tests/reference.py`` that the
-test suite checks it against.
-
-Storage conventions shared with :mod:`baywindow.grids.bay_window`:
-
-* bay window layers have shape ``(rows, 3, cols)``: row ``i`` (growing with z), pane ``k``
-  (0 right, 1 front, 2 left), column ``j`` (growing counter-clockwise). Row-major, so
-  ``layer.reshape(rows, 3 * cols)`` is the dissertation's concatenated ``s × 3s`` strip;
-* rounding residuals are int16 fixed point: ``residual = q / RESIDUAL_SCALE · resolution``,
-  ``|q| ≤ 32767`` covering ``[−r/2, r/2]``;
-* ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (filled in, not read),
-  ``TOUCHED`` (scratch bit, set only while one insert runs).
+Plain functions on plain arrays, no validation. Each kernel has a public wrapper (a map
+method) that validates the input, converts dtypes and carries the documentation, and a slow,
+obvious numpy twin in ``tests/reference.py`` that the test suite checks it against. The bay
+window's own kernels are in :mod:`baywindow.grids._bay_kernels`.
 """
 
 from __future__ import annotations
@@ -22,10 +13,6 @@ import math
 import numpy as np
 from numba import njit
 
-RESIDUAL_SCALE = 65534.0
-READ = np.uint8(1)
-DERIVED = np.uint8(2)
-TOUCHED = np.uint8(128)
 
 
 @njit(cache=True)
@@ -71,175 +58,9 @@ def neighbour_filter(points, radius, max_range, keep):
     return n_kept, n_nonfinite, n_far
 
 
-@njit(cache=True)
-def bay_assign(points, idx, n_idx, origins, col_axes, normals, edges_lo, edges_hi,
-               elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-               flags, stamp, stamps):
-    """Assign points to the panes of the bay window.
-
-    ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
-    sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
-    centre of ``c = u·(p − o)`` and ``v = z − e``; the value is ``h = n·(p − o)``. The first
-    point to reach a cell in this call overwrites what it held; later ones win only with a
-    larger ``h``. ``stamps`` holds one stamp per point, or a single one for all.
-
-    Returns ``(n_points_assigned, n_cells_written)``.
-    """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    half_c = 0.5 * (cols - 1)
-    half_r = 0.5 * (rows - 1)
-    inv_r = 1.0 / resolution
-    single_stamp = stamps.shape[0] == 1
-    written = np.empty(2 * n_idx + 1, dtype=np.int64)
-    n_written = 0
-    n_assigned = 0
-    for t in range(n_idx):
-        pi = idx[t]
-        x = points[pi, 0]
-        y = points[pi, 1]
-        z = points[pi, 2]
-        tv = (z - elevation_m) * inv_r + half_r
-        i = int(math.floor(tv + 0.5))
-        if i < 0 or i >= rows:
-            continue
-        st = stamps[0] if single_stamp else stamps[pi]
-        hit = False
-        for k in range(3):
-            if edges_lo[k, 0] * y - edges_lo[k, 1] * x < 0.0:
-                continue
-            if x * edges_hi[k, 1] - y * edges_hi[k, 0] < 0.0:
-                continue
-            dx = x - origins[k, 0]
-            dy = y - origins[k, 1]
-            tc = (dx * col_axes[k, 0] + dy * col_axes[k, 1]) * inv_r + half_c
-            j = int(math.floor(tc + 0.5))
-            if j < 0 or j >= cols:
-                continue
-            h = dx * normals[k, 0] + dy * normals[k, 1]
-            hit = True
-            f = flags[i, k, j]
-            if f & TOUCHED:
-                if not h > elevation[i, k, j]:
-                    continue
-            else:
-                flags[i, k, j] = TOUCHED | READ
-                written[n_written] = (i * 3 + k) * cols + j
-                n_written += 1
-            elevation[i, k, j] = h
-            stamp[i, k, j] = st
-            if has_residuals:
-                res_col[i, k, j] = np.int16(round((tc - j) * RESIDUAL_SCALE))
-                res_row[i, k, j] = np.int16(round((tv - i) * RESIDUAL_SCALE))
-        if hit:
-            n_assigned += 1
-    flat = flags.reshape(-1)
-    for w in range(n_written):
-        flat[written[w]] = READ
-    return n_assigned, n_written
-
-
-@njit(cache=True)
-def bay_to_points(origins, col_axes, normals, elevation_m, resolution, elevation, res_col,
-                  res_row, has_residuals, flags, pane_mask, out, stamp, stamp_out):
-    """Turn every read cell of the selected panes back into a point in base_link.
-
-    ``p = o + c·u + h·n + (e + v)·ẑ`` with ``c``, ``v`` the cell centre plus the stored
-    residuals (cell centre only without residuals). Writes to ``out`` (and the cell's stamp to
-    ``stamp_out``) in storage order and returns the count.
-    """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    half_c = 0.5 * (cols - 1)
-    half_r = 0.5 * (rows - 1)
-    n = 0
-    for i in range(rows):
-        for k in range(3):
-            if not pane_mask[k]:
-                continue
-            for j in range(cols):
-                if not (flags[i, k, j] & READ):
-                    continue
-                c = j - half_c
-                v = i - half_r
-                if has_residuals:
-                    c += res_col[i, k, j] / RESIDUAL_SCALE
-                    v += res_row[i, k, j] / RESIDUAL_SCALE
-                c *= resolution
-                v *= resolution
-                h = elevation[i, k, j]
-                out[n, 0] = origins[k, 0] + c * col_axes[k, 0] + h * normals[k, 0]
-                out[n, 1] = origins[k, 1] + c * col_axes[k, 1] + h * normals[k, 1]
-                out[n, 2] = elevation_m + v
-                stamp_out[n] = stamp[i, k, j]
-                n += 1
-    return n
-
-
-@njit(cache=True)
-def rigid_inverse_2d(points, dx, dy, dyaw):
-    """In place: ``p ← R(−dyaw)·(p − (dx, dy))`` on the xy columns of ``points``."""
-    c = math.cos(dyaw)
-    s = math.sin(dyaw)
-    for n in range(points.shape[0]):
-        x = points[n, 0] - dx
-        y = points[n, 1] - dy
-        points[n, 0] = c * x + s * y
-        points[n, 1] = -s * x + c * y
-
-
 # ---------------------------------------------------------------------------------- global map
 #: Sentinel of the global map's int16 millimetre layers: never observed.
 UNKNOWN_MM = np.int16(-32768)
-
-
-@njit(cache=True)
-def bay_column_vertices(origins, col_axes, normals, elevation_m, resolution, elevation,
-                        res_col, res_row, has_residuals, flags, base_height, obstacle_threshold,
-                        ceiling_threshold, out, counts):
-    """Field-of-view vertices of each pane, column by column, in base_link (xy).
-
-    Per column: the closest obstacle (largest elevation among read cells whose height above
-    the floor lies in ``(obstacle_threshold, ceiling_threshold)``); failing that, the closest
-    floor reading (height ≤ ``obstacle_threshold``); columns with neither are skipped. Cells
-    at ceiling height do not bound the floor's free space. Writes ``out[k, :counts[k]]``.
-    """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    half_c = 0.5 * (cols - 1)
-    half_r = 0.5 * (rows - 1)
-    for k in range(3):
-        n = 0
-        for j in range(cols):
-            best_obst = -1
-            best_floor = -1
-            for i in range(rows):
-                if not (flags[i, k, j] & READ):
-                    continue
-                v = i - half_r
-                if has_residuals:
-                    v += res_row[i, k, j] / RESIDUAL_SCALE
-                height = elevation_m + v * resolution + base_height
-                if height >= ceiling_threshold:
-                    continue
-                h = elevation[i, k, j]
-                if height > obstacle_threshold:
-                    if best_obst < 0 or h > elevation[best_obst, k, j]:
-                        best_obst = i
-                elif best_floor < 0 or h > elevation[best_floor, k, j]:
-                    best_floor = i
-            i = best_obst if best_obst >= 0 else best_floor
-            if i < 0:
-                continue
-            c = j - half_c
-            if has_residuals:
-                c += res_col[i, k, j] / RESIDUAL_SCALE
-            c *= resolution
-            h = elevation[i, k, j]
-            out[k, n, 0] = origins[k, 0] + c * col_axes[k, 0] + h * normals[k, 0]
-            out[k, n, 1] = origins[k, 1] + c * col_axes[k, 1] + h * normals[k, 1]
-            n += 1
-        counts[k] = n
 
 
 @njit(cache=True)

@@ -2,14 +2,50 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..config import LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
-from . import _kernels as K
-from ._common import STAMP_TICK, InsertStats, age_ticks, check_points, stamp_ticks
+from . import _bay_kernels as K
+from ._common import STAMP_TICK, InsertStats, age_ticks, check_points, stamp_array
+from ._kernels import neighbour_filter
 
-__all__ = ["SlidingBayWindowMap"]
+__all__ = ["MoveStats", "SlidingBayWindowMap"]
+
+
+@dataclass(frozen=True)
+class MoveStats:
+    """What one ``move`` did.
+
+    Attributes
+    ----------
+    method : str
+        ``"transform"``, ``"shift"`` or ``"none"`` (no motion).
+    readings : int
+        Readings the window held before the move (each once, hinge copies not counted).
+    left : int
+        Readings whose new position lies outside every pane.
+    merged : int
+        Readings lost to a closer reading in the same cell, with no free column beside it
+        (transform), or read cells shifted off an end of the strip or a pane (shift).
+    hosted : int
+        Readings kept in the column beside their home (transform with gap repair).
+    derived : int
+        Cells filled with interpolated values (transform with gap repair).
+    columns_shifted : int
+        Strip columns shifted for the rotation (shift).
+    """
+
+    method: str = "none"
+    readings: int = 0
+    left: int = 0
+    merged: int = 0
+    hosted: int = 0
+    derived: int = 0
+    columns_shifted: int = 0
 
 
 class SlidingBayWindowMap:
@@ -30,7 +66,9 @@ class SlidingBayWindowMap:
     ``elevation``  float32 elevation ``h``, metres; NaN where the cell holds nothing
     ``res_col``    int16   column rounding residual, fixed point over ``[−r/2, r/2]``
     ``res_row``    int16   row (vertical) rounding residual, same encoding
-    ``flags``      uint8   bit 0 read, bit 1 derived (filled in by compensation, not read)
+    ``flags``      uint8   bit 0 read; bit 1 derived (interpolated by the motion
+                           compensation, not read); bits 2, 3 hosted (the reading's home
+                           is the previous / next column)
     ``stamp``      uint16  time of the last reading, 0.1 s ticks modulo 6553.6 s
     ============== ======= =====================================================================
 
@@ -68,11 +106,11 @@ class SlidingBayWindowMap:
         self.cols = cells_per_side(config.width, self.resolution)
         self.panes: tuple[Pane, Pane, Pane] = bay_window_panes(config)
         self.has_residuals = bool(config.error_compensation)
-        self._origins = np.array([p.origin for p in self.panes])
-        self._col_axes = np.array([p.col_axis for p in self.panes])
-        self._normals = np.array([p.normal for p in self.panes])
-        self._edges_lo = np.array([p.edge_lo for p in self.panes])
-        self._edges_hi = np.array([p.edge_hi for p in self.panes])
+        self._geom = np.array([np.concatenate([
+            p.origin, p.col_axis[:2], p.normal[:2], p.edge_lo, p.edge_hi,
+            [-(p.normal @ p.origin), p.col_axis @ p.origin]]) for p in self.panes])
+        self.phi, self.cvec = self._shift_vectors()
+        self.step_angle = float(self.phi[(3 * self.cols) // 2])
         shape = (self.rows, 3, self.cols)
         self.elevation_layer = np.full(shape, np.nan, dtype=np.float32)
         res_shape = shape if self.has_residuals else (0, 0, 0)
@@ -82,6 +120,29 @@ class SlidingBayWindowMap:
         self.stamp = np.zeros(shape, dtype=np.uint16)
         self._all_panes = np.ones(3, dtype=np.bool_)
         self.last_insert = InsertStats()
+        self.last_move = MoveStats()
+        # shift compensation state: motion accumulated since construction, and the columns
+        # shifted for it so far (integers, so no remainder is lost)
+        self._yaw_acc = 0.0
+        self._yaw_steps = 0
+        self._along_acc = np.zeros(3)
+        self._along_steps = np.zeros(3, dtype=np.int64)
+
+    def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
+        """φ (angle each strip column subtends at the robot, radians) and C (distance from each
+        column's centre to the circle of radius ``map_distance``, metres), strip order."""
+        r, d = self.resolution, self.config.map_distance
+        c = (np.arange(self.cols) - 0.5 * (self.cols - 1)) * r
+        phi, cvec = [], []
+        for p in self.panes:
+            centre = p.origin[:2] + c[:, None] * p.col_axis[:2]
+            a = centre - 0.5 * r * p.col_axis[:2]
+            b = centre + 0.5 * r * p.col_axis[:2]
+            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            dot = np.sum(a * b, axis=1)
+            phi.append(np.abs(np.arctan2(cross, dot)))
+            cvec.append(np.hypot(centre[:, 0], centre[:, 1]) - d)
+        return np.concatenate(phi), np.concatenate(cvec)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -99,6 +160,11 @@ class SlidingBayWindowMap:
     def read_count(self) -> int:
         """Number of cells that hold a reading."""
         return int(np.count_nonzero(self.flags & K.READ))
+
+    @property
+    def filled_count(self) -> int:
+        """Number of cells that hold a reading or a derived value."""
+        return int(np.count_nonzero(self.flags & K.FILLED))
 
     def pane(self, name: str) -> Pane:
         """The geometry of pane ``name`` (``"right"``, ``"front"`` or ``"left"``)."""
@@ -132,6 +198,11 @@ class SlidingBayWindowMap:
         m = (self.flags & K.READ).astype(bool)
         return m if pane is None else m[:, self._pane_index(pane), :]
 
+    def filled_mask(self, pane: str | None = None) -> np.ndarray:
+        """Boolean mask of the cells that hold a reading or a derived value (finite elevation)."""
+        m = (self.flags & K.FILLED).astype(bool)
+        return m if pane is None else m[:, self._pane_index(pane), :]
+
     def strip(self, layer: str = "elevation") -> np.ndarray:
         """A layer as the dissertation's ``rows × 3·cols`` strip (right → front → left)."""
         return self.layer(layer).reshape(self.rows, 3 * self.cols)
@@ -159,11 +230,23 @@ class SlidingBayWindowMap:
             lo, hi = pane.edge_lo, pane.edge_hi
             if lo[0] * y - lo[1] * x < 0.0 or x * hi[1] - y * hi[0] < 0.0:
                 continue
-            c = (x - pane.origin[0]) * pane.col_axis[0] + (y - pane.origin[1]) * pane.col_axis[1]
+            c = self._project(k, x, y)
+            if c is None:
+                continue
             j = int(np.floor(c / r + 0.5 * (self.cols - 1) + 0.5))
             if 0 <= j < self.cols:
                 out.append((PANE_NAMES[k], i, j))
         return out
+
+    def _project(self, k: int, x: float, y: float) -> float | None:
+        """Column coordinate (metres from the pane centre) where the ray from the robot
+        through ``(x, y)`` meets pane ``k``, or ``None`` at or behind the robot."""
+        g = self._geom[k]
+        d = g[11]
+        den = -(x * g[5] + y * g[6])
+        if not den > 1e-12 * d:
+            return None
+        return float((x * g[3] + y * g[4]) * (d / den) - g[12])
 
     def cell_of(self, point: object) -> tuple[str, int, int] | None:
         """The ``(pane, row, col)`` a ``base_link`` point is assigned to, or ``None``.
@@ -193,7 +276,7 @@ class SlidingBayWindowMap:
         self.flags.fill(0)
         self.stamp.fill(0)
 
-    def insert(self, points: object, stamp: float = 0.0) -> int:
+    def insert(self, points: object, stamp: float | np.ndarray = 0.0) -> int:
         """Insert a cloud in ``base_link``, in scan order; return how many cells it wrote.
 
         Runs the sequential neighbour filter (a point closer than half a resolution to the last
@@ -207,8 +290,9 @@ class SlidingBayWindowMap:
             Points in ``base_link``, metres, in the sensor's order. Points with a NaN or inf
             coordinate, or farther than ``max_range``, are dropped and counted in
             :attr:`last_insert`.
-        stamp : float
-            Time of the readings, seconds (stored in 0.1 s ticks).
+        stamp : float or ndarray, shape (N,)
+            Time of the readings, seconds (stored in 0.1 s ticks): one for all, or one per
+            point.
 
         Returns
         -------
@@ -221,10 +305,10 @@ class SlidingBayWindowMap:
             On a wrong shape or dtype; the map is left untouched.
         """
         pts = check_points(points)
-        st = np.array([stamp_ticks(stamp)], dtype=np.uint16)
+        st = stamp_array(stamp, pts.shape[0])
         n = pts.shape[0]
         keep = np.empty(n, dtype=np.int64)
-        n_kept, n_nonfinite, n_far = K.neighbour_filter(
+        n_kept, n_nonfinite, n_far = neighbour_filter(
             pts, 0.5 * self.resolution, self.config.max_range, keep)
         n_assigned, n_written = self._assign(pts, keep, n_kept, st)
         self.last_insert = InsertStats(
@@ -234,23 +318,25 @@ class SlidingBayWindowMap:
         return n_written
 
     def _assign(self, pts, idx, n_idx, stamps):
-        return K.bay_assign(pts, idx, n_idx, self._origins, self._col_axes, self._normals,
-                            self._edges_lo, self._edges_hi, self.config.map_elevation,
+        return K.bay_assign(pts, idx, n_idx, self._geom, self.config.map_elevation,
                             self.resolution, self.elevation_layer, self.res_col, self.res_row,
                             self.has_residuals, self.flags, self.stamp, stamps)
 
-    def to_points(self, pane: str | None = None, *,
+    def to_points(self, pane: str | None = None, *, include_derived: bool = False,
                   return_stamps: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """One point per read cell, in ``base_link``.
 
         With residuals kept (``error_compensation``) each point is the reading that won its
-        cell, exact to float32 precision; without them, the cell centre at the stored
-        elevation. A reading near a hinge that went to two panes comes back twice.
+        cell, exact to float32 precision (a hosted reading too: its flag names its home
+        column); without them, the home cell's centre at the stored elevation. A reading near
+        a hinge that went to two panes comes back twice.
 
         Parameters
         ----------
         pane : str, optional
             Only this pane's cells.
+        include_derived : bool
+            Also the cells the motion compensation filled in (interpolated, not read).
         return_stamps : bool
             Also return each cell's time stamp (uint16 ticks of 0.1 s).
 
@@ -264,43 +350,120 @@ class SlidingBayWindowMap:
         if pane is not None:
             mask = np.zeros(3, dtype=np.bool_)
             mask[self._pane_index(pane)] = True
-        n_max = self.read_count
+        which = K.FILLED if include_derived else K.READ
+        n_max = int(np.count_nonzero(self.flags & which))
         out = np.empty((n_max, 3), dtype=np.float64)
         stamps = np.empty(n_max, dtype=np.uint16)
-        n = K.bay_to_points(self._origins, self._col_axes, self._normals,
-                            self.config.map_elevation, self.resolution, self.elevation_layer,
-                            self.res_col, self.res_row, self.has_residuals, self.flags, mask,
-                            out, self.stamp, stamps)
+        n = K.bay_to_points(self._geom, self.config.map_elevation, self.resolution,
+                            self.elevation_layer, self.res_col, self.res_row,
+                            self.has_residuals, self.flags, which, mask, out, self.stamp,
+                            stamps)
         if return_stamps:
             return out[:n], stamps[:n]
         return out[:n]
 
-    def move(self, delta: Pose2D) -> int:
-        """Compensate the robot's motion ``delta`` (expressed in the previous ``base_link``).
+    def move(self, delta: Pose2D) -> MoveStats:
+        """Compensate the robot's motion ``delta``, expressed in the previous ``base_link``.
 
-        Transform compensation: every read cell becomes a point, is moved by the inverse
-        motion ``R(−Δyaw)·(p − Δt)``, and is re-assigned with the rule of :meth:`insert` (no
-        neighbour filter); cells it no longer reaches are cleared. Returns the number of cells
-        that hold data afterwards.
+        The panes move with the robot, so what they hold moves the other way: a static point
+        ``p`` of the old ``base_link`` is at ``R(−Δyaw)·(p − Δt)`` in the new one. The method
+        is ``config.compensation``:
 
-        Only the plain transform is implemented so far: the empty-column repair and the shift
-        method of DESIGN §3 are not (``compensation: shift`` raises ``NotImplementedError``).
+        ``transform`` (the default, dissertation 4.1.1)
+            Every reading becomes its exact point (cell centre + residuals + elevation along
+            the normal; cell centre only without ``error_compensation``), is moved, and is
+            re-assigned with the rule of :meth:`insert` — the reading closest to the robot wins
+            a cell. With ``gap_repair`` (default) the dissertation's empty-column problem is
+            solved: a reading that loses its cell is kept in the free column beside it
+            (*hosted*, its position unchanged), and the one- or two-column gaps that open
+            between two neighbouring readings of one surface are filled with *derived* values
+            interpolated between them (flag ``DERIVED``, never a reading: not returned by
+            :meth:`to_points` unless asked, overwritten by the next reading). A jump in depth
+            between neighbours (an edge) is never bridged, so no obstacle is invented.
+        ``shift`` (the dissertation's approximation)
+            Translation: every elevation changes by the motion's component along the pane's
+            normal (``h ← h − n·Δt``), and a pane's columns shift by one each time the motion
+            along the pane accumulates a whole cell. Rotation: each time the accumulated yaw
+            passes the step angle (:attr:`step_angle`, the angle the front pane's central cell
+            subtends at the robot) the whole ``rows × 3·cols`` strip shifts by one column and
+            each moved elevation is corrected with equation 2 (see
+            :func:`~baywindow.grids._bay_kernels.bay_shift`). Motion is accumulated exactly, so
+            no remainder is lost between calls.
+
+        Parameters
+        ----------
+        delta : Pose2D
+            The robot's motion, e.g. ``Pose2D.between(pose_prev, pose_curr)`` of two odometry
+            poses.
+
+        Returns
+        -------
+        MoveStats
+            Also kept in :attr:`last_move`.
         """
         if not isinstance(delta, Pose2D):
             raise TypeError(f"delta is a {type(delta).__name__}: expected a Pose2D")
-        if self.config.compensation != "transform":
-            raise NotImplementedError("compensation 'shift' is not implemented yet")
         if delta.x == 0.0 and delta.y == 0.0 and delta.yaw == 0.0:
-            return self.read_count
-        pts, stamps = self.to_points(return_stamps=True)
-        K.rigid_inverse_2d(pts, delta.x, delta.y, delta.yaw)
+            self.last_move = MoveStats()
+        elif self.config.compensation == "transform":
+            self.last_move = self._move_transform(delta)
+        else:
+            self.last_move = self._move_shift(delta)
+        return self.last_move
+
+    def _move_transform(self, delta: Pose2D) -> MoveStats:
+        n_max = self.read_count
+        pts = np.empty((n_max, 3))
+        stamps = np.empty(n_max, dtype=np.uint16)
+        runs = np.empty(n_max, dtype=np.int64)
+        seqs = np.empty(n_max, dtype=np.int64)
+        n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
+                         self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
+                         self.flags, self.stamp, pts, stamps, runs, seqs)
+        K.rigid_inverse_2d(pts, n, delta.x, delta.y, delta.yaw)
         self.clear()
-        idx = np.arange(pts.shape[0], dtype=np.int64)
-        self._assign(pts, idx, pts.shape[0], stamps)
-        return self.read_count
+        left, merged, hosted, derived = K.bay_place(
+            pts, stamps, runs, seqs, n, self._geom, self.config.map_elevation, self.resolution,
+            self.elevation_layer, self.res_col, self.res_row, self.has_residuals, self.flags,
+            self.stamp, self.config.gap_repair)
+        return MoveStats("transform", n, left, merged, hosted, derived, 0)
+
+    def _shift_layers(self, pane: int, count: int, correct: bool) -> int:
+        return K.bay_shift(self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
+                           self.flags, self.stamp, pane, count, self.phi, self.cvec,
+                           self.config.map_distance, correct)
+
+    def _move_shift(self, delta: Pose2D) -> MoveStats:
+        readings = self.read_count
+        dropped = 0
+        t = np.array([delta.x, delta.y])
+        for k, pane in enumerate(self.panes):
+            along = float(pane.col_axis[:2] @ t)
+            normal = float(pane.normal[:2] @ t)
+            if normal != 0.0:
+                K.bay_offset_elevation(self.elevation_layer, self.flags, k, np.float32(-normal))
+            if along != 0.0:
+                self._along_acc[k] += along
+                target = math.floor(self._along_acc[k] / self.resolution + 0.5)
+                steps = target - int(self._along_steps[k])
+                if steps:
+                    # the content moves against the motion: towards column 0 when u·Δt > 0
+                    dropped += self._shift_layers(k, -steps, False)
+                    self._along_steps[k] = target
+        shifted = 0
+        if delta.yaw != 0.0:
+            self._yaw_acc += delta.yaw
+            target = math.floor(self._yaw_acc / self.step_angle + 0.5)
+            shifted = target - self._yaw_steps
+            if shifted:
+                # turning left moves static content clockwise: towards strip column 0
+                dropped += self._shift_layers(-1, -shifted, True)
+                self._yaw_steps = target
+        return MoveStats("shift", readings, 0, dropped, 0, 0, shifted)
 
     def clear_older_than(self, now: float, max_age: float) -> int:
-        """Forget readings older than ``max_age`` seconds at time ``now``; return how many.
+        """Forget readings (and derived cells) older than ``max_age`` seconds at time ``now``;
+        return how many readings.
 
         Stamps wrap every 6553.6 s, so ``max_age`` must be below that and this should run at
         least that often.
@@ -308,7 +471,7 @@ class SlidingBayWindowMap:
         if not 0.0 <= max_age < 6553.0:
             raise ValueError(f"max_age = {max_age!r}: must lie in [0, 6553) seconds")
         old = (age_ticks(self.stamp, now) > max_age / STAMP_TICK) & (self.flags != 0)
-        n = int(np.count_nonzero(old))
+        n = int(np.count_nonzero(old & ((self.flags & K.READ) != 0)))
         self.elevation_layer[old] = np.nan
         self.flags[old] = 0
         if self.has_residuals:

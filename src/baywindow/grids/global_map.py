@@ -8,6 +8,7 @@ import numpy as np
 
 from ..config import GlobalMapConfig
 from ..geometry import Pose2D, cells_per_side
+from . import _bay_kernels as BK
 from . import _kernels as K
 from ._common import stamp_ticks
 from .bay_window import SlidingBayWindowMap
@@ -137,7 +138,8 @@ class GlobalElevationMap:
         field of view is cleared on the floor grid — per pane, the polygon through the robot's
         position and, column by column, the closest obstacle of that column (or, if it has
         none, its closest floor reading); cells whose centre lies inside become observed-free.
-        Then every read cell becomes a point in ``map``: below ``ceiling_threshold`` it goes to
+        Then every filled cell (readings and the derived values of the motion compensation)
+        becomes a point in ``map``: below ``ceiling_threshold`` it goes to
         the floor grid (value = height, the largest wins), otherwise to the ceiling grid
         (value = ``ceiling_height − height``, the largest wins).
 
@@ -151,7 +153,7 @@ class GlobalElevationMap:
         cfg = self.config
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = self._clear_field_of_view(local_map, pose, st)
-            pts = local_map.to_points()
+            pts = local_map.to_points(include_derived=True)
             pts = pose.transform_points(pts)
             pts[:, 2] += cfg.base_height
             overwrite = False
@@ -173,11 +175,10 @@ class GlobalElevationMap:
         cfg = self.config
         if self._fov.shape[1] < lm.cols:
             self._fov = np.empty((3, lm.cols, 2))
-        K.bay_column_vertices(lm._origins, lm._col_axes, lm._normals,
-                              lm.config.map_elevation, lm.resolution, lm.elevation_layer,
-                              lm.res_col, lm.res_row, lm.has_residuals, lm.flags,
-                              cfg.base_height, cfg.obstacle_threshold, cfg.ceiling_threshold,
-                              self._fov, self._fov_counts)
+        BK.bay_column_vertices(lm._geom, lm.config.map_elevation, lm.resolution,
+                               lm.elevation_layer, lm.res_col, lm.res_row, lm.has_residuals,
+                               lm.flags, cfg.base_height, cfg.obstacle_threshold,
+                               cfg.ceiling_threshold, self._fov, self._fov_counts)
         polys = []
         for k in range(3):
             n = int(self._fov_counts[k])

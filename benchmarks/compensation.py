@@ -1,0 +1,118 @@
+"""The dissertation's rotation test for each motion-compensation method.
+
+The robot stands in the synthetic room, maps it with a dense sweep, then turns 90° left in
+place in the steps that odometry delivers at 10 Hz, with no new scans; the window is compensated
+after every step. Each reading is tagged (its stamp holds an identifier) so that where it ends
+up can be compared with where the motion says it is.
+
+Run: ``python benchmarks/compensation.py [--rate RAD_PER_S] [--resolution M]``. Prints, per
+method, the RMS world-position error of the surviving readings (in resolutions), the fraction of
+readings kept (of those whose true position is still inside the window), the derived cells, and
+the empty columns (columns that a perfect compensation would fill but the map leaves empty).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from baywindow import Config, LocalMapConfig, Pose2D, SlidingBayWindowMap
+from baywindow.synthetic import closed_room, sequential_cloud
+
+METHODS = (
+    ("transform, error correction, gap repair", "transform", True, True),
+    ("transform, error correction, no gap repair", "transform", True, False),
+    ("transform, no error correction (dissertation)", "transform", False, False),
+    ("transform, no error correction, gap repair", "transform", False, True),
+    ("shift with equation 2 (dissertation)", "shift", True, False),
+)
+
+
+@dataclass
+class Result:
+    name: str
+    rms_res: float
+    max_res: float
+    kept: float
+    readings: int
+    derived: int
+    empty_columns: int
+    moves: int
+
+
+def tag_readings(bay: SlidingBayWindowMap) -> np.ndarray:
+    """Stamp every read cell with its own identifier; return the readings, by identifier."""
+    i, k, j = np.nonzero(bay.read_mask())
+    assert len(i) < 65536
+    bay.stamp[i, k, j] = np.arange(len(i))
+    return bay.to_points()  # storage order: the same order as np.nonzero
+
+
+def filled_columns(bay: SlidingBayWindowMap) -> np.ndarray:
+    return bay.filled_mask().any(axis=0)  # (3, cols)
+
+
+def rotation_experiment(name: str, method: str, error_compensation: bool, gap_repair: bool,
+                        *, resolution: float = 0.1, rate: float = 0.5, angle: float = math.pi / 2,
+                        cloud: np.ndarray | None = None) -> Result:
+    """Turn ``angle`` radians left in place at ``rate`` rad/s, odometry at 10 Hz."""
+    base = Config().local_map
+    cfg = LocalMapConfig(**{**base.to_dict(), "map_resolution": resolution,
+                            "compensation": method, "error_compensation": error_compensation,
+                            "gap_repair": gap_repair})
+    if cloud is None:
+        cloud = sequential_cloud(300_000, noise=0.0, room=closed_room())
+    # the truth is the exact readings (residuals on), whatever the method keeps
+    exact_cfg = LocalMapConfig(**{**cfg.to_dict(), "error_compensation": True})
+    exact = SlidingBayWindowMap(exact_cfg)
+    exact.insert(cloud)
+    readings = tag_readings(exact)
+    bay = SlidingBayWindowMap(cfg)
+    bay.insert(cloud)
+    i, k, j = np.nonzero(bay.read_mask())
+    assert np.array_equal(bay.read_mask(), exact.read_mask())
+    bay.stamp[i, k, j] = np.arange(len(i))
+    step = rate * 0.1
+    n_steps = max(1, round(angle / step))
+    step = angle / n_steps
+    for _ in range(n_steps):
+        bay.move(Pose2D(0.0, 0.0, step))
+    total = Pose2D(0.0, 0.0, angle)
+    truth = total.inverse_transform_points(readings)
+    pts, ids = bay.to_points(return_stamps=True)
+    err = np.linalg.norm(pts - truth[ids.astype(np.int64)], axis=1) / resolution
+    # the readings a perfect compensation would still hold, and the columns they fill
+    ideal = SlidingBayWindowMap(exact_cfg)
+    ideal.insert(truth)
+    inside = np.array([bool(bay.cells_of(p)) for p in truth])
+    kept = len(np.unique(ids)) / max(1, int(inside.sum()))
+    empty = int(np.count_nonzero(filled_columns(ideal) & ~filled_columns(bay)))
+    return Result(name, float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
+                  float(err.max()) if len(err) else float("nan"), kept, len(np.unique(ids)),
+                  int(np.count_nonzero(bay.flags & 2)), empty, n_steps)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rate", type=float, default=0.5, help="turn rate, rad/s [0.5]")
+    ap.add_argument("--resolution", type=float, default=0.1, help="local map resolution [0.1]")
+    args = ap.parse_args()
+    cloud = sequential_cloud(300_000, noise=0.0, room=closed_room())
+    print(f"Rotation test: 90° left in place at {args.rate} rad/s, odometry at 10 Hz "
+          f"({args.rate * 0.1:.3f} rad per step), {args.resolution * 100:g} cm window, "
+          "synthetic closed room (walls 3.8 m away)")
+    print("| method | RMS error (res.) | max error (res.) | readings kept | derived cells "
+          "| empty columns |")
+    print("|---|---|---|---|---|---|")
+    for name, method, ec, gr in METHODS:
+        r = rotation_experiment(name, method, ec, gr, resolution=args.resolution,
+                                rate=args.rate, cloud=cloud)
+        print(f"| {r.name} | {r.rms_res:.2g} | {r.max_res:.2g} | {r.kept:.1%} "
+              f"({r.readings}) | {r.derived} | {r.empty_columns} |")
+
+
+if __name__ == "__main__":
+    main()

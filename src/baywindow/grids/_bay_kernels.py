@@ -1,0 +1,537 @@
+"""Numba kernels of the sliding bay window: assignment, read-back, and motion compensation.
+
+Plain functions on plain arrays, no validation; the public wrappers are the methods of
+:class:`baywindow.SlidingBayWindowMap`, and ``tests/reference.py`` holds a numpy twin of each.
+
+Storage conventions:
+
+* layers have shape ``(rows, 3, cols)``: row ``i`` (growing with z), pane ``k`` (0 right,
+  1 front, 2 left), column ``j`` (growing counter-clockwise). Row-major, so
+  ``layer.reshape(rows, 3 * cols)`` is the dissertation's concatenated ``s × 3s`` strip;
+* pane geometry is one ``(3, 13)`` float64 array ``geom``: per pane the centre
+  ``o = geom[k, 0:3]``, the column axis ``u = (geom[k, 3], geom[k, 4], 0)``, the inward normal
+  ``n = (geom[k, 5], geom[k, 6], 0)``, the sector's edge points ``lo = geom[k, 7:9]``,
+  ``hi = geom[k, 9:11]``, the distance ``D = −n·o`` from the robot to the pane's plane
+  (``geom[k, 11]``) and ``u·o`` (``geom[k, 12]``);
+* a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
+  coordinate is where the ray from the robot through ``p`` meets the pane,
+  ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
+  elevation ``h = n·(p − o)``; back again, ``p_xy = (o + c·u)_xy · (D − h) / D``;
+* rounding residuals are int16 fixed point, ``residual = q / RESIDUAL_SCALE · r`` with
+  ``|q| ≤ 32767`` covering ``[−r/2, r/2]``, measured from the cell centre of the reading's
+  **home** column;
+* ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (it holds a value
+  interpolated by the motion compensation, not a reading), ``HOME_PREV`` / ``HOME_NEXT`` (the
+  reading stored here is hosted: its home column — the nearest centre — is ``j − 1`` /
+  ``j + 1``), ``TOUCHED`` (scratch bit, set only while one insert runs).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+RESIDUAL_SCALE = 65534.0
+READ = np.uint8(1)
+DERIVED = np.uint8(2)
+HOME_PREV = np.uint8(4)
+HOME_NEXT = np.uint8(8)
+TOUCHED = np.uint8(128)
+FILLED = np.uint8(3)  # READ | DERIVED
+
+
+@njit(cache=True, inline="always")
+def _in_sector(geom, k, x, y):
+    return (geom[k, 7] * y - geom[k, 8] * x >= 0.0) and (x * geom[k, 10] - y * geom[k, 9] >= 0.0)
+
+
+@njit(cache=True, inline="always")
+def _project(geom, k, x, y):
+    """Central projection of (x, y) on pane k: ``(ok, c, h)`` with ``c`` in metres from the
+    pane centre along ``u`` and ``h`` the elevation; ``ok`` is False at or behind the robot."""
+    d = geom[k, 11]
+    den = -(x * geom[k, 5] + y * geom[k, 6])  # = D − h
+    if not den > 1e-12 * d:
+        return False, 0.0, 0.0
+    h = d - den
+    c = (x * geom[k, 3] + y * geom[k, 4]) * (d / den) - geom[k, 12]
+    return True, c, h
+
+
+@njit(cache=True)
+def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+               flags, i, k, j):
+    """The point a filled cell stands for, in base_link: ``o + c·u + h·n + (e + v)·ẑ``.
+
+    ``c`` and ``v`` are the home cell's centre plus the stored residuals (the centre alone
+    without residuals); a hosted reading's home is the neighbouring column its flag names.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    f = flags[i, k, j]
+    home = j
+    if f & HOME_PREV:
+        home = j - 1
+    elif f & HOME_NEXT:
+        home = j + 1
+    c = home - 0.5 * (cols - 1)
+    v = i - 0.5 * (rows - 1)
+    if has_residuals:
+        c += res_col[i, k, j] / RESIDUAL_SCALE
+        v += res_row[i, k, j] / RESIDUAL_SCALE
+    c *= resolution
+    v *= resolution
+    h = np.float64(elevation[i, k, j])
+    scale = (geom[k, 11] - h) / geom[k, 11]
+    x = (geom[k, 0] + c * geom[k, 3]) * scale
+    y = (geom[k, 1] + c * geom[k, 4]) * scale
+    return x, y, elevation_m + v
+
+
+@njit(cache=True)
+def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
+               has_residuals, flags, stamp, stamps):
+    """Assign points to the panes of the bay window.
+
+    ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
+    sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
+    centre of its central projection ``c`` and of ``v = z − e``; the value is
+    ``h = n·(p − o)``. The first
+    point to reach a cell in this call overwrites what it held; later ones win only with a
+    larger ``h``. ``stamps`` holds one stamp per point, or a single one for all.
+
+    Returns ``(n_points_assigned, n_cells_written)``.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    half_c = 0.5 * (cols - 1)
+    half_r = 0.5 * (rows - 1)
+    inv_r = 1.0 / resolution
+    single_stamp = stamps.shape[0] == 1
+    written = np.empty(3 * n_idx + 1, dtype=np.int64)
+    n_written = 0
+    n_assigned = 0
+    for t in range(n_idx):
+        pi = idx[t]
+        x = points[pi, 0]
+        y = points[pi, 1]
+        z = points[pi, 2]
+        tv = (z - elevation_m) * inv_r + half_r
+        i = int(math.floor(tv + 0.5))
+        if i < 0 or i >= rows:
+            continue
+        st = stamps[0] if single_stamp else stamps[pi]
+        hit = False
+        for k in range(3):
+            if not _in_sector(geom, k, x, y):
+                continue
+            ok, c, h = _project(geom, k, x, y)
+            if not ok:
+                continue
+            tc = c * inv_r + half_c
+            j = int(math.floor(tc + 0.5))
+            if j < 0 or j >= cols:
+                continue
+            hit = True
+            if flags[i, k, j] & TOUCHED:
+                if not h > elevation[i, k, j]:
+                    continue
+            else:
+                flags[i, k, j] = TOUCHED | READ
+                written[n_written] = (i * 3 + k) * cols + j
+                n_written += 1
+            elevation[i, k, j] = h
+            stamp[i, k, j] = st
+            if has_residuals:
+                res_col[i, k, j] = np.int16(round((tc - j) * RESIDUAL_SCALE))
+                res_row[i, k, j] = np.int16(round((tv - i) * RESIDUAL_SCALE))
+        if hit:
+            n_assigned += 1
+    flat = flags.reshape(-1)
+    for w in range(n_written):
+        flat[written[w]] = READ
+    return n_assigned, n_written
+
+
+@njit(cache=True)
+def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+                  flags, which, pane_mask, out, stamp, stamp_out):
+    """Turn every cell whose flags meet ``which`` (READ, DERIVED or both) in the selected panes
+    back into a point in base_link; writes ``out`` and ``stamp_out`` in storage order and
+    returns the count."""
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    n = 0
+    for i in range(rows):
+        for k in range(3):
+            if not pane_mask[k]:
+                continue
+            for j in range(cols):
+                if not (flags[i, k, j] & which):
+                    continue
+                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
+                                     res_row, has_residuals, flags, i, k, j)
+                out[n, 0] = x
+                out[n, 1] = y
+                out[n, 2] = z
+                stamp_out[n] = stamp[i, k, j]
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_row,
+                        has_residuals, flags, base_height, obstacle_threshold,
+                        ceiling_threshold, out, counts):
+    """Field-of-view vertices of each pane, column by column, in base_link (xy).
+
+    Per column: the closest obstacle (largest elevation among filled cells whose height above
+    the floor lies in ``(obstacle_threshold, ceiling_threshold)``); failing that, the closest
+    floor reading (height ≤ ``obstacle_threshold``); columns with neither are skipped. Cells
+    at ceiling height do not bound the floor's free space. Writes ``out[k, :counts[k]]``.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    for k in range(3):
+        n = 0
+        for j in range(cols):
+            best_obst = -1
+            best_floor = -1
+            for i in range(rows):
+                if not (flags[i, k, j] & FILLED):
+                    continue
+                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
+                                     res_row, has_residuals, flags, i, k, j)
+                height = z + base_height
+                if height >= ceiling_threshold:
+                    continue
+                h = elevation[i, k, j]
+                if height > obstacle_threshold:
+                    if best_obst < 0 or h > elevation[best_obst, k, j]:
+                        best_obst = i
+                elif best_floor < 0 or h > elevation[best_floor, k, j]:
+                    best_floor = i
+            i = best_obst if best_obst >= 0 else best_floor
+            if i < 0:
+                continue
+            x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col, res_row,
+                                 has_residuals, flags, i, k, j)
+            out[k, n, 0] = x
+            out[k, n, 1] = y
+            n += 1
+        counts[k] = n
+
+
+# ----------------------------------------------------------------------- transform compensation
+@njit(cache=True)
+def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+               flags, stamp, out, out_stamp, out_run, out_seq):
+    """Collect every reading of the window once, with the run structure it sits in.
+
+    Readings come out row by row in strip order. A *run* is a stretch of consecutive filled
+    cells (read or derived) of one row of one pane; ``out_run`` numbers the runs and
+    ``out_seq`` counts the readings within each run, so two readings are neighbours on a
+    surface when they share a run and their ``seq`` differ by one. Derived cells are not
+    gathered (they are re-derived after every move) but do not break a run. A reading near a
+    hinge stored in both panes is gathered once (from the earlier pane in strip order).
+    Returns the number of readings.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    half_c = 0.5 * (cols - 1)
+    half_r = 0.5 * (rows - 1)
+    inv_r = 1.0 / resolution
+    n = 0
+    run = 0
+    for i in range(rows):
+        for k in range(3):
+            run += 1
+            seq = 0
+            for j in range(cols):
+                f = flags[i, k, j]
+                if not (f & FILLED):
+                    run += 1
+                    seq = 0
+                    continue
+                if not (f & READ):
+                    continue
+                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
+                                     res_row, has_residuals, flags, i, k, j)
+                if k > 0 and _in_sector(geom, k - 1, x, y):
+                    # the same reading may also sit in the previous pane: look it up there
+                    ok, c2, _h2 = _project(geom, k - 1, x, y)
+                    j2 = int(math.floor(c2 * inv_r + half_c + 0.5)) if ok else -9
+                    i2 = int(math.floor((z - elevation_m) * inv_r + half_r + 0.5))
+                    dup = False
+                    for jj in range(j2 - 1, j2 + 2):
+                        if 0 <= jj < cols and 0 <= i2 < rows and flags[i2, k - 1, jj] & READ:
+                            x2, y2, z2 = cell_point(geom, elevation_m, resolution, elevation,
+                                                    res_col, res_row, has_residuals, flags,
+                                                    i2, k - 1, jj)
+                            if abs(x2 - x) + abs(y2 - y) + abs(z2 - z) < 1e-6 * resolution:
+                                dup = True
+                    if dup:
+                        continue
+                out[n, 0] = x
+                out[n, 1] = y
+                out[n, 2] = z
+                out_stamp[n] = stamp[i, k, j]
+                out_run[n] = run
+                out_seq[n] = seq
+                seq += 1
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def rigid_inverse_2d(points, n, dx, dy, dyaw):
+    """In place on the first ``n`` rows: ``p ← R(−dyaw)·(p − (dx, dy))`` (xy only)."""
+    c = math.cos(dyaw)
+    s = math.sin(dyaw)
+    for m in range(n):
+        x = points[m, 0] - dx
+        y = points[m, 1] - dy
+        points[m, 0] = c * x + s * y
+        points[m, 1] = -s * x + c * y
+
+
+@njit(cache=True)
+def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elevation,
+              res_col, res_row, has_residuals, flags, stamp, gap_repair):
+    """Re-assign gathered (and moved) readings to the cleared window.
+
+    1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
+       centre (its *home*); per cell the reading closest to the robot wins, as in insert.
+    2. With ``gap_repair``: a reading that lost its home to a closer one is *hosted* in the
+       neighbouring column (its side first) if no reading has that column as home; the flag
+       names the home, the residuals stay relative to it, so the position is kept exactly.
+    3. With ``gap_repair``: between two readings that were neighbours in one run before the
+       move (same run, consecutive ``seq``) and now stand one or two empty columns apart, the
+       empty cells get **derived** values, interpolated on the segment joining the two
+       readings, if those are no farther apart than ``√2·r`` per column (a surface at most
+       45° from the pane; a jump in depth is an edge, not a gap, and is left empty).
+
+    Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
+    were lost to a closer reading with no room beside it, that were hosted, and the derived
+    cells written.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    half_c = 0.5 * (cols - 1)
+    half_r = 0.5 * (rows - 1)
+    inv_r = 1.0 / resolution
+    n_cand_max = 3 * n + 1
+    c_m = np.empty(n_cand_max, dtype=np.int64)
+    c_i = np.empty(n_cand_max, dtype=np.int64)
+    c_k = np.empty(n_cand_max, dtype=np.int64)
+    c_j = np.empty(n_cand_max, dtype=np.int64)
+    c_tc = np.empty(n_cand_max, dtype=np.float64)
+    c_tv = np.empty(n_cand_max, dtype=np.float64)
+    c_h = np.empty(n_cand_max, dtype=np.float64)
+    occ = np.full((rows, 3, cols), -1, dtype=np.int64)
+    placed = np.zeros(n, dtype=np.bool_)
+    n_cand = 0
+    n_left = 0
+    # 1. homes, closest wins
+    for m in range(n):
+        x = points[m, 0]
+        y = points[m, 1]
+        tv = (points[m, 2] - elevation_m) * inv_r + half_r
+        i = int(math.floor(tv + 0.5))
+        any_cand = False
+        if 0 <= i < rows:
+            for k in range(3):
+                if not _in_sector(geom, k, x, y):
+                    continue
+                ok, cc, h = _project(geom, k, x, y)
+                if not ok:
+                    continue
+                tc = cc * inv_r + half_c
+                j = int(math.floor(tc + 0.5))
+                if j < 0 or j >= cols:
+                    continue
+                c_m[n_cand] = m
+                c_i[n_cand] = i
+                c_k[n_cand] = k
+                c_j[n_cand] = j
+                c_tc[n_cand] = tc
+                c_tv[n_cand] = tv
+                c_h[n_cand] = h
+                o = occ[i, k, j]
+                if o < 0 or h > c_h[o]:
+                    occ[i, k, j] = n_cand
+                n_cand += 1
+                any_cand = True
+        if not any_cand:
+            n_left += 1
+    for c in range(n_cand):
+        if occ[c_i[c], c_k[c], c_j[c]] == c:
+            placed[c_m[c]] = True
+    # 2. host the losers beside their home
+    host = np.zeros((rows, 3, cols), dtype=np.int8)  # storage column − home column
+    n_hosted = 0
+    if gap_repair:
+        for c in range(n_cand):
+            i, k, j = c_i[c], c_k[c], c_j[c]
+            if occ[i, k, j] == c:
+                continue
+            side = 1 if c_tc[c] >= j else -1
+            for jj in (j + side, j - side):
+                if 0 <= jj < cols and occ[i, k, jj] < 0:
+                    occ[i, k, jj] = c
+                    host[i, k, jj] = jj - j
+                    if not placed[c_m[c]]:
+                        n_hosted += 1
+                    placed[c_m[c]] = True
+                    break
+    n_merged = 0
+    for m in range(n):
+        if not placed[m]:
+            n_merged += 1
+    n_merged -= n_left
+    # write the readings
+    for i in range(rows):
+        for k in range(3):
+            for j in range(cols):
+                c = occ[i, k, j]
+                if c < 0:
+                    continue
+                home = c_j[c]
+                elevation[i, k, j] = c_h[c]
+                stamp[i, k, j] = stamps[c_m[c]]
+                f = READ
+                if host[i, k, j] == 1:
+                    f |= HOME_PREV
+                elif host[i, k, j] == -1:
+                    f |= HOME_NEXT
+                flags[i, k, j] = f
+                if has_residuals:
+                    res_col[i, k, j] = np.int16(round((c_tc[c] - home) * RESIDUAL_SCALE))
+                    res_row[i, k, j] = np.int16(round((c_tv[c] - i) * RESIDUAL_SCALE))
+    # 3. derived cells in the gaps the move opened
+    n_derived = 0
+    if gap_repair:
+        max_step = math.sqrt(2.0) * resolution
+        for i in range(rows):
+            for k in range(3):
+                last = -1
+                for j in range(cols):
+                    c = occ[i, k, j]
+                    if c < 0:
+                        continue
+                    if last >= 0 and 2 <= j - last <= 3:
+                        a = occ[i, k, last]
+                        ma = c_m[a]
+                        mb = c_m[c]
+                        if runs[ma] == runs[mb] and seqs[mb] == seqs[ma] + 1 \
+                                and c_tc[c] > c_tc[a]:
+                            ax, ay, az = points[ma, 0], points[ma, 1], points[ma, 2]
+                            bx, by, bz = points[mb, 0], points[mb, 1], points[mb, 2]
+                            dist = math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+                            if dist <= max_step * (j - last):
+                                for jd in range(last + 1, j):
+                                    t = (jd - c_tc[a]) / (c_tc[c] - c_tc[a])
+                                    t = min(max(t, 0.0), 1.0)
+                                    px = ax + t * (bx - ax)
+                                    py = ay + t * (by - ay)
+                                    pz = az + t * (bz - az)
+                                    ok, cc, hd = _project(geom, k, px, py)
+                                    tc = cc * inv_r + half_c
+                                    tv = (pz - elevation_m) * inv_r + half_r
+                                    if not ok or abs(tc - jd) > 0.5 or abs(tv - i) > 0.5:
+                                        continue
+                                    elevation[i, k, jd] = hd
+                                    stamp[i, k, jd] = stamps[ma]
+                                    flags[i, k, jd] = DERIVED
+                                    if has_residuals:
+                                        res_col[i, k, jd] = np.int16(
+                                            round((tc - jd) * RESIDUAL_SCALE))
+                                        res_row[i, k, jd] = np.int16(
+                                            round((tv - i) * RESIDUAL_SCALE))
+                                    n_derived += 1
+                    last = j
+    return n_left, n_merged, n_hosted, n_derived
+
+
+# --------------------------------------------------------------------------- shift compensation
+@njit(cache=True)
+def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, count, phi, cvec,
+              distance, correct):
+    """Shift the window's content by ``count`` columns (negative: towards column 0).
+
+    ``pane`` < 0 shifts the whole ``rows × 3·cols`` strip (a rotation); otherwise only that
+    pane (a translation along it). Columns that leave an end are dropped, those that enter are
+    empty; a hosted reading loses its home offset (the shift is an approximation anyway). With
+    ``correct``, each moved elevation follows the dissertation's equation 2 for every
+    one-column step from source column ``s`` to destination ``t``::
+
+        M_t = M_s · (1 − (φ(t) − φ(s)) / φ_c) + (C(t) − C(s)) · (d − M_s) / d
+
+    with ``φ`` the angle each strip column subtends at the robot, ``φ_c`` that of the front
+    pane's central column, ``C`` each column's distance to the circle of radius ``d``.
+    Returns the number of read cells dropped off the ends.
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    if pane < 0:
+        lo = 0
+        width = 3 * cols
+    else:
+        lo = pane * cols
+        width = cols
+    e2 = elevation.reshape(rows, 3 * cols)
+    f2 = flags.reshape(rows, 3 * cols)
+    s2 = stamp.reshape(rows, 3 * cols)
+    rc2 = res_col.reshape(res_col.shape[0], res_col.shape[1] * res_col.shape[2])
+    rr2 = res_row.reshape(res_row.shape[0], res_row.shape[1] * res_row.shape[2])
+    phi_c = phi[(3 * cols) // 2]
+    dropped = 0
+    steps = abs(count)
+    if steps > width:
+        steps = width
+    direction = -1 if count < 0 else 1
+    for _ in range(steps):
+        for i in range(rows):
+            if direction < 0:
+                if f2[i, lo] & READ:
+                    dropped += 1
+                rng_start, rng_stop, rng_step = lo, lo + width - 1, 1
+            else:
+                if f2[i, lo + width - 1] & READ:
+                    dropped += 1
+                rng_start, rng_stop, rng_step = lo + width - 1, lo, -1
+            for t in range(rng_start, rng_stop, rng_step):
+                s = t - direction
+                f = f2[i, s] & FILLED
+                f2[i, t] = f
+                s2[i, t] = s2[i, s]
+                if has_residuals:
+                    rc2[i, t] = rc2[i, s]
+                    rr2[i, t] = rr2[i, s]
+                m = e2[i, s]
+                if f and correct:
+                    m = (m * (1.0 - (phi[t] - phi[s]) / phi_c)
+                         + (cvec[t] - cvec[s]) * (distance - m) / distance)
+                e2[i, t] = m
+            t_new = rng_stop
+            f2[i, t_new] = 0
+            e2[i, t_new] = np.nan
+            s2[i, t_new] = 0
+            if has_residuals:
+                rc2[i, t_new] = 0
+                rr2[i, t_new] = 0
+    return dropped
+
+
+@njit(cache=True)
+def bay_offset_elevation(elevation, flags, pane, offset):
+    """Add ``offset`` metres to every filled elevation of one pane (a translation along its
+    normal)."""
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    for i in range(rows):
+        for j in range(cols):
+            if flags[i, pane, j] & FILLED:
+                elevation[i, pane, j] = elevation[i, pane, j] + offset
