@@ -8,7 +8,8 @@ up can be compared with where the motion says it is.
 Run: ``python benchmarks/compensation.py [--rate RAD_PER_S] [--resolution M]``. Prints, per
 method, the RMS world-position error of the surviving readings (in resolutions), the fraction of
 readings kept (of those whose true position is still inside the window), the derived cells, and
-the empty columns (columns that a perfect compensation would fill but the map leaves empty).
+the readings kept although their true position has left the window, the derived cells, and the
+empty columns (columns that a perfect compensation would fill but the map leaves empty).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ class Result:
     max_res: float
     kept: float
     readings: int
+    stale: int
     derived: int
     empty_columns: int
     moves: int
@@ -87,11 +89,13 @@ def rotation_experiment(name: str, method: str, error_compensation: bool, gap_re
     # the readings a perfect compensation would still hold, and the columns they fill
     ideal = SlidingBayWindowMap(exact_cfg)
     ideal.insert(truth)
-    inside = np.array([bool(bay.cells_of(p)) for p in truth])
-    kept = len(np.unique(ids)) / max(1, int(inside.sum()))
+    inside = np.flatnonzero([bool(bay.cells_of(p)) for p in truth])
+    kept_ids = np.unique(ids.astype(np.int64))
+    kept = len(np.intersect1d(kept_ids, inside)) / max(1, len(inside))
+    stale = len(np.setdiff1d(kept_ids, inside))
     empty = int(np.count_nonzero(filled_columns(ideal) & ~filled_columns(bay)))
     return Result(name, float(np.sqrt(np.mean(err**2))) if len(err) else float("nan"),
-                  float(err.max()) if len(err) else float("nan"), kept, len(np.unique(ids)),
+                  float(err.max()) if len(err) else float("nan"), kept, len(kept_ids), stale,
                   int(np.count_nonzero(bay.flags & 2)), empty, n_steps)
 
 
@@ -104,14 +108,14 @@ def main() -> None:
     print(f"Rotation test: 90° left in place at {args.rate} rad/s, odometry at 10 Hz "
           f"({args.rate * 0.1:.3f} rad per step), {args.resolution * 100:g} cm window, "
           "synthetic closed room (walls 3.8 m away)")
-    print("| method | RMS error (res.) | max error (res.) | readings kept | derived cells "
-          "| empty columns |")
-    print("|---|---|---|---|---|---|")
+    print("| method | RMS error (res.) | max error (res.) | readings kept | kept but outside "
+          "| derived cells | empty columns |")
+    print("|---|---|---|---|---|---|---|")
     for name, method, ec, gr in METHODS:
         r = rotation_experiment(name, method, ec, gr, resolution=args.resolution,
                                 rate=args.rate, cloud=cloud)
         print(f"| {r.name} | {r.rms_res:.2g} | {r.max_res:.2g} | {r.kept:.1%} "
-              f"({r.readings}) | {r.derived} | {r.empty_columns} |")
+              f"| {r.stale} | {r.derived} | {r.empty_columns} |")
 
 
 if __name__ == "__main__":

@@ -79,27 +79,41 @@ def bay_insert(bay, points, stamp_tick=0):
     rr = np.zeros(shape, dtype=np.int16)
     flags = np.zeros(shape, dtype=np.uint8)
     stamp = np.zeros(shape, dtype=np.uint16)
-    if cand.shape[0]:
-        order, k, i, j = cand[:, 0], cand[:, 1].astype(int), cand[:, 2].astype(int), \
-            cand[:, 3].astype(int)
-        h = cand[:, 4]
-        cell = (i * 3 + k) * bay.cols + j
-        # per cell: the largest h; among equal h the earliest point
-        srt = np.lexsort((order, -h, cell))
-        first = np.ones(srt.size, dtype=bool)
-        first[1:] = cell[srt][1:] != cell[srt][:-1]
-        win = srt[first]
-        elev[i[win], k[win], j[win]] = h[win]
-        rc[i[win], k[win], j[win]] = np.round(cand[win, 5] * RESIDUAL_SCALE).astype(np.int16)
-        rr[i[win], k[win], j[win]] = np.round(cand[win, 6] * RESIDUAL_SCALE).astype(np.int16)
-        flags[i[win], k[win], j[win]] = 1
-        stamp[i[win], k[win], j[win]] = stamp_tick
-        # the winning input point of every read cell, in storage order (row, pane, col)
-        by_cell = np.argsort(cell[win], kind="stable")
-        winners = points[keep][order[win][by_cell].astype(np.int64)]
-    else:
-        winners = np.empty((0, 3))
+    best = closest_wins(bay, cand, stored_float32=True, ties_by_centre=bay.has_residuals)
+    order = []
+    for (i, k, j), (h, q_c, q_r, m) in sorted(best.items()):
+        elev[i, k, j] = h
+        rc[i, k, j], rr[i, k, j] = q_c, q_r
+        flags[i, k, j] = 1
+        stamp[i, k, j] = stamp_tick
+        order.append(m)
+    # the winning input point of every read cell, in storage order (row, pane, col)
+    winners = points[keep][np.array(order, dtype=np.int64)] if order else np.empty((0, 3))
     return elev, rc, rr, flags, stamp, winners
+
+
+def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
+    """Per cell, in the order the candidates come, the one that wins it: the largest h; h
+    within 1e-5·r (plus the float32 rounding of the held value) is a tie, won by the one
+    nearer the cell centre, then the lower, then the one further clockwise (in residual
+    steps) — or, with ``ties_by_centre`` off, kept by the first. Returns {cell: (h, q_c, q_r,
+    point index)}."""
+    best = {}
+    for row in cand[np.argsort(cand[:, 0], kind="stable")]:
+        key = (int(row[2]), int(row[1]), int(row[3]))
+        h, q_c, q_r = row[4], round(row[5] * RESIDUAL_SCALE), round(row[6] * RESIDUAL_SCALE)
+        if key in best:
+            old = best[key]
+            old_h = float(np.float32(old[0])) if stored_float32 else old[0]
+            tie = 1e-5 * bay.resolution + 2.4e-7 * abs(old_h)
+            if h - old_h <= tie:
+                if h - old_h < -tie or not ties_by_centre:
+                    continue
+                if not (abs(q_c) + abs(q_r), q_r, q_c) < (abs(old[1]) + abs(old[2]), old[2],
+                                                          old[1]):
+                    continue
+        best[key] = (h, q_c, q_r, int(row[0]))
+    return best
 
 
 def bay_to_points(bay, which=1):
@@ -204,3 +218,50 @@ def omni_insert(omni, points, pose):
     floor[np.isinf(floor)] = np.nan
     ceiling[np.isinf(ceiling)] = np.nan
     return floor.astype(np.float32), ceiling.astype(np.float32)
+
+
+def bay_move_plain(bay, dx, dy, dyaw):
+    """Expected layers after a plain transform move (no gap repair): every read cell's point,
+    moved by ``R(−dyaw)·(p − t)``, re-assigned with the closest-wins rule (no filter)."""
+    pts = bay_to_points(bay)
+    i, k, j = np.nonzero(bay.flags & 1)
+    stamps = bay.stamp[i, k, j]
+    c, s = np.cos(dyaw), np.sin(dyaw)
+    x, y = pts[:, 0] - dx, pts[:, 1] - dy
+    moved = np.column_stack([c * x + s * y, -s * x + c * y, pts[:, 2]])
+    cand = bay_candidates(bay, moved)
+    shape = (bay.rows, 3, bay.cols)
+    elev = np.full(shape, np.nan, dtype=np.float32)
+    flags = np.zeros(shape, dtype=np.uint8)
+    stamp = np.zeros(shape, dtype=np.uint16)
+    for (i, k, j), (h, _, _, m) in closest_wins(bay, cand, stored_float32=False,
+                                                ties_by_centre=True).items():
+        elev[i, k, j] = h
+        flags[i, k, j] = 1
+        stamp[i, k, j] = stamps[m]
+    return elev, flags, stamp, moved
+
+
+def shift_strip(bay, count, correct=True):
+    """Expected (elevation, flags, stamp) after shifting the whole strip ``count`` columns
+    (negative: towards column 0), one column at a time, with equation 2 on each step."""
+    rows, cols = bay.rows, bay.cols
+    e = bay.elevation_layer.reshape(rows, 3 * cols).astype(np.float32).copy()
+    f = (bay.flags.reshape(rows, 3 * cols) & 3).copy()
+    st = bay.stamp.reshape(rows, 3 * cols).copy()
+    phi, cv, d = bay.phi, bay.cvec, bay.config.map_distance
+    phi_c = phi[(3 * cols) // 2]
+    for _ in range(abs(count)):
+        src = np.arange(1, 3 * cols) if count < 0 else np.arange(0, 3 * cols - 1)
+        dst = src - 1 if count < 0 else src + 1
+        new_e = np.full_like(e, np.nan)
+        new_f = np.zeros_like(f)
+        new_s = np.zeros_like(st)
+        m = e[:, src].astype(np.float64)
+        if correct:
+            m = m * (1.0 - (phi[dst] - phi[src]) / phi_c) + (cv[dst] - cv[src]) * (d - m) / d
+        new_e[:, dst] = np.where(f[:, src] > 0, m, e[:, src]).astype(np.float32)
+        new_f[:, dst] = f[:, src]
+        new_s[:, dst] = st[:, src]
+        e, f, st = new_e, new_f, new_s
+    return e.reshape(rows, 3, cols), f.reshape(rows, 3, cols), st.reshape(rows, 3, cols)

@@ -117,8 +117,9 @@ def test_wall_in_front_clears_the_way_and_is_occupied():
         assert occ[g.cell_of(x, 0.0)] == 0
     for y in (-0.8, 0.0, 0.8):            # the wall: occupied, its height kept
         assert occ[g.cell_of(3.0, y)] == 100
-    # the wall reaches 0.98 m; the neighbour filter (5 cm) keeps every third 2 cm row: 0.96
-    assert g.floor[g.cell_of(3.0, 0.0)] == pytest.approx(0.96, abs=1e-3)
+    # the wall's top row, z = 0.98, shares window row 15 (z 0.95–1.05) with z = 0.96 at the
+    # same elevation: a tie, won by the reading nearer the cell centre (0.98)
+    assert g.floor[g.cell_of(3.0, 0.0)] == pytest.approx(0.98, abs=1e-3)
     assert occ[g.cell_of(3.6, 0.0)] == -1  # behind the wall: never seen
     assert occ[g.cell_of(-1.0, 0.0)] == -1  # behind the robot
     assert g.last_cleared > 0

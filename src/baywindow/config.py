@@ -170,8 +170,8 @@ class LocalMapConfig(_Section):
         Motion compensation method of the bay window (DESIGN §3) ["transform"].
     gap_repair : bool
         With the transform compensation: keep a reading that loses its cell to a closer one in
-        the free column beside it, and fill the one- or two-column gaps a move opens inside a
-        surface with derived values, so that no empty column appears [true]. Off reproduces
+        the free column beside it, and fill the one-column gaps a move opens inside a surface
+        with derived values, so that no empty column appears [true]. Off reproduces
         the dissertation's plain transform.
     max_range : float
         Points farther than this from ``base_link`` (3D distance) are dropped and counted before

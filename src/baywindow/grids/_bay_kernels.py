@@ -60,6 +60,24 @@ def _project(geom, k, x, y):
     return True, c, h
 
 
+@njit(cache=True, inline="always")
+def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
+    """Whether a new reading beats the one holding a cell: larger elevation; within ``tie``,
+    the one nearer the cell centre (in residual steps), then the lower, then the one further
+    clockwise — a total order, so the winner never depends on the order of arrival."""
+    if dh > tie:
+        return True
+    if dh < -tie:
+        return False
+    c_new = abs(qc_new) + abs(qr_new)
+    c_old = abs(qc_old) + abs(qr_old)
+    if c_new != c_old:
+        return c_new < c_old
+    if qr_new != qr_old:
+        return qr_new < qr_old
+    return qc_new < qc_old
+
+
 @njit(cache=True)
 def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
                flags, i, k, j):
@@ -98,9 +116,11 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
     ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
     sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
     centre of its central projection ``c`` and of ``v = z − e``; the value is
-    ``h = n·(p − o)``. The first
-    point to reach a cell in this call overwrites what it held; later ones win only with a
-    larger ``h``. ``stamps`` holds one stamp per point, or a single one for all.
+    ``h = n·(p − o)``. The first point to reach a cell in this call overwrites what it held;
+    later ones win only with a larger ``h``. Elevations within ``1e-5·r`` (plus the float32
+    rounding of the stored one) tie; with residuals kept a tie goes by :func:`_wins` (nearer
+    the cell centre first), without them the first reading keeps the cell. ``stamps`` holds one stamp per point, or a single one
+    for all.
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
@@ -135,8 +155,15 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             if j < 0 or j >= cols:
                 continue
             hit = True
+            qc = np.int16(round((tc - j) * RESIDUAL_SCALE))
+            qr = np.int16(round((tv - i) * RESIDUAL_SCALE))
             if flags[i, k, j] & TOUCHED:
-                if not h > elevation[i, k, j]:
+                old = elevation[i, k, j]
+                tie = 1e-5 * resolution + 2.4e-7 * abs(old)
+                if has_residuals:
+                    if not _wins(h - old, tie, qc, qr, res_col[i, k, j], res_row[i, k, j]):
+                        continue
+                elif not h - old > tie:  # no residuals to break a tie: the first keeps it
                     continue
             else:
                 flags[i, k, j] = TOUCHED | READ
@@ -145,8 +172,8 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             elevation[i, k, j] = h
             stamp[i, k, j] = st
             if has_residuals:
-                res_col[i, k, j] = np.int16(round((tc - j) * RESIDUAL_SCALE))
-                res_row[i, k, j] = np.int16(round((tv - i) * RESIDUAL_SCALE))
+                res_col[i, k, j] = qc
+                res_row[i, k, j] = qr
         if hit:
             n_assigned += 1
     flat = flags.reshape(-1)
@@ -270,7 +297,9 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
                             x2, y2, z2 = cell_point(geom, elevation_m, resolution, elevation,
                                                     res_col, res_row, has_residuals, flags,
                                                     i2, k - 1, jj)
-                            if abs(x2 - x) + abs(y2 - y) + abs(z2 - z) < 1e-6 * resolution:
+                            # equal up to float32 rounding of the two panes' elevations
+                            tol = 1e-5 * resolution * (1.0 + abs(x) + abs(y))
+                            if abs(x2 - x) + abs(y2 - y) + abs(z2 - z) < tol:
                                 dup = True
                     if dup:
                         continue
@@ -303,15 +332,18 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
     """Re-assign gathered (and moved) readings to the cleared window.
 
     1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
-       centre (its *home*); per cell the reading closest to the robot wins, as in insert.
-    2. With ``gap_repair``: a reading that lost its home to a closer one is *hosted* in the
-       neighbouring column (its side first) if no reading has that column as home; the flag
+       centre (its *home*); per cell the reading closest to the robot wins, as in insert
+       (with the same ties as insert: the reading nearer the cell centre wins).
+    2. With ``gap_repair``: a reading that lost its home to a closer one (and is not kept in
+       the other pane of a hinge) is *hosted* in the neighbouring column (its side first) if
+       no reading has that column as home; the flag
        names the home, the residuals stay relative to it, so the position is kept exactly.
     3. With ``gap_repair``: between two readings that were neighbours in one run before the
-       move (same run, consecutive ``seq``) and now stand one or two empty columns apart, the
-       empty cells get **derived** values, interpolated on the segment joining the two
-       readings, if those are no farther apart than ``√2·r`` per column (a surface at most
-       45° from the pane; a jump in depth is an edge, not a gap, and is left empty).
+       move (same run, consecutive ``seq``) and now stand one empty column apart, the empty
+       cell gets a **derived** value, interpolated on the segment joining the two readings,
+       if those are no farther apart than ``2·√2·r`` (√2·r per column: a surface at most 45°
+       from the pane; a jump in depth is an edge, not a gap, and is left empty). A derived
+       point is thus never farther than ``√2·r`` from a reading.
 
     Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
     were lost to a closer reading with no room beside it, that were hosted, and the derived
@@ -332,6 +364,9 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
     c_h = np.empty(n_cand_max, dtype=np.float64)
     occ = np.full((rows, 3, cols), -1, dtype=np.int64)
     placed = np.zeros(n, dtype=np.bool_)
+    # elevations equal to within the float32 storage are a tie, won by the reading nearer the
+    # cell centre (as in insert): so the winner depends neither on order nor on rounding noise
+    tie_r = 1e-5 * resolution
     n_cand = 0
     n_left = 0
     # 1. homes, closest wins
@@ -360,8 +395,15 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
                 c_tv[n_cand] = tv
                 c_h[n_cand] = h
                 o = occ[i, k, j]
-                if o < 0 or h > c_h[o]:
+                if o < 0:
                     occ[i, k, j] = n_cand
+                else:
+                    tie = tie_r + 2.4e-7 * abs(c_h[o])
+                    if _wins(h - c_h[o], tie, round((tc - j) * RESIDUAL_SCALE),
+                             round((tv - i) * RESIDUAL_SCALE),
+                             round((c_tc[o] - j) * RESIDUAL_SCALE),
+                             round((c_tv[o] - i) * RESIDUAL_SCALE)):
+                        occ[i, k, j] = n_cand
                 n_cand += 1
                 any_cand = True
         if not any_cand:
@@ -375,15 +417,14 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
     if gap_repair:
         for c in range(n_cand):
             i, k, j = c_i[c], c_k[c], c_j[c]
-            if occ[i, k, j] == c:
-                continue
+            if occ[i, k, j] == c or placed[c_m[c]]:
+                continue  # it won its home, or won a cell in the other pane of a hinge
             side = 1 if c_tc[c] >= j else -1
             for jj in (j + side, j - side):
                 if 0 <= jj < cols and occ[i, k, jj] < 0:
                     occ[i, k, jj] = c
                     host[i, k, jj] = jj - j
-                    if not placed[c_m[c]]:
-                        n_hosted += 1
+                    n_hosted += 1
                     placed[c_m[c]] = True
                     break
     n_merged = 0
@@ -421,7 +462,7 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
                     c = occ[i, k, j]
                     if c < 0:
                         continue
-                    if last >= 0 and 2 <= j - last <= 3:
+                    if last >= 0 and j - last == 2:
                         a = occ[i, k, last]
                         ma = c_m[a]
                         mb = c_m[c]

@@ -14,7 +14,6 @@ import numpy as np
 from numba import njit
 
 
-
 @njit(cache=True)
 def neighbour_filter(points, radius, max_range, keep):
     """Sequential neighbour filter over a cloud in scan order.

@@ -375,11 +375,12 @@ class SlidingBayWindowMap:
             re-assigned with the rule of :meth:`insert` — the reading closest to the robot wins
             a cell. With ``gap_repair`` (default) the dissertation's empty-column problem is
             solved: a reading that loses its cell is kept in the free column beside it
-            (*hosted*, its position unchanged), and the one- or two-column gaps that open
-            between two neighbouring readings of one surface are filled with *derived* values
-            interpolated between them (flag ``DERIVED``, never a reading: not returned by
+            (*hosted*, its position unchanged), and a one-column gap that opens between two
+            neighbouring readings of one surface is filled with a *derived* value interpolated
+            between them (flag ``DERIVED``, never a reading: not returned by
             :meth:`to_points` unless asked, overwritten by the next reading). A jump in depth
-            between neighbours (an edge) is never bridged, so no obstacle is invented.
+            between neighbours (an edge) is never bridged, and a derived point is never
+            farther than ``√2·r`` from a reading, so no obstacle is invented.
         ``shift`` (the dissertation's approximation)
             Translation: every elevation changes by the motion's component along the pane's
             normal (``h ← h − n·Δt``), and a pane's columns shift by one each time the motion

@@ -1,0 +1,316 @@
+"""Motion compensation of the bay window: invariants over random static scenes and motions,
+and the kernels against the numpy reference."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+
+import reference as ref
+from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
+from baywindow.grids import _bay_kernels as BK
+from conftest import float_tol
+
+LAYERS = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
+
+
+def scene(seed: int, n_planes: int = 2, n_boxes: int = 2) -> np.ndarray:
+    """Points on random vertical planes and on the faces of random boxes inside the window,
+    sampled at 2 cm (denser than any cell), in random order."""
+    rng = np.random.default_rng(seed)
+    pts = []
+    for _ in range(n_planes):
+        az = rng.uniform(-1.1, 1.1)
+        dist = rng.uniform(2.0, 5.0)
+        facing = az + rng.uniform(-0.6, 0.6)
+        centre = dist * np.array([math.cos(az), math.sin(az)])
+        along = np.array([-math.sin(facing), math.cos(facing)])
+        s, z = np.meshgrid(np.arange(-1.5, 1.5, 0.02), np.arange(-0.4, 2.4, 0.04))
+        xy = centre + s.reshape(-1, 1) * along
+        pts.append(np.column_stack([xy, z.ravel()]))
+    for _ in range(n_boxes):
+        c = rng.uniform([1.5, -2.5], [4.0, 2.5])
+        half = rng.uniform(0.1, 0.5, 2)
+        top = rng.uniform(0.3, 1.8)
+        t, z = np.meshgrid(np.linspace(-1, 1, 40), np.arange(0.0, top, 0.04))
+        t, z = t.ravel(), z.ravel()
+        for sx, sy, tx, ty in ((1, 0, 0, 1), (-1, 0, 0, 1), (0, 1, 1, 0), (0, -1, 1, 0)):
+            face = c + np.column_stack([sx * half[0] + tx * t * half[0],
+                                        sy * half[1] + ty * t * half[1]])
+            pts.append(np.column_stack([face, z]))
+    pts = np.concatenate(pts)
+    return pts[rng.permutation(len(pts))]
+
+
+def tagged(cfg: LocalMapConfig, seed: int) -> tuple[SlidingBayWindowMap, np.ndarray]:
+    """A window holding a random scene, every read cell stamped with its own identifier.
+    Returns the map and the readings by identifier."""
+    bay = SlidingBayWindowMap(cfg)
+    bay.insert(scene(seed))
+    i, k, j = np.nonzero(bay.read_mask())
+    pts = bay.to_points()
+    # a reading near a hinge is stored in two panes (equal up to float32 rounding): both
+    # copies get the same identifier
+    ids = np.arange(len(pts))
+    for a, b in sorted(cKDTree(pts).query_pairs(1e-5)):
+        ids[b] = ids[a]
+    _, first, ids = np.unique(ids, return_index=True, return_inverse=True)
+    bay.stamp[i, k, j] = ids.ravel()
+    return bay, pts[first]
+
+
+def snapshot(bay):
+    return [getattr(bay, name).copy() for name in LAYERS]
+
+
+def ids_and_points(bay):
+    pts, ids = bay.to_points(return_stamps=True)
+    return ids.astype(np.int64), pts
+
+
+seeds = st.integers(0, 2**32 - 1)
+small_motion = st.builds(Pose2D, st.floats(-0.3, 0.3), st.floats(-0.3, 0.3),
+                         st.floats(-0.2, 0.2))
+CONFIGS = {
+    "repair": LocalMapConfig(),
+    "plain": LocalMapConfig(gap_repair=False),
+    "no_residuals": LocalMapConfig(error_compensation=False),
+    "shift": LocalMapConfig(compensation="shift"),
+    "fine": LocalMapConfig(map_resolution=0.05, map_angle=0.4),
+}
+
+
+# ----------------------------------------------------------------- every method
+@pytest.mark.parametrize("name", CONFIGS)
+@given(seed=seeds)
+def test_identity_motion_changes_nothing(name, seed):
+    bay, _ = tagged(CONFIGS[name], seed)
+    before = snapshot(bay)
+    bay.move(Pose2D())
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(before, snapshot(bay),
+                                                                    strict=True))
+    assert bay.last_move.method == "none"
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+@given(seed=seeds, motions=st.lists(small_motion, min_size=1, max_size=6))
+def test_layers_stay_finite_and_in_range(name, seed, motions):
+    bay, _ = tagged(CONFIGS[name], seed)
+    for m in motions:
+        bay.move(m)
+        filled = bay.filled_mask()
+        assert np.all(np.isfinite(bay.elevation_layer[filled]))
+        assert np.all(np.isnan(bay.elevation_layer[~filled]))
+        if bay.has_residuals:
+            assert np.all(np.abs(bay.layer("res_col")) <= bay.resolution / 2)
+            assert np.all(np.abs(bay.layer("res_row")) <= bay.resolution / 2)
+        assert not np.any((bay.flags & 1) & (bay.flags & 2))  # never both read and derived
+        pts = bay.to_points(include_derived=True)
+        assert np.all(np.isfinite(pts))
+
+
+# ----------------------------------------------------------------- transform
+@pytest.mark.parametrize("name", ["repair", "plain", "fine"])
+@given(seed=seeds, delta=small_motion)
+def test_every_kept_reading_is_where_the_motion_says(name, seed, delta):
+    bay, readings = tagged(CONFIGS[name], seed)
+    n_before = len(np.unique(bay.stamp[bay.read_mask()]))
+    stats = bay.move(delta)
+    ids, pts = ids_and_points(bay)
+    truth = delta.inverse_transform_points(readings)[ids]
+    assert np.all(np.abs(pts - truth) <= float_tol(bay.resolution, truth))
+    # the stored cell is the reading's own (its home, or the column beside it when hosted)
+    names = ("right", "front", "left")
+    for (i, k, j), p in zip(zip(*np.nonzero(bay.read_mask()), strict=True), pts, strict=True):
+        f = bay.flags[i, k, j]
+        home = j - int(f & 4 > 0) + int(f & 8 > 0)
+        if (names[k], i, home) not in bay.cells_of(p):  # only a float32 hair from an edge
+            tc = bay._project(k, p[0], p[1]) / bay.resolution + 0.5 * (bay.cols - 1)
+            tv = (p[2] - bay.config.map_elevation) / bay.resolution + 0.5 * (bay.rows - 1)
+            assert abs(tc - home) <= 0.5 + 1e-4 and abs(tv - i) <= 0.5 + 1e-4
+    if stats.method != "none":
+        assert stats.readings == n_before
+        assert len(np.unique(ids)) == stats.readings - stats.left - stats.merged
+
+
+@pytest.mark.parametrize("name", ["repair", "plain", "fine"])
+@given(seed=seeds, delta=small_motion)
+def test_motion_then_inverse_gives_back_the_cells(name, seed, delta):
+    bay, _ = tagged(CONFIGS[name], seed)
+    before = snapshot(bay)
+    read0 = bay.read_mask().copy()
+    forward = bay.move(delta)
+    back = bay.move(delta.inverse())
+    assert back.left == 0 and back.merged == 0 and back.hosted == 0
+    read1 = bay.read_mask()
+    ids0, ids1 = before[4], bay.stamp
+    kept = set(ids1[read1].tolist())
+    lost = set(ids0[read0].tolist()) - kept
+    # the only readings missing are those the forward move lost from the window ...
+    assert len(lost) == forward.left + forward.merged
+    # ... no read cell appears where the original window had none ...
+    assert not np.any(read1 & ~read0)
+    # ... and every read cell holds its original reading, value for value, unless that one was
+    # lost: then a reading that had lost the cell to it (a hinge or a tie) may hold it now
+    same = read1 & (ids0 == ids1)
+    changed = read1 & (ids0 != ids1)
+    assert all(i in lost for i in ids0[changed].tolist())
+    e0, e1 = before[0][same], bay.elevation_layer[same]
+    # float precision of the layers: a few int16 residual steps (r/65534), through the motion
+    assert np.all(np.abs(e1 - e0) <= 1e-4 * bay.resolution + 1e-6 * np.abs(e0))
+    if bay.has_residuals:
+        for layer in (1, 2):
+            diff = before[layer][same].astype(int) - getattr(bay, LAYERS[layer])[same]
+            assert np.max(np.abs(diff), initial=0) <= 2
+    # the cells of lost readings are empty or derived — never holding something made up
+    assert len(lost) == 0 or np.sum(read0 & ~read1) <= 2 * len(lost)
+
+
+@given(seed=seeds, a=small_motion, b=small_motion)
+def test_two_motions_equal_their_composition(seed, a, b):
+    cfg = CONFIGS["repair"]
+    one, _ = tagged(cfg, seed)
+    two, _ = tagged(cfg, seed)
+    one.move(a)
+    one.move(b)
+    two.move(a.compose(b))
+    ids1, p1 = ids_and_points(one)
+    ids2, p2 = ids_and_points(two)
+    common = np.intersect1d(ids1, ids2)
+    for i in common:
+        d = np.linalg.norm(p1[ids1 == i][0] - p2[ids2 == i][0])
+        assert d <= 0.5 * cfg.map_resolution
+    assert len(common) >= 0.8 * min(len(np.unique(ids1)), len(np.unique(ids2)))
+
+
+@given(seed=seeds, delta=small_motion)
+def test_derived_cells_never_stand_away_from_readings(seed, delta):
+    bay, _ = tagged(CONFIGS["repair"], seed)
+    bay.move(delta)
+    derived = bay.to_points(include_derived=True)
+    readings = bay.to_points()
+    only = derived[~np.isin(np.arange(len(derived)), [])]
+    mask = (bay.flags & 2).astype(bool)
+    i, k, j = np.nonzero(bay.filled_mask())
+    is_derived = mask[i, k, j]
+    if not is_derived.any():
+        return
+    for p in only[is_derived]:
+        nearest = np.min(np.linalg.norm(readings - p, axis=1))
+        assert nearest <= math.sqrt(2.0) * bay.resolution + 1e-9
+
+
+@given(seed=seeds, delta=small_motion)
+def test_plain_transform_matches_reference(seed, delta):
+    bay, _ = tagged(CONFIGS["plain"], seed)
+    elev, flags, stamp, _ = ref.bay_move_plain(bay, delta.x, delta.y, delta.yaw)
+    bay.move(delta)
+    assert np.array_equal(bay.flags & 3, flags)
+    read = flags > 0
+    assert np.allclose(bay.elevation_layer[read], elev[read], rtol=1e-6, atol=1e-6)
+    assert np.array_equal(bay.stamp[read], stamp[read])
+
+
+def test_gap_repair_closes_the_empty_column():
+    """The dissertation's problem by hand: a wall 1 cm in front of the front pane, one reading
+    per column at alternating offsets of ±0.45 cell. A 0.5-cell shift along the wall sends
+    neighbouring readings to the same cell and leaves the next one empty."""
+    r = 0.1
+    cols = np.arange(5, 26)
+    offs = np.where(cols % 2 == 0, -0.45, 0.45)
+    y = (cols - 15 + offs) * r
+    wall = np.column_stack([np.full(len(y), 3.99), y * 3.99 / 4.0, np.full(len(y), 1.0)])
+    for repair, expect_gap in ((False, True), (True, False)):
+        bay = SlidingBayWindowMap(LocalMapConfig(gap_repair=repair))
+        for p in wall:  # one insert per point: no neighbour filter between them
+            bay.insert(p[None, :])
+        assert bay.filled_mask("front")[15, 5:26].all()
+        bay.move(Pose2D(0.0, 0.05 * 3.99 / 4.0, 0.0))  # half a cell along the wall
+        row = bay.filled_mask("front")[15, 5:25]
+        assert (not row.all()) == expect_gap
+        if repair:
+            assert bay.last_move.hosted + bay.last_move.derived > 0
+
+
+# ----------------------------------------------------------------- shift
+@given(seed=seeds, k=st.integers(-6, 6), split=st.booleans())
+def test_shift_rotation_moves_cells_exactly_k_columns(seed, k, split):
+    bay, _ = tagged(CONFIGS["shift"], seed)
+    step = bay.step_angle
+    expected = ref.shift_strip(bay, -k)
+    strip_before = bay.strip("stamp").copy()
+    read_before = (bay.strip("flags") & 1).astype(bool)
+    if split:  # the same rotation in two moves: nothing is lost in between
+        bay.move(Pose2D(0.0, 0.0, 0.3 * k * step))
+        bay.move(Pose2D(0.0, 0.0, 0.7 * k * step))
+    else:
+        bay.move(Pose2D(0.0, 0.0, k * step))
+    flags = bay.strip("flags") & 1
+    stamps = bay.strip("stamp")
+    n = 3 * bay.cols
+    for s in range(n):
+        t = s - k
+        if 0 <= t < n:
+            assert flags[:, t].tolist() == read_before[:, s].astype(np.uint8).tolist()
+            assert np.array_equal(stamps[:, t][flags[:, t] > 0],
+                                  strip_before[:, s][read_before[:, s]])
+    assert np.array_equal(bay.flags & 3, expected[1])
+    assert np.array_equal(bay.elevation_layer, expected[0], equal_nan=True)
+
+
+@given(seed=seeds, t=st.tuples(st.floats(-0.4, 0.4), st.floats(-0.4, 0.4)))
+def test_shift_translation_there_and_back_restores_elevations(seed, t):
+    bay, _ = tagged(CONFIGS["shift"], seed)
+    before = snapshot(bay)
+    bay.move(Pose2D(t[0], t[1], 0.0))
+    bay.move(Pose2D(-t[0], -t[1], 0.0))
+    read = (bay.flags & 1).astype(bool)
+    assert not np.any(read & ~(before[3] & 1).astype(bool))
+    assert np.allclose(bay.elevation_layer[read], before[0][read], rtol=0, atol=1e-6)
+    assert np.array_equal(bay.stamp[read], before[4][read])
+    # what is lost is only what a pane's shift pushed off its end
+    shifts = [abs(math.floor(bay.panes[k].col_axis[:2] @ np.array(t) / bay.resolution + 0.5))
+              for k in range(3)]
+    for k in range(3):
+        cols = np.flatnonzero((before[3][:, k, :] & 1).any(axis=0))
+        keep = cols[(cols >= shifts[k]) & (cols < bay.cols - shifts[k])]
+        assert np.array_equal(read[:, k, keep], (before[3][:, k, keep] & 1).astype(bool))
+
+
+def test_shift_translation_changes_elevation_by_the_normal_component():
+    bay = SlidingBayWindowMap(CONFIGS["shift"])
+    bay.insert(np.array([[3.0, 0.0, 1.0]]))
+    bay.move(Pose2D(0.25, 0.0, 0.0))  # forward: the obstacle is 0.25 m closer
+    assert bay.elevation("front")[15, 15] == pytest.approx(1.25)
+    assert bay.last_move.method == "shift"
+
+
+def test_shift_vectors_by_hand():
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    c = 3 * bay.cols // 2
+    assert bay.step_angle == pytest.approx(2 * math.atan(0.05 / 4.0))
+    assert bay.cvec[c] == pytest.approx(0.0)
+    assert bay.cvec[2 * bay.cols - 1] == pytest.approx(math.hypot(4.0, 1.5) - 4.0)
+    # the front pane's last column: its edges at y = 1.45 and 1.55, 4 m ahead
+    assert bay.phi[2 * bay.cols - 1] == pytest.approx(math.atan(1.55 / 4) - math.atan(1.45 / 4))
+    assert np.all(bay.phi > 0) and np.allclose(bay.phi, bay.phi[::-1])
+    assert np.allclose(bay.cvec, bay.cvec[::-1])
+
+
+def test_move_rejects_bad_input():
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    with pytest.raises(TypeError, match="Pose2D"):
+        bay.move((0.1, 0.0, 0.0))
+    with pytest.raises(ValueError, match="finite"):
+        bay.move(Pose2D(float("inf"), 0.0, 0.0))
+
+
+def test_kernel_shift_counts_what_falls_off():
+    bay = SlidingBayWindowMap(CONFIGS["shift"])
+    bay.insert(np.array([[2.42284, -1.61209, 1.0]]))  # right pane, column 18
+    dropped = BK.bay_shift(bay.elevation_layer, bay.res_col, bay.res_row, True, bay.flags,
+                           bay.stamp, -1, -19, bay.phi, bay.cvec, 4.0, True)
+    assert dropped == 1 and bay.read_count == 0
