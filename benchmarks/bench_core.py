@@ -42,6 +42,36 @@ def timeit(fn, repeat: int, number: int = 1) -> float:
     return statistics.median(rounds)
 
 
+def full_window(config: LocalMapConfig) -> SlidingBayWindowMap:
+    """A window with every cell read: one point per cell, 30 cm in front of its pane."""
+    bay = SlidingBayWindowMap(config)
+    pts = []
+    for pane in bay.panes:
+        for i in range(bay.rows):
+            for j in range(bay.cols):
+                q = bay.position_of(pane.name, i, j)
+                dist = -pane.normal @ pane.origin
+                pts.append(np.array([q[0], q[1], 0.0]) * (dist - 0.3) / dist + [0, 0, q[2]])
+    for p in pts:  # one insert per point, so the neighbour filter keeps them all
+        bay.insert(p[None, :])
+    assert bay.read_count == 3 * bay.rows * bay.cols, bay.read_count
+    return bay
+
+
+def time_move(bay: SlidingBayWindowMap, delta: Pose2D, repeat: int) -> float:
+    """Median seconds of ``bay.move(delta)`` from the same full state each time."""
+    names = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
+    saved = [getattr(bay, n).copy() for n in names]
+    times = []
+    for _ in range(repeat + 1):
+        for n, a in zip(names, saved, strict=True):
+            getattr(bay, n)[...] = a
+        t0 = time.perf_counter()
+        bay.move(delta)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[1:])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
@@ -62,6 +92,14 @@ def main() -> None:
         bay.insert(big)
         t = timeit(lambda bay=bay: bay.to_points(), rep, 50)
         rows.append((f"to_points ({bay.read_count} read cells)", res, t, bay.read_count / t))
+    for res in (0.1, 0.025):
+        for method in ("transform", "shift"):
+            bay = full_window(LocalMapConfig(map_resolution=res, compensation=method))
+            n = bay.read_count
+            delta = Pose2D(0.0, 0.0, bay.step_angle) if method == "shift" \
+                else Pose2D(0.02, 0.01, 0.02)
+            t = time_move(bay, delta, 3 * rep)
+            rows.append((f"move, {method}, full window ({n} read cells)", res, t, n / t))
     for gres in (0.2, 0.05):
         bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=0.1))
         bay.insert(big)

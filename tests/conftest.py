@@ -1,5 +1,7 @@
 """Shared test settings: a hypothesis profile that suits CI's two cores, and helpers."""
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -8,8 +10,11 @@ settings.register_profile(
     "ci", max_examples=60, deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
-settings.register_profile("thorough", max_examples=1000, deadline=None)
-settings.load_profile("ci")
+settings.register_profile("deep", max_examples=400, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow,
+                                                 HealthCheck.data_too_large])
+# HYPOTHESIS_PROFILE=deep for a longer search than CI's
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def float_tol(resolution: float, points: np.ndarray) -> np.ndarray:

@@ -92,6 +92,11 @@ def bay_insert(bay, points, stamp_tick=0):
     return elev, rc, rr, flags, stamp, winners
 
 
+def quantise(frac):
+    """Offset from a cell centre (cells) → int16 residual steps, one step inside the edge."""
+    return int(min(max(round(frac * RESIDUAL_SCALE), -32766), 32766))
+
+
 def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
     """Per cell, in the order the candidates come, the one that wins it: the largest h; h
     within 1e-5·r (plus the float32 rounding of the held value) is a tie, won by the one
@@ -101,7 +106,7 @@ def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
     best = {}
     for row in cand[np.argsort(cand[:, 0], kind="stable")]:
         key = (int(row[2]), int(row[1]), int(row[3]))
-        h, q_c, q_r = row[4], round(row[5] * RESIDUAL_SCALE), round(row[6] * RESIDUAL_SCALE)
+        h, q_c, q_r = row[4], quantise(row[5]), quantise(row[6])
         if key in best:
             old = best[key]
             old_h = float(np.float32(old[0])) if stored_float32 else old[0]

@@ -85,3 +85,19 @@ def test_flat_and_square_windows():
     assert np.allclose(lft.normal, [-1, 0, 0]) and np.allclose(lft.origin, [4, 3, 1])
     _r, _f, lft = bay_window_panes(LocalMapConfig(map_angle=1.0))
     assert np.allclose(lft.normal, [0, -1, 0]) and np.allclose(lft.origin, [2.5, 1.5, 1])
+
+
+def test_odometry_delta_and_interpolation():
+    from baywindow.motion import interpolate_pose, odometry_delta
+
+    d = odometry_delta(Pose2D(1.0, 1.0, math.pi / 2), Pose2D(1.0, 2.0, math.pi / 2))
+    assert (d.x, d.y, d.yaw) == pytest.approx((1.0, 0.0, 0.0))
+    a, b = Pose2D(0.0, 0.0, 3.0), Pose2D(2.0, 0.0, -3.0)  # across ±π: the short way round
+    mid = interpolate_pose(0.5, 0.0, a, 1.0, b)
+    assert mid.x == pytest.approx(1.0)
+    assert abs(wrap_angle(mid.yaw - math.pi)) < 1e-9
+    assert interpolate_pose(2.0, 1.0, a, 2.0, b) == b
+    with pytest.raises(ValueError, match="t0 = t1"):
+        interpolate_pose(1.0, 1.0, a, 1.0, b)
+    with pytest.raises(TypeError):
+        odometry_delta((0, 0, 0), a)

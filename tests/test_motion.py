@@ -314,3 +314,27 @@ def test_kernel_shift_counts_what_falls_off():
     dropped = BK.bay_shift(bay.elevation_layer, bay.res_col, bay.res_row, True, bay.flags,
                            bay.stamp, -1, -19, bay.phi, bay.cvec, 4.0, True)
     assert dropped == 1 and bay.read_count == 0
+
+
+def test_rotation_experiment_meets_its_targets():
+    """The dissertation's rotation test (90° left in place, odometry at 10 Hz) on the closed
+    room, a shorter cloud than benchmarks/compensation.py: transform with error correction
+    keeps positions to float precision (RMS < 0.1 resolution) and leaves no empty column;
+    without gap repair the empty columns of the dissertation appear."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from compensation import rotation_experiment
+
+    from baywindow.synthetic import closed_room, sequential_cloud
+
+    cloud = sequential_cloud(150_000, noise=0.0, room=closed_room())
+    best = rotation_experiment("repair", "transform", True, True, cloud=cloud)
+    assert best.rms_res < 0.1
+    assert best.empty_columns == 0
+    assert best.kept > 0.5
+    plain = rotation_experiment("no repair", "transform", False, False, cloud=cloud)
+    assert plain.rms_res > best.rms_res and plain.empty_columns > 0
+    shift = rotation_experiment("shift", "shift", True, False, cloud=cloud)
+    assert shift.rms_res > 1.0  # the approximation the dissertation found too coarse

@@ -19,7 +19,8 @@ Storage conventions:
   elevation ``h = n·(p − o)``; back again, ``p_xy = (o + c·u)_xy · (D − h) / D``;
 * rounding residuals are int16 fixed point, ``residual = q / RESIDUAL_SCALE · r`` with
   ``|q| ≤ 32767`` covering ``[−r/2, r/2]``, measured from the cell centre of the reading's
-  **home** column;
+  **home** column; a window without residuals holds ``(1, 1, 1)`` zero arrays instead, never
+  written;
 * ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (it holds a value
   interpolated by the motion compensation, not a reading), ``HOME_PREV`` / ``HOME_NEXT`` (the
   reading stored here is hosted: its home column — the nearest centre — is ``j − 1`` /
@@ -34,6 +35,9 @@ import numpy as np
 from numba import njit
 
 RESIDUAL_SCALE = 65534.0
+#: Residuals are stored within ±32766 steps (one step inside the cell's edge), so that a reading
+#: exactly on an edge comes back strictly inside its cell, whatever the rounding noise.
+Q_MAX = 32766.0
 READ = np.uint8(1)
 DERIVED = np.uint8(2)
 HOME_PREV = np.uint8(4)
@@ -61,6 +65,12 @@ def _project(geom, k, x, y):
 
 
 @njit(cache=True, inline="always")
+def _quantise(frac):
+    """Offset from the cell centre, in cells (within ±0.5), → int16 residual steps."""
+    return np.int16(min(max(round(frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))
+
+
+@njit(cache=True, inline="always")
 def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
     """Whether a new reading beats the one holding a cell: larger elevation; within ``tie``,
     the one nearer the cell centre (in residual steps), then the lower, then the one further
@@ -78,7 +88,7 @@ def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
     return qc_new < qc_old
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
                flags, i, k, j):
     """The point a filled cell stands for, in base_link: ``o + c·u + h·n + (e + v)·ẑ``.
@@ -94,11 +104,11 @@ def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
         home = j - 1
     elif f & HOME_NEXT:
         home = j + 1
-    c = home - 0.5 * (cols - 1)
-    v = i - 0.5 * (rows - 1)
-    if has_residuals:
-        c += res_col[i, k, j] / RESIDUAL_SCALE
-        v += res_row[i, k, j] / RESIDUAL_SCALE
+    # without residuals the layers are a single zero cell: index it rather than branch (a
+    # branch here stops LLVM from optimising the callers' loops, ten times slower)
+    m = 1 if has_residuals else 0
+    c = home - 0.5 * (cols - 1) + res_col[i * m, k * m, j * m] / RESIDUAL_SCALE
+    v = i - 0.5 * (rows - 1) + res_row[i * m, k * m, j * m] / RESIDUAL_SCALE
     c *= resolution
     v *= resolution
     h = np.float64(elevation[i, k, j])
@@ -119,8 +129,8 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
     ``h = n·(p − o)``. The first point to reach a cell in this call overwrites what it held;
     later ones win only with a larger ``h``. Elevations within ``1e-5·r`` (plus the float32
     rounding of the stored one) tie; with residuals kept a tie goes by :func:`_wins` (nearer
-    the cell centre first), without them the first reading keeps the cell. ``stamps`` holds one stamp per point, or a single one
-    for all.
+    the cell centre first), without them the first reading keeps the cell. ``stamps`` holds
+    one stamp per point, or a single one for all.
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
@@ -143,7 +153,7 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
         if i < 0 or i >= rows:
             continue
         st = stamps[0] if single_stamp else stamps[pi]
-        hit = False
+        reached = 0  # a counter, not a boolean flag: a flag here slows the loop down
         for k in range(3):
             if not _in_sector(geom, k, x, y):
                 continue
@@ -154,9 +164,9 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             j = int(math.floor(tc + 0.5))
             if j < 0 or j >= cols:
                 continue
-            hit = True
-            qc = np.int16(round((tc - j) * RESIDUAL_SCALE))
-            qr = np.int16(round((tv - i) * RESIDUAL_SCALE))
+            reached += 1
+            qc = _quantise(tc - j)
+            qr = _quantise(tv - i)
             if flags[i, k, j] & TOUCHED:
                 old = elevation[i, k, j]
                 tie = 1e-5 * resolution + 2.4e-7 * abs(old)
@@ -174,7 +184,7 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             if has_residuals:
                 res_col[i, k, j] = qc
                 res_row[i, k, j] = qr
-        if hit:
+        if reached:
             n_assigned += 1
     flat = flags.reshape(-1)
     for w in range(n_written):
@@ -327,30 +337,10 @@ def rigid_inverse_2d(points, n, dx, dy, dyaw):
 
 
 @njit(cache=True)
-def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elevation,
-              res_col, res_row, has_residuals, flags, stamp, gap_repair):
-    """Re-assign gathered (and moved) readings to the cleared window.
-
-    1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
-       centre (its *home*); per cell the reading closest to the robot wins, as in insert
-       (with the same ties as insert: the reading nearer the cell centre wins).
-    2. With ``gap_repair``: a reading that lost its home to a closer one (and is not kept in
-       the other pane of a hinge) is *hosted* in the neighbouring column (its side first) if
-       no reading has that column as home; the flag
-       names the home, the residuals stay relative to it, so the position is kept exactly.
-    3. With ``gap_repair``: between two readings that were neighbours in one run before the
-       move (same run, consecutive ``seq``) and now stand one empty column apart, the empty
-       cell gets a **derived** value, interpolated on the segment joining the two readings,
-       if those are no farther apart than ``2·√2·r`` (√2·r per column: a surface at most 45°
-       from the pane; a jump in depth is an edge, not a gap, and is left empty). A derived
-       point is thus never farther than ``√2·r`` from a reading.
-
-    Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
-    were lost to a closer reading with no room beside it, that were hosted, and the derived
-    cells written.
-    """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
+def _place_homes(points, n, geom, elevation_m, resolution, rows, cols):
+    """Phase 1 of :func:`bay_place`: every reading's candidate cells, and per cell the one that
+    wins it. Returns the candidate arrays, their count, the owner grid and the readings that
+    reached no cell."""
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
@@ -363,19 +353,16 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
     c_tv = np.empty(n_cand_max, dtype=np.float64)
     c_h = np.empty(n_cand_max, dtype=np.float64)
     occ = np.full((rows, 3, cols), -1, dtype=np.int64)
-    placed = np.zeros(n, dtype=np.bool_)
-    # elevations equal to within the float32 storage are a tie, won by the reading nearer the
-    # cell centre (as in insert): so the winner depends neither on order nor on rounding noise
+    # elevations equal to within the float32 storage are a tie, decided as in insert
     tie_r = 1e-5 * resolution
     n_cand = 0
     n_left = 0
-    # 1. homes, closest wins
     for m in range(n):
         x = points[m, 0]
         y = points[m, 1]
         tv = (points[m, 2] - elevation_m) * inv_r + half_r
         i = int(math.floor(tv + 0.5))
-        any_cand = False
+        n_before = n_cand  # (no boolean flag here: one made this loop 3.6 times slower)
         if 0 <= i < rows:
             for k in range(3):
                 if not _in_sector(geom, k, x, y):
@@ -399,24 +386,30 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
                     occ[i, k, j] = n_cand
                 else:
                     tie = tie_r + 2.4e-7 * abs(c_h[o])
-                    if _wins(h - c_h[o], tie, round((tc - j) * RESIDUAL_SCALE),
-                             round((tv - i) * RESIDUAL_SCALE),
-                             round((c_tc[o] - j) * RESIDUAL_SCALE),
-                             round((c_tv[o] - i) * RESIDUAL_SCALE)):
+                    if _wins(h - c_h[o], tie, _quantise(tc - j), _quantise(tv - i),
+                             _quantise(c_tc[o] - j), _quantise(c_tv[o] - i)):
                         occ[i, k, j] = n_cand
                 n_cand += 1
-                any_cand = True
-        if not any_cand:
+        if n_cand == n_before:
             n_left += 1
+    return c_m, c_i, c_k, c_j, c_tc, c_tv, c_h, n_cand, occ, n_left
+
+
+@njit(cache=True)
+def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, gap_repair):
+    """Phase 2 of :func:`bay_place`: mark the readings that won a cell and host the others
+    beside their home. Returns ``(n_hosted, n_unplaced)``."""
+    cols = occ.shape[2]
+    placed = np.zeros(n, dtype=np.bool_)
     for c in range(n_cand):
         if occ[c_i[c], c_k[c], c_j[c]] == c:
             placed[c_m[c]] = True
-    # 2. host the losers beside their home
-    host = np.zeros((rows, 3, cols), dtype=np.int8)  # storage column − home column
     n_hosted = 0
     if gap_repair:
         for c in range(n_cand):
-            i, k, j = c_i[c], c_k[c], c_j[c]
+            i = c_i[c]
+            k = c_k[c]
+            j = c_j[c]
             if occ[i, k, j] == c or placed[c_m[c]]:
                 continue  # it won its home, or won a cell in the other pane of a hinge
             side = 1 if c_tc[c] >= j else -1
@@ -427,19 +420,25 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
                     n_hosted += 1
                     placed[c_m[c]] = True
                     break
-    n_merged = 0
+    n_unplaced = 0
     for m in range(n):
         if not placed[m]:
-            n_merged += 1
-    n_merged -= n_left
-    # write the readings
+            n_unplaced += 1
+    return n_hosted, n_unplaced
+
+
+@njit(cache=True)
+def _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col, res_row,
+                 has_residuals, flags, stamp):
+    """Phase 3 of :func:`bay_place`: write the winning and hosted readings to the layers."""
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
     for i in range(rows):
         for k in range(3):
             for j in range(cols):
                 c = occ[i, k, j]
                 if c < 0:
                     continue
-                home = c_j[c]
                 elevation[i, k, j] = c_h[c]
                 stamp[i, k, j] = stamps[c_m[c]]
                 f = READ
@@ -449,51 +448,97 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
                     f |= HOME_NEXT
                 flags[i, k, j] = f
                 if has_residuals:
-                    res_col[i, k, j] = np.int16(round((c_tc[c] - home) * RESIDUAL_SCALE))
-                    res_row[i, k, j] = np.int16(round((c_tv[c] - i) * RESIDUAL_SCALE))
-    # 3. derived cells in the gaps the move opened
+                    res_col[i, k, j] = _quantise(c_tc[c] - c_j[c])
+                    res_row[i, k, j] = _quantise(c_tv[c] - i)
+
+
+@njit(cache=True)
+def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m, resolution,
+                   elevation, res_col, res_row, has_residuals, flags, stamp):
+    """Phase 4 of :func:`bay_place`: derived values in the one-column gaps a move opened
+    between neighbours of one run. Returns the cells written."""
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    half_c = 0.5 * (cols - 1)
+    half_r = 0.5 * (rows - 1)
+    inv_r = 1.0 / resolution
+    max_gap = 2.0 * math.sqrt(2.0) * resolution
+    n_derived = 0
+    for i in range(rows):
+        for k in range(3):
+            last = -1
+            for j in range(cols):
+                c = occ[i, k, j]
+                if c < 0:
+                    continue
+                if last >= 0 and j - last == 2:
+                    a = occ[i, k, last]
+                    ma = c_m[a]
+                    mb = c_m[c]
+                    if runs[ma] == runs[mb] and seqs[mb] == seqs[ma] + 1 and c_tc[c] > c_tc[a]:
+                        ax, ay, az = points[ma, 0], points[ma, 1], points[ma, 2]
+                        bx, by, bz = points[mb, 0], points[mb, 1], points[mb, 2]
+                        dist = math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+                        jd = j - 1
+                        t = min(max((jd - c_tc[a]) / (c_tc[c] - c_tc[a]), 0.0), 1.0)
+                        px = ax + t * (bx - ax)
+                        py = ay + t * (by - ay)
+                        pz = az + t * (bz - az)
+                        ok, cc, hd = _project(geom, k, px, py)
+                        tc = cc * inv_r + half_c
+                        tv = (pz - elevation_m) * inv_r + half_r
+                        if dist <= max_gap and ok and abs(tc - jd) <= 0.5 \
+                                and abs(tv - i) <= 0.5:
+                            elevation[i, k, jd] = hd
+                            stamp[i, k, jd] = stamps[ma]
+                            flags[i, k, jd] = DERIVED
+                            if has_residuals:
+                                res_col[i, k, jd] = _quantise(tc - jd)
+                                res_row[i, k, jd] = _quantise(tv - i)
+                            n_derived += 1
+                last = j
+    return n_derived
+
+
+@njit(cache=True)
+def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elevation,
+              res_col, res_row, has_residuals, flags, stamp, gap_repair):
+    """Re-assign gathered (and moved) readings to the cleared window.
+
+    1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
+       centre (its *home*); per cell the reading closest to the robot wins, as in insert
+       (with the same ties as insert: the reading nearer the cell centre wins).
+    2. With ``gap_repair``: a reading that lost its home to a closer one (and is not kept in
+       the other pane of a hinge) is *hosted* in the neighbouring column (its side first) if
+       no reading has that column as home; the flag names the home, the residuals stay
+       relative to it, so the position is kept exactly.
+    3. With ``gap_repair``: between two readings that were neighbours in one run before the
+       move (same run, consecutive ``seq``) and now stand one empty column apart, the empty
+       cell gets a **derived** value, interpolated on the segment joining the two readings,
+       if those are no farther apart than ``2·√2·r`` (√2·r per column: a surface at most 45°
+       from the pane; a jump in depth is an edge, not a gap, and is left empty). A derived
+       point is thus never farther than ``√2·r`` from a reading.
+
+    Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
+    were lost to a closer reading with no room beside it, that were hosted, and the derived
+    cells written. (Split in four kernels: as one function numba compiled the first loop
+    three times slower.)
+    """
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    c_m, c_i, c_k, c_j, c_tc, c_tv, c_h, n_cand, occ, n_left = _place_homes(
+        points, n, geom, elevation_m, resolution, rows, cols)
+    host = np.zeros((rows, 3, cols), dtype=np.int8)  # storage column − home column
+    n_hosted, n_unplaced = _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host,
+                                        gap_repair)
+    _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col, res_row,
+                 has_residuals, flags, stamp)
     n_derived = 0
     if gap_repair:
-        max_step = math.sqrt(2.0) * resolution
-        for i in range(rows):
-            for k in range(3):
-                last = -1
-                for j in range(cols):
-                    c = occ[i, k, j]
-                    if c < 0:
-                        continue
-                    if last >= 0 and j - last == 2:
-                        a = occ[i, k, last]
-                        ma = c_m[a]
-                        mb = c_m[c]
-                        if runs[ma] == runs[mb] and seqs[mb] == seqs[ma] + 1 \
-                                and c_tc[c] > c_tc[a]:
-                            ax, ay, az = points[ma, 0], points[ma, 1], points[ma, 2]
-                            bx, by, bz = points[mb, 0], points[mb, 1], points[mb, 2]
-                            dist = math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
-                            if dist <= max_step * (j - last):
-                                for jd in range(last + 1, j):
-                                    t = (jd - c_tc[a]) / (c_tc[c] - c_tc[a])
-                                    t = min(max(t, 0.0), 1.0)
-                                    px = ax + t * (bx - ax)
-                                    py = ay + t * (by - ay)
-                                    pz = az + t * (bz - az)
-                                    ok, cc, hd = _project(geom, k, px, py)
-                                    tc = cc * inv_r + half_c
-                                    tv = (pz - elevation_m) * inv_r + half_r
-                                    if not ok or abs(tc - jd) > 0.5 or abs(tv - i) > 0.5:
-                                        continue
-                                    elevation[i, k, jd] = hd
-                                    stamp[i, k, jd] = stamps[ma]
-                                    flags[i, k, jd] = DERIVED
-                                    if has_residuals:
-                                        res_col[i, k, jd] = np.int16(
-                                            round((tc - jd) * RESIDUAL_SCALE))
-                                        res_row[i, k, jd] = np.int16(
-                                            round((tv - i) * RESIDUAL_SCALE))
-                                    n_derived += 1
-                    last = j
-    return n_left, n_merged, n_hosted, n_derived
+        n_derived = _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom,
+                                   elevation_m, resolution, elevation, res_col, res_row,
+                                   has_residuals, flags, stamp)
+    return n_left, n_unplaced - n_left, n_hosted, n_derived
 
 
 # --------------------------------------------------------------------------- shift compensation

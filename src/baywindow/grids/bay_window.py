@@ -113,7 +113,7 @@ class SlidingBayWindowMap:
         self.step_angle = float(self.phi[(3 * self.cols) // 2])
         shape = (self.rows, 3, self.cols)
         self.elevation_layer = np.full(shape, np.nan, dtype=np.float32)
-        res_shape = shape if self.has_residuals else (0, 0, 0)
+        res_shape = shape if self.has_residuals else (1, 1, 1)  # a single zero, never written
         self.res_col = np.zeros(res_shape, dtype=np.int16)
         self.res_row = np.zeros(res_shape, dtype=np.int16)
         self.flags = np.zeros(shape, dtype=np.uint8)
