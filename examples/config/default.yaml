@@ -33,6 +33,8 @@ motor:
   mode: V_WINDOW
   ang_max: 90.0
   ang_min: -90.0
+  turn_time: 6.67
+  acceleration: 180.0
 
 # Where the laser sits on the robot (base_link), metres; vertical or horizontal.
 sensor:

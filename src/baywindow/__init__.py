@@ -21,6 +21,7 @@ from .config import (
 from .geometry import Pane, Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from .grids._common import InsertStats
+from .mapper import Mapper
 from .scan import LaserScan, scan_to_points
 
 __version__ = "0.1.0"
@@ -34,6 +35,7 @@ __all__ = [
     "InsertStats",
     "LaserScan",
     "LocalMapConfig",
+    "Mapper",
     "MotorConfig",
     "OmniMap",
     "Pane",

@@ -287,15 +287,22 @@ class MotorConfig(_Section):
     ang_max, ang_min : float
         Sweep limits in mode ``SET``, **degrees** [90, −90]. The motion is always back and forth
         (the cables must not wind up), so the span is at most 360°.
+    turn_time : float
+        Seconds per output turn at the profile velocity [6.67, the dissertation's].
+    acceleration : float
+        Profile acceleration and deceleration of the output shaft, **degrees/s²** [180].
     """
 
     SECTION: ClassVar[str] = "motor"
     mode: Literal["V_WINDOW", "H_WINDOW", "OMNI", "SET"] = "V_WINDOW"
     ang_max: float = 90.0
     ang_min: float = -90.0
+    turn_time: float = 6.67
+    acceleration: float = 180.0
 
     def __post_init__(self) -> None:
         _check_types(self)
+        _positive(self, "turn_time", "acceleration")
         if not self.ang_min < self.ang_max:
             _fail(self.SECTION, "ang_min", self.ang_min,
                   f"must be below ang_max = {self.ang_max!r}")

@@ -220,14 +220,23 @@ def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, ha
 
 @njit(cache=True)
 def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_row,
-                        has_residuals, flags, base_height, obstacle_threshold,
-                        ceiling_threshold, out, counts):
-    """Field-of-view vertices of each pane, column by column, in base_link (xy).
+                        has_residuals, flags, stamp, now_tick, fresh_ticks, base_height,
+                        obstacle_threshold, ceiling_threshold, out, counts):
+    """Field-of-view polygon of each pane, in base_link (xy), without the robot's vertex.
 
-    Per column: the closest obstacle (largest elevation among filled cells whose height above
-    the floor lies in ``(obstacle_threshold, ceiling_threshold)``); failing that, the closest
-    floor reading (height ≤ ``obstacle_threshold``); columns with neither are skipped. Cells
-    at ceiling height do not bound the floor's free space. Writes ``out[k, :counts[k]]``.
+    A column is one azimuth bin seen from the robot; its reach is the horizontal distance of
+    its closest obstacle (the largest elevation among filled cells whose height above the
+    floor lies in ``(obstacle_threshold, ceiling_threshold)``). A column with no obstacle but
+    a *fresh* reading (at most ``fresh_ticks`` stamp ticks before ``now_tick``: the sensor has
+    just swept it, at every height) showed nothing standing up to the pane, so it reaches the
+    pane (a floor row holds only the nearest floor reading of its column, which would shrink the
+    field of view to a metre). A column with only older readings — carried there by the motion
+    compensation, whose obstacles may have been lost on the way — or no data is skipped. Each
+    column
+    gives two vertices, at its reach on the two rays that bound it, so that the polygon steps
+    radially between columns of different reach instead of cutting across the space behind
+    the nearer one. Cells at ceiling height do not bound the floor's free space. Writes
+    ``out[k, :counts[k]]``.
     """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
@@ -235,29 +244,33 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
         n = 0
         for j in range(cols):
             best_obst = -1
-            best_floor = -1
+            seen = 0
             for i in range(rows):
                 if not (flags[i, k, j] & FILLED):
                     continue
+                if (now_tick - np.int64(stamp[i, k, j])) % 65536 <= fresh_ticks:
+                    seen += 1
                 x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
                                      res_row, has_residuals, flags, i, k, j)
                 height = z + base_height
-                if height >= ceiling_threshold:
+                if height >= ceiling_threshold or height <= obstacle_threshold:
                     continue
-                h = elevation[i, k, j]
-                if height > obstacle_threshold:
-                    if best_obst < 0 or h > elevation[best_obst, k, j]:
-                        best_obst = i
-                elif best_floor < 0 or h > elevation[best_floor, k, j]:
-                    best_floor = i
-            i = best_obst if best_obst >= 0 else best_floor
-            if i < 0:
+                if best_obst < 0 or elevation[i, k, j] > elevation[best_obst, k, j]:
+                    best_obst = i
+            if best_obst < 0 and not seen:
                 continue
-            x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col, res_row,
-                                 has_residuals, flags, i, k, j)
-            out[k, n, 0] = x
-            out[k, n, 1] = y
-            n += 1
+            c = (j - 0.5 * (cols - 1)) * resolution
+            for side in (-0.5, 0.5):
+                ex = geom[k, 0] + (c + side * resolution) * geom[k, 3]
+                ey = geom[k, 1] + (c + side * resolution) * geom[k, 4]
+                scale = 1.0  # the pane
+                if best_obst >= 0:
+                    # the obstacle's elevation h puts it at (D − h)/D of the pane's distance
+                    h = np.float64(elevation[best_obst, k, j])
+                    scale = (geom[k, 11] - h) / geom[k, 11]
+                out[k, n, 0] = ex * scale
+                out[k, n, 1] = ey * scale
+                n += 1
         counts[k] = n
 
 

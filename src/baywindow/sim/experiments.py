@@ -1,0 +1,348 @@
+"""The dissertation's experiments (chapter 5), repeatable and scored against ground truth.
+
+Each *scenario* has one or more *settings*; running a setting drives the simulated robot through
+its scene, maps with the real :class:`~baywindow.Mapper`, and scores the result:
+
+``surface_rms_res``
+    RMS distance of the local map's readings to the true surfaces, in local resolutions.
+``coverage``
+    Fraction of the window's cells that face a surface (that a perfect, noise-free sensor
+    would fill from the final pose) and hold data.
+``occupancy_iou``, ``false_occupied``
+    The global floor occupancy against the true occupancy, over the cells the map has
+    observed. A cell whose centre lies on an obstacle must be occupied; a cell an obstacle only
+    grazes (part of its square, not its centre) may be either — a reading on the rim lands in
+    it or not. So: IoU = |mapped ∩ may| / |mapped ∪ must|, and false_occupied is the fraction of
+    the cells no obstacle touches that the map marks occupied.
+``rotation_iou``
+    (rotation) Occupied cells of the global map before against after the turn, over the cells
+    known in both.
+``under_table_occupied``, ``under_table_free``
+    (ceiling) Of the floor cells under the tabletop (clear of its legs): the fraction of the
+    observed ones that are occupied, and the fraction of all that are free (navigable).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..config import Config
+from ..geometry import Pose2D
+from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+from ..mapper import Mapper
+from ..motion.sweep import sweep_limits
+from .scene import Scene, closed_room, open_place
+from .simulator import URG04LX, Path, Simulation
+
+__all__ = ["SCENARIOS", "Result", "Setting", "run_setting", "scenario_settings"]
+
+#: The sensor sits 40 cm above base_link (itself on the floor), as on the dissertation's Roomba.
+MOUNT_Z = 0.4
+
+
+def _config(**sections: dict[str, Any]) -> Config:
+    base = Config().to_dict()
+    base["sensor"]["mount_z"] = MOUNT_Z
+    for name, values in sections.items():
+        base[name].update(values)
+    return Config.from_dict(base)
+
+
+def _one_column_turn_time(config: Config) -> float:
+    """Seconds per motor turn that move the scan plane by 90 % of the narrowest column of the
+    window per scan, so that one sweep reads every column."""
+    step = 0.9 * float(np.min(SlidingBayWindowMap(config.local_map).phi))
+    return 2.0 * math.pi / (step / URG04LX().scan_time)
+
+
+@dataclass
+class Setting:
+    """One run of a scenario."""
+
+    scenario: str
+    name: str
+    config: Config
+    scene: Scene
+    path: Path = field(default_factory=Path)
+    duration: float | None = None
+    noise: float = 0.01
+    turn_at: float | None = None   # rotation: when the turn starts (map before it)
+    targets: dict[str, tuple[str, float]] = field(default_factory=dict)
+
+
+@dataclass
+class Result:
+    """What a run produced: the metrics, the mapper and the truth to draw beside it."""
+
+    setting: Setting
+    metrics: dict[str, Any]
+    mapper: Mapper
+    true_pose: Pose2D
+    truth_occupancy: np.ndarray
+    ideal: SlidingBayWindowMap | OmniMap | None
+    seconds: float
+    sim_seconds: float
+
+    def record(self) -> dict[str, Any]:
+        """The metrics.json object of this run."""
+        s = self.setting
+        targets = {k: {"op": op, "value": v, "met": _meets(self.metrics.get(k), op, v)}
+                   for k, (op, v) in s.targets.items()}
+        return {"scenario": s.scenario, "setting": s.name, **self.metrics,
+                "simulated_seconds": round(self.sim_seconds, 3),
+                "wall_seconds": round(self.seconds, 3), "targets": targets}
+
+
+def _meets(value: Any, op: str, target: float) -> bool | None:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return None
+    return bool(value <= target) if op == "<=" else bool(value >= target)
+
+
+def scenario_settings(scenario: str, *, quick: bool = False) -> list[Setting]:
+    """The settings of a scenario (``quick``: shorter runs, for the tests)."""
+    room, place = closed_room(), open_place()
+    if scenario == "reconstruction":
+        out = []
+        for res in (0.05, 0.1, 0.2):
+            if quick and res == 0.05:
+                continue
+            cfg = _config(local_map={"map_resolution": res})
+            cfg = _config(local_map={"map_resolution": res},
+                          motor={"turn_time": _one_column_turn_time(cfg)})
+            targets = ({"surface_rms_res": ("<=", 0.35), "coverage": (">=", 0.95)}
+                       if res == 0.1 else {})
+            out.append(Setting("reconstruction", f"{res * 100:g} cm", cfg, room,
+                               duration=_sweep_time(cfg), targets=targets))
+        if not quick:
+            cfg = _config()
+            out.append(Setting("reconstruction", "10 cm, 6.67 s per turn", cfg, room,
+                               duration=_sweep_time(cfg)))
+        return out
+    if scenario == "ceiling":
+        out = []
+        for thr in (0.6, 1.0):
+            cfg = _config(global_map={"ceiling_threshold": thr})
+            cfg = _config(global_map={"ceiling_threshold": thr},
+                          motor={"turn_time": _one_column_turn_time(cfg)})
+            op = "<=" if thr < 0.9 else ">="
+            out.append(Setting("ceiling", f"ceiling_threshold {thr:g} m", cfg, place,
+                               duration=_sweep_time(cfg),
+                               targets={"under_table_occupied": (op, 0.0 if thr < 0.9 else 0.5)}))
+        return out
+    if scenario == "rotation":
+        out = []
+        for name, comp, ec in (("transform + correction", "transform", True),
+                               ("transform, no correction", "transform", False),
+                               ("shift", "shift", True)):
+            cfg = _config(local_map={"compensation": comp, "error_compensation": ec,
+                                     "gap_repair": ec})
+            wait = _sweep_time(cfg)
+            path = Path([("turn", math.pi / 2)], wait=wait, turn_rate=0.5)
+            targets = {"rotation_iou": (">=", 0.97)} if name.startswith("transform +") else {}
+            out.append(Setting("rotation", name, cfg, room, path=path,
+                               duration=path.duration + (1.0 if quick else wait),
+                               turn_at=wait, targets=targets))
+        return out
+    if scenario == "navigation":
+        cfg = _config()
+        wait = _sweep_time(cfg)
+        path = Path([("forward", 1.0), ("turn", math.pi / 2)], wait=wait, speed=0.2,
+                    turn_rate=0.5)
+        return [Setting("navigation", "1 m forward, 90° left", cfg, room, path=path,
+                        duration=path.duration + (1.0 if quick else wait),
+                        targets={"occupancy_iou": (">=", 0.90),
+                                 "false_occupied": ("<=", 0.02)})]
+    if scenario == "hwindow":
+        cfg = _config(motor={"mode": "H_WINDOW"}, sensor={"mounting": "horizontal"})
+        cfg = _config(motor={"mode": "H_WINDOW", "turn_time": 40.0},
+                      sensor={"mounting": "horizontal"})
+        return [Setting("hwindow", "sensor horizontal, tilting", cfg, room,
+                        duration=_sweep_time(cfg))]
+    if scenario == "omni":
+        # the omni local grids as large as the sensor's reach
+        cfg = _config(motor={"mode": "OMNI"}, local_map={"width": 8.0, "length": 8.0})
+        dur = 8.0 if quick else _sweep_time(cfg)
+        return [Setting("omni", "omnidirectional, 360°", cfg, room, duration=dur)]
+    raise ValueError(f"scenario = {scenario!r}: expected one of {', '.join(SCENARIOS)}")
+
+
+SCENARIOS = ("reconstruction", "ceiling", "rotation", "navigation", "hwindow", "omni")
+
+
+def _sweep_time(config: Config) -> float:
+    """Seconds for one sweep from the low limit to the high one."""
+    lo, hi = sweep_limits(config)
+    vel = 2.0 * math.pi / config.motor.turn_time
+    acc = math.radians(config.motor.acceleration)
+    dist = hi - lo
+    t_acc = vel / acc
+    if acc * t_acc * t_acc >= dist:
+        return 2.0 * math.sqrt(dist / acc) + 0.1
+    return 2.0 * t_acc + (dist - acc * t_acc * t_acc) / vel + 0.1
+
+
+# ------------------------------------------------------------------------------------ scoring
+def _ideal_local(config: Config, scene: Scene, pose: Pose2D) -> SlidingBayWindowMap | OmniMap:
+    """The local map a perfect, noise-free sensor at ``pose`` would fill (dense rays over the
+    window's sector, or all round for the omni map)."""
+    mount = np.array([config.sensor.mount_x, config.sensor.mount_y,
+                      config.sensor.mount_z + config.global_map.base_height])
+    if config.motor.mode == "OMNI":
+        az = np.radians(np.arange(-180.0, 180.0, 0.25))
+    else:
+        local = config.local_map
+        from ..geometry import bay_window_panes
+        right, _, left = bay_window_panes(local)
+        az = np.arange(right.azimuth_lo, left.azimuth_hi, math.radians(0.1))
+    el = np.radians(np.arange(-89.0, 89.0, 0.25))
+    A, E = np.meshgrid(az + pose.yaw, el)
+    dirs = np.column_stack([(np.cos(E) * np.cos(A)).ravel(), (np.cos(E) * np.sin(A)).ravel(),
+                            np.sin(E).ravel()])
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    origin = np.array([pose.x + c * mount[0] - s * mount[1], pose.y + s * mount[0] + c * mount[1],
+                       mount[2]])
+    rho = scene.cast(origin, dirs, 5.6)
+    ok = np.isfinite(rho)
+    pts_map = origin + dirs[ok] * rho[ok, None]
+    if config.motor.mode == "OMNI":
+        omni = OmniMap(config.local_map, config.global_map)
+        base = pose.inverse_transform_points(pts_map)
+        base[:, 2] -= config.global_map.base_height
+        omni.move_to(pose)
+        _insert_unfiltered(omni, base, pose)
+        return omni
+    bay = SlidingBayWindowMap(config.local_map)
+    base = pose.inverse_transform_points(pts_map)
+    base[:, 2] -= config.global_map.base_height
+    _insert_unfiltered(bay, base, None)
+    return bay
+
+
+def _insert_unfiltered(local, points_base: np.ndarray, pose: Pose2D | None) -> None:
+    """Insert a dense fan in random order: consecutive points are then far apart, so the
+    neighbour filter (made for scan order) drops next to nothing and every cell any ray reaches
+    is filled."""
+    pts = points_base[np.random.default_rng(0).permutation(len(points_base))]
+    if isinstance(local, OmniMap):
+        local.insert(pts, pose)
+    else:
+        local.insert(pts)
+
+
+def _coverage(mapper: Mapper, ideal) -> float:
+    if isinstance(ideal, OmniMap):
+        want = np.isfinite(ideal.floor) | np.isfinite(ideal.ceiling)
+        have = np.isfinite(mapper.local.floor) | np.isfinite(mapper.local.ceiling)
+    else:
+        want = ideal.read_mask()
+        have = mapper.local.filled_mask()
+    n = int(want.sum())
+    return float((want & have).sum() / n) if n else float("nan")
+
+
+def _truth_occupancy(g: GlobalElevationMap, scene: Scene, centre_only: bool = False
+                     ) -> np.ndarray:
+    xs = g.x0 + np.arange(g.cols) * g.resolution
+    ys = g.y0 + np.arange(g.rows) * g.resolution
+    cfg = g.config
+    return scene.occupancy(xs, ys, g.resolution, cfg.ceiling_threshold, cfg.obstacle_threshold,
+                           centre_only=centre_only)
+
+
+def _iou(a: np.ndarray, b: np.ndarray, where: np.ndarray, b_may: np.ndarray | None = None
+         ) -> float:
+    """IoU of ``a`` against ``b`` over ``where``; with ``b_may`` (⊇ b), cells of ``a`` in
+    ``b_may`` count as hits and ``b_may − b`` cells are not required."""
+    may = b if b_may is None else b_may
+    union = ((a | b) & where).sum()
+    return float(((a & may) & where).sum() / union) if union else float("nan")
+
+
+def score(mapper: Mapper, scene: Scene, true_pose: Pose2D) -> tuple[dict[str, Any], Any,
+                                                                    np.ndarray]:
+    """The metrics of a finished run (see the module docstring)."""
+    cfg = mapper.config
+    local = mapper.local
+    if isinstance(local, OmniMap):
+        pts_map = local.to_points()
+    else:
+        pts_map = mapper.pose.transform_points(local.to_points()) if mapper.pose else \
+            np.empty((0, 3))
+        pts_map[:, 2] += cfg.global_map.base_height
+    dist = scene.distance_to_surface(pts_map)
+    rms = float(np.sqrt(np.mean(dist**2)) / local.resolution) if len(dist) else float("nan")
+    ideal = _ideal_local(cfg, scene, true_pose)
+    g = mapper.global_map
+    occ = g.occupancy()
+    known = occ >= 0
+    truth = _truth_occupancy(g, scene)                       # any part of the cell
+    must = _truth_occupancy(g, scene, centre_only=True)      # its centre
+    mapped = occ == 100
+    free_true = ~truth & known
+    metrics = {
+        "surface_rms_res": round(rms, 4),
+        "coverage": round(_coverage(mapper, ideal), 4),
+        "occupancy_iou": round(_iou(mapped, must, known, truth), 4),
+        "false_occupied": round(float((mapped & free_true).sum() / max(1, free_true.sum())), 4),
+        "known_cells": int(known.sum()),
+        "readings": int(local.read_count) if isinstance(local, SlidingBayWindowMap)
+        else int(np.isfinite(local.floor_layer).sum() + np.isfinite(local.ceiling_layer).sum()),
+    }
+    if scene.table_top is not None:
+        # the tabletop's footprint, clear of its legs (their cells are occupied at any
+        # threshold): occupied cells among those observed
+        x0, y0, x1, y1, _ = scene.table_top
+        xs = g.x0 + np.arange(g.cols) * g.resolution
+        ys = g.y0 + np.arange(g.rows) * g.resolution
+        X, Y = np.meshgrid(xs, ys)
+        half = 0.5 * g.resolution
+        under = (X + half > x0) & (X - half < x1) & (Y + half > y0) & (Y - half < y1)
+        for cx, cy, rad, _z0, _z1 in scene.cylinders:
+            under &= np.hypot(X - cx, Y - cy) > rad + g.resolution
+        seen = under & known
+        metrics["under_table_occupied"] = (round(float(mapped[seen].sum() / seen.sum()), 4)
+                                           if seen.any() else None)
+        metrics["under_table_free"] = round(float((occ[under] == 0).sum() / under.sum()), 4)
+    return metrics, ideal, truth
+
+
+def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = None,
+                seed: int = 0) -> Result:
+    """Run one setting of a scenario; ``progress(done, total)`` is called after every scan."""
+    sim = Simulation(setting.scene, setting.config, setting.path,
+                     sensor=URG04LX(noise=setting.noise), seed=seed)
+    mapper = Mapper(setting.config, integrate_every=0.5)
+    total = int(math.floor((setting.duration or setting.path.duration + 1.0) / 0.1 + 1e-9))
+    before = None
+    t0 = time.perf_counter()
+    frame = None
+    for k, frame in enumerate(sim.frames(setting.duration)):
+        if setting.turn_at is not None and before is None and frame.scan.stamp >= setting.turn_at:
+            mapper.integrate()
+            before = mapper.global_map.occupancy()
+        mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
+        if progress is not None:
+            progress(k + 1, total)
+    mapper.integrate()
+    seconds = time.perf_counter() - t0
+    true_pose = frame.true_last if frame is not None else setting.path.start
+    metrics, ideal, truth = score(mapper, setting.scene, true_pose)
+    if before is not None:
+        after = mapper.global_map.occupancy()
+        both = (before >= 0) & (after >= 0)
+        metrics["rotation_iou"] = round(_iou(before == 100, after == 100, both), 4)
+    return Result(setting, metrics, mapper, true_pose, truth, ideal, seconds,
+                  total * 0.1)
+
+
+def replace(setting: Setting, **changes: Any) -> Setting:
+    """A copy of a setting with some fields changed."""
+    return dataclasses.replace(setting, **changes)
