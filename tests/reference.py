@@ -270,3 +270,40 @@ def shift_strip(bay, count, correct=True):
         new_s[:, dst] = st[:, src]
         e, f, st = new_e, new_f, new_s
     return e.reshape(rows, 3, cols), f.reshape(rows, 3, cols), st.reshape(rows, 3, cols)
+
+
+def cast_rays(origins, dirs, boxes, cylinders, ceiling, max_range):
+    """Distance to the first surface per ray: planes, slab-method boxes and cylinders solved
+    one primitive at a time with numpy, the nearest positive hit kept."""
+    n = len(dirs)
+    best = np.full(n, max_range, dtype=np.float64)
+    o, d = origins, dirs
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where((d[:, 2] < 0) & (o[:, 2] > 0), -o[:, 2] / d[:, 2], np.inf)
+        best = np.minimum(best, t)
+        t = np.where((d[:, 2] > 0) & (o[:, 2] < ceiling), (ceiling - o[:, 2]) / d[:, 2], np.inf)
+        best = np.minimum(best, t)
+        for b in boxes:
+            t0 = (b[:3] - o) / d
+            t1 = (b[3:] - o) / d
+            near = np.nanmax(np.minimum(t0, t1), axis=1)
+            far = np.nanmin(np.maximum(t0, t1), axis=1)
+            hit = (near <= far) & (near > 0)
+            best = np.where(hit, np.minimum(best, near), best)
+        for cx, cy, rad, z0, z1 in cylinders:
+            px, py = o[:, 0] - cx, o[:, 1] - cy
+            a = d[:, 0] ** 2 + d[:, 1] ** 2
+            bb = px * d[:, 0] + py * d[:, 1]
+            c = px**2 + py**2 - rad**2
+            disc = bb**2 - a * c
+            t = (-bb - np.sqrt(disc)) / a
+            z = o[:, 2] + t * d[:, 2]
+            side = (disc >= 0) & (a > 0) & (t > 0) & (z >= z0) & (z <= z1)
+            best = np.where(side, np.minimum(best, t), best)
+            for zc in (z0, z1):
+                t = (zc - o[:, 2]) / d[:, 2]
+                qx, qy = px + t * d[:, 0], py + t * d[:, 1]
+                cap = (t > 0) & (qx**2 + qy**2 <= rad**2)
+                best = np.where(cap, np.minimum(best, t), best)
+    best[best >= max_range] = np.inf
+    return best

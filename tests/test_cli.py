@@ -1,5 +1,6 @@
 """The `baywindow` command: the demo runs end to end and bad configurations exit with 2."""
 
+import json
 import subprocess
 import sys
 
@@ -11,11 +12,31 @@ from baywindow.cli import main
 from baywindow.synthetic import default_room, synthetic_cloud
 
 
-def test_demo_prints_a_summary(capsys):
-    assert main(["demo", "--noise", "0"]) == 0
+def test_demo_writes_pictures_maps_and_metrics(capsys, tmp_path):
+    assert main(["demo", "ceiling", "--quick", "--no-progress", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "bay window       3 × 31 × 31 cells at 0.1 m" in out
-    assert "occupied" in out and "R" in out
+    assert "| ceiling | ceiling_threshold 0.6 m |" in out and "under_table_occupied" in out
+    records = json.loads((tmp_path / "metrics.json").read_text())
+    assert [r["setting"] for r in records] == ["ceiling_threshold 0.6 m",
+                                               "ceiling_threshold 1 m"]
+    for r in records:
+        for key in ("surface_rms_res", "coverage", "occupancy_iou", "false_occupied"):
+            assert key in r
+    folder = tmp_path / "ceiling" / "ceiling-threshold-0-6-m"
+    for name in ("local.png", "global.png", "occupancy.pgm", "occupancy.yaml", "metrics.json"):
+        assert (folder / name).stat().st_size > 0, name
+    assert (folder / "local.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    meta = yaml.safe_load((folder / "occupancy.yaml").read_text())
+    assert meta["image"] == "occupancy.pgm" and meta["free_thresh"] < 50 / 255
+    pgm = (folder / "occupancy.pgm").read_bytes()
+    assert pgm.startswith(b"P5\n101 101\n255\n")
+    pixels = np.frombuffer(pgm[len(b"P5\n101 101\n255\n"):], dtype=np.uint8)
+    assert set(np.unique(pixels)) <= {0, 205, 254} and len(pixels) == 101 * 101
+
+
+def test_demo_rejects_an_unknown_scenario(capsys, tmp_path):
+    assert main(["demo", "parking", "--out", str(tmp_path)]) == 2
+    assert "parking" in capsys.readouterr().err
 
 
 def test_demo_map_matches_the_room():
@@ -53,7 +74,7 @@ def test_config_verb_round_trips(capsys, tmp_path):
 def test_bad_config_exits_2_with_a_one_line_message(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("local_map:\n  map_angle: 2\n")
-    res = subprocess.run([sys.executable, "-m", "baywindow.cli", "demo", "--config", str(bad)],
+    res = subprocess.run([sys.executable, "-m", "baywindow.cli", "config", "--config", str(bad)],
                          capture_output=True, text=True, check=False)
     assert res.returncode == 2
     assert res.stderr.strip().count("\n") == 0

@@ -1,83 +1,108 @@
 """The ``baywindow`` command.
 
-Verbs so far:
+Verbs:
 
-* ``baywindow demo`` — map the built-in synthetic room (one sweep of a URG-04LX across the bay
-  window), integrate into the global map and print a summary with a picture of the occupancy
-  grid. The simulator scenarios of the dissertation's chapter 5 are not there yet.
-* ``baywindow config`` — print the default configuration as YAML.
+* ``baywindow demo [SCENARIO …] [--out DIR] [--quick]`` — run the dissertation's experiments
+  in the simulator, scored against ground truth: pictures, map-server occupancy maps and
+  ``metrics.json`` in the output folder, and the metrics table at the end. Scenarios:
+  reconstruction (the default), ceiling, rotation, navigation, hwindow, omni, or ``all``.
+* ``baywindow config`` — print the default (or a given) configuration as YAML.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import re
 import sys
 import time
 from collections.abc import Sequence
-
-import numpy as np
+from pathlib import Path
 
 from .config import Config, ConfigError
 
+DEFAULT_SCENARIO = "reconstruction"
 
-def _occupancy_picture(occ: np.ndarray, gmap, half_extent: float) -> str:
-    """Text picture of the occupancy grid around the origin: '#' occupied, '.' free, ' '
-    unknown, 'R' the robot; +x to the right, +y up."""
-    r = gmap.resolution
-    n = int(round(half_extent / r))
-    cr, cc = gmap.cell_of(0.0, 0.0)
-    lines = []
-    for row in range(min(gmap.rows - 1, cr + n), max(-1, cr - n - 1), -1):
-        chars = []
-        for col in range(max(0, cc - n // 2), min(gmap.cols, cc + 2 * n)):
-            v = occ[row, col]
-            chars.append("R" if (row, col) == (cr, cc) else "#" if v == 100 else
-                         "." if v == 0 else " ")
-        lines.append("".join(chars))
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return "nan" if v != v else f"{v:.3f}"
+    return str(v)
+
+
+METRIC_COLUMNS = ("surface_rms_res", "coverage", "occupancy_iou", "false_occupied",
+                  "rotation_iou", "under_table_occupied", "under_table_free")
+
+
+def _table(records: list[dict]) -> str:
+    head = "| scenario | setting | " + " | ".join(METRIC_COLUMNS) + " | targets |"
+    lines = [head, "|" + "---|" * (len(METRIC_COLUMNS) + 3)]
+    for r in records:
+        targets = ", ".join(f"{k} {t['op']} {t['value']:g}: {'met' if t['met'] else 'MISSED'}"
+                            for k, t in r["targets"].items()) or "–"
+        lines.append(f"| {r['scenario']} | {r['setting']} | "
+                     + " | ".join(_fmt(r.get(c)) for c in METRIC_COLUMNS) + f" | {targets} |")
     return "\n".join(lines)
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from . import GlobalElevationMap, Pose2D, SlidingBayWindowMap
-    from .synthetic import synthetic_cloud
+    from .sim.experiments import SCENARIOS, run_setting, scenario_settings
 
-    config = Config.from_yaml(args.config) if args.config else Config()
-    t0 = time.perf_counter()
-    cloud = synthetic_cloud(config, sweeps=args.sweeps, noise=args.noise)
-    t_cloud = time.perf_counter() - t0
-    bay = SlidingBayWindowMap(config.local_map)
-    gmap = GlobalElevationMap(config.global_map)
-    t0 = time.perf_counter()
-    bay.insert(cloud)
-    t_first = time.perf_counter() - t0  # includes JIT compilation or cache loading
-    t0 = time.perf_counter()
-    written = bay.insert(cloud)
-    t_insert = time.perf_counter() - t0
-    gmap.integrate(bay, Pose2D())
-    t0 = time.perf_counter()
-    assigned = gmap.integrate(bay, Pose2D())
-    t_integrate = time.perf_counter() - t0
-    st = bay.last_insert
-    occ = gmap.occupancy()
-    lm = config.local_map
-    print("baywindow demo: synthetic room, one V_WINDOW sweep of a URG-04LX, robot still")
-    print(f"  cloud            {st.received} points from {args.sweeps} sweep(s) "
-          f"(made in {t_cloud:.2f} s)")
-    print(f"  neighbour filter kept {st.received - st.filtered - st.nonfinite - st.too_far}, "
-          f"dropped {st.filtered} (closer than {lm.map_resolution / 2:.3f} m), "
-          f"{st.nonfinite} non-finite, {st.too_far} too far")
-    print(f"  bay window       3 × {bay.rows} × {bay.cols} cells at {lm.map_resolution} m; "
-          f"{written} cells written; " + ", ".join(
-              f"{p.name} {int(bay.read_mask(p.name).sum())}" for p in bay.panes))
-    print(f"  insert           {t_insert * 1e3:.2f} ms ({st.received / t_insert / 1e6:.1f} M "
-          f"points/s); first call {t_first:.2f} s (numba compile or cache load)")
-    print(f"  global map       {gmap.rows} × {gmap.cols} at {gmap.resolution} m; "
-          f"{assigned} points integrated in {t_integrate * 1e3:.2f} ms; "
-          f"{int((occ == 0).sum())} free, {int((occ == 100).sum())} occupied, "
-          f"{int((occ == -1).sum())} unknown cells")
-    print(f"  memory           local {bay.nbytes} B, global {gmap.nbytes} B")
-    print("  occupancy (# occupied, . free, R robot; x to the right, y up):")
-    print(_occupancy_picture(occ, gmap, 3.0))
+    names = list(args.scenario) or [DEFAULT_SCENARIO]
+    if "all" in names:
+        names = list(SCENARIOS)
+    for n in names:
+        if n not in SCENARIOS:
+            print(f"baywindow: scenario {n!r} is not one of {', '.join(SCENARIOS)}, all",
+                  file=sys.stderr)
+            return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        from .io import plot
+        plot._pyplot()
+    except ImportError as exc:
+        plot = None
+        print(f"baywindow: no pictures: {exc}", file=sys.stderr)
+    from tqdm import tqdm
+
+    from .io.mapserver import write_map_server
+
+    metrics_path = out / "metrics.json"
+    records = []
+    t_all = time.perf_counter()
+    for name in names:
+        for setting in scenario_settings(name, quick=args.quick):
+            folder = out / name / _slug(setting.name)
+            folder.mkdir(parents=True, exist_ok=True)
+            total = int(round((setting.duration or 0.0) / 0.1))
+            with tqdm(total=total, desc=f"{name}: {setting.name}", unit="scan",
+                      leave=False, file=sys.stderr, disable=args.no_progress) as bar:
+                result = run_setting(setting, progress=lambda done, _t, b=bar: b.update(
+                    done - b.n))
+            rec = result.record()
+            records.append(rec)
+            g = result.mapper.global_map
+            write_map_server(g.occupancy(), g.resolution,
+                             (g.x0 - g.resolution / 2, g.y0 - g.resolution / 2),
+                             folder / "occupancy")
+            if plot is not None:
+                plot.plot_local(result.mapper.local, folder / "local.png",
+                                title=f"{name}: {setting.name} — local map")
+                plot.plot_global(g, folder / "global.png", truth=result.truth_occupancy,
+                                 pose=result.mapper.pose, window=6.0,
+                                 title=f"{name}: {setting.name} — global maps")
+            (folder / "metrics.json").write_text(json.dumps(rec, indent=2))
+    metrics_path.write_text(json.dumps(records, indent=2))
+    print(_table(records))
+    print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml and metrics.json per setting) in "
+          f"{time.perf_counter() - t_all:.1f} s")
     return 0
 
 
@@ -93,11 +118,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``baywindow`` console script."""
     parser = argparse.ArgumentParser(prog="baywindow", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="verb", required=True)
-    p = sub.add_parser("demo", help="map the built-in synthetic room and print a summary")
-    p.add_argument("--config", help="YAML configuration (default: built-in defaults)")
-    p.add_argument("--sweeps", type=int, default=1, help="motor sweeps to record [1]")
-    p.add_argument("--noise", type=float, default=0.01,
-                   help="relative range noise (URG-04LX: about 0.01–0.03) [0.01]")
+    p = sub.add_parser("demo", help="run the dissertation's experiments in the simulator")
+    p.add_argument("scenario", nargs="*",
+                   help="reconstruction (default), ceiling, rotation, navigation, hwindow, "
+                        "omni, or all")
+    p.add_argument("--out", default="out", help="output folder [out]")
+    p.add_argument("--quick", action="store_true", help="shorter runs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
     p = sub.add_parser("config", help="print the (default or given) configuration as YAML")
     p.add_argument("--config", help="YAML configuration to validate and print")
@@ -107,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
-    except ConfigError as exc:
+    except (ConfigError, OSError) as exc:
         print(f"baywindow: {exc}", file=sys.stderr)
         return 2
 

@@ -250,8 +250,8 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
                     continue
                 if (now_tick - np.int64(stamp[i, k, j])) % 65536 <= fresh_ticks:
                     seen += 1
-                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
-                                     res_row, has_residuals, flags, i, k, j)
+                _x, _y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
+                                       res_row, has_residuals, flags, i, k, j)
                 height = z + base_height
                 if height >= ceiling_threshold or height <= obstacle_threshold:
                     continue

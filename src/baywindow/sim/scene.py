@@ -242,7 +242,8 @@ def closed_room() -> Scene:
     a cabinet and a shelf. The walls stand 4.4–5.2 m from the robot, within the URG's 5.6 m.
     The faces lie on the centres of the global map's 20 cm cells (10 cm from their edges), so
     that the few-centimetre range noise does not decide the occupancy of whole cells."""
-    boxes = _walls(-3.0, -4.0, 5.0, 4.0, 2.6) + [
+    boxes = [
+        *_walls(-3.0, -4.0, 5.0, 4.0, 2.6),
         (2.6, 0.4, 0.0, 3.2, 1.0, 0.8),       # crate
         (2.2, -1.8, 0.0, 2.4, -1.6, 2.6),     # pillar
         (1.8, -0.4, 0.0, 2.0, 0.2, 0.25),     # low step

@@ -68,7 +68,7 @@ class Path:
     """
 
     segments: Sequence[tuple[str, float]] = ()
-    start: Pose2D = Pose2D()
+    start: Pose2D = Pose2D()  # noqa: RUF009 - Pose2D is frozen: sharing it is safe
     speed: float = 0.3
     turn_rate: float = 0.5
     wait: float = 0.0
