@@ -42,7 +42,7 @@ def test_demo_rejects_an_unknown_scenario(capsys, tmp_path):
 def test_demo_map_matches_the_room():
     """The synthetic room seen through the real scan conversion: the crate in front of the
     robot (x 3.0–3.6, y 0.3–0.9, 0.8 m high) is occupied, the way to it free."""
-    cfg = Config()
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
     bay = SlidingBayWindowMap(cfg.local_map)
     bay.insert(synthetic_cloud(cfg, noise=0.0))
     g = GlobalElevationMap(cfg.global_map)
@@ -52,16 +52,17 @@ def test_demo_map_matches_the_room():
     assert 0.7 < g.floor[g.cell_of(3.0, 0.6)] <= 0.8 + 1e-3
     assert occ[g.cell_of(1.0, 0.0)] == 0
     room = default_room()
-    pts = bay.to_points()
+    pts = bay.to_points() + [0.0, 0.0, 0.0]
     # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face)
     lo, hi = np.array(room.walls.lo), np.array(room.walls.hi)
-    on_wall = np.any(np.isclose(pts, lo, atol=1e-6) | np.isclose(pts, hi, atol=1e-6), axis=1)
+    tol = 1e-4  # the layers keep positions to about 1e-5 r (1 + range): 0.1 mm is ample
+    on_wall = np.any(np.isclose(pts, lo, atol=tol) | np.isclose(pts, hi, atol=tol), axis=1)
     on_box = np.zeros(len(pts), dtype=bool)
     for b in room.obstacles:
-        blo, bhi = np.array(b.lo) - 1e-6, np.array(b.hi) + 1e-6
+        blo, bhi = np.array(b.lo) - tol, np.array(b.hi) + tol
         inside = np.all((pts >= blo) & (pts <= bhi), axis=1)
-        on_face = np.any(np.isclose(pts, blo + 1e-6, atol=1e-5)
-                         | np.isclose(pts, bhi - 1e-6, atol=1e-5), axis=1)
+        on_face = np.any(np.isclose(pts, blo + tol, atol=tol)
+                         | np.isclose(pts, bhi - tol, atol=tol), axis=1)
         on_box |= inside & on_face
     assert np.all(on_wall | on_box)
 

@@ -76,10 +76,6 @@ class Mapper:
             else SlidingBayWindowMap(config.local_map))
         self.global_map = GlobalElevationMap(config.global_map)
         self.integrate_every = float(integrate_every)
-        # a reading is fresh for one sweep there and back (and a scan): the sensor has just
-        # looked along its column at every height
-        from .motion.sweep import SweepPattern
-        self.fresh_for = min(SweepPattern(config).period + 0.2, 6000.0)
         self.pose: Pose2D | None = None
         self.scans = 0
         self.points = 0
@@ -137,8 +133,7 @@ class Mapper:
             return 0
         st = self._last_stamp if stamp is None else stamp
         self._last_integration = st
-        return self.global_map.integrate(self.local, self.pose, stamp=st or 0.0,
-                                         fresh_for=self.fresh_for)
+        return self.global_map.integrate(self.local, self.pose, stamp=st or 0.0)
 
     @property
     def heading(self) -> float:

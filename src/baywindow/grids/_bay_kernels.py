@@ -220,22 +220,20 @@ def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, ha
 
 @njit(cache=True)
 def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_row,
-                        has_residuals, flags, stamp, now_tick, fresh_ticks, base_height,
-                        obstacle_threshold, ceiling_threshold, out, counts):
+                        has_residuals, flags, base_height, obstacle_threshold,
+                        ceiling_threshold, out, counts):
     """Field-of-view polygon of each pane, in base_link (xy), without the robot's vertex.
 
-    A column is one azimuth bin seen from the robot; its reach is the horizontal distance of
-    its closest obstacle (the largest elevation among filled cells whose height above the
-    floor lies in ``(obstacle_threshold, ceiling_threshold)``). A column with no obstacle but
-    a *fresh* reading (at most ``fresh_ticks`` stamp ticks before ``now_tick``: the sensor has
-    just swept it, at every height) showed nothing standing up to the pane, so it reaches the
-    pane (a floor row holds only the nearest floor reading of its column, which would shrink the
-    field of view to a metre). A column with only older readings — carried there by the motion
-    compensation, whose obstacles may have been lost on the way — or no data is skipped. Each
-    column
-    gives two vertices, at its reach on the two rays that bound it, so that the polygon steps
-    radially between columns of different reach instead of cutting across the space behind
-    the nearer one. Cells at ceiling height do not bound the floor's free space. Writes
+    A column is one azimuth bin seen from the robot. Its reach is the horizontal range of its
+    nearest obstacle (a filled cell whose height above the floor lies in
+    ``(obstacle_threshold, ceiling_threshold)``), less one cell since the surface may come
+    nearer elsewhere in the bin; a column without an obstacle reaches its floor reading (the
+    beam that hit the floor there crossed nothing on the way). Nothing else shows free space:
+    the sensor's fan is slanted across azimuth while the motor turns, so a column may have been
+    swept at some heights and not at others, and readings above the obstacles prove nothing
+    below them. A column with neither is skipped, and the polygon returns to the robot there
+    instead of bridging it. Each column gives two vertices, at its reach on the two rays that
+    bound it, so the polygon steps radially between columns of different reach. Writes
     ``out[k, :counts[k]]``.
     """
     rows = elevation.shape[0]
@@ -243,31 +241,35 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
     for k in range(3):
         n = 0
         for j in range(cols):
-            best_obst = -1
-            seen = 0
+            reach = math.inf
+            floor_reach = math.inf
             for i in range(rows):
                 if not (flags[i, k, j] & FILLED):
                     continue
-                if (now_tick - np.int64(stamp[i, k, j])) % 65536 <= fresh_ticks:
-                    seen += 1
-                _x, _y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
-                                       res_row, has_residuals, flags, i, k, j)
+                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
+                                     res_row, has_residuals, flags, i, k, j)
                 height = z + base_height
-                if height >= ceiling_threshold or height <= obstacle_threshold:
+                if height >= ceiling_threshold:
                     continue
-                if best_obst < 0 or elevation[i, k, j] > elevation[best_obst, k, j]:
-                    best_obst = i
-            if best_obst < 0 and not seen:
+                rng = math.sqrt(x * x + y * y)
+                if height <= obstacle_threshold:
+                    floor_reach = min(floor_reach, rng)
+                else:
+                    reach = min(reach, rng - resolution)
+            if reach == math.inf:
+                reach = floor_reach
+            if reach == math.inf:
+                if n > 0 and (out[k, n - 1, 0] != 0.0 or out[k, n - 1, 1] != 0.0):
+                    # back to the robot: never bridge a column the sensor has not shown
+                    out[k, n, 0] = 0.0
+                    out[k, n, 1] = 0.0
+                    n += 1
                 continue
             c = (j - 0.5 * (cols - 1)) * resolution
             for side in (-0.5, 0.5):
                 ex = geom[k, 0] + (c + side * resolution) * geom[k, 3]
                 ey = geom[k, 1] + (c + side * resolution) * geom[k, 4]
-                scale = 1.0  # the pane
-                if best_obst >= 0:
-                    # the obstacle's elevation h puts it at (D − h)/D of the pane's distance
-                    h = np.float64(elevation[best_obst, k, j])
-                    scale = (geom[k, 11] - h) / geom[k, 11]
+                scale = max(reach, 0.0) / math.sqrt(ex * ex + ey * ey)
                 out[k, n, 0] = ex * scale
                 out[k, n, 1] = ey * scale
                 n += 1

@@ -10,7 +10,7 @@ from ..config import GlobalMapConfig
 from ..geometry import Pose2D, cells_per_side
 from . import _bay_kernels as BK
 from . import _kernels as K
-from ._common import STAMP_TICK, stamp_ticks
+from ._common import stamp_ticks
 from .bay_window import SlidingBayWindowMap
 from .omni import OmniMap
 
@@ -131,23 +131,21 @@ class GlobalElevationMap:
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
-                  stamp: float = 0.0, fresh_for: float | None = None) -> int:
+                  stamp: float = 0.0) -> int:
         """Fold a local map into the global maps; return the number of local points assigned.
 
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): first the
         field of view is cleared on the floor grid — per pane, the polygon through the robot's
-        position and, column by column, the reach of that column: its closest obstacle, or the
-        pane if it holds readings but no obstacle (each column spans its azimuth bin, so the
-        polygon steps radially between columns); cells whose centre lies inside become
-        observed-free.
+        position and, column by column, the reach of that column: its nearest obstacle, or else
+        its floor reading (each column spans its azimuth bin, so the polygon steps radially
+        between columns, and returns to the robot across empty columns); cells whose centre
+        lies inside become observed-free.
         Then every filled cell (readings and the derived values of the motion compensation)
         becomes a point in ``map``: below ``ceiling_threshold`` it goes to
         the floor grid (value = height, the largest wins), otherwise to the ceiling grid
         (value = ``ceiling_height − height``, the largest wins).
 
-        ``stamp`` is the time now (seconds) and ``fresh_for`` how old a reading may be and still
-        show that the sensor has just swept its column (about one sweep period); ``None`` counts
-        every reading as fresh (a robot standing still).
+        ``stamp`` (seconds) is written to the stamp layer of the cells updated.
 
         For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
         carry their own positions): every global cell its readings reach forgets what it held
@@ -158,10 +156,7 @@ class GlobalElevationMap:
         st = stamp_ticks(stamp)
         cfg = self.config
         if isinstance(local_map, SlidingBayWindowMap):
-            fresh = 65535 if fresh_for is None else int(round(fresh_for / STAMP_TICK))
-            if fresh_for is not None and not 0.0 <= fresh_for < 6553.0:
-                raise ValueError(f"fresh_for = {fresh_for!r}: must lie in [0, 6553) seconds")
-            self.last_cleared = self._clear_field_of_view(local_map, pose, st, fresh)
+            self.last_cleared = self._clear_field_of_view(local_map, pose, st)
             pts = local_map.to_points(include_derived=True)
             pts = pose.transform_points(pts)
             pts[:, 2] += cfg.base_height
@@ -177,19 +172,17 @@ class GlobalElevationMap:
                                self.x0, self.y0, self.resolution, cfg.ceiling_threshold,
                                cfg.ceiling_height, overwrite, st)
 
-    def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, stamp: float = 0.0,
-                      fresh_ticks: int = 65535) -> list[np.ndarray]:
+    def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D) -> list[np.ndarray]:
         """The field-of-view polygons of :meth:`integrate`, one ``(V, 2)`` array per pane, in
         ``map``: the robot's position, then per column the two ends of its reach."""
         lm = local_map
         cfg = self.config
-        if self._fov.shape[1] < 2 * lm.cols:
-            self._fov = np.empty((3, 2 * lm.cols, 2))
+        if self._fov.shape[1] < 3 * lm.cols:
+            self._fov = np.empty((3, 3 * lm.cols, 2))
         BK.bay_column_vertices(lm._geom, lm.config.map_elevation, lm.resolution,
                                lm.elevation_layer, lm.res_col, lm.res_row, lm.has_residuals,
-                               lm.flags, lm.stamp, int(stamp_ticks(stamp)), int(fresh_ticks),
-                               cfg.base_height, cfg.obstacle_threshold, cfg.ceiling_threshold,
-                               self._fov, self._fov_counts)
+                               lm.flags, cfg.base_height, cfg.obstacle_threshold,
+                               cfg.ceiling_threshold, self._fov, self._fov_counts)
         polys = []
         for k in range(3):
             n = int(self._fov_counts[k])
@@ -199,10 +192,9 @@ class GlobalElevationMap:
             polys.append(poly)
         return polys
 
-    def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, st,
-                             fresh_ticks: int) -> int:
+    def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, st) -> int:
         n = 0
-        for poly in self.field_of_view(local_map, pose, float(st) * STAMP_TICK, fresh_ticks):
+        for poly in self.field_of_view(local_map, pose):
             n += K.fill_polygon(self.floor_mm, self.stamp, poly, poly.shape[0], self.x0,
                                 self.y0, self.resolution, np.int16(0), st)
         return n
