@@ -52,7 +52,7 @@ def test_demo_map_matches_the_room():
     assert 0.7 < g.floor[g.cell_of(3.0, 0.6)] <= 0.8 + 1e-3
     assert occ[g.cell_of(1.0, 0.0)] == 0
     room = default_room()
-    pts = bay.to_points() + [0.0, 0.0, 0.0]
+    pts = bay.to_points()
     # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face)
     lo, hi = np.array(room.walls.lo), np.array(room.walls.hi)
     tol = 1e-4  # the layers keep positions to about 1e-5 r (1 + range): 0.1 mm is ample

@@ -132,10 +132,11 @@ def scenario_settings(scenario: str, *, quick: bool = False) -> list[Setting]:
             cfg = _config(global_map={"ceiling_threshold": thr})
             cfg = _config(global_map={"ceiling_threshold": thr},
                           motor={"turn_time": _one_column_turn_time(cfg)})
-            op = "<=" if thr < 0.9 else ">="
+            # "the floor under the tabletop is free at 0.6 m and occupied at 1.0 m"
+            targets = ({"under_table_free": (">=", 0.5), "under_table_occupied": ("<=", 0.0)}
+                       if thr < 0.9 else {"under_table_occupied": (">=", 0.5)})
             out.append(Setting("ceiling", f"ceiling_threshold {thr:g} m", cfg, place,
-                               duration=_sweep_time(cfg),
-                               targets={"under_table_occupied": (op, 0.0 if thr < 0.9 else 0.5)}))
+                               duration=_sweep_time(cfg), targets=targets))
         return out
     if scenario == "rotation":
         out = []
