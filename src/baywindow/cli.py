@@ -6,7 +6,15 @@ Verbs:
   in the simulator, scored against ground truth: pictures, map-server occupancy maps and
   ``metrics.json`` in the output folder, and the metrics table at the end. Scenarios:
   reconstruction (the default), ceiling, rotation, navigation, hwindow, omni, or ``all``.
+* ``baywindow record BAG [--scenario NAME] [--ros1]`` — record a simulated run into a ROS 2
+  (or ROS 1) bag: scans, motor angle, odometry. Recording a live run needs the hardware
+  adapters, which are not there yet.
+* ``baywindow replay BAG [--config FILE] [--out DIR] [topics…]`` — run the Mapper on a ROS 1
+  or ROS 2 bag and write the same outputs as the demo, plus the maps as map files and point
+  clouds.
 * ``baywindow config`` — print the default (or a given) configuration as YAML.
+
+Bad files end with a one-line message naming the file and the problem, and exit code 2.
 """
 
 from __future__ import annotations
@@ -64,15 +72,7 @@ def _demo(args: argparse.Namespace) -> int:
             return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    try:
-        from .io import plot
-        plot._pyplot()
-    except ImportError as exc:
-        plot = None
-        print(f"baywindow: no pictures: {exc}", file=sys.stderr)
     from tqdm import tqdm
-
-    from .io.mapserver import write_map_server
 
     metrics_path = out / "metrics.json"
     records = []
@@ -88,21 +88,85 @@ def _demo(args: argparse.Namespace) -> int:
                     done - b.n))
             rec = result.record()
             records.append(rec)
-            g = result.mapper.global_map
-            write_map_server(g.occupancy(), g.resolution,
-                             (g.x0 - g.resolution / 2, g.y0 - g.resolution / 2),
-                             folder / "occupancy")
-            if plot is not None:
-                plot.plot_local(result.mapper.local, folder / "local.png",
-                                title=f"{name}: {setting.name} — local map")
-                plot.plot_global(g, folder / "global.png", truth=result.truth_occupancy,
-                                 pose=result.mapper.pose, window=6.0,
-                                 title=f"{name}: {setting.name} — global maps")
+            _write_outputs(result.mapper, folder, f"{name}: {setting.name}",
+                           truth=result.truth_occupancy)
             (folder / "metrics.json").write_text(json.dumps(rec, indent=2))
     metrics_path.write_text(json.dumps(records, indent=2))
     print(_table(records))
-    print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml and metrics.json per setting) in "
+    print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml, map files, point clouds and "
+          f"metrics.json per setting) in "
           f"{time.perf_counter() - t_all:.1f} s")
+    return 0
+
+
+def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
+    """The outputs of a run: pictures (with matplotlib), the occupancy map as a map-server
+    pair, the maps as map files, the local map and the global floor as point clouds."""
+    from .io import map_points, save_map, write_map_server, write_pcd, write_ply
+
+    g = mapper.global_map
+    out = list(write_map_server(g.occupancy(), g.resolution,
+                                (g.x0 - g.resolution / 2, g.y0 - g.resolution / 2),
+                                folder / "occupancy"))
+    out.append(save_map(g, folder / "global_map.npz"))
+    out.append(save_map(mapper.local, folder / "local_map.npz"))
+    pts, vals = map_points(mapper.local)
+    out.append(write_pcd(folder / "local.pcd", pts, vals))
+    out.append(write_ply(folder / "local.ply", pts, vals))
+    pts, vals = map_points(g, "floor")
+    out.append(write_pcd(folder / "global_floor.pcd", pts, vals, field="height"))
+    try:
+        from .io import plot
+        out.append(plot.plot_local(mapper.local, folder / "local.png", title=f"{title} — local"))
+        out.append(plot.plot_global(g, folder / "global.png", truth=truth, pose=mapper.pose,
+                                    window=6.0, title=f"{title} — global"))
+    except ImportError as exc:
+        print(f"baywindow: no pictures: {exc}", file=sys.stderr)
+    return out
+
+
+def _record(args: argparse.Namespace) -> int:
+    from .io.bag import write_bag
+    from .sim.experiments import SCENARIOS, scenario_settings
+    from .sim.simulator import URG04LX, Simulation
+
+    if args.scenario not in SCENARIOS:
+        print(f"baywindow: scenario {args.scenario!r} is not one of {', '.join(SCENARIOS)}",
+              file=sys.stderr)
+        return 2
+    st = scenario_settings(args.scenario, quick=args.quick)[0]
+    sim = Simulation(st.scene, st.config, st.path, sensor=URG04LX(noise=st.noise))
+    frames = ((f.scan, f.motor_angles, f.odom_first, f.odom_last)
+              for f in sim.frames(st.duration))
+    path = write_bag(args.bag, frames, ros1=args.ros1)
+    print(f"recorded {args.scenario}: {st.name} into {path}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from .io.bag import BagError, BagReport, read_bag
+    from .mapper import Mapper
+
+    config = Config.from_yaml(args.config) if args.config else Config()
+    report = BagReport(str(args.bag))
+    mapper = Mapper(config, integrate_every=args.integrate_every)
+    try:
+        frames = read_bag(args.bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
+                          joint_name=args.joint_name, odom_topic=args.odom_topic, report=report)
+        for scan, motor, o0, o1 in tqdm(frames, desc="replay", unit="scan", file=sys.stderr,
+                                        disable=args.no_progress):
+            mapper.process(scan, motor, o0, o1)
+    except BagError as exc:
+        print(f"baywindow: {exc}", file=sys.stderr)
+        return 2
+    mapper.integrate()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = _write_outputs(mapper, out, f"replay of {Path(args.bag).name}")
+    print("\n".join(report.lines()))
+    print(f"wrote {len(written)} files to {out}/")
     return 0
 
 
@@ -126,6 +190,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--quick", action="store_true", help="shorter runs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
+    p = sub.add_parser("record", help="record a simulated run into a ROS bag")
+    p.add_argument("bag", help="output: a ROS 2 bag folder, or a .bag file with --ros1")
+    p.add_argument("--scenario", default="navigation", help="scenario to simulate [navigation]")
+    p.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
+    p.add_argument("--quick", action="store_true", help="the scenario's short version")
+    p.set_defaults(func=_record)
+    p = sub.add_parser("replay", help="map a ROS 1 or ROS 2 bag")
+    p.add_argument("bag", help="a ROS 2 bag folder or a ROS 1 .bag file")
+    p.add_argument("--config", help="YAML configuration (default: built-in defaults)")
+    p.add_argument("--out", default="out/replay", help="output folder [out/replay]")
+    p.add_argument("--scan-topic", default="/scan")
+    p.add_argument("--joint-topic", default="/joint_states")
+    p.add_argument("--joint-name", default="sweep_motor", help="the motor's joint [sweep_motor]")
+    p.add_argument("--odom-topic", default="/odom", help="odometry; /tf is used without it")
+    p.add_argument("--integrate-every", type=float, default=0.5, help="seconds [0.5]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_replay)
     p = sub.add_parser("config", help="print the (default or given) configuration as YAML")
     p.add_argument("--config", help="YAML configuration to validate and print")
     p.set_defaults(func=_config)
@@ -134,7 +215,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
-    except (ConfigError, OSError) as exc:
+    except (ConfigError, OSError, ValueError) as exc:
         print(f"baywindow: {exc}", file=sys.stderr)
         return 2
 

@@ -1,5 +1,16 @@
-"""Files in and out: map-server occupancy maps and pictures (more to come, see the README)."""
+"""Files in and out: lossless map files, map-server occupancy maps, point clouds (PCD, PLY),
+ROS bags (:mod:`baywindow.io.bag`, optional extra ``ros``) and pictures (:mod:`baywindow.io.plot`)."""
 
-from .mapserver import FREE_THRESH, OCCUPIED_THRESH, write_map_server
+from .mapfile import MapFileError, load_map, maps_equal, save_map
+from .mapserver import (
+           FREE_THRESH,
+           OCCUPIED_THRESH,
+           MapServerError,
+           read_map_server,
+           write_map_server,
+)
+from .pointcloud import map_points, write_pcd, write_ply
 
-__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "write_map_server"]
+__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "MapFileError", "MapServerError", "load_map",
+           "map_points", "maps_equal", "read_map_server", "save_map", "write_map_server",
+           "write_pcd", "write_ply"]

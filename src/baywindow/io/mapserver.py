@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "write_map_server"]
+__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "MapServerError", "read_map_server",
+           "write_map_server"]
 
 OCCUPIED_THRESH = 0.65
 FREE_THRESH = 0.1
@@ -62,3 +63,72 @@ def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[
             "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
     _atomic_write(yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
     return pgm, yml
+
+
+class MapServerError(ValueError):
+    """A map-server pair cannot be read; the message names the file and the problem."""
+
+
+def read_map_server(yaml_path: str | os.PathLike[str], config=None):
+    """Read a map-server pair back into a :class:`~baywindow.GlobalElevationMap`, as a starting
+    map: occupied cells get a floor just above ``obstacle_threshold``, free cells 0, the rest
+    stays unknown.
+
+    The image must cover a grid centred on the ``map`` origin (as :func:`write_map_server`
+    writes it); its size and resolution set the map's ``width``, ``length`` and
+    ``map_resolution``, the other parameters come from ``config`` (a ``GlobalMapConfig``).
+
+    Raises
+    ------
+    MapServerError
+        On a missing or unparsable file, a PGM that is not 8-bit binary (P5), or an origin that
+        does not centre the grid.
+    """
+    import yaml
+
+    from ..config import GlobalMapConfig
+    from ..grids import GlobalElevationMap
+    from ..grids._kernels import UNKNOWN_MM
+
+    yaml_path = Path(yaml_path)
+    try:
+        meta = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise MapServerError(f"{yaml_path}: cannot read the map YAML: {exc}") from None
+    try:
+        res = float(meta["resolution"])
+        ox, oy = float(meta["origin"][0]), float(meta["origin"][1])
+        image = yaml_path.with_name(str(meta["image"]))
+        occ_t = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
+        free_t = float(meta.get("free_thresh", FREE_THRESH))
+        negate = int(meta.get("negate", 0))
+    except (TypeError, KeyError, ValueError, IndexError) as exc:
+        raise MapServerError(f"{yaml_path}: missing or bad key: {exc}") from None
+    try:
+        raw = image.read_bytes()
+    except OSError as exc:
+        raise MapServerError(f"{image}: cannot read the image: {exc.strerror}") from None
+    parts = raw.split(maxsplit=4)
+    if len(parts) < 5 or parts[0] != b"P5":
+        raise MapServerError(f"{image}: not a binary PGM (P5)")
+    try:
+        cols, rows, maxval = int(parts[1]), int(parts[2]), int(parts[3])
+    except ValueError:
+        raise MapServerError(f"{image}: bad PGM header") from None
+    pixels = np.frombuffer(parts[4][:cols * rows], dtype=np.uint8)
+    if maxval != 255 or pixels.size != cols * rows:
+        raise MapServerError(f"{image}: truncated or not 8-bit ({pixels.size} of "
+                             f"{cols * rows} pixels, maxval {maxval})")
+    img = pixels.reshape(rows, cols)[::-1].astype(np.float64)  # back to rows along +y
+    p = img / 255.0 if negate else (255.0 - img) / 255.0
+    base = (config or GlobalMapConfig()).to_dict()
+    base.update(map_resolution=res, width=(cols - 1) * res, length=(rows - 1) * res)
+    g = GlobalElevationMap(GlobalMapConfig.from_dict(base))
+    if g.shape != (rows, cols) or abs(g.x0 - res / 2 - ox) > res / 2 \
+            or abs(g.y0 - res / 2 - oy) > res / 2:
+        raise MapServerError(f"{yaml_path}: origin ({ox}, {oy}) does not centre a "
+                             f"{cols} × {rows} grid on the map origin")
+    g.floor_mm[:] = UNKNOWN_MM
+    g.floor_mm[p < free_t] = 0
+    g.floor_mm[p > occ_t] = round(1000 * g.config.obstacle_threshold) + 1
+    return g

@@ -1,0 +1,342 @@
+"""Recording and replay as ROS bags, through the pure-Python ``rosbags`` package.
+
+``pip install 'baywindow[ros]'``. What a run receives is written as the messages a ROS robot
+publishes: the scans as ``sensor_msgs/LaserScan`` on ``/scan``, the sweep motor's angle as
+``sensor_msgs/JointState`` on ``/joint_states`` (joint ``sweep_motor``, at the first and the last
+beam of every scan) and the odometry as ``nav_msgs/Odometry`` on ``/odom`` (same instants).
+Replay reads ROS 1 (``.bag``) and ROS 2 bags alike, with configurable topic names, and takes
+the odometry from ``/tf`` (``odom → base_link``) when no odometry topic is there. Stamps that go
+backwards, missing topics and gaps are reported, not fatal.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..geometry import Pose2D
+from ..scan import LaserScan
+
+__all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
+
+MOTOR_JOINT = "sweep_motor"
+
+
+class BagError(ValueError):
+    """A bag cannot be replayed; the message names the file and the problem."""
+
+
+def _rosbags():
+    try:
+        import rosbags  # noqa: F401
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("ROS bags need rosbags: pip install 'baywindow[ros]'") from exc
+
+
+def _split(t: float) -> tuple[int, int]:
+    sec = math.floor(t)
+    nsec = round((t - sec) * 1e9)
+    if nsec >= 1_000_000_000:
+        sec, nsec = sec + 1, nsec - 1_000_000_000
+    return int(sec), int(nsec)
+
+
+def _join(sec: int, nsec: int) -> float:
+    return sec + nsec * 1e-9
+
+
+def _t(t: float) -> float:
+    """A time as it comes back from a message stamp."""
+    return _join(*_split(t))
+
+
+def _quat_yaw(yaw: float) -> tuple[float, float]:
+    return math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+def _yaw(z: float, w: float) -> float:
+    return 2.0 * math.atan2(z, w)
+
+
+def ros_roundtrip(scan: LaserScan, odom_first: Pose2D, odom_last: Pose2D
+                  ) -> tuple[LaserScan, float, float, Pose2D, Pose2D]:
+    """A scan and its poses as they come back from the messages: float32 scan fields, stamps
+    to the nanosecond, yaw through a quaternion. Returns ``(scan, t_first, t_last, odom_first,
+    odom_last)``; a direct run fed with these maps exactly as a replay of the bag does."""
+    f32 = np.float32
+    stamp = _t(scan.stamp)
+    ranges = scan.ranges.astype(np.float32).astype(np.float64)
+    s = LaserScan(ranges=ranges, angle_min=float(f32(scan.angle_min)),
+                  angle_increment=float(f32(scan.angle_increment)),
+                  time_increment=float(f32(scan.time_increment)),
+                  range_min=float(f32(scan.range_min)), range_max=float(f32(scan.range_max)),
+                  stamp=stamp, scan_time=float(f32(scan.scan_time)))
+    t_last = _t(stamp + (len(s) - 1) * s.time_increment)
+
+    def pose(p: Pose2D) -> Pose2D:
+        return Pose2D(p.x, p.y, _yaw(*_quat_yaw(p.yaw)))
+
+    return s, stamp, t_last, pose(odom_first), pose(odom_last)
+
+
+def write_bag(path: str | os.PathLike[str],
+              frames: Iterable[tuple[LaserScan, np.ndarray | tuple[float, float], Pose2D,
+                                     Pose2D]],
+              *, ros1: bool = False, scan_topic: str = "/scan",
+              joint_topic: str = "/joint_states", odom_topic: str = "/odom",
+              odometry_on_tf: bool = False) -> Path:
+    """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
+    or, with ``ros1``, a ROS 1 ``.bag`` file. ``motor_angles`` is per beam or ``(first, last)``;
+    the motor angle and the odometry are recorded at the first and the last beam, the odometry
+    on ``odom_topic`` or, with ``odometry_on_tf``, as ``odom → base_link`` on ``/tf``."""
+    _rosbags()
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in store.types:  # the ROS 1 store lacks it
+        from rosbags.typesys import get_types_from_msg
+        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                          "tf2_msgs/msg/TFMessage"))
+    T = store.types
+    Time = T["builtin_interfaces/msg/Time"]
+    Header = T["std_msgs/msg/Header"]
+
+    def header(t: float, frame: str):
+        sec, nsec = _split(t)
+        if ros1:
+            return Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
+        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
+
+    def odom_msg(t: float, p: Pose2D):
+        g = T
+        z, w = _quat_yaw(p.yaw)
+        pose = g["geometry_msgs/msg/Pose"](
+            position=g["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0),
+            orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w))
+        zero = g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        return g["nav_msgs/msg/Odometry"](
+            header=header(t, "odom"), child_frame_id="base_link",
+            pose=g["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                           covariance=np.zeros(36)),
+            twist=g["geometry_msgs/msg/TwistWithCovariance"](
+                twist=g["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                covariance=np.zeros(36)))
+
+    if ros1:
+        from rosbags.rosbag1 import Writer
+        writer = Writer(path)
+        serialize = store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+        writer = Writer(path, version=9)
+        serialize = store.serialize_cdr
+    with writer:
+        c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
+        c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
+                                        typestore=store)
+        if odometry_on_tf:
+            c_odom = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
+        else:
+            c_odom = writer.add_connection(odom_topic, "nav_msgs/msg/Odometry",
+                                           typestore=store)
+        last_ns = -1
+
+        def log_time(t: float) -> int:
+            # logged in the order received, as a live recorder does: never before the last
+            nonlocal last_ns
+            last_ns = max(int(round(t * 1e9)), last_ns + 1)
+            return last_ns
+
+        for scan, motor, odom_first, odom_last in frames:
+            s, t0, t1, o0, o1 = ros_roundtrip(scan, odom_first, odom_last)
+            m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
+            n = len(s)
+            msg = T["sensor_msgs/msg/LaserScan"](
+                header=header(t0, "laser"), angle_min=s.angle_min,
+                angle_max=s.angle_min + (n - 1) * s.angle_increment,
+                angle_increment=s.angle_increment, time_increment=s.time_increment,
+                scan_time=s.scan_time, range_min=s.range_min, range_max=s.range_max,
+                ranges=s.ranges.astype(np.float32), intensities=np.zeros(0, np.float32))
+            writer.write(c_scan, log_time(t0), serialize(msg, "sensor_msgs/msg/LaserScan"))
+            for t, ang, o in ((t0, m0, o0), (t1, m1, o1)):
+                js = T["sensor_msgs/msg/JointState"](
+                    header=header(t, "base_link"), name=[MOTOR_JOINT],
+                    position=np.array([float(ang)]), velocity=np.zeros(0), effort=np.zeros(0))
+                writer.write(c_joint, log_time(t), serialize(js, "sensor_msgs/msg/JointState"))
+                if odometry_on_tf:
+                    z, w = _quat_yaw(o.yaw)
+                    tf = T["geometry_msgs/msg/TransformStamped"](
+                        header=header(t, "odom"), child_frame_id="base_link",
+                        transform=T["geometry_msgs/msg/Transform"](
+                            translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
+                            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z,
+                                                                       w=w)))
+                    writer.write(c_odom, log_time(t), serialize(
+                        T["tf2_msgs/msg/TFMessage"](transforms=[tf]),
+                        "tf2_msgs/msg/TFMessage"))
+                else:
+                    writer.write(c_odom, log_time(t),
+                                 serialize(odom_msg(t, o), "nav_msgs/msg/Odometry"))
+    return path
+
+
+@dataclass
+class BagReport:
+    """What a replay found in the bag."""
+
+    path: str
+    scans: int = 0
+    backwards: int = 0
+    gaps: list[tuple[float, float]] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    odometry_from: str = ""
+
+    def lines(self) -> list[str]:
+        out = [f"{self.path}: {self.scans} scans, odometry from {self.odometry_from}"]
+        if self.backwards:
+            out.append(f"  {self.backwards} scans whose stamps went backwards were skipped")
+        for t, dt in self.gaps[:5]:
+            out.append(f"  gap of {dt:.2f} s between scans at t = {t:.2f} s")
+        if len(self.gaps) > 5:
+            out.append(f"  … and {len(self.gaps) - 5} more gaps")
+        for m in self.missing:
+            out.append(f"  {m}")
+        return out
+
+
+def _interp(t: float, ts: np.ndarray, vs: np.ndarray) -> float:
+    """Linear interpolation that returns a sample exactly when ``t`` is its time (±1 µs)."""
+    i = int(np.searchsorted(ts, t))
+    for k in (i - 1, i):
+        if 0 <= k < len(ts) and abs(ts[k] - t) < 1e-6:
+            return float(vs[k])
+    return float(np.interp(t, ts, vs))
+
+
+def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
+             joint_topic: str = "/joint_states", joint_name: str | None = MOTOR_JOINT,
+             odom_topic: str = "/odom", report: BagReport | None = None
+             ) -> Iterator[tuple[LaserScan, tuple[float, float], Pose2D, Pose2D]]:
+    """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
+    ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
+    odometry interpolated at the first and the last beam. ``report`` collects what was found.
+
+    Raises
+    ------
+    BagError
+        The bag cannot be opened (missing, truncated, not a bag), holds no scans, or a topic has
+        the wrong type.
+    """
+    _rosbags()
+    from rosbags.highlevel import AnyReader
+
+    path = Path(path)
+    rep = report if report is not None else BagReport(str(path))
+    rep.path = str(path)
+    try:
+        reader = AnyReader([path])
+        reader.open()
+    except Exception as exc:  # rosbags raises its own error types for every bad file
+        raise BagError(f"{path}: cannot open the bag: {exc}") from None
+    try:
+        conns = {c.topic: c for c in reader.connections}
+        expected = {scan_topic: "sensor_msgs/msg/LaserScan",
+                    joint_topic: "sensor_msgs/msg/JointState",
+                    odom_topic: "nav_msgs/msg/Odometry", "/tf": "tf2_msgs/msg/TFMessage"}
+        for topic, want in expected.items():
+            if topic in conns and conns[topic].msgtype != want:
+                raise BagError(f"{path}: topic {topic} is {conns[topic].msgtype}, expected "
+                               f"{want}")
+        if scan_topic not in conns:
+            raise BagError(f"{path}: no scans: topic {scan_topic} is not in the bag "
+                           f"(topics: {', '.join(sorted(conns)) or 'none'})")
+        joints_t, joints_v, odom_t, odom_v, scans = [], [], [], [], []
+        want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf") if t in conns]
+        for conn, _ns, raw in reader.messages(connections=want):
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:
+                raise BagError(f"{path}: a {conn.topic} message does not decode: {exc}") from None
+            stamp = _join(msg.header.stamp.sec, msg.header.stamp.nanosec) \
+                if hasattr(msg, "header") else None
+            if conn.topic == scan_topic:
+                scans.append((stamp, msg))
+            elif conn.topic == joint_topic:
+                names = list(msg.name)
+                k = names.index(joint_name) if joint_name in names else (0 if names else -1)
+                if k >= 0 and len(msg.position) > k:
+                    joints_t.append(stamp)
+                    joints_v.append(float(msg.position[k]))
+            elif conn.topic == odom_topic:
+                q = msg.pose.pose.orientation
+                odom_t.append(stamp)
+                odom_v.append((msg.pose.pose.position.x, msg.pose.pose.position.y,
+                               _yaw(q.z, q.w)))
+            elif conn.topic == "/tf" and odom_topic not in conns:
+                for tf in msg.transforms:
+                    if tf.child_frame_id.lstrip("/") == "base_link":
+                        q = tf.transform.rotation
+                        odom_t.append(_join(tf.header.stamp.sec, tf.header.stamp.nanosec))
+                        odom_v.append((tf.transform.translation.x, tf.transform.translation.y,
+                                       _yaw(q.z, q.w)))
+    finally:
+        reader.close()
+    if not scans:
+        raise BagError(f"{path}: the bag holds no scans on {scan_topic}")
+    if not joints_t:
+        rep.missing.append(f"no motor angles on {joint_topic}: the sensor is taken as still "
+                           "at angle 0")
+    if odom_topic in conns:
+        rep.odometry_from = odom_topic
+    elif odom_t:
+        rep.odometry_from = "/tf (odom → base_link)"
+    else:
+        rep.odometry_from = "nowhere: the robot is taken as standing still"
+        rep.missing.append(f"no odometry on {odom_topic} or /tf")
+    jt, jv = _sorted(joints_t, joints_v)
+    ot, ov = _sorted(odom_t, odom_v)
+    last = None
+    for stamp, msg in scans:
+        if last is not None and stamp < last:
+            rep.backwards += 1
+            continue
+        scan = LaserScan(ranges=np.asarray(msg.ranges, dtype=np.float64),
+                         angle_min=float(msg.angle_min), angle_increment=float(msg.angle_increment),
+                         time_increment=float(msg.time_increment),
+                         range_min=float(msg.range_min), range_max=float(msg.range_max),
+                         stamp=stamp, scan_time=float(msg.scan_time))
+        if last is not None and scan.scan_time > 0 and stamp - last > 2.5 * scan.scan_time:
+            rep.gaps.append((last, stamp - last))
+        last = stamp
+        t1 = _t(stamp + (len(scan) - 1) * scan.time_increment)
+        motor = ((_interp(stamp, jt, jv), _interp(t1, jt, jv)) if len(jt) else (0.0, 0.0))
+        if len(ot):
+            poses = [Pose2D(*(_interp(t, ot, ov[:, c]) for c in range(2)),
+                            _interp_yaw(t, ot, ov[:, 2])) for t in (stamp, t1)]
+        else:
+            poses = [Pose2D(), Pose2D()]
+        rep.scans += 1
+        yield scan, motor, poses[0], poses[1]
+
+
+def _sorted(ts, vs):
+    if not ts:
+        return np.zeros(0), np.zeros((0, 3))
+    order = np.argsort(np.asarray(ts), kind="stable")
+    return np.asarray(ts)[order], np.asarray(vs)[order]
+
+
+def _interp_yaw(t: float, ts: np.ndarray, yaws: np.ndarray) -> float:
+    unwrapped = np.unwrap(yaws)
+    v = _interp(t, ts, unwrapped)
+    i = int(np.searchsorted(ts, t))
+    for k in (i - 1, i):
+        if 0 <= k < len(ts) and abs(ts[k] - t) < 1e-6:
+            return float(yaws[k])
+    return math.atan2(math.sin(v), math.cos(v))

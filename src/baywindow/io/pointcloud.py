@@ -1,0 +1,84 @@
+"""The maps as point clouds: binary PCD v0.7 and binary PLY, with x, y, z and one value field.
+
+The layouts are written out field by field (little-endian float32), so any reader that follows
+the header — PCL, Open3D, CloudCompare, ``numpy.fromfile`` — gets the points back.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+
+__all__ = ["map_points", "write_pcd", "write_ply"]
+
+
+def map_points(m, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
+    """Points and one value per point of a map.
+
+    * bay window: its readings in ``base_link``, value = elevation;
+    * omni map: its cells in ``map`` (``which`` = ``"floor"`` or ``"ceiling"``), value = height;
+    * global map: its known ``which`` cells in ``map`` at their heights above the floor, value =
+      the layer's value (floor height, or ``ceiling_height − height``).
+    """
+    if isinstance(m, SlidingBayWindowMap):
+        pts = m.to_points()
+        i, k, j = np.nonzero(m.read_mask())
+        return pts, m.elevation_layer[i, k, j].astype(np.float64)
+    if isinstance(m, OmniMap):
+        pts = m.to_points()
+        n_floor = int(np.isfinite(m.floor_layer).sum())
+        pts = pts[:n_floor] if which == "floor" else pts[n_floor:]
+        return pts, pts[:, 2].copy()
+    if isinstance(m, GlobalElevationMap):
+        grid = m.floor if which == "floor" else m.ceiling
+        rows, cols = np.nonzero(np.isfinite(grid))
+        v = grid[rows, cols].astype(np.float64)
+        z = v if which == "floor" else m.config.ceiling_height - v
+        return np.column_stack([m.x0 + cols * m.resolution, m.y0 + rows * m.resolution, z]), v
+    raise TypeError(f"no points in a {type(m).__name__}")
+
+
+def _check(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pts = np.asarray(points, dtype=np.float64)
+    vals = np.asarray(values, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or vals.shape != (pts.shape[0],):
+        raise ValueError(f"points {pts.shape} and values {vals.shape}: expected (N, 3) and (N,)")
+    return pts, vals
+
+
+def _atomic(path: Path, data: bytes) -> Path:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+    return path
+
+
+def _body(pts: np.ndarray, vals: np.ndarray) -> bytes:
+    rec = np.empty(len(pts), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("v", "<f4")])
+    rec["x"], rec["y"], rec["z"], rec["v"] = pts[:, 0], pts[:, 1], pts[:, 2], vals
+    return rec.tobytes()
+
+
+def write_pcd(path: str | os.PathLike[str], points: np.ndarray, values: np.ndarray,
+              field: str = "elevation") -> Path:
+    """Write a binary PCD v0.7 file with fields ``x y z <field>`` (float32)."""
+    pts, vals = _check(points, values)
+    n = len(pts)
+    header = (f"# .PCD v0.7 - baywindow\nVERSION 0.7\nFIELDS x y z {field}\nSIZE 4 4 4 4\n"
+              f"TYPE F F F F\nCOUNT 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+              f"POINTS {n}\nDATA binary\n")
+    return _atomic(Path(path), header.encode("ascii") + _body(pts, vals))
+
+
+def write_ply(path: str | os.PathLike[str], points: np.ndarray, values: np.ndarray,
+              field: str = "elevation") -> Path:
+    """Write a binary little-endian PLY file with vertex properties ``x y z <field>``."""
+    pts, vals = _check(points, values)
+    header = (f"ply\nformat binary_little_endian 1.0\ncomment baywindow\n"
+              f"element vertex {len(pts)}\nproperty float x\nproperty float y\n"
+              f"property float z\nproperty float {field}\nend_header\n")
+    return _atomic(Path(path), header.encode("ascii") + _body(pts, vals))
