@@ -1,5 +1,6 @@
 """Files in and out: lossless map files, map-server occupancy maps, point clouds (PCD, PLY),
-ROS bags (:mod:`baywindow.io.bag`, optional extra ``ros``) and pictures (:mod:`baywindow.io.plot`)."""
+ROS bags (:mod:`baywindow.io.bag`, optional extra ``ros``) and pictures
+(:mod:`baywindow.io.plot`, optional extra ``plot``)."""
 
 from .mapfile import MapFileError, load_map, maps_equal, save_map
 from .mapserver import (
