@@ -240,3 +240,25 @@ def test_record_and_replay_from_the_command_line(tmp_path):
         assert (tmp_path / "out" / name).stat().st_size > 0, name
     g = load_map(tmp_path / "out" / "global_map.npz")
     assert (g.occupancy() == 100).any() and (g.occupancy() == 0).any()
+
+
+def test_export_and_bad_map_files_from_the_command_line(tmp_path):
+    g = filled_maps()[2]
+    good = save_map(g, tmp_path / "g.npz")
+    res = _cli("export", str(good), "--pcd", str(tmp_path / "g.pcd"), "--map-server",
+               str(tmp_path / "g"))
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "g.pcd").stat().st_size > 0 and (tmp_path / "g.yaml").exists()
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(good.read_bytes()[:100])
+    with np.load(good) as npz:
+        data = dict(npz)
+    meta = json.loads(str(data.pop("meta")))
+    meta["version"] = 2
+    newer = tmp_path / "newer.npz"
+    np.savez(newer, meta=np.array(json.dumps(meta)), **data)
+    for bad, why in ((cut, "not a readable map file"), (newer, "format version 2")):
+        res = _cli("export", str(bad), "--pcd", str(tmp_path / "x.pcd"))
+        assert res.returncode == 2
+        line = res.stderr.strip()
+        assert "\n" not in line and str(bad) in line and why in line, line

@@ -12,6 +12,8 @@ Verbs:
 * ``baywindow replay BAG [--config FILE] [--out DIR] [topics…]`` — run the Mapper on a ROS 1
   or ROS 2 bag and write the same outputs as the demo, plus the maps as map files and point
   clouds.
+* ``baywindow export MAPFILE [--pcd F] [--ply F] [--map-server STEM]`` — a saved map as point
+  clouds, and a global map's occupancy as a map-server pair.
 * ``baywindow config`` — print the default (or a given) configuration as YAML.
 
 Bad files end with a one-line message naming the file and the problem, and exit code 2.
@@ -170,6 +172,34 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export(args: argparse.Namespace) -> int:
+    from .grids import GlobalElevationMap
+    from .io import MapFileError, load_map, map_points, write_map_server, write_pcd, write_ply
+
+    try:
+        m = load_map(args.mapfile)
+    except MapFileError as exc:
+        print(f"baywindow: {exc}", file=sys.stderr)
+        return 2
+    pts, vals = map_points(m)
+    done = []
+    if args.pcd:
+        done.append(write_pcd(args.pcd, pts, vals))
+    if args.ply:
+        done.append(write_ply(args.ply, pts, vals))
+    if args.map_server:
+        if not isinstance(m, GlobalElevationMap):
+            print(f"baywindow: {args.mapfile}: a {type(m).__name__} has no occupancy grid; "
+                  "--map-server needs a global map", file=sys.stderr)
+            return 2
+        done.extend(write_map_server(m.occupancy(), m.resolution,
+                                     (m.x0 - m.resolution / 2, m.y0 - m.resolution / 2),
+                                     args.map_server))
+    print(f"{args.mapfile}: {type(m).__name__}, {len(pts)} points"
+          + "".join(f"\n  wrote {p}" for p in done))
+    return 0
+
+
 def _config(args: argparse.Namespace) -> int:
     import yaml
 
@@ -207,6 +237,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--integrate-every", type=float, default=0.5, help="seconds [0.5]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_replay)
+    p = sub.add_parser("export", help="a saved map as point clouds or a map-server pair")
+    p.add_argument("mapfile", help="a map file (.npz) written by baywindow")
+    p.add_argument("--pcd", help="write a binary PCD file")
+    p.add_argument("--ply", help="write a binary PLY file")
+    p.add_argument("--map-server", help="write STEM.pgm + STEM.yaml (global maps)")
+    p.set_defaults(func=_export)
     p = sub.add_parser("config", help="print the (default or given) configuration as YAML")
     p.add_argument("--config", help="YAML configuration to validate and print")
     p.set_defaults(func=_config)
