@@ -65,6 +65,23 @@ def _project(geom, k, x, y):
 
 
 @njit(cache=True, inline="always")
+def _pane_column(geom, k, x, y, inv_r, half_c, cols):
+    """The column of pane ``k`` that the point ``(x, y)`` lands in: ``(j, tc, h)`` with the
+    continuous column coordinate ``tc`` and the elevation ``h``; ``j = -1`` when the point is
+    outside the pane's sector, behind the robot, or past the pane's last column."""
+    if not _in_sector(geom, k, x, y):
+        return -1, 0.0, 0.0
+    ok, c, h = _project(geom, k, x, y)
+    if not ok:
+        return -1, 0.0, 0.0
+    tc = c * inv_r + half_c
+    j = int(math.floor(tc + 0.5))
+    if j >= cols:
+        j = -1
+    return j, tc, h
+
+
+@njit(cache=True, inline="always")
 def _quantise(frac):
     """Offset from the cell centre, in cells (within ±0.5), → int16 residual steps."""
     return np.int16(min(max(round(frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))
@@ -155,14 +172,8 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
         st = stamps[0] if single_stamp else stamps[pi]
         reached = 0  # a counter, not a boolean flag: a flag here slows the loop down
         for k in range(3):
-            if not _in_sector(geom, k, x, y):
-                continue
-            ok, c, h = _project(geom, k, x, y)
-            if not ok:
-                continue
-            tc = c * inv_r + half_c
-            j = int(math.floor(tc + 0.5))
-            if j < 0 or j >= cols:
+            j, tc, h = _pane_column(geom, k, x, y, inv_r, half_c, cols)
+            if j < 0:
                 continue
             reached += 1
             qc = _quantise(tc - j)
@@ -380,14 +391,8 @@ def _place_homes(points, n, geom, elevation_m, resolution, rows, cols):
         n_before = n_cand  # (no boolean flag here: one made this loop 3.6 times slower)
         if 0 <= i < rows:
             for k in range(3):
-                if not _in_sector(geom, k, x, y):
-                    continue
-                ok, cc, h = _project(geom, k, x, y)
-                if not ok:
-                    continue
-                tc = cc * inv_r + half_c
-                j = int(math.floor(tc + 0.5))
-                if j < 0 or j >= cols:
+                j, tc, h = _pane_column(geom, k, x, y, inv_r, half_c, cols)
+                if j < 0:
                     continue
                 c_m[n_cand] = m
                 c_i[n_cand] = i

@@ -27,6 +27,15 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path, title: str) -> Path:
+    if title:
+        fig.suptitle(title)
+    out = Path(path)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
+
+
 def plot_local(local: SlidingBayWindowMap | OmniMap, path: str | os.PathLike[str],
                title: str = "") -> Path:
     """The local map: the three panes' elevation (bay window) or the floor and ceiling grids
@@ -57,12 +66,7 @@ def plot_local(local: SlidingBayWindowMap | OmniMap, path: str | os.PathLike[str
             ax.set(title=f"{name} pane", xlabel="along the pane (m)",
                    ylabel="z in base_link (m)")
         fig.colorbar(im, ax=axes, label="elevation towards the robot (m)")
-    if title:
-        fig.suptitle(title)
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, path, title)
 
 
 def plot_global(gmap: GlobalElevationMap, path: str | os.PathLike[str], *,
@@ -97,9 +101,4 @@ def plot_global(gmap: GlobalElevationMap, path: str | os.PathLike[str], *,
             ax.set_ylim(-window, window)
         if pose is not None:
             ax.plot([pose.x], [pose.y], "r^", ms=7)
-    if title:
-        fig.suptitle(title)
-    out = Path(path)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, path, title)
