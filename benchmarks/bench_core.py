@@ -58,7 +58,7 @@ def full_window(config: LocalMapConfig) -> SlidingBayWindowMap:
     return bay
 
 
-def time_move(bay: SlidingBayWindowMap, delta: Pose2D, repeat: int) -> float:
+def _time_move(bay: SlidingBayWindowMap, delta: Pose2D, repeat: int) -> float:
     """Median seconds of ``bay.move(delta)`` from the same full state each time."""
     names = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
     saved = [getattr(bay, n).copy() for n in names]
@@ -98,7 +98,7 @@ def main() -> None:
             n = bay.read_count
             delta = Pose2D(0.0, 0.0, bay.step_angle) if method == "shift" \
                 else Pose2D(0.02, 0.01, 0.02)
-            t = time_move(bay, delta, 3 * rep)
+            t = _time_move(bay, delta, 3 * rep)
             rows.append((f"move, {method}, full window ({n} read cells)", res, t, n / t))
     for gres in (0.2, 0.05):
         bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=0.1))

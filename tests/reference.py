@@ -307,3 +307,23 @@ def cast_rays(origins, dirs, boxes, cylinders, ceiling, max_range):
                 best = np.where(cap, np.minimum(best, t), best)
     best[best >= max_range] = np.inf
     return best
+
+
+def bay_insert_vectorised(bay, points):
+    """The whole insert in numpy, for speed comparisons: the sequential filter (a plain loop:
+    it cannot be vectorised), then vectorised candidates and a lexsort for the winner of each
+    cell (ties by order, where the kernel breaks them by the residuals). Returns the layers."""
+    keep, _, _ = neighbour_filter(points, 0.5 * bay.resolution, bay.config.max_range)
+    cand = bay_candidates(bay, points[keep])
+    shape = (bay.rows, 3, bay.cols)
+    elev = np.full(shape, np.nan, dtype=np.float32)
+    if cand.shape[0]:
+        order, k, i, j = cand[:, 0], cand[:, 1].astype(int), cand[:, 2].astype(int), \
+            cand[:, 3].astype(int)
+        cell = (i * 3 + k) * bay.cols + j
+        srt = np.lexsort((order, -cand[:, 4], cell))
+        first = np.ones(srt.size, dtype=bool)
+        first[1:] = cell[srt][1:] != cell[srt][:-1]
+        win = srt[first]
+        elev[i[win], k[win], j[win]] = cand[win, 4]
+    return elev

@@ -14,6 +14,8 @@ Verbs:
   clouds.
 * ``baywindow export MAPFILE [--pcd F] [--ply F] [--map-server STEM]`` — a saved map as point
   clouds, and a global map's occupancy as a map-server pair.
+* ``baywindow bench [--full]`` — speed and memory in one table, against the numpy reference,
+  OctoMap and the dissertation's tables 4 and 5.
 * ``baywindow config`` — print the default (or a given) configuration as YAML.
 
 Bad files end with a one-line message naming the file and the problem, and exit code 2.
@@ -200,6 +202,12 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(quick=not args.full)
+
+
 def _config(args: argparse.Namespace) -> int:
     import yaml
 
@@ -243,6 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--ply", help="write a binary PLY file")
     p.add_argument("--map-server", help="write STEM.pgm + STEM.yaml (global maps)")
     p.set_defaults(func=_export)
+    p = sub.add_parser("bench", help="measure speed and memory (about a minute)")
+    p.add_argument("--full", action="store_true", help="more repetitions, a longer drive")
+    p.set_defaults(func=_bench)
     p = sub.add_parser("config", help="print the (default or given) configuration as YAML")
     p.add_argument("--config", help="YAML configuration to validate and print")
     p.set_defaults(func=_config)

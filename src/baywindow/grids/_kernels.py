@@ -28,10 +28,11 @@ def neighbour_filter(points, radius, max_range, keep):
     n_kept = 0
     n_nonfinite = 0
     n_far = 0
-    lx = 0.0
-    ly = 0.0
-    lz = 0.0
-    have_last = False
+    # the "last kept point" starts at infinity, so the first finite point is always kept (no
+    # boolean flag: one in this loop made it five times slower)
+    lx = math.inf
+    ly = math.inf
+    lz = math.inf
     for i in range(points.shape[0]):
         x = points[i, 0]
         y = points[i, 1]
@@ -42,18 +43,16 @@ def neighbour_filter(points, radius, max_range, keep):
         if x * x + y * y + z * z > m2:
             n_far += 1
             continue
-        if have_last:
-            dx = x - lx
-            dy = y - ly
-            dz = z - lz
-            if dx * dx + dy * dy + dz * dz < r2:
-                continue
+        dx = x - lx
+        dy = y - ly
+        dz = z - lz
+        if dx * dx + dy * dy + dz * dz < r2:
+            continue
         keep[n_kept] = i
         n_kept += 1
         lx = x
         ly = y
         lz = z
-        have_last = True
     return n_kept, n_nonfinite, n_far
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["Scene", "closed_room", "open_place", "person", "table"]
+__all__ = ["Scene", "building", "closed_room", "open_place", "person", "table"]
 
 
 @dataclass
@@ -262,3 +262,29 @@ def open_place() -> Scene:
     bt, ct = table(2.23, -0.37, 3.37, 0.43, 0.9)
     return Scene(np.concatenate([b1, b2, bt]), np.concatenate([c1, c2, ct]), name="open place",
                  table_top=(2.23, -0.37, 3.37, 0.43, 0.9))
+
+
+def building(size: float = 20.0, height: float = 2.4) -> Scene:
+    """A building-sized scene: ``size × size`` metres of rooms (a 4 × 4 grid of 5 m rooms with
+    doorways), walls 2.4 m high, and some furniture; no ceiling. For the memory and speed
+    comparison with OctoMap."""
+    half = size / 2.0
+    t = 0.1
+    boxes = _walls(-half, -half, half, half, height, t)
+    n = 4
+    step = size / n
+    door = 1.0
+    for k in range(1, n):
+        c = -half + k * step
+        for m in range(n):  # wall segments between rooms, each with a door in the middle
+            lo, hi = -half + m * step, -half + (m + 1) * step
+            mid = 0.5 * (lo + hi)
+            for a, b in ((lo, mid - door / 2), (mid + door / 2, hi)):
+                boxes.append((c - t / 2, a, 0.0, c + t / 2, b, height))   # along y
+                boxes.append((a, c - t / 2, 0.0, b, c + t / 2, height))   # along x
+    rng = np.random.default_rng(7)
+    for _ in range(24):
+        x, y = rng.uniform(-half + 0.6, half - 0.6, 2)
+        w, d = rng.uniform(0.3, 1.0, 2)
+        boxes.append((x, y, 0.0, x + w, y + d, float(rng.uniform(0.4, 1.8))))
+    return Scene(np.array(boxes), name="building")

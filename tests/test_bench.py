@@ -1,0 +1,53 @@
+"""The bench command's plumbing (its timings are measured, never asserted)."""
+
+import builtins
+
+import numpy as np
+
+from baywindow import bench
+from baywindow.grids import _kernels as K
+
+
+def test_reference_is_found_from_the_source_tree():
+    ref = bench.load_reference()
+    assert ref is not None and hasattr(ref, "bay_insert_vectorised")
+
+
+def test_vectorised_reference_insert_agrees_with_the_kernel():
+    from baywindow import LocalMapConfig, SlidingBayWindowMap
+    from baywindow.synthetic import sequential_cloud
+
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    pts = sequential_cloud(20_000, noise=0.01)
+    bay.insert(pts)
+    elev = bench.load_reference().bay_insert_vectorised(bay, pts)
+    same = np.isfinite(elev) == np.isfinite(bay.elevation_layer)
+    assert same.all()  # the same cells; values may differ only where two readings tie
+    close = np.isclose(elev, bay.elevation_layer, atol=1e-6, equal_nan=True)
+    assert close.mean() > 0.99
+
+
+def test_octomap_rows_skip_cleanly_without_octomap(monkeypatch):
+    real = builtins.__import__
+
+    def no_octomap(name, *args, **kwargs):
+        if name == "octomap":
+            raise ImportError("no octomap here")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_octomap)
+    rows = bench.octomap_rows(quick=True)
+    assert len(rows) == 1 and "skipped" in rows[0].note
+
+
+def test_table_formats_every_column():
+    rows = [bench.Row("insert", 0.1, 1.2e-5, 5.6e7, 12.0, "3× faster", "31.7 KB", "note")]
+    text = bench.table(rows)
+    assert "| insert (note) | 10 cm | 12.0 µs | 56.0 M/s | 12× | 3× faster | 31.7 KB |" in text
+
+
+def test_neighbour_filter_keeps_the_first_point():
+    pts = np.array([[1.0, 0.0, 0.0], [1.01, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    keep = np.empty(3, dtype=np.int64)
+    assert K.neighbour_filter(pts, 0.05, 30.0, keep) == (2, 0, 0)
+    assert keep[:2].tolist() == [0, 2]
