@@ -12,6 +12,10 @@ Verbs:
 * ``baywindow replay BAG [--config FILE] [--out DIR] [topics…]`` — run the Mapper on a ROS 1
   or ROS 2 bag and write the same outputs as the demo, plus the maps as map files and point
   clouds.
+* ``baywindow run --hokuyo URL --can INTERFACE:CHANNEL [--node-id N] --config FILE
+  [--duration S] [--emulate]`` — map live with a Hokuyo and the EPOS2 sweep motor (a
+  stationary robot), and write the same outputs as the demo; ``--emulate`` runs it against the
+  URG emulator and a virtual EPOS2 over the simulated closed room, faster than real time.
 * ``baywindow export MAPFILE [--pcd F] [--ply F] [--map-server STEM]`` — a saved map as point
   clouds, and a global map's occupancy as a map-server pair.
 * ``baywindow bench [--full]`` — speed and memory in one table, against the numpy reference,
@@ -208,6 +212,59 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(quick=not args.full)
 
 
+def _run(args: argparse.Namespace) -> int:
+    import math
+
+    import canopen
+
+    from .hw.epos2 import Epos2, Epos2Error
+    from .hw.hokuyo import Hokuyo, HokuyoError
+    from .live import EmulatedRig, run_live
+    from .motion.sweep import sweep_limits
+
+    config = Config.from_yaml(args.config) if args.config else Config()
+    rig = None
+    if args.emulate:
+        from .sim.scene import closed_room
+
+        if not args.config:  # the rig's sensor sits 40 cm up, as in the demo
+            config = Config.from_dict({**config.to_dict(), "sensor": {
+                **config.sensor.to_dict(), "mount_z": 0.4}})
+        rig = EmulatedRig(closed_room(), config, channel="baywindow-run")
+        url, interface, channel, node_id = rig.url, "virtual", rig.channel, rig.node_id
+    else:
+        if not (args.hokuyo and args.can):
+            print("baywindow: run needs --hokuyo URL and --can INTERFACE:CHANNEL (or --emulate)",
+                  file=sys.stderr)
+            return 2
+        url, node_id = args.hokuyo, args.node_id
+        interface, _, channel = args.can.partition(":")
+    network = canopen.Network()
+    try:
+        network.connect(interface=interface, channel=channel)
+        lo, hi = (math.degrees(v) for v in sweep_limits(config))
+        motor = Epos2(network, node_id, limits_deg=(lo, hi), turn_time=config.motor.turn_time,
+                      acceleration_deg=config.motor.acceleration)
+        motor.enable()
+        with Hokuyo(url) as urg:
+            mapper, stats = run_live(urg, motor, config, duration=args.duration,
+                                     after_scan=rig.scan_done if rig else None)
+        motor.disable()
+    except (HokuyoError, Epos2Error, OSError) as exc:
+        print(f"baywindow: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        network.disconnect()
+        if rig is not None:
+            rig.close()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
+    print(f"{stats.scans} scans, {stats.targets} motor targets, {mapper.points} points; "
+          f"wrote {len(written)} files to {out}/")
+    return 0
+
+
 def _config(args: argparse.Namespace) -> int:
     import yaml
 
@@ -245,6 +302,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--integrate-every", type=float, default=0.5, help="seconds [0.5]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_replay)
+    p = sub.add_parser("run", help="map live with a Hokuyo and the EPOS2 sweep motor")
+    p.add_argument("--hokuyo", help="pyserial URL of the sensor (/dev/ttyACM0, socket://…)")
+    p.add_argument("--can", help="python-can INTERFACE:CHANNEL of the EPOS2 (socketcan:can0)")
+    p.add_argument("--node-id", type=int, default=1, help="the EPOS2's node id [1]")
+    p.add_argument("--config", help="YAML configuration (default: built-in defaults)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds of scans [30]")
+    p.add_argument("--emulate", action="store_true", help="against the emulators")
+    p.add_argument("--out", default="out/run", help="output folder [out/run]")
+    p.set_defaults(func=_run)
     p = sub.add_parser("export", help="a saved map as point clouds or a map-server pair")
     p.add_argument("mapfile", help="a map file (.npz) written by baywindow")
     p.add_argument("--pcd", help="write a binary PCD file")

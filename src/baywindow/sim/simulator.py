@@ -191,6 +191,31 @@ class Simulation:
         self._last_true = true_poses[-1].copy()
         return out
 
+    def cast_scan(self, theta: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Ranges of one scan (metres, 0 for no echo, noise added) for per-beam motor angles
+        ``theta`` (radians) and per-beam robot poses ``(beams, 3)`` in ``map``."""
+        sen = self.sensor
+        beta = sen.angle_min + sen.angle_increment * np.arange(sen.beams)
+        cb, sb = np.cos(beta), np.sin(beta)
+        ct, st = np.cos(theta), np.sin(theta)
+        if self.horizontal:
+            d = np.column_stack([cb * ct, sb, -cb * st])
+        else:
+            d = np.column_stack([cb * ct, cb * st, -sb])
+        cy, sy = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        dirs = np.column_stack([cy * d[:, 0] - sy * d[:, 1], sy * d[:, 0] + cy * d[:, 1],
+                                d[:, 2]])
+        origins = np.column_stack([
+            poses[:, 0] + cy * self.mount[0] - sy * self.mount[1],
+            poses[:, 1] + sy * self.mount[0] + cy * self.mount[1],
+            np.full(sen.beams, self.mount[2] + self.config.global_map.base_height)])
+        rho = self.scene.cast(origins, dirs, sen.range_max)
+        if sen.noise > 0.0:
+            rho = rho * (1.0 + sen.noise * self.rng.standard_normal(sen.beams))
+        rho[~np.isfinite(rho) | (rho > sen.range_max)] = 0.0  # error code 0: no echo
+        rho[(rho > 0.0) & (rho < sen.range_min)] = 0.001      # too close: code 1
+        return rho
+
     def frames(self, duration: float | None = None) -> Iterator[Frame]:
         """The scans of ``duration`` seconds (default: the path's duration plus one second)."""
         sen = self.sensor
@@ -198,31 +223,12 @@ class Simulation:
             duration = self.path.duration + 1.0
         n_scans = int(math.floor(duration / sen.scan_time + 1e-9))
         beams = np.arange(sen.beams)
-        beta = sen.angle_min + sen.angle_increment * beams
-        cb, sb = np.cos(beta), np.sin(beta)
-        base_h = self.config.global_map.base_height
         for k in range(n_scans):
             stamp = k * sen.scan_time
             t = stamp + beams * sen.time_increment
             theta = self.sweep.angle(t)
-            ct, st = np.cos(theta), np.sin(theta)
-            if self.horizontal:
-                d = np.column_stack([cb * ct, sb, -cb * st])
-            else:
-                d = np.column_stack([cb * ct, cb * st, -sb])
             poses = self.path.pose(t)
-            cy, sy = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-            dirs = np.column_stack([cy * d[:, 0] - sy * d[:, 1], sy * d[:, 0] + cy * d[:, 1],
-                                    d[:, 2]])
-            origins = np.column_stack([
-                poses[:, 0] + cy * self.mount[0] - sy * self.mount[1],
-                poses[:, 1] + sy * self.mount[0] + cy * self.mount[1],
-                np.full(sen.beams, self.mount[2] + base_h)])
-            rho = self.scene.cast(origins, dirs, sen.range_max)
-            if sen.noise > 0.0:
-                rho = rho * (1.0 + sen.noise * self.rng.standard_normal(sen.beams))
-            rho[~np.isfinite(rho) | (rho > sen.range_max)] = 0.0  # error code 0: no echo
-            rho[(rho > 0.0) & (rho < sen.range_min)] = 0.001      # too close: code 1
+            rho = self.cast_scan(theta, poses)
             scan = LaserScan(ranges=rho, angle_min=sen.angle_min,
                              angle_increment=sen.angle_increment,
                              time_increment=sen.time_increment, range_min=sen.range_min,

@@ -1,0 +1,38 @@
+"""The live loop against the emulators: `baywindow run --emulate` for 30 s of emulated time
+maps the emulated scene as the simulator does."""
+
+import subprocess
+import sys
+
+from baywindow import Config, Mapper
+from baywindow.io import load_map
+from baywindow.sim import URG04LX, Simulation, closed_room
+
+
+def test_run_emulate_maps_the_scene_like_the_simulator(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "baywindow.cli", "run", "--emulate",
+                          "--duration", "30", "--out", str(tmp_path)],
+                         capture_output=True, text=True, check=False, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "301 scans" in res.stdout
+    live = load_map(tmp_path / "global_map.npz").occupancy()
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
+    sim = Simulation(closed_room(), cfg, sensor=URG04LX(noise=0.01))
+    m = Mapper(cfg)
+    for f in sim.frames(30.0):
+        m.process(f.scan, (f.motor_angles[0], f.motor_angles[-1]), f.odom_first, f.odom_last)
+    m.integrate()
+    own = m.global_map.occupancy()
+    both = (own >= 0) & (live >= 0)
+    assert both.sum() > 200
+    assert (own[both] == live[both]).mean() >= 0.9
+    a, b = (own == 100) & both, (live == 100) & both
+    assert (a & b).sum() / (a | b).sum() >= 0.7
+    for name in ("occupancy.pgm", "local_map.npz", "local.pcd"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+def test_run_without_devices_says_what_it_needs(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "baywindow.cli", "run", "--out", str(tmp_path)],
+                         capture_output=True, text=True, check=False)
+    assert res.returncode == 2 and "--hokuyo" in res.stderr
