@@ -155,3 +155,14 @@ def test_unknown_object_is_a_typed_error(rig):
     with pytest.raises(Epos2Error, match="0x1234"):
         motor._read(0x1234)
     assert np.isfinite(motor.position_deg)
+
+
+def test_sdo_abort_from_the_drive_is_a_typed_error(rig):
+    motor, drive, _ = rig
+
+    def abort(index, subindex, od):
+        raise canopen.SdoAbortedError(0x06020000)  # "object does not exist", from the drive
+
+    drive.node._read_callbacks.insert(0, abort)  # before the drive's own answer
+    with pytest.raises(Epos2Error, match="0x6041"):
+        _ = motor.statusword

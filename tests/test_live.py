@@ -36,3 +36,17 @@ def test_run_without_devices_says_what_it_needs(tmp_path):
     res = subprocess.run([sys.executable, "-m", "baywindow.cli", "run", "--out", str(tmp_path)],
                          capture_output=True, text=True, check=False)
     assert res.returncode == 2 and "--hokuyo" in res.stderr
+
+
+def test_examples_run_against_the_emulators(tmp_path):
+    from pathlib import Path
+
+    ex = Path(__file__).resolve().parents[1] / "examples"
+    res = subprocess.run([sys.executable, str(ex / "sweep_motor.py"), "--emulate", "--seconds",
+                          "2"], capture_output=True, text=True, check=False, timeout=120)
+    assert res.returncode == 0 and "target" in res.stdout, res.stderr
+    res = subprocess.run([sys.executable, str(ex / "live_mapping.py"), "--emulate", "--seconds",
+                          "3", "--out", str(tmp_path)], capture_output=True, text=True,
+                         check=False, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "occupied cells" in res.stdout and (tmp_path / "global_map.npz").exists()

@@ -21,10 +21,10 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..scan import LaserScan
-from .scip import ScipError, checksum, decode, decode_block
+from .scip import ScipError, checksum, decode, decode_block  # checksum, decode: public helpers
 
 __all__ = ["Hokuyo", "HokuyoDisconnected", "HokuyoError", "HokuyoProtocolError",
-           "HokuyoTimeout"]
+           "HokuyoTimeout", "checksum", "decode"]
 
 
 class HokuyoError(Exception):
