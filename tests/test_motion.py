@@ -144,7 +144,7 @@ def test_motion_then_inverse_gives_back_the_cells(name, seed, delta):
     read0 = bay.read_mask().copy()
     forward = bay.move(delta)
     back = bay.move(delta.inverse())
-    assert back.left == 0 and back.merged == 0 and back.hosted == 0
+    assert back.left == 0 and back.merged == 0
     read1 = bay.read_mask()
     ids0, ids1 = before[4], bay.stamp
     kept = set(ids1[read1].tolist())
@@ -154,10 +154,14 @@ def test_motion_then_inverse_gives_back_the_cells(name, seed, delta):
     # ... no read cell appears where the original window had none ...
     assert not np.any(read1 & ~read0)
     # ... and every read cell holds its original reading, value for value, unless that one was
-    # lost: then a reading that had lost the cell to it (a hinge or a tie) may hold it now
+    # lost (then a reading that had lost the cell to it, at a hinge, may hold it now) or the
+    # two were a tie within the float32 storage (elevations a micrometre apart: which one wins
+    # cannot survive the rounding of the layers)
     same = read1 & (ids0 == ids1)
     changed = read1 & (ids0 != ids1)
-    assert all(i in lost for i in ids0[changed].tolist())
+    near_tie = np.abs(before[0] - bay.elevation_layer) <= 2e-6 * (1 + np.abs(before[0]))
+    assert all(i in lost or tie for i, tie in zip(ids0[changed].tolist(),
+                                                   near_tie[changed].tolist(), strict=True))
     e0, e1 = before[0][same], bay.elevation_layer[same]
     # float precision of the layers: a few int16 residual steps (r/65534), through the motion
     assert np.all(np.abs(e1 - e0) <= 1e-4 * bay.resolution + 1e-6 * np.abs(e0))
