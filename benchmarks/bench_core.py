@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
-import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
@@ -27,49 +25,14 @@ from baywindow import (
     Pose2D,
     SlidingBayWindowMap,
 )
+from baywindow.bench import full_window, median_time
+from baywindow.bench import time_move as _time_move
 from baywindow.synthetic import sequential_cloud
 
 
 def timeit(fn, repeat: int, number: int = 1) -> float:
     """Median seconds per call over ``repeat`` rounds of ``number`` calls (after a warm-up)."""
-    fn()
-    rounds = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        rounds.append((time.perf_counter() - t0) / number)
-    return statistics.median(rounds)
-
-
-def full_window(config: LocalMapConfig) -> SlidingBayWindowMap:
-    """A window with every cell read: one point per cell, 30 cm in front of its pane."""
-    bay = SlidingBayWindowMap(config)
-    pts = []
-    for pane in bay.panes:
-        for i in range(bay.rows):
-            for j in range(bay.cols):
-                q = bay.position_of(pane.name, i, j)
-                dist = -pane.normal @ pane.origin
-                pts.append(np.array([q[0], q[1], 0.0]) * (dist - 0.3) / dist + [0, 0, q[2]])
-    for p in pts:  # one insert per point, so the neighbour filter keeps them all
-        bay.insert(p[None, :])
-    assert bay.read_count == 3 * bay.rows * bay.cols, bay.read_count
-    return bay
-
-
-def _time_move(bay: SlidingBayWindowMap, delta: Pose2D, repeat: int) -> float:
-    """Median seconds of ``bay.move(delta)`` from the same full state each time."""
-    names = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
-    saved = [getattr(bay, n).copy() for n in names]
-    times = []
-    for _ in range(repeat + 1):
-        for n, a in zip(names, saved, strict=True):
-            getattr(bay, n)[...] = a
-        t0 = time.perf_counter()
-        bay.move(delta)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times[1:])
+    return median_time(fn, repeat, number)
 
 
 def main() -> None:
