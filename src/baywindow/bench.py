@@ -44,9 +44,13 @@ class Row:
 
 
 def load_reference():
-    """``tests/reference.py`` of the source tree, or ``None`` when not run from a clone."""
-    path = Path(__file__).resolve().parents[2] / "tests" / "reference.py"
-    if not path.exists():
+    """``tests/reference.py`` of the source tree (beside an editable install) or of the
+    current directory (a clone), or ``None`` when neither has it."""
+    for folder in (Path(__file__).resolve().parents[2], Path.cwd()):
+        path = folder / "tests" / "reference.py"
+        if path.exists():
+            break
+    else:
         return None
     spec = importlib.util.spec_from_file_location("baywindow_reference", path)
     mod = importlib.util.module_from_spec(spec)
