@@ -262,3 +262,19 @@ def test_export_and_bad_map_files_from_the_command_line(tmp_path):
         assert res.returncode == 2
         line = res.stderr.strip()
         assert "\n" not in line and str(bad) in line and why in line, line
+
+
+@pytest.mark.parametrize("ros1", [False, True])
+def test_baywindow_replay_gives_the_direct_runs_global_map(tmp_path, ros1):
+    """A bag written with rosbags' own writer from a simulated run, replayed by the
+    `baywindow replay` command: the global map it saves is the direct run's, bit for bit."""
+    frames = simulated_frames()
+    bag = write_bag(tmp_path / ("run.bag" if ros1 else "run"), frames, ros1=ros1)
+    cfg = tmp_path / "c.yaml"
+    CFG.to_yaml(cfg)
+    res = _cli("replay", str(bag), "--config", str(cfg), "--out", str(tmp_path / "out"),
+               "--no-progress")
+    assert res.returncode == 0, res.stderr
+    replayed = load_map(tmp_path / "out" / "global_map.npz")
+    direct = direct_run(frames).global_map
+    assert maps_equal(replayed, direct)
