@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from baywindow import Config, LocalMapConfig, Pose2D, SlidingBayWindowMap
-from baywindow.synthetic import closed_room, sequential_cloud
+from baywindow.synthetic import compact_room, sequential_cloud
 
 METHODS = (
     ("transform, error correction, gap repair", "transform", True, True),
@@ -66,7 +66,7 @@ def rotation_experiment(name: str, method: str, error_compensation: bool, gap_re
                             "compensation": method, "error_compensation": error_compensation,
                             "gap_repair": gap_repair})
     if cloud is None:
-        cloud = sequential_cloud(300_000, noise=0.0, room=closed_room())
+        cloud = sequential_cloud(300_000, noise=0.0, room=compact_room())
     # the truth is the exact readings (residuals on), whatever the method keeps
     exact_cfg = LocalMapConfig(**{**cfg.to_dict(), "error_compensation": True})
     exact = SlidingBayWindowMap(exact_cfg)
@@ -104,7 +104,7 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=0.5, help="turn rate, rad/s [0.5]")
     ap.add_argument("--resolution", type=float, default=0.1, help="local map resolution [0.1]")
     args = ap.parse_args()
-    cloud = sequential_cloud(300_000, noise=0.0, room=closed_room())
+    cloud = sequential_cloud(300_000, noise=0.0, room=compact_room())
     print(f"Rotation test: 90° left in place at {args.rate} rad/s, odometry at 10 Hz "
           f"({args.rate * 0.1:.3f} rad per step), {args.resolution * 100:g} cm window, "
           "synthetic closed room (walls 3.8 m away)")

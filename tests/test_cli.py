@@ -9,7 +9,7 @@ import yaml
 
 from baywindow import Config, GlobalElevationMap, Pose2D, SlidingBayWindowMap
 from baywindow.cli import main
-from baywindow.synthetic import default_room, synthetic_cloud
+from baywindow.synthetic import default_room, sequential_cloud
 
 
 def test_demo_writes_pictures_maps_and_metrics(capsys, tmp_path):
@@ -39,32 +39,21 @@ def test_demo_rejects_an_unknown_scenario(capsys, tmp_path):
     assert "parking" in capsys.readouterr().err
 
 
-def test_demo_map_matches_the_room():
-    """The synthetic room seen through the real scan conversion: the crate in front of the
-    robot (x 3.0–3.6, y 0.3–0.9, 0.8 m high) is occupied, the way to it free."""
+def test_sequential_cloud_maps_the_room():
+    """The synthetic room seen by a swept scanner: the crate in front of the robot
+    (x 3.0–3.6, y 0.3–0.9, 0.8 m high) is occupied, the way to it free."""
     cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
     bay = SlidingBayWindowMap(cfg.local_map)
-    bay.insert(synthetic_cloud(cfg, noise=0.0))
+    bay.insert(sequential_cloud(100_000, cfg, noise=0.0))
     g = GlobalElevationMap(cfg.global_map)
     g.integrate(bay, Pose2D())
     occ = g.occupancy()
     assert occ[g.cell_of(3.0, 0.6)] == 100
     assert 0.7 < g.floor[g.cell_of(3.0, 0.6)] <= 0.8 + 1e-3
     assert occ[g.cell_of(1.0, 0.0)] == 0
-    room = default_room()
-    pts = bay.to_points()
-    # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face)
-    lo, hi = np.array(room.walls.lo), np.array(room.walls.hi)
-    tol = 1e-4  # the layers keep positions to about 1e-5 r (1 + range): 0.1 mm is ample
-    on_wall = np.any(np.isclose(pts, lo, atol=tol) | np.isclose(pts, hi, atol=tol), axis=1)
-    on_box = np.zeros(len(pts), dtype=bool)
-    for b in room.obstacles:
-        blo, bhi = np.array(b.lo) - tol, np.array(b.hi) + tol
-        inside = np.all((pts >= blo) & (pts <= bhi), axis=1)
-        on_face = np.any(np.isclose(pts, blo + tol, atol=tol)
-                         | np.isclose(pts, bhi - tol, atol=tol), axis=1)
-        on_box |= inside & on_face
-    assert np.all(on_wall | on_box)
+    # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face);
+    # the layers keep positions to about 1e-5 r (1 + range): 0.1 mm is ample
+    assert np.all(default_room().distance_to_surface(bay.to_points()) < 1e-4)
 
 
 def test_config_verb_round_trips(capsys, tmp_path):

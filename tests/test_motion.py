@@ -330,10 +330,10 @@ def test_rotation_experiment_meets_its_targets():
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from baywindow.synthetic import closed_room, sequential_cloud
+    from baywindow.synthetic import compact_room, sequential_cloud
     from compensation import rotation_experiment
 
-    cloud = sequential_cloud(150_000, noise=0.0, room=closed_room())
+    cloud = sequential_cloud(150_000, noise=0.0, room=compact_room())
     best = rotation_experiment("repair", "transform", True, True, cloud=cloud)
     assert best.rms_res < 0.1
     assert best.empty_columns == 0

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from .config import Config
-from .geometry import Pose2D, wrap_angle
+from .geometry import Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from .scan import LaserScan, scan_to_points
 
@@ -81,7 +81,6 @@ class Mapper:
         self.points = 0
         self._last_integration: float | None = None
         self._last_stamp: float | None = None
-        self.dropped_scans = 0
 
     def process(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
                 odom_first: Pose2D, odom_last: Pose2D) -> int:
@@ -134,8 +133,3 @@ class Mapper:
         st = self._last_stamp if stamp is None else stamp
         self._last_integration = st
         return self.global_map.integrate(self.local, self.pose, stamp=st or 0.0)
-
-    @property
-    def heading(self) -> float:
-        """Current yaw in ``map``, radians (0 before the first scan)."""
-        return wrap_angle(self.pose.yaw) if self.pose is not None else 0.0

@@ -108,9 +108,7 @@ def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, mo
     k = 0
     for i in range(n):
         rho = ranges[i]
-        if not (rho >= range_min and rho <= range_max):  # False for NaN
-            continue
-        if not math.isfinite(rho):
+        if not (rho >= range_min and rho <= range_max):  # False for NaN; inf > range_max
             continue
         beta = angle_min + angle_increment * i
         theta = motor[i]

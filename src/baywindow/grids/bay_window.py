@@ -221,32 +221,23 @@ class SlidingBayWindowMap:
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"point = {point!r}: expected three finite coordinates")
         x, y, z = p
-        r = self.resolution
-        i = int(np.floor((z - self.config.map_elevation) / r + 0.5 * (self.rows - 1) + 0.5))
+        inv_r = 1.0 / self.resolution
+        i = int(np.floor((z - self.config.map_elevation) * inv_r + 0.5 * (self.rows - 1) + 0.5))
         if not 0 <= i < self.rows:
             return []
         out = []
-        for k, pane in enumerate(self.panes):
-            lo, hi = pane.edge_lo, pane.edge_hi
-            if lo[0] * y - lo[1] * x < 0.0 or x * hi[1] - y * hi[0] < 0.0:
-                continue
-            c = self._project(k, x, y)
-            if c is None:
-                continue
-            j = int(np.floor(c / r + 0.5 * (self.cols - 1) + 0.5))
-            if 0 <= j < self.cols:
+        for k in range(3):  # the kernels' own rule, so the two can never disagree
+            j, _tc, _h = K._pane_column(self._geom, k, float(x), float(y), inv_r,
+                                        0.5 * (self.cols - 1), self.cols)
+            if j >= 0:
                 out.append((PANE_NAMES[k], i, j))
         return out
 
     def _project(self, k: int, x: float, y: float) -> float | None:
         """Column coordinate (metres from the pane centre) where the ray from the robot
         through ``(x, y)`` meets pane ``k``, or ``None`` at or behind the robot."""
-        g = self._geom[k]
-        d = g[11]
-        den = -(x * g[5] + y * g[6])
-        if not den > 1e-12 * d:
-            return None
-        return float((x * g[3] + y * g[4]) * (d / den) - g[12])
+        ok, c, _h = K._project(self._geom, k, float(x), float(y))
+        return float(c) if ok else None
 
     def cell_of(self, point: object) -> tuple[str, int, int] | None:
         """The ``(pane, row, col)`` a ``base_link`` point is assigned to, or ``None``.

@@ -24,7 +24,6 @@ its scene, maps with the real :class:`~baywindow.Mapper`, and scores the result:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -37,7 +36,7 @@ from ..config import Config
 from ..geometry import Pose2D
 from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from ..mapper import Mapper
-from ..motion.sweep import sweep_limits
+from ..motion.sweep import ProfileMotion, sweep_limits
 from .scene import Scene, closed_room, open_place
 from .simulator import URG04LX, Path, Simulation
 
@@ -179,15 +178,10 @@ SCENARIOS = ("reconstruction", "ceiling", "rotation", "navigation", "hwindow", "
 
 
 def _sweep_time(config: Config) -> float:
-    """Seconds for one sweep from the low limit to the high one."""
+    """Seconds for one sweep from the low limit to the high one (and a scan)."""
     lo, hi = sweep_limits(config)
-    vel = 2.0 * math.pi / config.motor.turn_time
-    acc = math.radians(config.motor.acceleration)
-    dist = hi - lo
-    t_acc = vel / acc
-    if acc * t_acc * t_acc >= dist:
-        return 2.0 * math.sqrt(dist / acc) + 0.1
-    return 2.0 * t_acc + (dist - acc * t_acc * t_acc) / vel + 0.1
+    return ProfileMotion(lo, hi, 2.0 * math.pi / config.motor.turn_time,
+                         math.radians(config.motor.acceleration)).duration + 0.1
 
 
 # ------------------------------------------------------------------------------------ scoring
@@ -342,8 +336,3 @@ def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = 
         metrics["rotation_iou"] = round(_iou(before == 100, after == 100, both), 4)
     return Result(setting, metrics, mapper, true_pose, truth, ideal, seconds,
                   total * 0.1)
-
-
-def replace(setting: Setting, **changes: Any) -> Setting:
-    """A copy of a setting with some fields changed."""
-    return dataclasses.replace(setting, **changes)
