@@ -25,6 +25,10 @@ def neighbour_filter(points, radius, max_range, keep):
     """
     r2 = radius * radius
     m2 = max_range * max_range
+    # one rarely taken branch catches NaN, inf and far points together (q is NaN or inf for a
+    # non-finite point, and never ≤ the largest double); three isfinite tests on every point
+    # cost a fifth of the loop
+    m2_fast = min(m2, 1.7976931348623157e308)
     n_kept = 0
     n_nonfinite = 0
     n_far = 0
@@ -37,12 +41,14 @@ def neighbour_filter(points, radius, max_range, keep):
         x = points[i, 0]
         y = points[i, 1]
         z = points[i, 2]
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
-            n_nonfinite += 1
-            continue
-        if x * x + y * y + z * z > m2:
-            n_far += 1
-            continue
+        q = x * x + y * y + z * z
+        if not q <= m2_fast:
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                n_nonfinite += 1
+                continue
+            if q > m2:
+                n_far += 1
+                continue
         dx = x - lx
         dy = y - ly
         dz = z - lz
