@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from baywindow import Config, LocalMapConfig, Pose2D, SlidingBayWindowMap
+from baywindow.grids.bay_window import LOCAL_STAMP_TICK
 from baywindow.synthetic import compact_room, sequential_cloud
 
 METHODS = (
@@ -45,12 +46,17 @@ class Result:
     moves: int
 
 
-def tag_readings(bay: SlidingBayWindowMap) -> np.ndarray:
-    """Stamp every read cell with its own identifier; return the readings, by identifier."""
-    i, k, j = np.nonzero(bay.read_mask())
-    assert len(i) < 65536
-    bay.stamp[i, k, j] = np.arange(len(i))
-    return bay.to_points()  # storage order: the same order as np.nonzero
+def carry_identifiers(bay: SlidingBayWindowMap) -> None:
+    """Give the window an int64 stamp layer with its epoch at 0 s, so that a stamp can carry
+    an identifier through the moves (the kernels take a stamp layer of any integer dtype;
+    the window's own uint8 layer holds only 256 ticks)."""
+    bay.stamp = bay.stamp.astype(np.int64)
+    bay.stamp_epoch = 0.0
+
+
+def identifiers(stamps: np.ndarray) -> np.ndarray:
+    """The identifiers that :func:`carry_identifiers` lets ``to_points`` return as seconds."""
+    return np.rint(stamps / LOCAL_STAMP_TICK).astype(np.int64)
 
 
 def filled_columns(bay: SlidingBayWindowMap) -> np.ndarray:
@@ -71,8 +77,9 @@ def rotation_experiment(name: str, method: str, error_compensation: bool, gap_re
     exact_cfg = LocalMapConfig(**{**cfg.to_dict(), "error_compensation": True})
     exact = SlidingBayWindowMap(exact_cfg)
     exact.insert(cloud)
-    readings = tag_readings(exact)
+    readings = exact.to_points()  # storage order: the same order as np.nonzero
     bay = SlidingBayWindowMap(cfg)
+    carry_identifiers(bay)
     bay.insert(cloud)
     i, k, j = np.nonzero(bay.read_mask())
     assert np.array_equal(bay.read_mask(), exact.read_mask())
@@ -84,13 +91,14 @@ def rotation_experiment(name: str, method: str, error_compensation: bool, gap_re
         bay.move(Pose2D(0.0, 0.0, step))
     total = Pose2D(0.0, 0.0, angle)
     truth = total.inverse_transform_points(readings)
-    pts, ids = bay.to_points(return_stamps=True)
-    err = np.linalg.norm(pts - truth[ids.astype(np.int64)], axis=1) / resolution
+    pts, secs = bay.to_points(return_stamps=True)
+    ids = identifiers(secs)
+    err = np.linalg.norm(pts - truth[ids], axis=1) / resolution
     # the readings a perfect compensation would still hold, and the columns they fill
     ideal = SlidingBayWindowMap(exact_cfg)
     ideal.insert(truth)
     inside = np.flatnonzero([bool(bay.cells_of(p)) for p in truth])
-    kept_ids = np.unique(ids.astype(np.int64))
+    kept_ids = np.unique(ids)
     kept = len(np.intersect1d(kept_ids, inside)) / max(1, len(inside))
     stale = len(np.setdiff1d(kept_ids, inside))
     empty = int(np.count_nonzero(filled_columns(ideal) & ~filled_columns(bay)))

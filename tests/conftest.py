@@ -18,14 +18,19 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def float_tol(resolution: float, points: np.ndarray) -> np.ndarray:
-    """Tolerance of "exact up to float precision" for positions rebuilt from the layers.
+    """Tolerance of "exact up to the storage precision" for positions rebuilt from the layers.
 
     Per coordinate: the float32 elevation (≈ 6e-8 relative, so 2e-7·|p|) and the int16 column
     residual (a step of r/65534, carried out along the ray from the robot by the factor
-    (D − h)/D ≤ |p| / D, D ≥ 1 m here: so 1e-5·r·(1 + |p|)), |p| the point's distance in metres.
+    (D − h)/D ≤ |p| / D, D ≥ 1 m here: so 1e-5·r·(1 + |p|)), |p| the point's distance in metres;
+    in z also one step of the int8 row residual, r/254 (half a step of rounding, a whole one at
+    a cell edge, where it is clamped inside; a fixed error, set at insert: a
+    height never changes under planar motion, so no move adds to it).
     """
     dist = np.linalg.norm(points, axis=-1, keepdims=True)
-    return 1e-5 * resolution * (1.0 + dist) + 2e-7 * (np.abs(points) + dist)
+    tol = 1e-5 * resolution * (1.0 + dist) + 2e-7 * (np.abs(points) + dist)
+    tol[..., 2] += resolution / 254.0
+    return tol
 
 
 @pytest.fixture

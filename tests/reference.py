@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 RESIDUAL_SCALE = 65534.0
+ROW_RESIDUAL_SCALE = 254.0
 UNKNOWN_MM = -32768
 
 
@@ -76,9 +77,9 @@ def bay_insert(bay, points, stamp_tick=0):
     shape = (bay.rows, 3, bay.cols)
     elev = np.full(shape, np.nan, dtype=np.float32)
     rc = np.zeros(shape, dtype=np.int16)
-    rr = np.zeros(shape, dtype=np.int16)
+    rr = np.zeros(shape, dtype=np.int8)
     flags = np.zeros(shape, dtype=np.uint8)
-    stamp = np.zeros(shape, dtype=np.uint16)
+    stamp = np.zeros(shape, dtype=np.uint8)
     best = closest_wins(bay, cand, stored_float32=True, ties_by_centre=bay.has_residuals)
     order = []
     for (i, k, j), (h, q_c, q_r, m) in sorted(best.items()):
@@ -97,6 +98,11 @@ def quantise(frac):
     return int(min(max(round(frac * RESIDUAL_SCALE), -32766), 32766))
 
 
+def quantise_row(frac):
+    """Offset from a cell centre (cells) → int8 row residual steps, one step inside the edge."""
+    return int(min(max(round(frac * ROW_RESIDUAL_SCALE), -126), 126))
+
+
 def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
     """Per cell, in the order the candidates come, the one that wins it: the largest h; h
     within 1e-5·r (plus the float32 rounding of the held value) is a tie, won by the one
@@ -106,7 +112,7 @@ def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
     best = {}
     for row in cand[np.argsort(cand[:, 0], kind="stable")]:
         key = (int(row[2]), int(row[1]), int(row[3]))
-        h, q_c, q_r = row[4], quantise(row[5]), quantise(row[6])
+        h, q_c, q_r = row[4], quantise(row[5]), quantise_row(row[6])
         if key in best:
             old = best[key]
             old_h = float(np.float32(old[0])) if stored_float32 else old[0]
@@ -114,7 +120,9 @@ def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
             if h - old_h <= tie:
                 if h - old_h < -tie or not ties_by_centre:
                     continue
-                if not (abs(q_c) + abs(q_r), q_r, q_c) < (abs(old[1]) + abs(old[2]), old[2],
+                # a row step weighs 258 column steps (65534 / 254, rounded)
+                if not (abs(q_c) + 258 * abs(q_r), q_r, q_c) < (abs(old[1]) + 258 * abs(old[2]),
+                                                                old[2],
                                                           old[1]):
                     continue
         best[key] = (h, q_c, q_r, int(row[0]))
@@ -132,7 +140,7 @@ def bay_to_points(bay, which=1):
     v = i - 0.5 * (bay.rows - 1)
     if bay.has_residuals:
         c = c + bay.res_col[i, k, j] / RESIDUAL_SCALE
-        v = v + bay.res_row[i, k, j] / RESIDUAL_SCALE
+        v = v + bay.res_row[i, k, j] / ROW_RESIDUAL_SCALE
     c, v = c * bay.resolution, v * bay.resolution
     h = bay.elevation_layer[i, k, j].astype(np.float64)
     dist = -np.sum(n * o, axis=1)[k]
@@ -238,7 +246,7 @@ def bay_move_plain(bay, dx, dy, dyaw):
     shape = (bay.rows, 3, bay.cols)
     elev = np.full(shape, np.nan, dtype=np.float32)
     flags = np.zeros(shape, dtype=np.uint8)
-    stamp = np.zeros(shape, dtype=np.uint16)
+    stamp = np.zeros(shape, dtype=bay.stamp.dtype)
     for (i, k, j), (h, _, _, m) in closest_wins(bay, cand, stored_float32=False,
                                                 ties_by_centre=True).items():
         elev[i, k, j] = h

@@ -60,7 +60,7 @@ def test_hand_worked_cells(bay, point, cells, elevations):
     assert bay.read_count == len(cells)
     if cells:
         back = bay.to_points()
-        assert np.allclose(back, point, atol=1e-5)
+        assert np.all(np.abs(back - point) <= float_tol(bay.resolution, np.array([point])))
 
 
 def test_closest_reading_wins_then_next_insert_overwrites(bay):
@@ -78,10 +78,11 @@ def test_closest_reading_wins_then_next_insert_overwrites(bay):
 def test_table4_sizes_and_memory(res, cells, dissertation_kb):
     bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
     assert bay.shape == (cells, 3, cells)
-    assert bay.nbytes == 3 * cells * cells * 11
-    assert bay.nbytes < dissertation_kb * 1000  # smaller while holding five layers, not three
+    assert bay.nbytes == 3 * cells * cells * 9
+    # at most 75 % of table 4 while holding five layers, not three (the benchmark issue)
+    assert bay.nbytes <= 0.75 * dissertation_kb * 1000
     no_res = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, error_compensation=False))
-    assert no_res.nbytes == 3 * cells * cells * 7 + 4  # + the two one-cell residual stand-ins
+    assert no_res.nbytes == 3 * cells * cells * 6 + 3  # + the two one-cell residual stand-ins
 
 
 def test_strip_is_right_front_left(bay):
@@ -115,8 +116,8 @@ def test_insert_matches_reference(seed, n, res, angle, residuals):
     rng = np.random.default_rng(seed)
     pts = room_like_cloud(rng, n)
     pts[rng.random(n) < 0.5] *= 0.3  # some dense runs, so the filter has work
-    bay.insert(pts, stamp=12.3)
-    elev, rc, rr, flags, stamp, winners = ref.bay_insert(bay, pts, stamp_tick=123)
+    bay.insert(pts, stamp=12.3)  # the first stamp sets the epoch: 12.25 s, so tick 0
+    elev, rc, rr, flags, stamp, winners = ref.bay_insert(bay, pts, stamp_tick=0)
     assert np.array_equal(bay.elevation_layer, elev, equal_nan=True)
     assert np.array_equal(bay.flags, flags)
     assert np.array_equal(bay.stamp, stamp)

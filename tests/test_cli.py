@@ -52,8 +52,10 @@ def test_sequential_cloud_maps_the_room():
     assert 0.7 < g.floor[g.cell_of(3.0, 0.6)] <= 0.8 + 1e-3
     assert occ[g.cell_of(1.0, 0.0)] == 0
     # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face);
-    # the layers keep positions to about 1e-5 r (1 + range): 0.1 mm is ample
-    assert np.all(default_room().distance_to_surface(bay.to_points()) < 1e-4)
+    # the layers keep positions to about 1e-5 r (1 + range) across the pane, 0.1 mm is ample,
+    # and heights to one step of the int8 row residual, r/254 (0.39 mm at 10 cm)
+    assert np.all(default_room().distance_to_surface(bay.to_points())
+                  < 1e-4 + bay.resolution / 254)
 
 
 def test_config_verb_round_trips(capsys, tmp_path):

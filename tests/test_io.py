@@ -254,10 +254,10 @@ def test_export_and_bad_map_files_from_the_command_line(tmp_path):
     with np.load(good) as npz:
         data = dict(npz)
     meta = json.loads(str(data.pop("meta")))
-    meta["version"] = 2
+    meta["version"] = 3
     newer = tmp_path / "newer.npz"
     np.savez(newer, meta=np.array(json.dumps(meta)), **data)
-    for bad, why in ((cut, "not a readable map file"), (newer, "format version 2")):
+    for bad, why in ((cut, "not a readable map file"), (newer, "format version 3")):
         res = _cli("export", str(bad), "--pcd", str(tmp_path / "x.pcd"))
         assert res.returncode == 2
         line = res.stderr.strip()

@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 import reference as ref
 from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
 from baywindow.grids import _bay_kernels as BK
+from baywindow.grids.bay_window import LOCAL_STAMP_TICK
 from conftest import float_tol
 
 LAYERS = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
@@ -49,6 +50,10 @@ def tagged(cfg: LocalMapConfig, seed: int) -> tuple[SlidingBayWindowMap, np.ndar
     """A window holding a random scene, every read cell stamped with its own identifier.
     Returns the map and the readings by identifier."""
     bay = SlidingBayWindowMap(cfg)
+    # an int64 stamp layer with its epoch at 0 s carries the identifiers through the moves
+    # (the kernels take a stamp layer of any integer dtype; the map's own holds 256 ticks)
+    bay.stamp = bay.stamp.astype(np.int64)
+    bay.stamp_epoch = 0.0
     bay.insert(scene(seed))
     i, k, j = np.nonzero(bay.read_mask())
     pts = bay.to_points()
@@ -67,8 +72,8 @@ def snapshot(bay):
 
 
 def ids_and_points(bay):
-    pts, ids = bay.to_points(return_stamps=True)
-    return ids.astype(np.int64), pts
+    pts, secs = bay.to_points(return_stamps=True)
+    return np.rint(secs / LOCAL_STAMP_TICK).astype(np.int64), pts
 
 
 seeds = st.integers(0, 2**32 - 1)

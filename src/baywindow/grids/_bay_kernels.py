@@ -17,9 +17,13 @@ Storage conventions:
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
   elevation ``h = n·(p − o)``; back again, ``p_xy = (o + c·u)_xy · (D − h) / D``;
-* rounding residuals are int16 fixed point, ``residual = q / RESIDUAL_SCALE · r`` with
-  ``|q| ≤ 32767`` covering ``[−r/2, r/2]``, measured from the cell centre of the reading's
-  **home** column; a window without residuals holds ``(1, 1, 1)`` zero arrays instead, never
+* rounding residuals are fixed point, measured from the cell centre of the reading's **home**
+  column: the column residual is int16, ``q / RESIDUAL_SCALE · r`` with ``|q| ≤ 32766``; the
+  row residual is int8, ``q / ROW_RESIDUAL_SCALE · r`` with ``|q| ≤ 126``. A point's height
+  never changes under the robot's planar motion, so the row residual is quantised once, at
+  insert, and every later re-quantisation gives the same step back: coarse steps cost a fixed
+  r/508 in z, never a drift. The column residual is re-quantised on every move, so it keeps
+  fine steps. A window without residuals holds ``(1, 1, 1)`` zero arrays instead, never
   written;
 * ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (it holds a value
   interpolated by the motion compensation, not a reading), ``HOME_PREV`` / ``HOME_NEXT`` (the
@@ -38,6 +42,10 @@ RESIDUAL_SCALE = 65534.0
 #: Residuals are stored within ±32766 steps (one step inside the cell's edge), so that a reading
 #: exactly on an edge comes back strictly inside its cell, whatever the rounding noise.
 Q_MAX = 32766.0
+ROW_RESIDUAL_SCALE = 254.0
+ROW_Q_MAX = 126.0
+#: A row step in column steps (65534 / 254, rounded), so the tie rule weighs both alike.
+ROW_WEIGHT = 258
 READ = np.uint8(1)
 DERIVED = np.uint8(2)
 HOME_PREV = np.uint8(4)
@@ -88,6 +96,12 @@ def _quantise(frac):
 
 
 @njit(cache=True, inline="always")
+def _quantise_row(frac):
+    """Offset from the cell centre, in cells (within ±0.5), → int8 row residual steps."""
+    return np.int8(min(max(round(frac * ROW_RESIDUAL_SCALE), -ROW_Q_MAX), ROW_Q_MAX))
+
+
+@njit(cache=True, inline="always")
 def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
     """Whether a new reading beats the one holding a cell: larger elevation; within ``tie``,
     the one nearer the cell centre (in residual steps), then the lower, then the one further
@@ -96,8 +110,8 @@ def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
         return True
     if dh < -tie:
         return False
-    c_new = abs(qc_new) + abs(qr_new)
-    c_old = abs(qc_old) + abs(qr_old)
+    c_new = abs(np.int64(qc_new)) + ROW_WEIGHT * abs(np.int64(qr_new))
+    c_old = abs(np.int64(qc_old)) + ROW_WEIGHT * abs(np.int64(qr_old))
     if c_new != c_old:
         return c_new < c_old
     if qr_new != qr_old:
@@ -125,7 +139,7 @@ def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
     # branch here stops LLVM from optimising the callers' loops, ten times slower)
     m = 1 if has_residuals else 0
     c = home - 0.5 * (cols - 1) + res_col[i * m, k * m, j * m] / RESIDUAL_SCALE
-    v = i - 0.5 * (rows - 1) + res_row[i * m, k * m, j * m] / RESIDUAL_SCALE
+    v = i - 0.5 * (rows - 1) + res_row[i * m, k * m, j * m] / ROW_RESIDUAL_SCALE
     c *= resolution
     v *= resolution
     h = np.float64(elevation[i, k, j])
@@ -177,7 +191,7 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
                 continue
             reached += 1
             qc = _quantise(tc - j)
-            qr = _quantise(tv - i)
+            qr = _quantise_row(tv - i)
             if flags[i, k, j] & TOUCHED:
                 old = elevation[i, k, j]
                 tie = 1e-5 * resolution + 2.4e-7 * abs(old)
@@ -406,8 +420,8 @@ def _place_homes(points, n, geom, elevation_m, resolution, rows, cols):
                     occ[i, k, j] = n_cand
                 else:
                     tie = tie_r + 2.4e-7 * abs(c_h[o])
-                    if _wins(h - c_h[o], tie, _quantise(tc - j), _quantise(tv - i),
-                             _quantise(c_tc[o] - j), _quantise(c_tv[o] - i)):
+                    if _wins(h - c_h[o], tie, _quantise(tc - j), _quantise_row(tv - i),
+                             _quantise(c_tc[o] - j), _quantise_row(c_tv[o] - i)):
                         occ[i, k, j] = n_cand
                 n_cand += 1
         if n_cand == n_before:
@@ -469,7 +483,7 @@ def _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_co
                 flags[i, k, j] = f
                 if has_residuals:
                     res_col[i, k, j] = _quantise(c_tc[c] - c_j[c])
-                    res_row[i, k, j] = _quantise(c_tv[c] - i)
+                    res_row[i, k, j] = _quantise_row(c_tv[c] - i)
 
 
 @njit(cache=True)
@@ -514,7 +528,7 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
                             flags[i, k, jd] = DERIVED
                             if has_residuals:
                                 res_col[i, k, jd] = _quantise(tc - jd)
-                                res_row[i, k, jd] = _quantise(tv - i)
+                                res_row[i, k, jd] = _quantise_row(tv - i)
                             n_derived += 1
                 last = j
     return n_derived

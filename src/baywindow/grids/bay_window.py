@@ -10,10 +10,19 @@ import numpy as np
 from ..config import LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
 from . import _bay_kernels as K
-from ._common import STAMP_TICK, InsertStats, age_ticks, check_points, stamp_array
+from ._common import InsertStats, check_points
 from ._kernels import neighbour_filter
 
 __all__ = ["MoveStats", "SlidingBayWindowMap"]
+
+#: The bay window's stamps are uint8 ticks of this many seconds after :attr:`stamp_epoch`.
+LOCAL_STAMP_TICK = 0.25
+_STAMP_TOP = 255
+#: When a stamp would pass the top tick, the epoch moves on so the newest lands here, leaving
+#: 64 ticks (16 s) before the next move; ages are exact up to this many ticks.
+_STAMP_REBASE = 191
+#: Longest ``max_age`` that :meth:`SlidingBayWindowMap.clear_older_than` can tell, seconds.
+MAX_LOCAL_AGE = _STAMP_REBASE * LOCAL_STAMP_TICK
 
 
 @dataclass(frozen=True)
@@ -64,18 +73,21 @@ class SlidingBayWindowMap:
     layer          dtype   meaning
     ============== ======= =====================================================================
     ``elevation``  float32 elevation ``h``, metres; NaN where the cell holds nothing
-    ``res_col``    int16   column rounding residual, fixed point over ``[−r/2, r/2]``
-    ``res_row``    int16   row (vertical) rounding residual, same encoding
+    ``res_col``    int16   column rounding residual, fixed point, r/65534 steps over
+                           ``[−r/2, r/2]``
+    ``res_row``    int8    row (vertical) rounding residual, r/254 steps (a height never
+                           changes under planar motion, so it never drifts)
     ``flags``      uint8   bit 0 read; bit 1 derived (interpolated by the motion
                            compensation, not read); bits 2, 3 hosted (the reading's home
                            is the previous / next column)
-    ``stamp``      uint16  time of the last reading, 0.1 s ticks modulo 6553.6 s
+    ``stamp``      uint8   time of the last reading, 0.25 s ticks after :attr:`stamp_epoch`
+                           (which moves on as time passes; older stamps saturate at 0)
     ============== ======= =====================================================================
 
     The residual layers exist only with ``error_compensation`` (they are what makes
     :meth:`to_points` exact, and the dissertation's variant without them is what
-    ``error_compensation: false`` reproduces). 11 bytes per cell with them, 7 without; the
-    dissertation's grids held three float32-or-larger layers (table 4).
+    ``error_compensation: false`` reproduces). 9 bytes per cell with them, 6 without; the
+    dissertation's grids held three layers of 4 bytes or more (table 4).
 
     Parameters
     ----------
@@ -115,9 +127,11 @@ class SlidingBayWindowMap:
         self.elevation_layer = np.full(shape, np.nan, dtype=np.float32)
         res_shape = shape if self.has_residuals else (1, 1, 1)  # a single zero, never written
         self.res_col = np.zeros(res_shape, dtype=np.int16)
-        self.res_row = np.zeros(res_shape, dtype=np.int16)
+        self.res_row = np.zeros(res_shape, dtype=np.int8)
         self.flags = np.zeros(shape, dtype=np.uint8)
-        self.stamp = np.zeros(shape, dtype=np.uint16)
+        self.stamp = np.zeros(shape, dtype=np.uint8)
+        #: Time of stamp tick 0, seconds (set by the first insert).
+        self.stamp_epoch: float | None = None
         self._all_panes = np.ones(3, dtype=np.bool_)
         self.last_insert = InsertStats()
         self.last_move = MoveStats()
@@ -182,8 +196,11 @@ class SlidingBayWindowMap:
             if not self.has_residuals:
                 raise ValueError(f"layer = {layer!r}: this map keeps no residuals "
                                  "(error_compensation is false)")
-            raw = self.res_col if layer == "res_col" else self.res_row
-            arr = raw.astype(np.float64) * (self.resolution / K.RESIDUAL_SCALE)
+            if layer == "res_col":
+                arr = self.res_col.astype(np.float64) * (self.resolution / K.RESIDUAL_SCALE)
+            else:
+                arr = self.res_row.astype(np.float64) * (self.resolution
+                                                         / K.ROW_RESIDUAL_SCALE)
         else:
             arr = {"elevation": self.elevation_layer, "flags": self.flags,
                    "stamp": self.stamp}[layer]
@@ -296,7 +313,7 @@ class SlidingBayWindowMap:
             On a wrong shape or dtype; the map is left untouched.
         """
         pts = check_points(points)
-        st = stamp_array(stamp, pts.shape[0])
+        st = self._stamp_ticks(stamp, pts.shape[0])
         n = pts.shape[0]
         keep = np.empty(n, dtype=np.int64)
         n_kept, n_nonfinite, n_far = neighbour_filter(
@@ -318,9 +335,10 @@ class SlidingBayWindowMap:
         """One point per read cell, in ``base_link``.
 
         With residuals kept (``error_compensation``) each point is the reading that won its
-        cell, exact to float32 precision (a hosted reading too: its flag names its home
-        column); without them, the home cell's centre at the stored elevation. A reading near
-        a hinge that went to two panes comes back twice.
+        cell: across the pane to float32 precision, in height to r/254 (the int8 row step) —
+        a hosted reading too, its flag names its home column. Without them, each point is the
+        home cell's centre at the stored elevation. A reading near a hinge that went to two
+        panes comes back twice.
 
         Parameters
         ----------
@@ -329,12 +347,13 @@ class SlidingBayWindowMap:
         include_derived : bool
             Also the cells the motion compensation filled in (interpolated, not read).
         return_stamps : bool
-            Also return each cell's time stamp (uint16 ticks of 0.1 s).
+            Also return each cell's time stamp (seconds, to 0.25 s; a reading older than
+            :data:`MAX_LOCAL_AGE` may come back as young as that).
 
         Returns
         -------
         points_base : ndarray, shape (N, 3), float64
-        stamps : ndarray, shape (N,), uint16
+        stamps : ndarray, shape (N,), float64
             Only with ``return_stamps``.
         """
         mask = self._all_panes
@@ -344,13 +363,13 @@ class SlidingBayWindowMap:
         which = K.FILLED if include_derived else K.READ
         n_max = int(np.count_nonzero(self.flags & which))
         out = np.empty((n_max, 3), dtype=np.float64)
-        stamps = np.empty(n_max, dtype=np.uint16)
+        stamps = np.empty(n_max, dtype=self.stamp.dtype)
         n = K.bay_to_points(self._geom, self.config.map_elevation, self.resolution,
                             self.elevation_layer, self.res_col, self.res_row,
                             self.has_residuals, self.flags, which, mask, out, self.stamp,
                             stamps)
         if return_stamps:
-            return out[:n], stamps[:n]
+            return out[:n], self._stamp_seconds(stamps[:n])
         return out[:n]
 
     def move(self, delta: Pose2D) -> MoveStats:
@@ -406,7 +425,7 @@ class SlidingBayWindowMap:
     def _move_transform(self, delta: Pose2D) -> MoveStats:
         n_max = self.read_count
         pts = np.empty((n_max, 3))
-        stamps = np.empty(n_max, dtype=np.uint16)
+        stamps = np.empty(n_max, dtype=self.stamp.dtype)
         runs = np.empty(n_max, dtype=np.int64)
         seqs = np.empty(n_max, dtype=np.int64)
         n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
@@ -457,12 +476,23 @@ class SlidingBayWindowMap:
         """Forget readings (and derived cells) older than ``max_age`` seconds at time ``now``;
         return how many readings.
 
-        Stamps wrap every 6553.6 s, so ``max_age`` must be below that and this should run at
-        least that often.
+        Ages are told to the stamp tick (0.25 s) and exactly up to :data:`MAX_LOCAL_AGE`
+        (47.75 s): older stamps saturate, so a longer ``max_age`` is refused rather than
+        answered wrongly. A stamp never wraps around, however long between calls.
+
+        Raises
+        ------
+        ValueError
+            If ``max_age`` lies outside ``[0, MAX_LOCAL_AGE]`` or ``now`` is not finite.
         """
-        if not 0.0 <= max_age < 6553.0:
-            raise ValueError(f"max_age = {max_age!r}: must lie in [0, 6553) seconds")
-        old = (age_ticks(self.stamp, now) > max_age / STAMP_TICK) & (self.flags != 0)
+        if not 0.0 <= max_age <= MAX_LOCAL_AGE:
+            raise ValueError(f"max_age = {max_age!r}: must lie in [0, {MAX_LOCAL_AGE}] seconds "
+                             "(the bay window's uint8 stamps tell ages up to that)")
+        if not math.isfinite(now):
+            raise ValueError(f"now = {now!r}: must be a finite time in seconds")
+        epoch = 0.0 if self.stamp_epoch is None else self.stamp_epoch
+        age = (now - epoch) / LOCAL_STAMP_TICK - self.stamp.astype(np.float64)
+        old = (age > max_age / LOCAL_STAMP_TICK + 1e-9) & (self.flags != 0)
         n = int(np.count_nonzero(old & ((self.flags & K.READ) != 0)))
         self.elevation_layer[old] = np.nan
         self.flags[old] = 0
@@ -470,6 +500,53 @@ class SlidingBayWindowMap:
             self.res_col[old] = 0
             self.res_row[old] = 0
         return n
+
+    # ------------------------------------------------------------------ time stamps
+    def _stamp_ticks(self, stamp: object, n: int) -> np.ndarray:
+        """Seconds (a scalar, or one per point) → uint8 ticks after the epoch for the kernels
+        (length 1 or n); moves the epoch on first, if the newest would not fit."""
+        if isinstance(stamp, (int, float)) and not isinstance(stamp, bool):
+            # one stamp for the whole cloud (the usual case): plain floats, no numpy overhead
+            t = float(stamp)
+            if not math.isfinite(t):
+                raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
+            if self.stamp_epoch is None:
+                self.stamp_epoch = math.floor(t / LOCAL_STAMP_TICK) * LOCAL_STAMP_TICK
+            tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)
+            if tick > _STAMP_TOP:
+                self._rebase_stamps(tick - _STAMP_REBASE)
+                tick = _STAMP_REBASE
+            return np.array([min(max(tick, 0), _STAMP_TOP)], dtype=np.uint8)
+        arr = np.asarray(stamp, dtype=np.float64)
+        if arr.ndim == 0:
+            arr = arr.reshape(1)
+        elif arr.shape != (n,):
+            raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
+        if not np.all(np.isfinite(arr)):
+            bad = stamp if np.ndim(stamp) == 0 else "an array holding non-finite times"
+            raise ValueError(f"stamp = {bad!r}: must be a finite time in seconds")
+        if arr.size == 0:
+            return np.zeros(1, dtype=np.uint8)
+        if self.stamp_epoch is None:
+            self.stamp_epoch = math.floor(float(arr.min()) / LOCAL_STAMP_TICK) * LOCAL_STAMP_TICK
+        ticks = np.round((arr - self.stamp_epoch) / LOCAL_STAMP_TICK)
+        top = float(ticks.max())
+        if top > _STAMP_TOP:
+            shift = int(top) - _STAMP_REBASE
+            self._rebase_stamps(shift)
+            ticks -= shift
+        return np.clip(ticks, 0, _STAMP_TOP).astype(np.uint8)
+
+    def _rebase_stamps(self, shift: int) -> None:
+        """Move the epoch ``shift`` ticks on; stamps older than the new epoch saturate at 0."""
+        st = self.stamp.astype(np.int64) - shift
+        np.clip(st, 0, _STAMP_TOP, out=st)
+        self.stamp[...] = st
+        self.stamp_epoch = float(self.stamp_epoch) + shift * LOCAL_STAMP_TICK
+
+    def _stamp_seconds(self, ticks: np.ndarray) -> np.ndarray:
+        epoch = 0.0 if self.stamp_epoch is None else self.stamp_epoch
+        return epoch + ticks.astype(np.float64) * LOCAL_STAMP_TICK
 
     def __repr__(self) -> str:
         c = self.config

@@ -21,7 +21,7 @@ from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 __all__ = ["FORMAT", "VERSION", "MapFileError", "load_map", "maps_equal", "save_map"]
 
 FORMAT = "baywindow-map"
-VERSION = 1
+VERSION = 2  # 2: the bay window's res_row is int8 and its stamp uint8 after an epoch
 
 _LAYERS = {
     "SlidingBayWindowMap": ("elevation_layer", "res_col", "res_row", "flags", "stamp"),
@@ -38,7 +38,8 @@ class MapFileError(ValueError):
 def _state(m) -> dict:
     if isinstance(m, SlidingBayWindowMap):
         return {"yaw_acc": m._yaw_acc, "yaw_steps": int(m._yaw_steps),
-                "along_acc": m._along_acc.tolist(), "along_steps": m._along_steps.tolist()}
+                "along_acc": m._along_acc.tolist(), "along_steps": m._along_steps.tolist(),
+                "stamp_epoch": m.stamp_epoch}
     if isinstance(m, OmniMap):
         return {"row0": m._row0, "col0": m._col0, "anchor": m._anchor, "cell": list(m._cell),
                 "pose": None if m.pose is None else [m.pose.x, m.pose.y, m.pose.yaw]}
@@ -135,6 +136,7 @@ def load_map(path: str | os.PathLike[str]) -> SlidingBayWindowMap | OmniMap | Gl
             m._yaw_steps = int(st["yaw_steps"])
             m._along_acc[:] = st["along_acc"]
             m._along_steps[:] = st["along_steps"]
+            m.stamp_epoch = None if st["stamp_epoch"] is None else float(st["stamp_epoch"])
         elif kind == "OmniMap":
             m._row0, m._col0 = int(st["row0"]), int(st["col0"])
             m._anchor = None if st["anchor"] is None else tuple(st["anchor"])
