@@ -12,6 +12,7 @@ from hypothesis.extra.numpy import arrays
 import reference as ref
 from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
 from baywindow.grids import _kernels as K
+from baywindow.grids.bay_window import MAX_LOCAL_AGE
 from conftest import float_tol
 
 
@@ -270,6 +271,32 @@ def test_clear_and_ageing(filled):
     assert filled.read_count == 1
     filled.clear()
     assert filled.read_count == 0 and np.all(np.isnan(filled.elevation_layer))
+
+
+def test_stamps_after_a_moving_epoch_never_wrap():
+    """The uint8 stamps count 0.25 s ticks after an epoch that moves on when time passes the
+    top tick: recent ages stay exact, older ones saturate (never come back young)."""
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(np.array([[3.0, 0.0, 1.0]]), stamp=100.1)  # first insert: epoch 100.0 s
+    assert bay.stamp_epoch == 100.0
+    bay.insert(np.array([[3.0, 0.5, 1.0]]), stamp=160.0)  # tick 240: fits
+    assert bay.stamp_epoch == 100.0
+    _, secs = bay.to_points(return_stamps=True)
+    assert sorted(secs.tolist()) == [100.0, 160.0]
+    bay.insert(np.array([[3.0, -0.5, 1.0]]), stamp=200.0)  # tick 400: the epoch moves on
+    assert bay.stamp_epoch == pytest.approx(200.0 - MAX_LOCAL_AGE)
+    _, secs = bay.to_points(return_stamps=True)
+    # the reading at 160 s is 40 s old: still exact; the one at 100 s saturates at the epoch
+    assert sorted(secs.tolist()) == pytest.approx([200.0 - MAX_LOCAL_AGE, 160.0, 200.0])
+    assert bay.clear_older_than(now=200.0, max_age=39.0) == 2  # 160 s and 100 s
+    assert bay.read_count == 1
+    # a scan an hour later: nothing wraps round to look new
+    bay.insert(np.array([[3.0, 0.3, 1.2]]), stamp=3800.0)
+    assert bay.clear_older_than(now=3800.0, max_age=47.0) == 1
+    assert bay.read_count == 1
+    for bad in (-1.0, MAX_LOCAL_AGE):
+        with pytest.raises(ValueError, match="max_age"):
+            bay.clear_older_than(now=3800.0, max_age=bad)
 
 
 def test_move_transform_keeps_world_positions():

@@ -477,16 +477,17 @@ class SlidingBayWindowMap:
         return how many readings.
 
         Ages are told to the stamp tick (0.25 s) and exactly up to :data:`MAX_LOCAL_AGE`
-        (47.75 s): older stamps saturate, so a longer ``max_age`` is refused rather than
-        answered wrongly. A stamp never wraps around, however long between calls.
+        (47.75 s): older stamps saturate there, so ``max_age`` must be shorter (a longer one
+        is refused rather than answered wrongly). A stamp never wraps around, however long
+        between calls.
 
         Raises
         ------
         ValueError
-            If ``max_age`` lies outside ``[0, MAX_LOCAL_AGE]`` or ``now`` is not finite.
+            If ``max_age`` lies outside ``[0, MAX_LOCAL_AGE)`` or ``now`` is not finite.
         """
-        if not 0.0 <= max_age <= MAX_LOCAL_AGE:
-            raise ValueError(f"max_age = {max_age!r}: must lie in [0, {MAX_LOCAL_AGE}] seconds "
+        if not 0.0 <= max_age < MAX_LOCAL_AGE:
+            raise ValueError(f"max_age = {max_age!r}: must lie in [0, {MAX_LOCAL_AGE}) seconds "
                              "(the bay window's uint8 stamps tell ages up to that)")
         if not math.isfinite(now):
             raise ValueError(f"now = {now!r}: must be a finite time in seconds")
