@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -141,6 +141,63 @@ def test_neighbour_filter_matches_reference(seed, n, radius):
     exp, exp_nf, exp_far = ref.neighbour_filter(pts, radius, 30.0)
     assert np.array_equal(keep[:n_kept], exp)
     assert (n_nonfinite, n_far) == (exp_nf, exp_far)
+
+
+@settings(max_examples=40)
+@given(st.integers(0, 2**32 - 1), st.integers(8192, 40000),
+       st.sampled_from([0.0005, 0.005, 0.05, 0.3]), st.sampled_from([0.0, 0.05, 0.5, math.inf]),
+       st.sampled_from([30.0, 2.0, math.inf]), st.sampled_from(["clean", "bad", "same"]))
+def test_chained_neighbour_filter_matches_reference(seed, n, step, radius, max_range, kind):
+    """Long clouds run as four chains mended afterwards: the result must be the sequential
+    filter's exactly, for dense and sparse clouds, NaN, inf, far and overflowing points, and
+    a cloud of one repeated point (no guessed chain ever meets the true run)."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.normal(0, step, (n, 3)), axis=0)
+    if kind == "bad":
+        u = rng.random(n)
+        pts[u < 0.02] = np.nan
+        pts[(u > 0.02) & (u < 0.03)] = np.inf
+        pts[(u > 0.03) & (u < 0.05)] *= 1e4
+        pts[(u > 0.05) & (u < 0.051)] = 1e200  # its squared range overflows
+    elif kind == "same":
+        pts[:] = pts[0]
+    keep = np.empty(n, dtype=np.int64)
+    n_kept, n_nonfinite, n_far = K.neighbour_filter(pts, radius, max_range, keep)
+    with np.errstate(all="ignore"):
+        exp, exp_nf, exp_far = ref.neighbour_filter(pts, radius, max_range)
+    assert np.array_equal(keep[:n_kept], exp)
+    assert (n_nonfinite, n_far) == (exp_nf, exp_far)
+
+
+@pytest.mark.parametrize("residuals", [True, False])
+def test_blocked_insert_of_a_long_cloud_matches_reference(residuals):
+    """``insert`` filters and assigns a long cloud block by block (the filter's state and the
+    call's bookkeeping carry across blocks): the layers must be those of the reference's
+    filter-then-assign over the whole cloud, with per-point stamps."""
+    from baywindow.grids import _bay_kernels as BK
+    from baywindow.synthetic import sequential_cloud
+
+    pts = sequential_cloud(3 * BK.INSERT_BLOCK + 1234)
+    stamps = np.linspace(0.0, 30.0, len(pts))
+    bay = SlidingBayWindowMap(LocalMapConfig(error_compensation=residuals))
+    bay.insert(pts, stamp=stamps)
+    elev, rc, rr, flags, _stamp, _winners = ref.bay_insert(bay, pts)
+    assert np.array_equal(bay.elevation_layer, elev, equal_nan=True)
+    assert np.array_equal(bay.flags, flags)
+    if residuals:
+        assert np.array_equal(bay.res_col, rc) and np.array_equal(bay.res_row, rr)
+    keep, nonfinite, far = ref.neighbour_filter(pts, 0.05, bay.config.max_range)
+    stats = bay.last_insert
+    assert (stats.nonfinite, stats.too_far) == (nonfinite, far)
+    assert stats.received - stats.filtered - nonfinite - far == len(keep)
+    # the stamps: each read cell holds the tick of the point that won it
+    one = SlidingBayWindowMap(bay.config)
+    idx = np.empty(len(pts), dtype=np.int64)
+    n = K.neighbour_filter(pts, 0.05, bay.config.max_range, idx)[0]
+    BK.bay_assign(pts, idx, n, one._geom, 1.0, one.resolution, one.elevation_layer,
+                  one.res_col, one.res_row, residuals, one.flags, one.stamp,
+                  one._stamp_ticks(stamps, len(pts)))
+    assert np.array_equal(bay.stamp, one.stamp)
 
 
 # ----------------------------------------------------------------- properties

@@ -38,6 +38,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ._kernels import _FAR, filter_block
+
 RESIDUAL_SCALE = 65534.0
 #: Residuals are stored within ±32766 steps (one step inside the cell's edge), so that a reading
 #: exactly on an edge comes back strictly inside its cell, whatever the rounding noise.
@@ -165,14 +167,72 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
+    # every cell is written at most once per call: the list never outgrows the layers
+    written = np.empty(min(3 * n_idx, flags.size) + 1, dtype=np.int64)
+    n_assigned, n_written = _assign_run(points, idx, n_idx, geom, elevation_m, resolution,
+                                        elevation, res_col, res_row, has_residuals, flags,
+                                        stamp, stamps, written, 0)
+    _untouch(flags, written, n_written)
+    return n_assigned, n_written
+
+
+#: Points per block of :func:`bay_insert`: 786 KB of float64 points, well inside L2.
+INSERT_BLOCK = 32768
+
+
+@njit(cache=True)
+def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevation, res_col,
+               res_row, has_residuals, flags, stamp, stamps):
+    """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
+    whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
+    are still in cache, the filter's state carries from block to block, and one call's
+    bookkeeping (which cells it has reached) spans the blocks, so the result is the same.
+
+    Returns ``(n_kept, n_nonfinite, n_far, n_assigned, n_written)``.
+    """
+    n = points.shape[0]
+    r2 = radius * radius
+    m2 = max_range * max_range
+    keep = np.empty(max(min(n, INSERT_BLOCK), 1), dtype=np.int64)
+    replay = np.empty(INSERT_BLOCK // 4, dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    written = np.empty(min(3 * n, flags.size) + 1, dtype=np.int64)
+    lx = ly = lz = _FAR
+    n_kept = n_nonfinite = n_far = n_assigned = n_written = 0
+    for b in range(0, n, INSERT_BLOCK):
+        stop = min(b + INSERT_BLOCK, n)
+        nk, lx, ly, lz, nf, nr = filter_block(points, b, stop, r2, m2, lx, ly, lz, keep, replay,
+                                              counts)
+        na, n_written = _assign_run(points, keep, nk, geom, elevation_m, resolution, elevation,
+                                    res_col, res_row, has_residuals, flags, stamp, stamps,
+                                    written, n_written)
+        n_kept += nk
+        n_nonfinite += nf
+        n_far += nr
+        n_assigned += na
+    _untouch(flags, written, n_written)
+    return n_kept, n_nonfinite, n_far, n_assigned, n_written
+
+
+@njit(cache=True)
+def _untouch(flags, written, n_written):
+    """Clear the scratch bit of the cells one call wrote (they stay READ)."""
+    flat = flags.reshape(-1)
+    for w in range(n_written):
+        flat[written[w]] = READ
+
+
+@njit(cache=True)
+def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
+                has_residuals, flags, stamp, stamps, written, n_written):
+    """The loop of :func:`bay_assign`, appending the cells it reaches first to ``written``
+    from ``n_written``; returns ``(n_points_assigned, n_written)``."""
     rows = elevation.shape[0]
     cols = elevation.shape[2]
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
     single_stamp = stamps.shape[0] == 1
-    written = np.empty(3 * n_idx + 1, dtype=np.int64)
-    n_written = 0
     n_assigned = 0
     for t in range(n_idx):
         pi = idx[t]
@@ -190,16 +250,18 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             if j < 0:
                 continue
             reached += 1
-            qc = _quantise(tc - j)
-            qr = _quantise_row(tv - i)
+            # on a dense cloud most readings lose to the one holding the cell: decide that
+            # first, and quantise the residuals only when they are needed (a fifth faster)
             if flags[i, k, j] & TOUCHED:
                 old = elevation[i, k, j]
+                dh = h - old
                 tie = 1e-5 * resolution + 2.4e-7 * abs(old)
-                if has_residuals:
-                    if not _wins(h - old, tie, qc, qr, res_col[i, k, j], res_row[i, k, j]):
+                if not dh > tie:
+                    if dh < -tie or not has_residuals:  # without residuals the first keeps it
                         continue
-                elif not h - old > tie:  # no residuals to break a tie: the first keeps it
-                    continue
+                    if not _wins(dh, tie, _quantise(tc - j), _quantise_row(tv - i),
+                                 res_col[i, k, j], res_row[i, k, j]):
+                        continue
             else:
                 flags[i, k, j] = TOUCHED | READ
                 written[n_written] = (i * 3 + k) * cols + j
@@ -207,13 +269,10 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
             elevation[i, k, j] = h
             stamp[i, k, j] = st
             if has_residuals:
-                res_col[i, k, j] = qc
-                res_row[i, k, j] = qr
+                res_col[i, k, j] = _quantise(tc - j)
+                res_row[i, k, j] = _quantise_row(tv - i)
         if reached:
             n_assigned += 1
-    flat = flags.reshape(-1)
-    for w in range(n_written):
-        flat[written[w]] = READ
     return n_assigned, n_written
 
 

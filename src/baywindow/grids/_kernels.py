@@ -13,35 +13,28 @@ import math
 import numpy as np
 from numba import njit
 
+#: Clouds shorter than four times this run the plain sequential loop.
+_CHAIN_MIN = 2048
+#: A "last kept point" that keeps any finite point: its squared distance overflows to inf.
+_FAR = 1e300
+_DBL_MAX = 1.7976931348623157e308
+
 
 @njit(cache=True)
-def neighbour_filter(points, radius, max_range, keep):
-    """Sequential neighbour filter over a cloud in scan order.
-
-    Drops non-finite points and points farther than ``max_range`` from the origin, then walks
-    the rest in order and keeps a point only if its 3D distance to the last kept point is at
-    least ``radius``. Writes the kept indices to ``keep`` and returns
-    ``(n_kept, n_nonfinite, n_far)``.
-    """
-    r2 = radius * radius
-    m2 = max_range * max_range
-    # one rarely taken branch catches NaN, inf and far points together (q is NaN or inf for a
-    # non-finite point, and never ≤ the largest double); three isfinite tests on every point
-    # cost a fifth of the loop
-    m2_fast = min(m2, 1.7976931348623157e308)
-    n_kept = 0
+def _filter_run(points, start, stop, r2, m2, lx, ly, lz, keep, pos):
+    """The plain sequential filter over ``points[start:stop]`` from the last kept point
+    ``(lx, ly, lz)``, writing kept indices from ``keep[pos]``. Returns ``(pos, lx, ly, lz,
+    n_nonfinite, n_far)``."""
     n_nonfinite = 0
     n_far = 0
-    # the "last kept point" starts at infinity, so the first finite point is always kept (no
-    # boolean flag: one in this loop made it five times slower)
-    lx = math.inf
-    ly = math.inf
-    lz = math.inf
-    for i in range(points.shape[0]):
+    m2_fast = min(m2, _DBL_MAX)
+    for i in range(start, stop):
         x = points[i, 0]
         y = points[i, 1]
         z = points[i, 2]
         q = x * x + y * y + z * z
+        # one rarely taken branch catches NaN, inf and far points together (q is NaN or inf
+        # for a non-finite point, and never ≤ the largest double)
         if not q <= m2_fast:
             if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
                 n_nonfinite += 1
@@ -54,12 +47,225 @@ def neighbour_filter(points, radius, max_range, keep):
         dz = z - lz
         if dx * dx + dy * dy + dz * dz < r2:
             continue
-        keep[n_kept] = i
-        n_kept += 1
+        keep[pos] = i
+        pos += 1
         lx = x
         ly = y
         lz = z
+    return pos, lx, ly, lz, n_nonfinite, n_far
+
+
+@njit(cache=True, inline="always")
+def _chain_step(x, y, z, lx, ly, lz, r2, m2_fast):
+    """One step of the filter, without a branch: ``(kept, near)``. ``near`` is False for a
+    NaN, an inf, or a point farther than ``max_range`` (``m2_fast`` is ``max_range²`` capped at
+    the largest double, so an inf coordinate is never near)."""
+    near = x * x + y * y + z * z <= m2_fast
+    dx = x - lx
+    dy = y - ly
+    dz = z - lz
+    return near & (dx * dx + dy * dy + dz * dz >= r2), near
+
+
+@njit(cache=True)
+def _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts):
+    """Four chains of the filter at once over the four segments ``start + c·length +
+    [0, length)``: the first from the last kept point ``(lx, ly, lz)``, the others from a
+    "last kept point" that keeps their first near point. Chain ``c`` writes its kept indices
+    from ``keep[c·length]`` and their number to ``counts[c]``; returns how many points were
+    not near. Without branches the four independent dependency chains overlap in the CPU,
+    where the plain loop mispredicts about every other point of a dense cloud."""
+    ax = lx
+    ay = ly
+    az = lz
+    bx = by = bz = _FAR
+    cx = cy = cz = _FAR
+    dx = dy = dz = _FAR
+    a0 = start
+    b0 = start + length
+    c0 = start + 2 * length
+    d0 = start + 3 * length
+    na = 0
+    nb = length
+    nc = 2 * length
+    nd = 3 * length
+    n_out = 0
+    for t in range(length):
+        i = a0 + t
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        k, near = _chain_step(x, y, z, ax, ay, az, r2, m2_fast)
+        keep[na] = i
+        na += k
+        n_out += not near
+        ax = x if k else ax
+        ay = y if k else ay
+        az = z if k else az
+        i = b0 + t
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        k, near = _chain_step(x, y, z, bx, by, bz, r2, m2_fast)
+        keep[nb] = i
+        nb += k
+        n_out += not near
+        bx = x if k else bx
+        by = y if k else by
+        bz = z if k else bz
+        i = c0 + t
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        k, near = _chain_step(x, y, z, cx, cy, cz, r2, m2_fast)
+        keep[nc] = i
+        nc += k
+        n_out += not near
+        cx = x if k else cx
+        cy = y if k else cy
+        cz = z if k else cz
+        i = d0 + t
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        k, near = _chain_step(x, y, z, dx, dy, dz, r2, m2_fast)
+        keep[nd] = i
+        nd += k
+        n_out += not near
+        dx = x if k else dx
+        dy = y if k else dy
+        dz = z if k else dz
+    counts[0] = na
+    counts[1] = nb - length
+    counts[2] = nc - 2 * length
+    counts[3] = nd - 3 * length
+    return n_out
+
+
+@njit(cache=True)
+def _count_dropped(points, start, stop, m2):
+    """``(n_nonfinite, n_far, n_huge)`` over ``points[start:stop]``; ``n_huge`` counts finite
+    points whose squared range overflows (only with ``max_range = inf``, where they are
+    kept)."""
+    n_nonfinite = 0
+    n_far = 0
+    n_huge = 0
+    for i in range(start, stop):
+        x = points[i, 0]
+        y = points[i, 1]
+        z = points[i, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            n_nonfinite += 1
+            continue
+        q = x * x + y * y + z * z
+        if q > m2:
+            n_far += 1
+        elif q > _DBL_MAX:
+            n_huge += 1
+    return n_nonfinite, n_far, n_huge
+
+
+@njit(cache=True)
+def _move_indices(keep, src, dst, count):
+    """``keep[dst:dst + count] = keep[src:src + count]`` for overlapping ranges."""
+    if dst < src:
+        for q in range(count):
+            keep[dst + q] = keep[src + q]
+    elif dst > src:
+        for q in range(count - 1, -1, -1):
+            keep[dst + q] = keep[src + q]
+
+
+@njit(cache=True)
+def neighbour_filter(points, radius, max_range, keep):
+    """Sequential neighbour filter over a cloud in scan order.
+
+    Drops non-finite points and points farther than ``max_range`` from the origin, then walks
+    the rest in order and keeps a point only if its 3D distance to the last kept point is at
+    least ``radius``. Writes the kept indices to ``keep`` and returns
+    ``(n_kept, n_nonfinite, n_far)``. The work is :func:`filter_block` over the whole cloud.
+    """
+    n = points.shape[0]
+    replay = np.empty(max(n // 4, 1), dtype=np.int64)
+    counts = np.zeros(4, dtype=np.int64)
+    n_kept, _lx, _ly, _lz, n_nonfinite, n_far = filter_block(
+        points, 0, n, radius * radius, max_range * max_range, _FAR, _FAR, _FAR, keep, replay,
+        counts)
     return n_kept, n_nonfinite, n_far
+
+
+@njit(cache=True)
+def filter_block(points, start, stop, r2, m2, lx, ly, lz, keep, replay, counts):
+    """The neighbour filter over ``points[start:stop]`` from the last kept point
+    ``(lx, ly, lz)`` (``_FAR`` each when none): kept indices to ``keep[0:n_kept]``. Returns
+    ``(n_kept, lx, ly, lz, n_nonfinite, n_far)``, the state carrying on to the next block.
+    ``replay`` holds at least ``(stop − start) // 4`` indices, ``counts`` four.
+
+    A long block runs as four chains over four segments at once (:func:`_filter_chains`),
+    each segment but the first from a guessed state: "nothing kept yet". The guess is then
+    mended segment by segment: the filter's whole state is the last kept point, so replaying a
+    segment from the true state meets the guessed run at the first point both keep, and from
+    there on the two are the same. The result is exactly the sequential one.
+    """
+    length = (stop - start) // 4
+    if length >= _CHAIN_MIN:
+        m2_fast = min(m2, _DBL_MAX)
+        n_out = _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts)
+        n_nonfinite = 0
+        n_far = 0
+        n_huge = 0
+        if n_out > 0:
+            n_nonfinite, n_far, n_huge = _count_dropped(points, start, start + 4 * length, m2)
+        if n_huge == 0:  # else the chains' "near" was wrong somewhere: the plain loop below
+            return _mend_chains(points, start, stop, length, r2, m2, m2_fast, lx, ly, lz,
+                                keep, replay, counts, n_nonfinite, n_far)
+    return _filter_run(points, start, stop, r2, m2, lx, ly, lz, keep, 0)
+
+
+@njit(cache=True)
+def _mend_chains(points, start, stop, length, r2, m2, m2_fast, lx, ly, lz, keep, replay,
+                 counts, n_nonfinite, n_far):
+    """Mend segments 1–3 of :func:`_filter_chains` from the true state, pack the kept indices
+    to the front of ``keep``, run the tail; returns as :func:`filter_block`."""
+    pos = counts[0]  # chain 0 started from the true state: exact as it stands
+    if pos > 0:
+        last = keep[pos - 1]
+        lx, ly, lz = points[last, 0], points[last, 1], points[last, 2]
+    for c in range(1, 4):
+        seg = start + c * length
+        out = c * length  # where the guessed run's kept indices are
+        cnt = counts[c]
+        g = 0  # the guessed run's next kept index is keep[out + g]
+        m = 0
+        met = False
+        for i in range(seg, seg + length):
+            x = points[i, 0]
+            y = points[i, 1]
+            z = points[i, 2]
+            k, _near = _chain_step(x, y, z, lx, ly, lz, r2, m2_fast)
+            if not k:
+                continue
+            while g < cnt and keep[out + g] < i:
+                g += 1
+            if g < cnt and keep[out + g] == i:
+                met = True  # both keep i: the guessed run is exact from here on
+                break
+            replay[m] = i
+            m += 1
+            lx = x
+            ly = y
+            lz = z
+        tail = cnt - g if met else 0
+        _move_indices(keep, out + g, pos + m, tail)
+        for q in range(m):
+            keep[pos + q] = replay[q]
+        pos += m + tail
+        if tail > 0:
+            last = keep[pos - 1]
+            lx, ly, lz = points[last, 0], points[last, 1], points[last, 2]
+    pos, lx, ly, lz, nf, nr = _filter_run(points, start + 4 * length, stop, r2, m2, lx, ly, lz,
+                                          keep, pos)
+    return pos, lx, ly, lz, n_nonfinite + nf, n_far + nr
 
 
 # ---------------------------------------------------------------------------------- global map

@@ -11,7 +11,6 @@ from ..config import LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
 from . import _bay_kernels as K
 from ._common import InsertStats, check_points
-from ._kernels import neighbour_filter
 
 __all__ = ["MoveStats", "SlidingBayWindowMap"]
 
@@ -315,20 +314,15 @@ class SlidingBayWindowMap:
         pts = check_points(points)
         st = self._stamp_ticks(stamp, pts.shape[0])
         n = pts.shape[0]
-        keep = np.empty(n, dtype=np.int64)
-        n_kept, n_nonfinite, n_far = neighbour_filter(
-            pts, 0.5 * self.resolution, self.config.max_range, keep)
-        n_assigned, n_written = self._assign(pts, keep, n_kept, st)
+        n_kept, n_nonfinite, n_far, n_assigned, n_written = K.bay_insert(
+            pts, 0.5 * self.resolution, self.config.max_range, self._geom,
+            self.config.map_elevation, self.resolution, self.elevation_layer, self.res_col,
+            self.res_row, self.has_residuals, self.flags, self.stamp, st)
         self.last_insert = InsertStats(
             received=n, nonfinite=n_nonfinite, too_far=n_far,
             filtered=n - n_nonfinite - n_far - n_kept, assigned=n_assigned,
             outside=n_kept - n_assigned, cells_written=n_written)
         return n_written
-
-    def _assign(self, pts, idx, n_idx, stamps):
-        return K.bay_assign(pts, idx, n_idx, self._geom, self.config.map_elevation,
-                            self.resolution, self.elevation_layer, self.res_col, self.res_row,
-                            self.has_residuals, self.flags, self.stamp, stamps)
 
     def to_points(self, pane: str | None = None, *, include_derived: bool = False,
                   return_stamps: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
