@@ -70,27 +70,85 @@ def bay_candidates(bay, points):
     return np.concatenate(out) if out else np.empty((0, 7))
 
 
-def bay_insert(bay, points, stamp_tick=0):
-    """Expected layers after one insert of ``points`` into an empty bay window."""
+def bay_insert(bay, points, stamp_tick=0, held=None):
+    """Expected layers after one insert of ``points`` into an empty bay window, or into one
+    holding ``held = (elev, rc, rr, flags, stamp)``: the filter, then :func:`assign_cells`.
+
+    Returns ``(elev, rc, rr, flags, stamp, winners)``; ``winners`` holds, per read cell in
+    storage order, the input point that last won or merged into it (the cell's own point
+    only where its count is 0)."""
     keep, _, _ = neighbour_filter(points, 0.5 * bay.resolution, bay.config.max_range)
     cand = bay_candidates(bay, points[keep])
     shape = (bay.rows, 3, bay.cols)
-    elev = np.full(shape, np.nan, dtype=np.float32)
-    rc = np.zeros(shape, dtype=np.int16)
-    rr = np.zeros(shape, dtype=np.int8)
-    flags = np.zeros(shape, dtype=np.uint8)
-    stamp = np.zeros(shape, dtype=np.uint8)
-    best = closest_wins(bay, cand, stored_float32=True, ties_by_centre=bay.has_residuals)
-    order = []
-    for (i, k, j), (h, q_c, q_r, m) in sorted(best.items()):
+    if held is None:
+        held = (np.full(shape, np.nan, dtype=np.float32), np.zeros(shape, dtype=np.int16),
+                np.zeros(shape, dtype=np.int8), np.zeros(shape, dtype=np.uint8),
+                np.zeros(shape, dtype=np.uint8))
+    elev, rc, rr, flags, stamp = (a.copy() for a in held)
+    cells = assign_cells(bay, cand, elev, rc, rr, flags)
+    last = {}
+    for (i, k, j), (h, q_c, q_r, count, m) in cells.items():
         elev[i, k, j] = h
-        rc[i, k, j], rr[i, k, j] = q_c, q_r
-        flags[i, k, j] = 1
+        if bay.has_residuals:
+            rc[i, k, j], rr[i, k, j] = q_c, q_r
+        flags[i, k, j] = 1 | (count << 4)
         stamp[i, k, j] = stamp_tick
-        order.append(m)
-    # the winning input point of every read cell, in storage order (row, pane, col)
-    winners = points[keep][np.array(order, dtype=np.int64)] if order else np.empty((0, 3))
+        last[(i, k, j)] = m
+    order = [last.get((int(i), int(k), int(j)), -1) for i, k, j in zip(*np.nonzero(flags & 1))]
+    kept = points[keep]
+    winners = np.array([kept[m] if m >= 0 else np.full(3, np.nan) for m in order]) \
+        if order else np.empty((0, 3))
     return elev, rc, rr, flags, stamp, winners
+
+
+def assign_cells(bay, cand, elev, rc, rr, flags):
+    """The insert rule, candidate by candidate in point order (see ``bay_assign``): a reading
+    within ``merge_within`` resolutions of what a cell holds — a reading of this call, or a
+    plain one from before (flags & 15 == 1) — is averaged in with weight 1/(count + 2); else
+    the first of this call overwrites, and later ones win by :func:`wins`. Returns
+    {cell: (h, q_c, q_r, count, point index)} for the cells this call wrote."""
+    gate = bay.config.merge_within * bay.resolution
+    out = {}
+    for row in cand[np.argsort(cand[:, 0], kind="stable")]:
+        key = (int(row[2]), int(row[1]), int(row[3]))
+        h, frac_c, frac_r, m = float(row[4]), float(row[5]), float(row[6]), int(row[0])
+        if key in out:
+            old_h, old_c, old_r, count, _ = out[key]
+            touched = True
+        else:
+            old_h = float(elev[key])
+            old_c, old_r = int(rc[key]), int(rr[key])
+            count = (int(flags[key]) >> 4) & 7
+            touched = False
+        plain = (int(flags[key]) & 15) == 1
+        dh = h - old_h
+        if gate > 0 and (touched or plain) and abs(dh) <= gate:
+            w = 1.0 / (count + 2.0)
+            new_c, new_r = old_c, old_r
+            if bay.has_residuals:
+                fc, fr = old_c / RESIDUAL_SCALE, old_r / ROW_RESIDUAL_SCALE
+                new_c = quantise(fc + (frac_c - fc) * w)
+                new_r = quantise_row(fr + (frac_r - fr) * w)
+            out[key] = (float(np.float32(old_h + dh * w)), new_c, new_r, min(count + 1, 7), m)
+            continue
+        q_c, q_r = quantise(frac_c), quantise_row(frac_r)
+        if touched and not wins(bay, h, old_h, q_c, q_r, old_c, old_r):
+            continue
+        out[key] = (float(np.float32(h)), q_c, q_r, 0, m)
+    return out
+
+
+def wins(bay, h, old_h, q_c, q_r, old_c, old_r):
+    """Whether a reading beats the one of this call holding a cell: larger elevation; within
+    the tie (1e-5·r plus the float32 rounding of the held value), with residuals, the one
+    nearer the cell centre (a row step weighs 258 column steps), then the lower, then the one
+    further clockwise; without residuals the first keeps the cell."""
+    tie = 1e-5 * bay.resolution + 2.4e-7 * abs(old_h)
+    if h - old_h > tie:
+        return True
+    if h - old_h < -tie or not bay.has_residuals:
+        return False
+    return (abs(q_c) + 258 * abs(q_r), q_r, q_c) < (abs(old_c) + 258 * abs(old_r), old_r, old_c)
 
 
 def quantise(frac):

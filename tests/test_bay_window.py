@@ -124,9 +124,63 @@ def test_insert_matches_reference(seed, n, res, angle, residuals):
     assert np.array_equal(bay.stamp, stamp)
     if residuals:
         assert np.array_equal(bay.res_col, rc) and np.array_equal(bay.res_row, rr)
+        # a cell that took one reading gives it back; a merged one gives back a mean
         back = bay.to_points()
-        assert np.all(np.abs(back - winners) <= float_tol(res, winners))
+        single = (bay.flags[bay.read_mask()] >> 4) == 0
+        assert np.all(np.abs(back[single] - winners[single])
+                      <= float_tol(res, winners[single]))
     assert np.allclose(bay.to_points(), ref.bay_to_points(bay), rtol=0, atol=1e-12)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 2000), st.sampled_from([0.05, 0.1, 0.2]),
+       st.sampled_from([0.0, 0.5, 1.5, 4.0]), st.booleans())
+def test_second_insert_merges_with_what_the_cells_hold(seed, n, res, merge, residuals):
+    """A second cloud (the same scene seen again with noise, plus new points) averages into
+    the plain readings within the gate and overwrites the others, as the reference says."""
+    cfg = LocalMapConfig(map_resolution=res, merge_within=merge, error_compensation=residuals)
+    bay = SlidingBayWindowMap(cfg)
+    rng = np.random.default_rng(seed)
+    pts = room_like_cloud(rng, n)
+    bay.insert(pts)
+    again = np.concatenate([pts + rng.normal(0, 0.02, pts.shape), room_like_cloud(rng, n)])
+    held = tuple(a.copy() for a in (bay.elevation_layer, bay.res_col, bay.res_row, bay.flags,
+                                    bay.stamp))
+    if not residuals:  # the layers are one-cell stand-ins: the reference wants full ones
+        held = (held[0], np.zeros(bay.shape, np.int16), np.zeros(bay.shape, np.int8),
+                held[3], held[4])
+    bay.insert(again, stamp=0.3)
+    elev, rc, rr, flags, stamp, _ = ref.bay_insert(bay, again, stamp_tick=1, held=held)
+    assert np.array_equal(bay.elevation_layer, elev, equal_nan=True)
+    assert np.array_equal(bay.flags, flags)
+    assert np.array_equal(bay.stamp, stamp)
+    if residuals:
+        assert np.array_equal(bay.res_col, rc) and np.array_equal(bay.res_row, rr)
+    if merge > 0 and n > 50:
+        assert np.any(bay.flags >> 4)  # the test has merged something
+
+
+def test_merging_averages_noise_away():
+    """Readings of one wall with 3 cm noise: the averaged window lies nearer the wall than
+    the closest-wins one, and each cell holds the mean of its readings."""
+    rng = np.random.default_rng(5)
+    y, z = np.meshgrid(np.linspace(-1.2, 1.2, 60), np.linspace(0.2, 1.8, 40))
+    wall = np.column_stack([np.full(y.size, 3.0), y.ravel(), z.ravel()])
+    errors = {}
+    for merge in (0.0, 1.5):
+        bay = SlidingBayWindowMap(LocalMapConfig(merge_within=merge))
+        for t in range(10):
+            bay.insert(wall + rng.normal(0, 0.03, wall.shape) * [1, 0, 0], stamp=0.1 * t)
+        errors[merge] = float(np.sqrt(np.mean((bay.to_points()[:, 0] - 3.0) ** 2)))
+    assert errors[1.5] < 0.5 * errors[0.0]
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(np.array([[3.0, 0.0, 1.0]]))
+    bay.insert(np.array([[3.1, 0.0, 1.0]]))   # 10 cm farther: the same surface, averaged
+    bay.insert(np.array([[2.95, 0.0, 1.0]]))
+    assert bay.elevation("front")[15, 15] == pytest.approx(4.0 - (3.0 + 3.1 + 2.95) / 3)
+    assert bay.flags[15, 1, 15] >> 4 == 2
+    bay.insert(np.array([[2.5, 0.0, 1.0]]))   # half a metre closer: a new surface wins
+    assert bay.elevation("front")[15, 15] == pytest.approx(1.5)
+    assert bay.flags[15, 1, 15] >> 4 == 0
 
 
 @given(st.integers(0, 2**32 - 1), st.integers(0, 2000), st.floats(0.01, 0.5))
@@ -196,7 +250,7 @@ def test_blocked_insert_of_a_long_cloud_matches_reference(residuals):
     n = K.neighbour_filter(pts, 0.05, bay.config.max_range, idx)[0]
     BK.bay_assign(pts, idx, n, one._geom, 1.0, one.resolution, one.elevation_layer,
                   one.res_col, one.res_row, residuals, one.flags, one.stamp,
-                  one._stamp_ticks(stamps, len(pts)))
+                  one._stamp_ticks(stamps, len(pts)), one.config.merge_within * one.resolution)
     assert np.array_equal(bay.stamp, one.stamp)
 
 
@@ -226,7 +280,8 @@ def test_cell_and_position_agree(p, res, angle):
 
 @given(st.integers(0, 2**32 - 1), st.integers(1, 500), st.sampled_from([0.025, 0.05, 0.1]))
 def test_to_points_gives_back_the_winning_readings(seed, n, res):
-    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    # without averaging (merge_within 0) every cell holds one reading
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, merge_within=0.0))
     pts = room_like_cloud(np.random.default_rng(seed), n)
     bay.insert(pts)
     back = bay.to_points()

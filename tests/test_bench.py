@@ -17,7 +17,7 @@ def test_vectorised_reference_insert_agrees_with_the_kernel():
     from baywindow import LocalMapConfig, SlidingBayWindowMap
     from baywindow.synthetic import sequential_cloud
 
-    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay = SlidingBayWindowMap(LocalMapConfig(merge_within=0.0))  # the reference's rule
     pts = sequential_cloud(20_000, noise=0.01)
     bay.insert(pts)
     elev = bench.load_reference().bay_insert_vectorised(bay, pts)

@@ -107,7 +107,7 @@ def test_global_assign_matches_reference(seed, n, overwrite):
 
 def test_wall_in_front_clears_the_way_and_is_occupied():
     c = Config()
-    bay = SlidingBayWindowMap(c.local_map)
+    bay = SlidingBayWindowMap(LocalMapConfig(merge_within=0.0))  # the tie rule, below
     bay.insert(wall_cloud())
     g = GlobalElevationMap(c.global_map)
     g.integrate(bay, Pose2D())

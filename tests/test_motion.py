@@ -79,12 +79,15 @@ def ids_and_points(bay):
 seeds = st.integers(0, 2**32 - 1)
 small_motion = st.builds(Pose2D, st.floats(-0.3, 0.3), st.floats(-0.3, 0.3),
                          st.floats(-0.2, 0.2))
+# closest wins only (merge_within 0): every reading is then one input point, and a reading
+# near a hinge is the same point in both panes, so positions can be checked by identity.
+# Averaging is the insert's business (test_bay_window); the moves treat a mean as a reading.
 CONFIGS = {
-    "repair": LocalMapConfig(),
-    "plain": LocalMapConfig(gap_repair=False),
-    "no_residuals": LocalMapConfig(error_compensation=False),
-    "shift": LocalMapConfig(compensation="shift"),
-    "fine": LocalMapConfig(map_resolution=0.05, map_angle=0.4),
+    "repair": LocalMapConfig(merge_within=0.0),
+    "plain": LocalMapConfig(gap_repair=False, merge_within=0.0),
+    "no_residuals": LocalMapConfig(error_compensation=False, merge_within=0.0),
+    "shift": LocalMapConfig(compensation="shift", merge_within=0.0),
+    "fine": LocalMapConfig(map_resolution=0.05, map_angle=0.4, merge_within=0.0),
 }
 
 

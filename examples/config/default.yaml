@@ -1,5 +1,5 @@
 # baywindow default configuration: the parameters of dissertation section 4.2
-# plus what the design adds (compensation, max_range, obstacle_threshold, base_height,
+# plus what the design adds (compensation, max_range, merge_within, obstacle_threshold, base_height,
 # sensor mount). Load with baywindow.Config.from_yaml(path).
 
 # Scan → point cloud conversion. The maps take points in base_link only.
@@ -17,6 +17,7 @@ local_map:
   error_compensation: true
   compensation: transform
   max_range: 30.0
+  merge_within: 1.5      # resolutions; 0: closest wins only (the dissertation)
 
 # The global floor and ceiling maps (dissertation 4.2, /global_map). Metres.
 global_map:

@@ -195,12 +195,16 @@ def run(quick: bool = True) -> list[Row]:
         t = median_time(lambda bay=bay: bay.insert(big), rep)
         speed = None
         if ref is not None:
-            t_small = median_time(lambda bay=bay: bay.insert(small), rep)
-            t_ref = median_time(lambda bay=bay: ref.bay_insert_vectorised(bay, small), 1)
+            # the numpy reference keeps the closest reading (no averaging): time that rule
+            lean = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, merge_within=0.0))
+            t_small = median_time(lambda lean=lean: lean.insert(small), rep)
+            t_ref = median_time(lambda lean=lean: ref.bay_insert_vectorised(lean, small), 1)
             speed = t_ref / t_small
         nb = bay.nbytes
         rows.append(Row("insert, 1,000,000-point sequential cloud", res, t, len(big) / t, speed,
-                        memory=f"{nb / 1e3:.1f} KB = {nb / (TABLE4[res] * 1e3):.0%} of table 4"))
+                        memory=f"{nb / 1e3:.1f} KB = {nb / (TABLE4[res] * 1e3):.0%} of table 4",
+                        note="speed-up: closest-wins insert (merge_within 0) against numpy"
+                        if speed else ""))
         t = median_time(lambda bay=bay: bay.insert(scan), rep, 500)
         rows.append(Row("insert, one 682-point scan", res, t, 682 / t))
     for res in (0.1, 0.025):

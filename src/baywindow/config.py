@@ -177,6 +177,12 @@ class LocalMapConfig(_Section):
         Points farther than this from ``base_link`` (3D distance) are dropped and counted before
         assignment, metres [30.0]. It keeps wild points (a reflection reported a kilometre away)
         out of the elevation layers.
+    merge_within : float
+        Readings of one cell whose elevations differ by at most this many resolutions are one
+        surface: the cell keeps their running mean (position and elevation, up to eight
+        readings, then an average that forgets) instead of only the closest [1.5]. A reading
+        closer by more wins the cell outright, as in the dissertation; 0 turns averaging off
+        (closest wins, the dissertation's rule).
     """
 
     SECTION: ClassVar[str] = "local_map"
@@ -190,10 +196,14 @@ class LocalMapConfig(_Section):
     compensation: Literal["transform", "shift"] = "transform"
     gap_repair: bool = True
     max_range: float = 30.0
+    merge_within: float = 1.5
 
     def __post_init__(self) -> None:
         _check_types(self)
         _positive(self, "map_distance", "map_resolution", "width", "length", "max_range")
+        if not 0.0 <= self.merge_within <= 10.0:
+            _fail(self.SECTION, "merge_within", self.merge_within,
+                  "must lie in [0, 10] (resolutions; 0: closest wins, no averaging)")
         if not 0.0 <= self.map_angle <= 1.0:
             _fail(self.SECTION, "map_angle", self.map_angle, "must lie in [0, 1] (times π/2)")
         for key in ("width", "length"):

@@ -26,7 +26,8 @@ Storage conventions:
   fine steps. A window without residuals holds ``(1, 1, 1)`` zero arrays instead, never
   written;
 * ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (it holds a value
-  interpolated by the motion compensation, not a reading), ``HOME_PREV`` / ``HOME_NEXT`` (the
+  interpolated by the motion compensation, not a reading), bits 4–6 the count of readings
+  averaged into it less one (see :func:`bay_assign`), ``HOME_PREV`` / ``HOME_NEXT`` (the
   reading stored here is hosted: its home column — the nearest centre — is ``j − 1`` /
   ``j + 1``), ``TOUCHED`` (scratch bit, set only while one insert runs).
 """
@@ -53,6 +54,13 @@ DERIVED = np.uint8(2)
 HOME_PREV = np.uint8(4)
 HOME_NEXT = np.uint8(8)
 TOUCHED = np.uint8(128)
+#: Bits 4–6: how many readings a merged cell's mean holds, less one (0–7; 7 = eight or more).
+COUNT_SHIFT = 4
+COUNT_MASK = np.uint8(0x70)
+COUNT_MAX = 7
+#: A reading that is neither derived nor hosted: one a new reading may merge with.
+PLAIN = np.uint8(15)  # READ | DERIVED | HOME_PREV | HOME_NEXT, to be compared with READ
+ERODE = 2
 FILLED = np.uint8(3)  # READ | DERIVED
 
 
@@ -153,17 +161,24 @@ def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
 
 @njit(cache=True)
 def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-               has_residuals, flags, stamp, stamps):
+               has_residuals, flags, stamp, stamps, gate):
     """Assign points to the panes of the bay window.
 
     ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
     sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
     centre of its central projection ``c`` and of ``v = z − e``; the value is
-    ``h = n·(p − o)``. The first point to reach a cell in this call overwrites what it held;
-    later ones win only with a larger ``h``. Elevations within ``1e-5·r`` (plus the float32
-    rounding of the stored one) tie; with residuals kept a tie goes by :func:`_wins` (nearer
-    the cell centre first), without them the first reading keeps the cell. ``stamps`` holds
-    one stamp per point, or a single one for all.
+    ``h = n·(p − o)``.
+
+    With ``gate > 0`` (metres) a reading within ``gate`` of the elevation a cell holds is the
+    same surface: it is averaged in — elevation and both residuals move towards it by
+    ``1/(n + 2)``, ``n`` the count bits (then ``n + 1``, at most 7) — whether the cell was
+    reached earlier in this call or holds a plain reading (not derived, not hosted) from
+    before. Otherwise the first point to reach a cell in this call overwrites what it held
+    (count 0), and later ones win only with a larger ``h``: elevations within ``1e-5·r``
+    (plus the float32 rounding of the stored one) tie, and with residuals kept a tie goes by
+    :func:`_wins` (nearer the cell centre first); without them the first reading keeps the
+    cell. ``stamps`` holds one stamp per point, or a single one for all; a merge takes the
+    new stamp.
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
@@ -171,7 +186,7 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
     written = np.empty(min(3 * n_idx, flags.size) + 1, dtype=np.int64)
     n_assigned, n_written = _assign_run(points, idx, n_idx, geom, elevation_m, resolution,
                                         elevation, res_col, res_row, has_residuals, flags,
-                                        stamp, stamps, written, 0)
+                                        stamp, stamps, gate, written, 0)
     _untouch(flags, written, n_written)
     return n_assigned, n_written
 
@@ -182,7 +197,7 @@ INSERT_BLOCK = 32768
 
 @njit(cache=True)
 def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevation, res_col,
-               res_row, has_residuals, flags, stamp, stamps):
+               res_row, has_residuals, flags, stamp, stamps, gate):
     """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
     whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
     are still in cache, the filter's state carries from block to block, and one call's
@@ -205,7 +220,7 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
                                               counts)
         na, n_written = _assign_run(points, keep, nk, geom, elevation_m, resolution, elevation,
                                     res_col, res_row, has_residuals, flags, stamp, stamps,
-                                    written, n_written)
+                                    gate, written, n_written)
         n_kept += nk
         n_nonfinite += nf
         n_far += nr
@@ -216,15 +231,15 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
 
 @njit(cache=True)
 def _untouch(flags, written, n_written):
-    """Clear the scratch bit of the cells one call wrote (they stay READ)."""
+    """Clear the scratch bit of the cells one call wrote (they stay READ, with their count)."""
     flat = flags.reshape(-1)
     for w in range(n_written):
-        flat[written[w]] = READ
+        flat[written[w]] = flat[written[w]] & ~TOUCHED
 
 
 @njit(cache=True)
 def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-                has_residuals, flags, stamp, stamps, written, n_written):
+                has_residuals, flags, stamp, stamps, gate, written, n_written):
     """The loop of :func:`bay_assign`, appending the cells it reaches first to ``written``
     from ``n_written``; returns ``(n_points_assigned, n_written)``."""
     rows = elevation.shape[0]
@@ -250,11 +265,28 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
             if j < 0:
                 continue
             reached += 1
-            # on a dense cloud most readings lose to the one holding the cell: decide that
-            # first, and quantise the residuals only when they are needed (a fifth faster)
-            if flags[i, k, j] & TOUCHED:
-                old = elevation[i, k, j]
-                dh = h - old
+            fl = flags[i, k, j]
+            old = elevation[i, k, j]
+            dh = h - old
+            touched = fl & TOUCHED
+            if gate > 0.0 and (touched or (fl & PLAIN) == READ) and abs(dh) <= gate:
+                # the same surface: average it in (quantising the residuals only here and on
+                # a win, the rare cases on a dense cloud)
+                cnt = (fl & COUNT_MASK) >> COUNT_SHIFT
+                w = 1.0 / (cnt + 2.0)
+                elevation[i, k, j] = old + dh * w
+                stamp[i, k, j] = st
+                if has_residuals:
+                    fc = res_col[i, k, j] / RESIDUAL_SCALE
+                    fr = res_row[i, k, j] / ROW_RESIDUAL_SCALE
+                    res_col[i, k, j] = _quantise(fc + ((tc - j) - fc) * w)
+                    res_row[i, k, j] = _quantise_row(fr + ((tv - i) - fr) * w)
+                if not touched:
+                    written[n_written] = (i * 3 + k) * cols + j
+                    n_written += 1
+                flags[i, k, j] = (READ | TOUCHED) | (min(cnt + 1, COUNT_MAX) << COUNT_SHIFT)
+                continue
+            if touched:
                 tie = 1e-5 * resolution + 2.4e-7 * abs(old)
                 if not dh > tie:
                     if dh < -tie or not has_residuals:  # without residuals the first keeps it
@@ -263,9 +295,9 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
                                  res_col[i, k, j], res_row[i, k, j]):
                         continue
             else:
-                flags[i, k, j] = TOUCHED | READ
                 written[n_written] = (i * 3 + k) * cols + j
                 n_written += 1
+            flags[i, k, j] = TOUCHED | READ
             elevation[i, k, j] = h
             stamp[i, k, j] = st
             if has_residuals:
@@ -310,23 +342,31 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
 
     A column is one azimuth bin seen from the robot. Its reach is the horizontal range of its
     nearest obstacle (a filled cell whose height above the floor lies in
-    ``(obstacle_threshold, ceiling_threshold)``), less one cell since the surface may come
-    nearer elsewhere in the bin; a column without an obstacle reaches its floor reading (the
-    beam that hit the floor there crossed nothing on the way). Nothing else shows free space:
-    the sensor's fan is slanted across azimuth while the motor turns, so a column may have been
-    swept at some heights and not at others, and readings above the obstacles prove nothing
-    below them. A column with neither is skipped, and the polygon returns to the robot there
-    instead of bridging it. Each column gives two vertices, at its reach on the two rays that
-    bound it, so the polygon steps radially between columns of different reach. Writes
-    ``out[k, :counts[k]]``.
+    ``(obstacle_threshold, ceiling_threshold)``), less one cell; a column without an obstacle
+    reaches its floor reading (the beam that hit the floor there crossed nothing on the way).
+    Nothing else shows free space: readings above the obstacles prove nothing below them. A
+    column with neither is skipped, and the polygon returns to the robot there instead of
+    bridging it.
+
+    The polygon runs through each column's reach point (its nearest reading, pulled back to
+    the reach along its own ray), and crosses the ray between two columns at the nearer of
+    their reaches: one reading samples one azimuth of the bin, and the surface may come
+    nearer elsewhere in it — at grazing incidence a wall's range changes by more than a cell
+    across one bin, so a bin's far sample must not clear what its neighbour shows nearer.
+    A run of columns starts and ends on its first and last samples' own rays (what lies
+    beyond a run's last sample, towards an empty column or the window's edge, was not seen).
+    Writes ``out[k, :counts[k]]``.
     """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
+    reach = np.empty(cols)
+    px = np.empty(cols)
+    py = np.empty(cols)
     for k in range(3):
-        n = 0
         for j in range(cols):
-            reach = math.inf
-            floor_reach = math.inf
+            obst = math.inf
+            floor = math.inf
+            ox = oy = fx = fy = 0.0
             for i in range(rows):
                 if not (flags[i, k, j] & FILLED):
                     continue
@@ -337,27 +377,48 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
                     continue
                 rng = math.sqrt(x * x + y * y)
                 if height <= obstacle_threshold:
-                    floor_reach = min(floor_reach, rng)
-                else:
-                    reach = min(reach, rng - resolution)
-            if reach == math.inf:
-                reach = floor_reach
-            if reach == math.inf:
+                    if rng < floor:
+                        floor, fx, fy = rng, x, y
+                elif rng - resolution < obst:
+                    obst, ox, oy = rng - resolution, x, y
+            if obst < math.inf:
+                reach[j] = max(obst, 0.0)
+                scale = reach[j] / (obst + resolution)
+                px[j] = ox * scale
+                py[j] = oy * scale
+            else:
+                reach[j] = floor
+                px[j] = fx
+                py[j] = fy
+        n = 0
+        for j in range(cols):
+            if reach[j] == math.inf:
                 if n > 0 and (out[k, n - 1, 0] != 0.0 or out[k, n - 1, 1] != 0.0):
                     # back to the robot: never bridge a column the sensor has not shown
                     out[k, n, 0] = 0.0
                     out[k, n, 1] = 0.0
                     n += 1
                 continue
-            c = (j - 0.5 * (cols - 1)) * resolution
-            for side in (-0.5, 0.5):
-                ex = geom[k, 0] + (c + side * resolution) * geom[k, 3]
-                ey = geom[k, 1] + (c + side * resolution) * geom[k, 4]
-                scale = max(reach, 0.0) / math.sqrt(ex * ex + ey * ey)
-                out[k, n, 0] = ex * scale
-                out[k, n, 1] = ey * scale
-                n += 1
+            if j > 0 and reach[j - 1] < math.inf:
+                # the ray between this column and the previous one, at the nearer reach
+                c = (j - 0.5 * cols) * resolution
+                n = _ray_vertex(geom, k, c, min(reach[j], reach[j - 1]), out, n)
+            out[k, n, 0] = px[j]
+            out[k, n, 1] = py[j]
+            n += 1
         counts[k] = n
+
+
+@njit(cache=True, inline="always")
+def _ray_vertex(geom, k, c, reach, out, n):
+    """Write the point at horizontal range ``reach`` on the ray from the robot through the
+    pane position ``c`` (metres from the centre along ``u``) as vertex ``n``; return n + 1."""
+    ex = geom[k, 0] + c * geom[k, 3]
+    ey = geom[k, 1] + c * geom[k, 4]
+    scale = reach / math.sqrt(ex * ex + ey * ey)
+    out[k, n, 0] = ex * scale
+    out[k, n, 1] = ey * scale
+    return n + 1
 
 
 # ----------------------------------------------------------------------- transform compensation

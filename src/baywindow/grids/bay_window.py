@@ -78,7 +78,8 @@ class SlidingBayWindowMap:
                            changes under planar motion, so it never drifts)
     ``flags``      uint8   bit 0 read; bit 1 derived (interpolated by the motion
                            compensation, not read); bits 2, 3 hosted (the reading's home
-                           is the previous / next column)
+                           is the previous / next column); bits 4–6 how many readings
+                           were averaged into the cell, less one (7: eight or more)
     ``stamp``      uint8   time of the last reading, 0.25 s ticks after :attr:`stamp_epoch`
                            (which moves on as time passes; older stamps saturate at 0)
     ============== ======= =====================================================================
@@ -288,8 +289,10 @@ class SlidingBayWindowMap:
 
         Runs the sequential neighbour filter (a point closer than half a resolution to the last
         kept point is dropped), then assigns every kept point to the pane(s) whose azimuth
-        sector holds it. Within one call, the reading closest to the robot wins a cell; a cell
-        written by this call loses what it held before.
+        sector holds it. A reading within ``merge_within`` resolutions of the elevation a cell
+        holds is the same surface and is averaged in (with a reading from this call, or a plain
+        one from before); otherwise, within one call, the reading closest to the robot wins the
+        cell, and a cell written by this call loses what it held before.
 
         Parameters
         ----------
@@ -317,7 +320,8 @@ class SlidingBayWindowMap:
         n_kept, n_nonfinite, n_far, n_assigned, n_written = K.bay_insert(
             pts, 0.5 * self.resolution, self.config.max_range, self._geom,
             self.config.map_elevation, self.resolution, self.elevation_layer, self.res_col,
-            self.res_row, self.has_residuals, self.flags, self.stamp, st)
+            self.res_row, self.has_residuals, self.flags, self.stamp, st,
+            self.config.merge_within * self.resolution)
         self.last_insert = InsertStats(
             received=n, nonfinite=n_nonfinite, too_far=n_far,
             filtered=n - n_nonfinite - n_far - n_kept, assigned=n_assigned,
