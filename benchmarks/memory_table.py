@@ -36,20 +36,20 @@ def global_rows():
 
 def main() -> None:
     print("Local map (3 panes of 3 m × 3 m) — dissertation table 4")
-    print("| resolution | cells | baywindow, 5 layers | table 4 transform | ratio "
-          "| baywindow, no residuals (3 layers) | table 4 approximation | ratio |")
+    print("| resolution | cells | baywindow, 5 layers + floor reach | table 4 transform | ratio "
+          "| baywindow, no residuals (3 layers + floor reach) | table 4 approximation | ratio |")
     print("|---|---|---|---|---|---|---|---|")
     for res, cells, full, kb_t, lean, kb_s in local_rows():
         print(f"| {res * 100:g} cm | {cells}×{cells} | {full / 1000:.2f} KB | {kb_t} KB "
-              f"| {full / (kb_t * 1000):.0%} | {lean / 1000:.2f} KB | {kb_s} KB "
-              f"| {lean / (kb_s * 1000):.0%} |")
+              f"| {full / (kb_t * 1000):.1%} | {lean / 1000:.2f} KB | {kb_s} KB "
+              f"| {lean / (kb_s * 1000):.1%} |")
     print()
     print("Global map (20 m × 20 m) — dissertation table 5")
     print("| resolution | cells | baywindow, floor + ceiling + stamp | table 5 | ratio |")
     print("|---|---|---|---|---|")
     for res, cells, nb, kb in global_rows():
         print(f"| {res * 100:g} cm | {cells}×{cells} | {nb / 1000:.2f} KB | {kb} KB "
-              f"| {nb / (kb * 1000):.0%} |")
+              f"| {nb / (kb * 1000):.1%} |")
 
 
 if __name__ == "__main__":

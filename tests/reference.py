@@ -94,11 +94,32 @@ def bay_insert(bay, points, stamp_tick=0, held=None):
         flags[i, k, j] = 1 | (count << 4)
         stamp[i, k, j] = stamp_tick
         last[(i, k, j)] = m
-    order = [last.get((int(i), int(k), int(j)), -1) for i, k, j in zip(*np.nonzero(flags & 1))]
+    order = [last.get((int(i), int(k), int(j)), -1)
+             for i, k, j in zip(*np.nonzero(flags & 1), strict=True)]
     kept = points[keep]
     winners = np.array([kept[m] if m >= 0 else np.full(3, np.nan) for m in order]) \
         if order else np.empty((0, 3))
     return elev, rc, rr, flags, stamp, winners
+
+
+def floor_reach(bay, points, held=None):
+    """Expected ``floor_reach`` after one insert of ``points``: per (pane, column), the largest
+    horizontal range (whole millimetres, rounded) of the kept points at or below
+    ``floor_max_z`` that land in it, over what ``held`` held."""
+    out = np.zeros((3, bay.cols), dtype=np.uint16) if held is None else held.copy()
+    if bay.floor_max_z is None:
+        return out
+    keep, _, _ = neighbour_filter(points, 0.5 * bay.resolution, bay.config.max_range)
+    pts = points[keep]
+    cand = bay_candidates(bay, pts)
+    for row in cand:
+        p = pts[int(row[0])]
+        if p[2] <= bay.floor_max_z:
+            k, j = int(row[1]), int(row[3])
+            rng = np.sqrt(p[0] * p[0] + p[1] * p[1])  # as the kernel computes it
+            out[k, j] = max(out[k, j], min(int(np.floor(rng * 1000.0 + 0.5)),
+                                           65535))
+    return out
 
 
 def assign_cells(bay, cand, elev, rc, rr, flags):

@@ -79,11 +79,13 @@ def test_closest_reading_wins_then_next_insert_overwrites(bay):
 def test_table4_sizes_and_memory(res, cells, dissertation_kb):
     bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
     assert bay.shape == (cells, 3, cells)
-    assert bay.nbytes == 3 * cells * cells * 9
+    # 9 bytes a cell, and the floor reach: 2 bytes a column
+    assert bay.nbytes == 3 * cells * cells * 9 + 3 * cells * 2
     # at most 75 % of table 4 while holding five layers, not three (the benchmark issue)
     assert bay.nbytes <= 0.75 * dissertation_kb * 1000
     no_res = SlidingBayWindowMap(LocalMapConfig(map_resolution=res, error_compensation=False))
-    assert no_res.nbytes == 3 * cells * cells * 6 + 3  # + the two one-cell residual stand-ins
+    # + the two one-cell residual stand-ins
+    assert no_res.nbytes == 3 * cells * cells * 6 + 3 + 3 * cells * 2
 
 
 def test_strip_is_right_front_left(bay):
@@ -113,7 +115,7 @@ def room_like_cloud(rng, n):
        st.sampled_from([0.025, 0.05, 0.1, 0.2]), st.floats(0, 1), st.booleans())
 def test_insert_matches_reference(seed, n, res, angle, residuals):
     cfg = LocalMapConfig(map_resolution=res, map_angle=angle, error_compensation=residuals)
-    bay = SlidingBayWindowMap(cfg)
+    bay = SlidingBayWindowMap(cfg, floor_max_z=-0.3)
     rng = np.random.default_rng(seed)
     pts = room_like_cloud(rng, n)
     pts[rng.random(n) < 0.5] *= 0.3  # some dense runs, so the filter has work
@@ -130,6 +132,31 @@ def test_insert_matches_reference(seed, n, res, angle, residuals):
         assert np.all(np.abs(back[single] - winners[single])
                       <= float_tol(res, winners[single]))
     assert np.allclose(bay.to_points(), ref.bay_to_points(bay), rtol=0, atol=1e-12)
+    assert np.array_equal(bay.floor_reach, ref.floor_reach(bay, pts))
+
+
+def test_floor_reach_is_the_farthest_floor_reading_while_the_robot_stands():
+    """The floor is edge-on to a vertical pane: its cells keep the nearest floor reading only,
+    and floor_reach the farthest of each column, until the robot moves."""
+    xs = np.linspace(0.8, 5.0, 43)  # 10 cm apart: the neighbour filter keeps them all
+    floor = np.column_stack([xs, np.zeros_like(xs), np.zeros_like(xs)])
+    bay = SlidingBayWindowMap(LocalMapConfig(), floor_max_z=0.1)
+    bay.insert(floor)
+    front = bay.floor_reach[1]
+    assert front[15] == 5000 and np.count_nonzero(front) == 1
+    # the cells: one floor reading, the mean of the nearest two (0.8 and 0.9 m are within
+    # merge_within; farther ones lose to it)
+    assert np.allclose(bay.to_points(), [[0.85, 0.0, 0.0]], atol=1e-3)
+    plain = SlidingBayWindowMap(LocalMapConfig())  # no floor_max_z: no floor reach kept
+    plain.insert(floor)
+    assert not plain.floor_reach.any()
+    bay.move(Pose2D(0.0, 0.0, 0.01))  # any move forgets it
+    assert not bay.floor_reach.any()
+    bay.insert(floor)
+    bay.clear()
+    assert not bay.floor_reach.any()
+    with pytest.raises(ValueError, match="floor_max_z"):
+        SlidingBayWindowMap(LocalMapConfig(), floor_max_z=math.nan)
 
 
 @given(st.integers(0, 2**32 - 1), st.integers(1, 2000), st.sampled_from([0.05, 0.1, 0.2]),
@@ -250,7 +277,8 @@ def test_blocked_insert_of_a_long_cloud_matches_reference(residuals):
     n = K.neighbour_filter(pts, 0.05, bay.config.max_range, idx)[0]
     BK.bay_assign(pts, idx, n, one._geom, 1.0, one.resolution, one.elevation_layer,
                   one.res_col, one.res_row, residuals, one.flags, one.stamp,
-                  one._stamp_ticks(stamps, len(pts)), one.config.merge_within * one.resolution)
+                  one._stamp_ticks(stamps, len(pts)), one.config.merge_within * one.resolution,
+                  -math.inf, one.floor_reach)
     assert np.array_equal(bay.stamp, one.stamp)
 
 

@@ -26,6 +26,37 @@ def wall_cloud(x=3.0, y_half=1.0, top=1.0, step=0.02):
     return np.column_stack([np.full(ys.size, x), ys.ravel(), zs.ravel()])
 
 
+def test_open_floor_is_free_to_the_farthest_floor_reading():
+    """In the open (no wall behind), only the floor shows free space: with the window's floor
+    reach the field of view runs out to the farthest floor reading, less a cell; without it,
+    to the nearest, the only one the floor row of a vertical pane keeps. A thin post stops it."""
+    c = Config()
+    xs, ys = np.meshgrid(np.linspace(0.8, 4.5, 80), np.linspace(-0.6, 0.6, 25))
+    floor = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
+    post = np.column_stack([np.full(30, 2.0), np.zeros(30), np.linspace(0.0, 0.6, 30)])
+    cloud = np.concatenate([floor, post])
+    g = GlobalElevationMap(c.global_map)
+    bay = SlidingBayWindowMap(c.local_map, floor_max_z=c.global_map.obstacle_threshold)
+    bay.insert(cloud)
+    g.integrate(bay, Pose2D())
+    occ = g.occupancy()
+    for x, y in ((1.2, 0.2), (2.4, 0.4), (3.2, 0.4), (4.2, 0.4)):
+        assert occ[g.cell_of(x, y)] == 0
+    assert occ[g.cell_of(2.0, 0.0)] == 100
+    assert occ[g.cell_of(3.0, 0.0)] == -1   # behind the post (its column stops at it)
+    g2 = GlobalElevationMap(c.global_map)
+    near = SlidingBayWindowMap(c.local_map)
+    near.insert(cloud)
+    g2.integrate(near, Pose2D())
+    assert g2.occupancy()[g2.cell_of(2.4, 0.4)] == -1
+    # a window that calls floor something else than this map does: its reach is not used
+    g3 = GlobalElevationMap(c.global_map)
+    other = SlidingBayWindowMap(c.local_map, floor_max_z=0.3)
+    other.insert(cloud)
+    g3.integrate(other, Pose2D())
+    assert g3.occupancy()[g3.cell_of(2.4, 0.4)] == -1
+
+
 @pytest.mark.parametrize(("res", "cells", "dissertation_kb"),
                          [(0.4, 51, 21.18), (0.2, 101, 81.98), (0.1, 201, 356.36),
                           (0.05, 401, 1310.72)])

@@ -202,7 +202,7 @@ def run(quick: bool = True) -> list[Row]:
             speed = t_ref / t_small
         nb = bay.nbytes
         rows.append(Row("insert, 1,000,000-point sequential cloud", res, t, len(big) / t, speed,
-                        memory=f"{nb / 1e3:.1f} KB = {nb / (TABLE4[res] * 1e3):.0%} of table 4",
+                        memory=f"{nb / 1e3:.1f} KB = {nb / (TABLE4[res] * 1e3):.1%} of table 4",
                         note="speed-up: closest-wins insert (merge_within 0) against numpy"
                         if speed else ""))
         t = median_time(lambda bay=bay: bay.insert(scan), rep, 500)
@@ -228,7 +228,7 @@ def run(quick: bool = True) -> list[Row]:
         g = GlobalElevationMap(GlobalMapConfig(map_resolution=gres))
         t = median_time(lambda g=g: g.integrate(local, Pose2D(0.3, 0.2, 0.1)), rep, 20)
         nb = g.nbytes
-        mem = f"{nb / 1e3:.0f} KB = {nb / (TABLE5[gres] * 1e3):.0%} of table 5"
+        mem = f"{nb / 1e3:.0f} KB = {nb / (TABLE5[gres] * 1e3):.1%} of table 5"
         speed = None
         if ref is not None:
             polys = g.field_of_view(local, Pose2D(0.3, 0.2, 0.1))

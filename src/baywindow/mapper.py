@@ -73,7 +73,8 @@ class Mapper:
         self.omni = config.motor.mode == "OMNI"
         self.local: SlidingBayWindowMap | OmniMap = (
             OmniMap(config.local_map, config.global_map) if self.omni
-            else SlidingBayWindowMap(config.local_map))
+            else SlidingBayWindowMap(config.local_map, floor_max_z=(
+                config.global_map.obstacle_threshold - config.global_map.base_height)))
         self.global_map = GlobalElevationMap(config.global_map)
         self.integrate_every = float(integrate_every)
         self.pose: Pose2D | None = None

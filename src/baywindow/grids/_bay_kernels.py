@@ -161,7 +161,7 @@ def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
 
 @njit(cache=True)
 def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-               has_residuals, flags, stamp, stamps, gate):
+               has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach):
     """Assign points to the panes of the bay window.
 
     ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
@@ -180,13 +180,17 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
     cell. ``stamps`` holds one stamp per point, or a single one for all; a merge takes the
     new stamp.
 
+    A point at or below ``floor_z`` (a floor reading) also raises its column's
+    ``floor_reach[k, j]`` (uint16 millimetres, 0 = none) to its horizontal range.
+
     Returns ``(n_points_assigned, n_cells_written)``.
     """
     # every cell is written at most once per call: the list never outgrows the layers
     written = np.empty(min(3 * n_idx, flags.size) + 1, dtype=np.int64)
     n_assigned, n_written = _assign_run(points, idx, n_idx, geom, elevation_m, resolution,
                                         elevation, res_col, res_row, has_residuals, flags,
-                                        stamp, stamps, gate, written, 0)
+                                        stamp, stamps, gate, floor_z, floor_reach, written,
+                                        0)
     _untouch(flags, written, n_written)
     return n_assigned, n_written
 
@@ -197,7 +201,7 @@ INSERT_BLOCK = 32768
 
 @njit(cache=True)
 def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevation, res_col,
-               res_row, has_residuals, flags, stamp, stamps, gate):
+               res_row, has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach):
     """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
     whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
     are still in cache, the filter's state carries from block to block, and one call's
@@ -220,7 +224,7 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
                                               counts)
         na, n_written = _assign_run(points, keep, nk, geom, elevation_m, resolution, elevation,
                                     res_col, res_row, has_residuals, flags, stamp, stamps,
-                                    gate, written, n_written)
+                                    gate, floor_z, floor_reach, written, n_written)
         n_kept += nk
         n_nonfinite += nf
         n_far += nr
@@ -239,7 +243,8 @@ def _untouch(flags, written, n_written):
 
 @njit(cache=True)
 def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-                has_residuals, flags, stamp, stamps, gate, written, n_written):
+                has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach, written,
+                n_written):
     """The loop of :func:`bay_assign`, appending the cells it reaches first to ``written``
     from ``n_written``; returns ``(n_points_assigned, n_written)``."""
     rows = elevation.shape[0]
@@ -265,6 +270,10 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
             if j < 0:
                 continue
             reached += 1
+            if z <= floor_z:  # a floor reading: the column is clear at least this far
+                rng = min(math.floor(math.sqrt(x * x + y * y) * 1000.0 + 0.5), 65535.0)
+                if rng > floor_reach[k, j]:
+                    floor_reach[k, j] = np.uint16(rng)
             fl = flags[i, k, j]
             old = elevation[i, k, j]
             dh = h - old
@@ -336,14 +345,18 @@ def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, ha
 
 @njit(cache=True)
 def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_row,
-                        has_residuals, flags, base_height, obstacle_threshold,
+                        has_residuals, flags, floor_reach, base_height, obstacle_threshold,
                         ceiling_threshold, out, counts):
     """Field-of-view polygon of each pane, in base_link (xy), without the robot's vertex.
 
     A column is one azimuth bin seen from the robot. Its reach is the horizontal range of its
     nearest obstacle (a filled cell whose height above the floor lies in
-    ``(obstacle_threshold, ceiling_threshold)``), less one cell; a column without an obstacle
-    reaches its floor reading (the beam that hit the floor there crossed nothing on the way).
+    ``(obstacle_threshold, ceiling_threshold)``); a column without an obstacle reaches its
+    farthest floor reading (the beam that hit the floor there crossed nothing on the way):
+    the farther of its floor cells and of ``floor_reach[k, j]`` (millimetres, the farthest
+    floor reading the column has seen, kept beside the cells: the floor is edge-on to a
+    vertical pane, so its cells keep only the nearest). Either way less one cell: the surface
+    may come nearer elsewhere in the bin, and a floor reading may be the foot of a wall.
     Nothing else shows free space: readings above the obstacles prove nothing below them. A
     column with neither is skipped, and the polygon returns to the robot there instead of
     bridging it.
@@ -365,7 +378,7 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
     for k in range(3):
         for j in range(cols):
             obst = math.inf
-            floor = math.inf
+            floor = -math.inf
             ox = oy = fx = fy = 0.0
             for i in range(rows):
                 if not (flags[i, k, j] & FILLED):
@@ -377,19 +390,28 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
                     continue
                 rng = math.sqrt(x * x + y * y)
                 if height <= obstacle_threshold:
-                    if rng < floor:
+                    if rng > floor:
                         floor, fx, fy = rng, x, y
-                elif rng - resolution < obst:
-                    obst, ox, oy = rng - resolution, x, y
-            if obst < math.inf:
-                reach[j] = max(obst, 0.0)
-                scale = reach[j] / (obst + resolution)
-                px[j] = ox * scale
-                py[j] = oy * scale
-            else:
-                reach[j] = floor
-                px[j] = fx
-                py[j] = fy
+                elif rng < obst:
+                    obst, ox, oy = rng, x, y
+            kept = floor_reach[k, j] * 0.001
+            if obst == math.inf and kept > 0.0 and kept > floor:
+                # the kept reach lies on the column's centre ray
+                ex = geom[k, 0] - 0.5 * (cols - 1 - 2 * j) * resolution * geom[k, 3]
+                ey = geom[k, 1] - 0.5 * (cols - 1 - 2 * j) * resolution * geom[k, 4]
+                floor = kept
+                fx = ex * kept / math.sqrt(ex * ex + ey * ey)
+                fy = ey * kept / math.sqrt(ex * ex + ey * ey)
+            near = obst if obst < math.inf else floor
+            if near == -math.inf:
+                reach[j] = math.inf  # nothing seen: an empty column
+                continue
+            # less one cell: the surface may come nearer elsewhere in the bin, and a floor
+            # reading may be the foot of a wall
+            reach[j] = max(near - resolution, 0.0)
+            scale = reach[j] / near if near > 0.0 else 0.0
+            px[j] = (ox if obst < math.inf else fx) * scale
+            py[j] = (oy if obst < math.inf else fy) * scale
         n = 0
         for j in range(cols):
             if reach[j] == math.inf:

@@ -89,10 +89,22 @@ class SlidingBayWindowMap:
     ``error_compensation: false`` reproduces). 9 bytes per cell with them, 6 without; the
     dissertation's grids held three layers of 4 bytes or more (table 4).
 
+    Beside the layers, ``floor_reach`` ``(3, cols)`` uint16 holds per column the horizontal
+    range of the farthest floor reading it has seen, millimetres (0: none): the floor is
+    edge-on to a vertical pane, so its cells keep only the nearest floor reading, and the
+    global map's field of view needs the farthest (what the beams show free). It is kept only
+    when ``floor_max_z`` is given, and only while the robot stands still: any move forgets it
+    (it stands for a beam from where the robot was; moved, it would reach past what stood
+    nearer).
+
     Parameters
     ----------
     config : LocalMapConfig
         Geometry and resolution of the window.
+    floor_max_z : float, optional
+        Readings at or below this height in ``base_link`` (metres) are floor readings for
+        ``floor_reach``: ``obstacle_threshold − base_height`` of the global map the window
+        feeds (:class:`~baywindow.Mapper` passes it). None keeps no floor reach.
 
     Examples
     --------
@@ -109,10 +121,13 @@ class SlidingBayWindowMap:
 
     LAYERS = ("elevation", "res_col", "res_row", "flags", "stamp")
 
-    def __init__(self, config: LocalMapConfig) -> None:
+    def __init__(self, config: LocalMapConfig, *, floor_max_z: float | None = None) -> None:
         if not isinstance(config, LocalMapConfig):
             raise TypeError(f"config is a {type(config).__name__}: expected a LocalMapConfig")
+        if floor_max_z is not None and not math.isfinite(floor_max_z):
+            raise ValueError(f"floor_max_z = {floor_max_z!r}: expected a finite height or None")
         self.config = config
+        self.floor_max_z = None if floor_max_z is None else float(floor_max_z)
         self.resolution = config.map_resolution
         self.rows = cells_per_side(config.length, self.resolution)
         self.cols = cells_per_side(config.width, self.resolution)
@@ -130,6 +145,7 @@ class SlidingBayWindowMap:
         self.res_row = np.zeros(res_shape, dtype=np.int8)
         self.flags = np.zeros(shape, dtype=np.uint8)
         self.stamp = np.zeros(shape, dtype=np.uint8)
+        self.floor_reach = np.zeros((3, self.cols), dtype=np.uint16)
         #: Time of stamp tick 0, seconds (set by the first insert).
         self.stamp_epoch: float | None = None
         self._all_panes = np.ones(3, dtype=np.bool_)
@@ -168,7 +184,7 @@ class SlidingBayWindowMap:
     def nbytes(self) -> int:
         """Bytes held by the layers (the map's memory, as in dissertation table 4)."""
         return sum(a.nbytes for a in (self.elevation_layer, self.res_col, self.res_row,
-                                      self.flags, self.stamp))
+                                      self.flags, self.stamp, self.floor_reach))
 
     @property
     def read_count(self) -> int:
@@ -277,7 +293,11 @@ class SlidingBayWindowMap:
 
     # ------------------------------------------------------------------ updates
     def clear(self) -> None:
-        """Forget every reading."""
+        """Forget every reading (and the kept floor reaches)."""
+        self._clear_layers()
+        self.floor_reach.fill(0)
+
+    def _clear_layers(self) -> None:
         self.elevation_layer.fill(np.nan)
         self.res_col.fill(0)
         self.res_row.fill(0)
@@ -321,7 +341,8 @@ class SlidingBayWindowMap:
             pts, 0.5 * self.resolution, self.config.max_range, self._geom,
             self.config.map_elevation, self.resolution, self.elevation_layer, self.res_col,
             self.res_row, self.has_residuals, self.flags, self.stamp, st,
-            self.config.merge_within * self.resolution)
+            self.config.merge_within * self.resolution,
+            -math.inf if self.floor_max_z is None else self.floor_max_z, self.floor_reach)
         self.last_insert = InsertStats(
             received=n, nonfinite=n_nonfinite, too_far=n_far,
             filtered=n - n_nonfinite - n_far - n_kept, assigned=n_assigned,
@@ -414,10 +435,15 @@ class SlidingBayWindowMap:
             raise TypeError(f"delta is a {type(delta).__name__}: expected a Pose2D")
         if delta.x == 0.0 and delta.y == 0.0 and delta.yaw == 0.0:
             self.last_move = MoveStats()
-        elif self.config.compensation == "transform":
-            self.last_move = self._move_transform(delta)
         else:
-            self.last_move = self._move_shift(delta)
+            if self.config.compensation == "transform":
+                self.last_move = self._move_transform(delta)
+            else:
+                self.last_move = self._move_shift(delta)
+            # a kept reach stands for a beam from where the robot was, binned to the column it
+            # was seen in: moved, it would reach past what stood nearer (parallax) or beside
+            # it (a turn re-bins it to within half a column), so any move forgets it
+            self.floor_reach.fill(0)
         return self.last_move
 
     def _move_transform(self, delta: Pose2D) -> MoveStats:
@@ -430,7 +456,7 @@ class SlidingBayWindowMap:
                          self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
                          self.flags, self.stamp, pts, stamps, runs, seqs)
         K.rigid_inverse_2d(pts, n, delta.x, delta.y, delta.yaw)
-        self.clear()
+        self._clear_layers()
         left, merged, hosted, derived = K.bay_place(
             pts, stamps, runs, seqs, n, self._geom, self.config.map_elevation, self.resolution,
             self.elevation_layer, self.res_col, self.res_row, self.has_residuals, self.flags,
@@ -498,6 +524,8 @@ class SlidingBayWindowMap:
         if self.has_residuals:
             self.res_col[old] = 0
             self.res_row[old] = 0
+        # a kept floor reach has no stamp of its own: it goes with its column's last reading
+        self.floor_reach[~(self.flags & K.FILLED).any(axis=0)] = 0
         return n
 
     # ------------------------------------------------------------------ time stamps

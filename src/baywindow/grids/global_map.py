@@ -137,8 +137,10 @@ class GlobalElevationMap:
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): first the
         field of view is cleared on the floor grid — per pane, the polygon through the robot's
         position and, column by column, the reach of that column: its nearest obstacle, or else
-        its floor reading (each column spans its azimuth bin, so the polygon steps radially
-        between columns, and returns to the robot across empty columns); cells whose centre
+        its farthest floor reading (with the window's ``floor_reach``, when the window was made
+        with ``floor_max_z = obstacle_threshold − base_height``); between two columns the
+        polygon crosses at the nearer reach, and it returns to the robot across empty columns
+        (see :func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Cells whose centre
         lies inside become observed-free.
         Then every filled cell (readings and the derived values of the motion compensation)
         becomes a point in ``map``: below ``ceiling_threshold`` it goes to
@@ -179,9 +181,13 @@ class GlobalElevationMap:
         cfg = self.config
         if self._fov.shape[1] < 3 * lm.cols:
             self._fov = np.empty((3, 3 * lm.cols, 2))
+        # the window's kept floor reaches count only if it called floor what this map does
+        floor_z = cfg.obstacle_threshold - cfg.base_height
+        same_floor = lm.floor_max_z is not None and abs(lm.floor_max_z - floor_z) < 1e-9
+        reach = lm.floor_reach if same_floor else np.zeros_like(lm.floor_reach)
         BK.bay_column_vertices(lm._geom, lm.config.map_elevation, lm.resolution,
                                lm.elevation_layer, lm.res_col, lm.res_row, lm.has_residuals,
-                               lm.flags, cfg.base_height, cfg.obstacle_threshold,
+                               lm.flags, reach, cfg.base_height, cfg.obstacle_threshold,
                                cfg.ceiling_threshold, self._fov, self._fov_counts)
         polys = []
         for k in range(3):

@@ -21,10 +21,12 @@ from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 __all__ = ["FORMAT", "VERSION", "MapFileError", "load_map", "maps_equal", "save_map"]
 
 FORMAT = "baywindow-map"
-VERSION = 2  # 2: the bay window's res_row is int8 and its stamp uint8 after an epoch
+#: 2: the bay window's res_row is int8, its stamp uint8 after an epoch, and it keeps floor_reach
+VERSION = 2
 
 _LAYERS = {
-    "SlidingBayWindowMap": ("elevation_layer", "res_col", "res_row", "flags", "stamp"),
+    "SlidingBayWindowMap": ("elevation_layer", "res_col", "res_row", "flags", "stamp",
+                            "floor_reach"),
     "OmniMap": ("floor_layer", "ceiling_layer"),
     "GlobalElevationMap": ("floor_mm", "ceiling_mm", "stamp"),
 }
@@ -39,7 +41,7 @@ def _state(m) -> dict:
     if isinstance(m, SlidingBayWindowMap):
         return {"yaw_acc": m._yaw_acc, "yaw_steps": int(m._yaw_steps),
                 "along_acc": m._along_acc.tolist(), "along_steps": m._along_steps.tolist(),
-                "stamp_epoch": m.stamp_epoch}
+                "stamp_epoch": m.stamp_epoch, "floor_max_z": m.floor_max_z}
     if isinstance(m, OmniMap):
         return {"row0": m._row0, "col0": m._col0, "anchor": m._anchor, "cell": list(m._cell),
                 "pose": None if m.pose is None else [m.pose.x, m.pose.y, m.pose.yaw]}
@@ -137,6 +139,7 @@ def load_map(path: str | os.PathLike[str]) -> SlidingBayWindowMap | OmniMap | Gl
             m._along_acc[:] = st["along_acc"]
             m._along_steps[:] = st["along_steps"]
             m.stamp_epoch = None if st["stamp_epoch"] is None else float(st["stamp_epoch"])
+            m.floor_max_z = None if st["floor_max_z"] is None else float(st["floor_max_z"])
         elif kind == "OmniMap":
             m._row0, m._col0 = int(st["row0"]), int(st["col0"])
             m._anchor = None if st["anchor"] is None else tuple(st["anchor"])
