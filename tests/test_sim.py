@@ -149,18 +149,26 @@ def test_every_scenario_runs_and_is_scored(quick_results):
             assert 0.0 <= rec["rotation_iou"] <= 1.0
 
 
-def test_targets_that_the_method_meets(quick_results):
-    """The targets met today (README, 'Experiments'); the missed ones are listed there."""
-    rec = quick_results[("reconstruction", "10 cm")].metrics
-    assert rec["coverage"] >= 0.95
+def test_every_target_is_met_on_the_short_runs(quick_results):
+    """Every target of the issue, on the short run of its scenario (the README quotes the
+    full runs): reconstruction RMS ≤ 0.35 res and coverage ≥ 0.95 at 10 cm; rotation IoU
+    ≥ 0.97 with transform + correction; navigation IoU ≥ 0.90 and false-occupied ≤ 2 %; the
+    floor under the tabletop free at a 0.6 m ceiling threshold and occupied at 1.0 m."""
+    expected = {("reconstruction", "10 cm"): {"surface_rms_res", "coverage"},
+                ("ceiling", "ceiling_threshold 0.6 m"): {"under_table_free",
+                                                         "under_table_occupied"},
+                ("ceiling", "ceiling_threshold 1 m"): {"under_table_occupied"},
+                ("rotation", "transform + correction"): {"rotation_iou"},
+                ("navigation", "1 m forward, 90° left"): {"occupancy_iou", "false_occupied"}}
+    for key, names in expected.items():
+        targets = quick_results[key].record()["targets"]
+        assert set(targets) == names, key
+        for name, t in targets.items():
+            assert t["met"], (key, name, quick_results[key].metrics[name], t)
     free = quick_results[("ceiling", "ceiling_threshold 0.6 m")].metrics
     solid = quick_results[("ceiling", "ceiling_threshold 1 m")].metrics
-    # at 0.6 m the tabletop is ceiling: nothing under it is occupied (most of it stays unknown,
-    # see the README); at 1.0 m it is an obstacle and nothing under it is free
-    assert free["under_table_occupied"] == 0.0
+    assert free["under_table_free"] >= 0.5 and free["under_table_occupied"] == 0.0
     assert solid["under_table_occupied"] >= 0.5 and solid["under_table_free"] == 0.0
-    nav = quick_results[("navigation", "1 m forward, 90° left")].metrics
-    assert nav["false_occupied"] <= 0.025  # 0.02 is the target; the full run meets it
 
 
 def test_compensation_methods_rank_as_in_the_dissertation(quick_results):
