@@ -60,9 +60,10 @@ class SlidingBayWindowMap:
     """The local map of the sliding bay window method (dissertation 4.1.1, DESIGN §3).
 
     Three vertical panes — right, front, left — stand in front of the robot and move with it.
-    Each cell holds the **elevation** of the closest reading that projects onto it: the signed
-    distance from the pane towards the robot, metres (positive = closer to the robot than the
-    pane). Points arrive in ``base_link``.
+    Each cell holds the **elevation** of the closest surface that projects onto it — the mean
+    of its readings within ``merge_within`` resolutions of each other — as the signed distance
+    from the pane towards the robot, metres (positive = closer to the robot than the pane).
+    Points arrive in ``base_link``.
 
     Layers, each of shape ``(rows, 3, cols)`` (row grows with z; pane 0 right, 1 front, 2 left;
     column grows counter-clockwise seen from above, so ``reshape(rows, 3 * cols)`` is the
@@ -354,7 +355,8 @@ class SlidingBayWindowMap:
         """One point per read cell, in ``base_link``.
 
         With residuals kept (``error_compensation``) each point is the reading that won its
-        cell: across the pane to float32 precision, in height to r/254 (the int8 row step) —
+        cell, or the mean of the readings averaged into it: across the pane to float32
+        precision, in height to r/254 (the int8 row step) —
         a hosted reading too, its flag names its home column. Without them, each point is the
         home cell's centre at the stored elevation. A reading near a hinge that went to two
         panes comes back twice.
