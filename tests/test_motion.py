@@ -350,3 +350,15 @@ def test_rotation_experiment_meets_its_targets():
     assert plain.rms_res > best.rms_res and plain.empty_columns > 0
     shift = rotation_experiment("shift", "shift", True, False, cloud=cloud)
     assert shift.rms_res > 1.0  # the approximation the dissertation found too coarse
+
+
+def test_a_move_carries_the_averaging_counts():
+    """An averaged cell moves as one reading and keeps its count (transform and shift)."""
+    for method in ("transform", "shift"):
+        bay = SlidingBayWindowMap(LocalMapConfig(compensation=method))
+        for dz in (0.0, 0.02, -0.02):
+            bay.insert(np.array([[3.0, 0.0, 1.0 + dz], [3.2, 0.6, 0.5 + dz]]))
+        counts = sorted((bay.flags[bay.read_mask()] >> 4).tolist())
+        assert counts == [2, 2]
+        bay.move(Pose2D(0.05, 0.0, 0.0))
+        assert sorted((bay.flags[bay.read_mask()] >> 4).tolist()) == [2, 2], method

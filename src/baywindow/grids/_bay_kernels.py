@@ -446,7 +446,7 @@ def _ray_vertex(geom, k, c, reach, out, n):
 # ----------------------------------------------------------------------- transform compensation
 @njit(cache=True)
 def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-               flags, stamp, out, out_stamp, out_run, out_seq):
+               flags, stamp, out, out_stamp, out_count, out_run, out_seq):
     """Collect every reading of the window once, with the run structure it sits in.
 
     Readings come out row by row in strip order. A *run* is a stretch of consecutive filled
@@ -455,7 +455,8 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
     surface when they share a run and their ``seq`` differ by one. Derived cells are not
     gathered (they are re-derived after every move) but do not break a run. A reading near a
     hinge stored in both panes is gathered once (from the earlier pane in strip order).
-    Returns the number of readings.
+    ``out_count`` takes each reading's averaging count (flags bits 4–6). Returns the number
+    of readings.
     """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
@@ -499,6 +500,7 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
                 out[n, 1] = y
                 out[n, 2] = z
                 out_stamp[n] = stamp[i, k, j]
+                out_count[n] = (f & COUNT_MASK) >> COUNT_SHIFT
                 out_run[n] = run
                 out_seq[n] = seq
                 seq += 1
@@ -604,8 +606,8 @@ def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, gap_repair):
 
 
 @njit(cache=True)
-def _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col, res_row,
-                 has_residuals, flags, stamp):
+def _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
+                 res_row, has_residuals, flags, stamp):
     """Phase 3 of :func:`bay_place`: write the winning and hosted readings to the layers."""
     rows = elevation.shape[0]
     cols = elevation.shape[2]
@@ -617,7 +619,7 @@ def _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_co
                     continue
                 elevation[i, k, j] = c_h[c]
                 stamp[i, k, j] = stamps[c_m[c]]
-                f = READ
+                f = READ | (counts[c_m[c]] << COUNT_SHIFT)
                 if host[i, k, j] == 1:
                     f |= HOME_PREV
                 elif host[i, k, j] == -1:
@@ -677,7 +679,7 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
 
 
 @njit(cache=True)
-def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elevation,
+def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resolution, elevation,
               res_col, res_row, has_residuals, flags, stamp, gap_repair):
     """Re-assign gathered (and moved) readings to the cleared window.
 
@@ -695,6 +697,8 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
        from the pane; a jump in depth is an edge, not a gap, and is left empty). A derived
        point is thus never farther than ``√2·r`` from a reading.
 
+    A placed reading keeps its averaging count ``counts[m]``.
+
     Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
     were lost to a closer reading with no room beside it, that were hosted, and the derived
     cells written. (Split in four kernels: as one function numba compiled the first loop
@@ -707,8 +711,8 @@ def bay_place(points, stamps, runs, seqs, n, geom, elevation_m, resolution, elev
     host = np.zeros((rows, 3, cols), dtype=np.int8)  # storage column − home column
     n_hosted, n_unplaced = _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host,
                                         gap_repair)
-    _place_write(stamps, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col, res_row,
-                 has_residuals, flags, stamp)
+    _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
+                 res_row, has_residuals, flags, stamp)
     n_derived = 0
     if gap_repair:
         n_derived = _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom,

@@ -403,13 +403,14 @@ class SlidingBayWindowMap:
         ``transform`` (the default, dissertation 4.1.1)
             Every reading becomes its exact point (cell centre + residuals + elevation along
             the normal; cell centre only without ``error_compensation``), is moved, and is
-            re-assigned with the rule of :meth:`insert` — the reading closest to the robot wins
-            a cell. With ``gap_repair`` (default) the dissertation's empty-column problem is
-            solved: a reading that loses its cell is kept in the free column beside it
-            (*hosted*, its position unchanged), and a one-column gap that opens between two
-            neighbouring readings of one surface is filled with a *derived* value interpolated
-            between them (flag ``DERIVED``, never a reading: not returned by
-            :meth:`to_points` unless asked, overwritten by the next reading). A jump in depth
+            re-assigned: the reading closest to the robot wins a cell (a move does not average;
+            an averaged cell moves as one reading, with its count). With ``gap_repair``
+            (default) the dissertation's empty-column problem is solved: a reading that loses
+            its cell is kept in the free column beside it (*hosted*, its position unchanged),
+            and a one-column gap that opens between two neighbouring readings of one surface is
+            filled with a *derived* value interpolated between them (flag ``DERIVED``, never a
+            reading: not returned by :meth:`to_points` unless asked, overwritten by the next
+            reading). A jump in depth
             between neighbours (an edge) is never bridged, and a derived point is never
             farther than ``√2·r`` from a reading, so no obstacle is invented.
         ``shift`` (the dissertation's approximation)
@@ -452,15 +453,17 @@ class SlidingBayWindowMap:
         n_max = self.read_count
         pts = np.empty((n_max, 3))
         stamps = np.empty(n_max, dtype=self.stamp.dtype)
+        counts = np.empty(n_max, dtype=np.uint8)
         runs = np.empty(n_max, dtype=np.int64)
         seqs = np.empty(n_max, dtype=np.int64)
         n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
                          self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
-                         self.flags, self.stamp, pts, stamps, runs, seqs)
+                         self.flags, self.stamp, pts, stamps, counts, runs, seqs)
         K.rigid_inverse_2d(pts, n, delta.x, delta.y, delta.yaw)
         self._clear_layers()
         left, merged, hosted, derived = K.bay_place(
-            pts, stamps, runs, seqs, n, self._geom, self.config.map_elevation, self.resolution,
+            pts, stamps, counts, runs, seqs, n, self._geom, self.config.map_elevation,
+            self.resolution,
             self.elevation_layer, self.res_col, self.res_row, self.has_residuals, self.flags,
             self.stamp, self.config.gap_repair)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
