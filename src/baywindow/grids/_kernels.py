@@ -56,15 +56,22 @@ def _filter_run(points, start, stop, r2, m2, lx, ly, lz, keep, pos):
 
 
 @njit(cache=True, inline="always")
-def _chain_step(x, y, z, lx, ly, lz, r2, m2_fast):
-    """One step of the filter, without a branch: ``(kept, near)``. ``near`` is False for a
-    NaN, an inf, or a point farther than ``max_range`` (``m2_fast`` is ``max_range²`` capped at
-    the largest double, so an inf coordinate is never near)."""
+def _chain_step(points, i, lx, ly, lz, r2, m2_fast, keep, n):
+    """One step of one chain, without a branch: point ``i`` after the last kept point
+    ``(lx, ly, lz)``. Writes ``i`` to ``keep[n]`` whatever happens (the slot is taken only
+    when the point is kept) and returns ``(lx, ly, lz, n, far)``, the new state and whether
+    the point was a NaN, an inf, or farther than ``max_range`` (``m2_fast`` is ``max_range²``
+    capped at the largest double, so an inf coordinate is never near)."""
+    x = points[i, 0]
+    y = points[i, 1]
+    z = points[i, 2]
     near = x * x + y * y + z * z <= m2_fast
     dx = x - lx
     dy = y - ly
     dz = z - lz
-    return near & (dx * dx + dy * dy + dz * dz >= r2), near
+    k = near & (dx * dx + dy * dy + dz * dz >= r2)
+    keep[n] = i
+    return (x if k else lx), (y if k else ly), (z if k else lz), n + k, not near
 
 
 @njit(cache=True)
@@ -75,66 +82,23 @@ def _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts)
     from ``keep[c·length]`` and their number to ``counts[c]``; returns how many points were
     not near. Without branches the four independent dependency chains overlap in the CPU,
     where the plain loop mispredicts about every other point of a dense cloud."""
-    ax = lx
-    ay = ly
-    az = lz
+    ax, ay, az = lx, ly, lz
     bx = by = bz = _FAR
     cx = cy = cz = _FAR
     dx = dy = dz = _FAR
-    a0 = start
-    b0 = start + length
-    c0 = start + 2 * length
-    d0 = start + 3 * length
     na = 0
     nb = length
     nc = 2 * length
     nd = 3 * length
     n_out = 0
-    for t in range(length):
-        i = a0 + t
-        x = points[i, 0]
-        y = points[i, 1]
-        z = points[i, 2]
-        k, near = _chain_step(x, y, z, ax, ay, az, r2, m2_fast)
-        keep[na] = i
-        na += k
-        n_out += not near
-        ax = x if k else ax
-        ay = y if k else ay
-        az = z if k else az
-        i = b0 + t
-        x = points[i, 0]
-        y = points[i, 1]
-        z = points[i, 2]
-        k, near = _chain_step(x, y, z, bx, by, bz, r2, m2_fast)
-        keep[nb] = i
-        nb += k
-        n_out += not near
-        bx = x if k else bx
-        by = y if k else by
-        bz = z if k else bz
-        i = c0 + t
-        x = points[i, 0]
-        y = points[i, 1]
-        z = points[i, 2]
-        k, near = _chain_step(x, y, z, cx, cy, cz, r2, m2_fast)
-        keep[nc] = i
-        nc += k
-        n_out += not near
-        cx = x if k else cx
-        cy = y if k else cy
-        cz = z if k else cz
-        i = d0 + t
-        x = points[i, 0]
-        y = points[i, 1]
-        z = points[i, 2]
-        k, near = _chain_step(x, y, z, dx, dy, dz, r2, m2_fast)
-        keep[nd] = i
-        nd += k
-        n_out += not near
-        dx = x if k else dx
-        dy = y if k else dy
-        dz = z if k else dz
+    for t in range(start, start + length):
+        ax, ay, az, na, fa = _chain_step(points, t, ax, ay, az, r2, m2_fast, keep, na)
+        bx, by, bz, nb, fb = _chain_step(points, t + length, bx, by, bz, r2, m2_fast, keep, nb)
+        cx, cy, cz, nc, fc = _chain_step(points, t + 2 * length, cx, cy, cz, r2, m2_fast, keep,
+                                         nc)
+        dx, dy, dz, nd, fd = _chain_step(points, t + 3 * length, dx, dy, dz, r2, m2_fast, keep,
+                                         nd)
+        n_out += fa + fb + fc + fd
     counts[0] = na
     counts[1] = nb - length
     counts[2] = nc - 2 * length
@@ -242,8 +206,10 @@ def _mend_chains(points, start, stop, length, r2, m2, m2_fast, lx, ly, lz, keep,
             x = points[i, 0]
             y = points[i, 1]
             z = points[i, 2]
-            k, _near = _chain_step(x, y, z, lx, ly, lz, r2, m2_fast)
-            if not k:
+            dx = x - lx
+            dy = y - ly
+            dz = z - lz
+            if not (x * x + y * y + z * z <= m2_fast and dx * dx + dy * dy + dz * dz >= r2):
                 continue
             while g < cnt and keep[out + g] < i:
                 g += 1
