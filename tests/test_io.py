@@ -45,13 +45,14 @@ def filled_maps():
     omni.insert(cloud, Pose2D(0.3, -0.2, 0.5))
     omni.move_to(Pose2D(0.77, 0.31, 0.5))
     g = GlobalElevationMap(CFG.global_map)
-    b2 = SlidingBayWindowMap(CFG.local_map)
-    b2.insert(cloud)
+    b2 = SlidingBayWindowMap(CFG.local_map, floor_max_z=0.1)
+    b2.insert(cloud, stamp=2.0)
+    assert b2.floor_reach.any()
     g.integrate(b2, Pose2D(0.5, 0.5, 0.3), stamp=7.0)
-    return [bay, omni, g]
+    return [bay, omni, g, b2]
 
 
-@pytest.mark.parametrize("index", [0, 1, 2])
+@pytest.mark.parametrize("index", [0, 1, 2, 3])
 def test_map_files_round_trip_bit_for_bit(tmp_path, index):
     m = filled_maps()[index]
     path = save_map(m, tmp_path / "m.npz")

@@ -22,9 +22,9 @@ Storage conventions:
   row residual is int8, ``q / ROW_RESIDUAL_SCALE · r`` with ``|q| ≤ 126``. A point's height
   never changes under the robot's planar motion, so the row residual is quantised once, at
   insert, and every later re-quantisation gives the same step back: coarse steps cost a fixed
-  r/508 in z, never a drift. The column residual is re-quantised on every move, so it keeps
-  fine steps. A window without residuals holds ``(1, 1, 1)`` zero arrays instead, never
-  written;
+  error of at most r/254 in z (half a step, a whole one at a cell edge), never a drift. The
+  column residual is re-quantised on every move, so it keeps fine steps. A window without
+  residuals holds ``(1, 1, 1)`` zero arrays instead, never written;
 * ``flags`` bits: ``READ`` (the cell holds a reading), ``DERIVED`` (it holds a value
   interpolated by the motion compensation, not a reading), bits 4–6 the count of readings
   averaged into it less one (see :func:`bay_assign`), ``HOME_PREV`` / ``HOME_NEXT`` (the
@@ -60,7 +60,6 @@ COUNT_MASK = np.uint8(0x70)
 COUNT_MAX = 7
 #: A reading that is neither derived nor hosted: one a new reading may merge with.
 PLAIN = np.uint8(15)  # READ | DERIVED | HOME_PREV | HOME_NEXT, to be compared with READ
-ERODE = 2
 FILLED = np.uint8(3)  # READ | DERIVED
 
 
