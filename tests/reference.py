@@ -228,6 +228,60 @@ def bay_to_points(bay, which=1):
     return np.column_stack([xy, bay.config.map_elevation + v])
 
 
+def column_vertices(bay, floor_reach, base_height, obstacle_threshold, ceiling_threshold):
+    """The field-of-view polygon of each pane (``bay_column_vertices``), without the robot's
+    vertex: a list of three ``(V, 2)`` arrays in base_link.
+
+    Per column: the nearest obstacle (a filled cell whose height above the floor lies in
+    ``(obstacle_threshold, ceiling_threshold)``), else the farthest floor reading — of its
+    floor cells and of ``floor_reach`` (mm, on the column's centre ray) — less one cell; no
+    reading at all: an empty column. The polygon runs through each column's reach point,
+    crosses the ray between two non-empty columns at the nearer reach, and goes back to the
+    robot (a (0, 0) vertex) at an empty column that follows a non-empty one."""
+    o, u, _, _, _ = pane_arrays(bay)
+    r, cols = bay.resolution, bay.cols
+    _rows, k, j = np.nonzero(bay.flags & 3)
+    pts = bay_to_points(bay, which=3)
+    height = pts[:, 2] + base_height
+    rng = np.sqrt(pts[:, 0] * pts[:, 0] + pts[:, 1] * pts[:, 1])
+    out = []
+    for pane in range(3):
+        reach = np.full(cols, np.inf)
+        point = np.zeros((cols, 2))
+        for col in range(cols):
+            sel = (k == pane) & (j == col) & (height < ceiling_threshold)
+            obst = sel & (height > obstacle_threshold)
+            floor = sel & (height <= obstacle_threshold)
+            if obst.any():
+                m = np.flatnonzero(obst)[np.argmin(rng[obst])]
+                near, xy = rng[m], pts[m, :2]
+            else:
+                near, xy = -np.inf, None
+                if floor.any():
+                    m = np.flatnonzero(floor)[np.argmax(rng[floor])]
+                    near, xy = rng[m], pts[m, :2]
+                kept = floor_reach[pane, col] * 0.001
+                if kept > 0 and kept > near:
+                    ray = o[pane, :2] + (col - 0.5 * (cols - 1)) * r * u[pane, :2]
+                    near, xy = kept, ray * kept / np.linalg.norm(ray)
+                if xy is None:
+                    continue
+            reach[col] = max(near - r, 0.0)
+            point[col] = xy * (reach[col] / near) if near > 0 else 0.0
+        verts = []
+        for col in range(cols):
+            if np.isinf(reach[col]):
+                if verts and np.any(verts[-1] != 0.0):
+                    verts.append(np.zeros(2))
+                continue
+            if col > 0 and not np.isinf(reach[col - 1]):
+                ray = o[pane, :2] + (col - 0.5 * cols) * r * u[pane, :2]
+                verts.append(ray * min(reach[col], reach[col - 1]) / np.linalg.norm(ray))
+            verts.append(point[col])
+        out.append(np.array(verts).reshape(-1, 2))
+    return out
+
+
 def inside_polygon(px, py, poly):
     """Even-odd crossing test of points against a polygon (vectorised over points)."""
     inside = np.zeros(np.shape(px), dtype=bool)

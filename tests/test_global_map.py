@@ -26,6 +26,34 @@ def wall_cloud(x=3.0, y_half=1.0, top=1.0, step=0.02):
     return np.column_stack([np.full(ys.size, x), ys.ravel(), zs.ravel()])
 
 
+@given(st.integers(0, 2**32 - 1), st.integers(0, 1500), st.sampled_from([0.1, 0.2]),
+       st.booleans())
+def test_field_of_view_matches_reference(seed, n, res, with_floor_reach):
+    """The field-of-view kernel against its numpy twin, on random readings: walls, floor and
+    things above the ceiling threshold, with and without kept floor reaches."""
+    from baywindow.grids import _bay_kernels as BK
+
+    rng = np.random.default_rng(seed)
+    cfg = Config()
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res),
+                              floor_max_z=0.1 if with_floor_reach else None)
+    pts = np.column_stack([rng.uniform(0.3, 6, n), rng.uniform(-5, 5, n),
+                           rng.choice([0.0, 0.05, 0.5, 1.5, 2.4], n) + rng.normal(0, 0.01, n)])
+    bay.insert(pts[rng.permutation(n)])
+    out = np.empty((3, 3 * bay.cols, 2))
+    counts = np.zeros(3, dtype=np.int64)
+    g = cfg.global_map
+    BK.bay_column_vertices(bay._geom, bay.config.map_elevation, bay.resolution,
+                           bay.elevation_layer, bay.res_col, bay.res_row, bay.has_residuals,
+                           bay.flags, bay.floor_reach, g.base_height, g.obstacle_threshold,
+                           g.ceiling_threshold, out, counts)
+    expected = ref.column_vertices(bay, bay.floor_reach, g.base_height, g.obstacle_threshold,
+                                   g.ceiling_threshold)
+    for k in range(3):
+        assert counts[k] == len(expected[k])
+        assert np.allclose(out[k, :counts[k]], expected[k], rtol=0, atol=1e-9)
+
+
 def test_open_floor_is_free_to_the_farthest_floor_reading():
     """In the open (no wall behind), only the floor shows free space: with the window's floor
     reach the field of view runs out to the farthest floor reading, less a cell; without it,
