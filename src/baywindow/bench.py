@@ -203,7 +203,7 @@ def run(quick: bool = True) -> list[Row]:
         nb = bay.nbytes
         rows.append(Row("insert, 1,000,000-point sequential cloud", res, t, len(big) / t, speed,
                         memory=f"{nb / 1e3:.1f} KB = {nb / (TABLE4[res] * 1e3):.1%} of table 4",
-                        note="speed-up: closest-wins insert (merge_within 0) against numpy"
+                        note="speed-up: closest-wins insert against numpy"
                         if speed else ""))
         t = median_time(lambda bay=bay: bay.insert(scan), rep, 500)
         rows.append(Row("insert, one 682-point scan", res, t, 682 / t))
