@@ -159,15 +159,18 @@ def assign_cells(bay, cand, elev, rc, rr, flags):
     return out
 
 
-def wins(bay, h, old_h, q_c, q_r, old_c, old_r):
-    """Whether a reading beats the one of this call holding a cell: larger elevation; within
-    the tie (1e-5·r plus the float32 rounding of the held value), with residuals, the one
-    nearer the cell centre (a row step weighs 258 column steps), then the lower, then the one
-    further clockwise; without residuals the first keeps the cell."""
+def wins(bay, h, old_h, q_c, q_r, old_c, old_r, ties_by_centre=None):
+    """Whether a reading beats the one holding a cell: larger elevation; within the tie
+    (1e-5·r plus the float32 rounding of the held value), by the centre — the one nearer the
+    cell centre (a row step weighs 258 column steps, 65534 / 254 rounded), then the lower,
+    then the one further clockwise — or, without ``ties_by_centre`` (default: the window
+    keeps residuals), the held one."""
+    if ties_by_centre is None:
+        ties_by_centre = bay.has_residuals
     tie = 1e-5 * bay.resolution + 2.4e-7 * abs(old_h)
     if h - old_h > tie:
         return True
-    if h - old_h < -tie or not bay.has_residuals:
+    if h - old_h < -tie or not ties_by_centre:
         return False
     return (abs(q_c) + 258 * abs(q_r), q_r, q_c) < (abs(old_c) + 258 * abs(old_r), old_r, old_c)
 
@@ -182,28 +185,18 @@ def quantise_row(frac):
     return int(min(max(round(frac * ROW_RESIDUAL_SCALE), -126), 126))
 
 
-def closest_wins(bay, cand, *, stored_float32, ties_by_centre):
-    """Per cell, in the order the candidates come, the one that wins it: the largest h; h
-    within 1e-5·r (plus the float32 rounding of the held value) is a tie, won by the one
-    nearer the cell centre, then the lower, then the one further clockwise (in residual
-    steps) — or, with ``ties_by_centre`` off, kept by the first. Returns {cell: (h, q_c, q_r,
-    point index)}."""
+def closest_wins(bay, cand):
+    """The move's rule: per cell, in the order the candidates come, the one that wins it by
+    :func:`wins` (float64 elevations, ties by the centre). Returns {cell: (h, q_c, q_r, point
+    index)}."""
     best = {}
     for row in cand[np.argsort(cand[:, 0], kind="stable")]:
         key = (int(row[2]), int(row[1]), int(row[3]))
         h, q_c, q_r = row[4], quantise(row[5]), quantise_row(row[6])
         if key in best:
-            old = best[key]
-            old_h = float(np.float32(old[0])) if stored_float32 else old[0]
-            tie = 1e-5 * bay.resolution + 2.4e-7 * abs(old_h)
-            if h - old_h <= tie:
-                if h - old_h < -tie or not ties_by_centre:
-                    continue
-                # a row step weighs 258 column steps (65534 / 254, rounded)
-                if not (abs(q_c) + 258 * abs(q_r), q_r, q_c) < (abs(old[1]) + 258 * abs(old[2]),
-                                                                old[2],
-                                                          old[1]):
-                    continue
+            old_h, old_c, old_r, _ = best[key]
+            if not wins(bay, h, old_h, q_c, q_r, old_c, old_r, ties_by_centre=True):
+                continue
         best[key] = (h, q_c, q_r, int(row[0]))
     return best
 
@@ -380,8 +373,7 @@ def bay_move_plain(bay, dx, dy, dyaw):
     elev = np.full(shape, np.nan, dtype=np.float32)
     flags = np.zeros(shape, dtype=np.uint8)
     stamp = np.zeros(shape, dtype=bay.stamp.dtype)
-    for (i, k, j), (h, _, _, m) in closest_wins(bay, cand, stored_float32=False,
-                                                ties_by_centre=True).items():
+    for (i, k, j), (h, _, _, m) in closest_wins(bay, cand).items():
         elev[i, k, j] = h
         flags[i, k, j] = 1
         stamp[i, k, j] = stamps[m]

@@ -396,11 +396,8 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
             kept = floor_reach[k, j] * 0.001
             if obst == math.inf and kept > 0.0 and kept > floor:
                 # the kept reach lies on the column's centre ray
-                ex = geom[k, 0] - 0.5 * (cols - 1 - 2 * j) * resolution * geom[k, 3]
-                ey = geom[k, 1] - 0.5 * (cols - 1 - 2 * j) * resolution * geom[k, 4]
                 floor = kept
-                fx = ex * kept / math.sqrt(ex * ex + ey * ey)
-                fy = ey * kept / math.sqrt(ex * ex + ey * ey)
+                fx, fy = _ray_point(geom, k, (j - 0.5 * (cols - 1)) * resolution, kept)
             near = obst if obst < math.inf else floor
             if near == -math.inf:
                 reach[j] = math.inf  # nothing seen: an empty column
@@ -422,8 +419,11 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
                 continue
             if j > 0 and reach[j - 1] < math.inf:
                 # the ray between this column and the previous one, at the nearer reach
-                c = (j - 0.5 * cols) * resolution
-                n = _ray_vertex(geom, k, c, min(reach[j], reach[j - 1]), out, n)
+                x, y = _ray_point(geom, k, (j - 0.5 * cols) * resolution,
+                                  min(reach[j], reach[j - 1]))
+                out[k, n, 0] = x
+                out[k, n, 1] = y
+                n += 1
             out[k, n, 0] = px[j]
             out[k, n, 1] = py[j]
             n += 1
@@ -431,15 +431,13 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
 
 
 @njit(cache=True, inline="always")
-def _ray_vertex(geom, k, c, reach, out, n):
-    """Write the point at horizontal range ``reach`` on the ray from the robot through the
-    pane position ``c`` (metres from the centre along ``u``) as vertex ``n``; return n + 1."""
+def _ray_point(geom, k, c, reach):
+    """The point at horizontal range ``reach`` on the ray from the robot through the pane
+    position ``c`` (metres from pane ``k``'s centre along ``u``)."""
     ex = geom[k, 0] + c * geom[k, 3]
     ey = geom[k, 1] + c * geom[k, 4]
     scale = reach / math.sqrt(ex * ex + ey * ey)
-    out[k, n, 0] = ex * scale
-    out[k, n, 1] = ey * scale
-    return n + 1
+    return ex * scale, ey * scale
 
 
 # ----------------------------------------------------------------------- transform compensation

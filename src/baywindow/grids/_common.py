@@ -11,29 +11,30 @@ STAMP_TICK = 0.1
 STAMP_WRAP = 65536
 
 
-def stamp_ticks(stamp: float) -> np.uint16:
-    """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks)."""
+def finite_time(stamp: object) -> float:
+    """A time in seconds as a float, or ValueError naming it if it is not finite."""
     value = float(stamp)
     if not np.isfinite(value):
         raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
-    return np.uint16(int(round(value / STAMP_TICK)) % STAMP_WRAP)
+    return value
 
 
-def stamp_array(stamp: object, n: int) -> np.ndarray:
-    """Seconds (a scalar, or one per point) → uint16 ticks for the kernels (length 1 or n)."""
+def stamp_seconds(stamp: object, n: int) -> np.ndarray:
+    """Validate a time in seconds for ``n`` points: a scalar (→ shape (1,)) or one per point
+    (shape (n,)); float64. ValueError on a wrong shape or a non-finite time."""
     if np.ndim(stamp) == 0:
-        return np.array([stamp_ticks(stamp)], dtype=np.uint16)
+        return np.array([finite_time(stamp)])
     arr = np.asarray(stamp, dtype=np.float64)
     if arr.shape != (n,):
         raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
     if not np.all(np.isfinite(arr)):
-        raise ValueError("stamp holds non-finite times")
-    return (np.round(arr / STAMP_TICK).astype(np.int64) % STAMP_WRAP).astype(np.uint16)
+        raise ValueError("stamp = an array holding non-finite times: must be finite seconds")
+    return arr
 
 
-def age_ticks(stamps: np.ndarray, now: float) -> np.ndarray:
-    """Age in ticks of every stored stamp at time ``now`` (modular, so wrap-safe)."""
-    return (np.int64(stamp_ticks(now)) - stamps.astype(np.int64)) % STAMP_WRAP
+def stamp_ticks(stamp: float) -> np.uint16:
+    """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks)."""
+    return np.uint16(int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP)
 
 
 def check_points(points: object, name: str = "points") -> np.ndarray:

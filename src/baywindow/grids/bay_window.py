@@ -10,7 +10,7 @@ import numpy as np
 from ..config import LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
 from . import _bay_kernels as K
-from ._common import InsertStats, check_points
+from ._common import InsertStats, check_points, finite_time, stamp_seconds
 
 __all__ = ["MoveStats", "SlidingBayWindowMap"]
 
@@ -539,35 +539,25 @@ class SlidingBayWindowMap:
         (length 1 or n); moves the epoch on first, if the newest would not fit."""
         if isinstance(stamp, (int, float)) and not isinstance(stamp, bool):
             # one stamp for the whole cloud (the usual case): plain floats, no numpy overhead
-            t = float(stamp)
-            if not math.isfinite(t):
-                raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
-            if self.stamp_epoch is None:
-                self.stamp_epoch = math.floor(t / LOCAL_STAMP_TICK) * LOCAL_STAMP_TICK
+            t = finite_time(stamp)
+            self._fit_epoch(t, t)
             tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)
-            if tick > _STAMP_TOP:
-                self._rebase_stamps(tick - _STAMP_REBASE)
-                tick = _STAMP_REBASE
             return np.array([min(max(tick, 0), _STAMP_TOP)], dtype=np.uint8)
-        arr = np.asarray(stamp, dtype=np.float64)
-        if arr.ndim == 0:
-            arr = arr.reshape(1)
-        elif arr.shape != (n,):
-            raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
-        if not np.all(np.isfinite(arr)):
-            bad = stamp if np.ndim(stamp) == 0 else "an array holding non-finite times"
-            raise ValueError(f"stamp = {bad!r}: must be a finite time in seconds")
+        arr = stamp_seconds(stamp, n)
         if arr.size == 0:
             return np.zeros(1, dtype=np.uint8)
-        if self.stamp_epoch is None:
-            self.stamp_epoch = math.floor(float(arr.min()) / LOCAL_STAMP_TICK) * LOCAL_STAMP_TICK
+        self._fit_epoch(float(arr.min()), float(arr.max()))
         ticks = np.round((arr - self.stamp_epoch) / LOCAL_STAMP_TICK)
-        top = float(ticks.max())
-        if top > _STAMP_TOP:
-            shift = int(top) - _STAMP_REBASE
-            self._rebase_stamps(shift)
-            ticks -= shift
         return np.clip(ticks, 0, _STAMP_TOP).astype(np.uint8)
+
+    def _fit_epoch(self, earliest: float, latest: float) -> None:
+        """Set the epoch at the first stamps seen; move it on (rebasing the layer) when the
+        tick of ``latest`` would pass the top one, so that it lands on ``_STAMP_REBASE``."""
+        if self.stamp_epoch is None:
+            self.stamp_epoch = math.floor(earliest / LOCAL_STAMP_TICK) * LOCAL_STAMP_TICK
+        top = round((latest - self.stamp_epoch) / LOCAL_STAMP_TICK)
+        if top > _STAMP_TOP:
+            self._rebase_stamps(top - _STAMP_REBASE)
 
     def _rebase_stamps(self, shift: int) -> None:
         """Move the epoch ``shift`` ticks on; stamps older than the new epoch saturate at 0."""
