@@ -87,10 +87,10 @@ def bay_insert(bay, points, stamp_tick=0, held=None):
     elev, rc, rr, flags, stamp = (a.copy() for a in held)
     cells = assign_cells(bay, cand, elev, rc, rr, flags)
     last = {}
-    for (i, k, j), (h, q_c, q_r, count, m) in cells.items():
-        elev[i, k, j] = h
+    for (i, k, j), (h, frac_c, frac_r, count, m) in cells.items():
+        elev[i, k, j] = h  # float32: the mean is rounded once, when the call ends
         if bay.has_residuals:
-            rc[i, k, j], rr[i, k, j] = q_c, q_r
+            rc[i, k, j], rr[i, k, j] = quantise(frac_c), quantise_row(frac_r)
         flags[i, k, j] = 1 | (count << 4)
         stamp[i, k, j] = stamp_tick
         last[(i, k, j)] = m
@@ -126,8 +126,9 @@ def assign_cells(bay, cand, elev, rc, rr, flags):
     """The insert rule, candidate by candidate in point order (see ``bay_assign``): a reading
     within ``merge_within`` resolutions of what a cell holds — a reading of this call, or a
     plain one from before (flags & 15 == 1) — is averaged in with weight 1/(count + 2); else
-    the first of this call overwrites, and later ones win by :func:`wins`. Returns
-    {cell: (h, q_c, q_r, count, point index)} for the cells this call wrote."""
+    the first of this call overwrites, and later ones win by :func:`wins`. While the call runs
+    a cell holds floats (elevation in metres, residuals in cells); the caller stores them.
+    Returns {cell: (h, frac_c, frac_r, count, point index)} for the cells this call wrote."""
     gate = bay.config.merge_within * bay.resolution
     out = {}
     for row in cand[np.argsort(cand[:, 0], kind="stable")]:
@@ -138,24 +139,21 @@ def assign_cells(bay, cand, elev, rc, rr, flags):
             touched = True
         else:
             old_h = float(elev[key])
-            old_c, old_r = int(rc[key]), int(rr[key])
+            old_c = int(rc[key]) / RESIDUAL_SCALE if bay.has_residuals else 0.0
+            old_r = int(rr[key]) / ROW_RESIDUAL_SCALE if bay.has_residuals else 0.0
             count = (int(flags[key]) >> 4) & 7
             touched = False
         plain = (int(flags[key]) & 15) == 1
         dh = h - old_h
         if gate > 0 and (touched or plain) and abs(dh) <= gate:
             w = 1.0 / (count + 2.0)
-            new_c, new_r = old_c, old_r
-            if bay.has_residuals:
-                fc, fr = old_c / RESIDUAL_SCALE, old_r / ROW_RESIDUAL_SCALE
-                new_c = quantise(fc + (frac_c - fc) * w)
-                new_r = quantise_row(fr + (frac_r - fr) * w)
-            out[key] = (float(np.float32(old_h + dh * w)), new_c, new_r, min(count + 1, 7), m)
+            out[key] = (old_h + dh * w, old_c + (frac_c - old_c) * w,
+                        old_r + (frac_r - old_r) * w, min(count + 1, 7), m)
             continue
-        q_c, q_r = quantise(frac_c), quantise_row(frac_r)
-        if touched and not wins(bay, h, old_h, q_c, q_r, old_c, old_r):
+        if touched and not wins(bay, h, old_h, quantise(frac_c), quantise_row(frac_r),
+                                quantise(old_c), quantise_row(old_r)):
             continue
-        out[key] = (float(np.float32(h)), q_c, q_r, 0, m)
+        out[key] = (h, frac_c, frac_r, 0, m)
     return out
 
 

@@ -175,22 +175,26 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
     before. Otherwise the first point to reach a cell in this call overwrites what it held
     (count 0), and later ones win only with a larger ``h``: elevations within ``1e-5·r``
     (plus the float32 rounding of the stored one) tie, and with residuals kept a tie goes by
-    :func:`_wins` (nearer the cell centre first); without them the first reading keeps the
-    cell. ``stamps`` holds one stamp per point, or a single one for all; a merge takes the
-    new stamp.
+    :func:`_wins` (nearer the cell centre first, the held reading's residuals quantised);
+    without them the first reading keeps the cell. ``stamps`` holds one stamp per point, or a
+    single one for all; a merge takes the new stamp.
+
+    While the call runs, a cell it has reached holds its reading in double precision —
+    elevation in metres, both residuals in cells — and the call stores it when it ends: the
+    elevation as float32, the residuals quantised (:func:`_finish`). A mean is rounded once,
+    not once per reading averaged in.
 
     A point at or below ``floor_z`` (a floor reading) also raises its column's
     ``floor_reach[k, j]`` (uint16 millimetres, 0 = none) to its horizontal range.
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
-    # every cell is written at most once per call: the list never outgrows the layers
-    written = np.empty(min(3 * n_idx, flags.size) + 1, dtype=np.int64)
+    written, held = _call_scratch(n_idx, flags.size)
     n_assigned, n_written = _assign_run(points, idx, n_idx, geom, elevation_m, resolution,
                                         elevation, res_col, res_row, has_residuals, flags,
                                         stamp, stamps, gate, floor_z, floor_reach, written,
-                                        0)
-    _untouch(flags, written, n_written)
+                                        held, 0)
+    _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written)
     return n_assigned, n_written
 
 
@@ -204,7 +208,8 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
     """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
     whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
     are still in cache, the filter's state carries from block to block, and one call's
-    bookkeeping (which cells it has reached) spans the blocks, so the result is the same.
+    bookkeeping (which cells it has reached, and what they hold) spans the blocks, so the
+    result is the same.
 
     Returns ``(n_kept, n_nonfinite, n_far, n_assigned, n_written)``.
     """
@@ -214,7 +219,7 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
     keep = np.empty(max(min(n, INSERT_BLOCK), 1), dtype=np.int64)
     replay = np.empty(INSERT_BLOCK // 4, dtype=np.int64)
     counts = np.zeros(4, dtype=np.int64)
-    written = np.empty(min(3 * n, flags.size) + 1, dtype=np.int64)
+    written, held = _call_scratch(n, flags.size)
     lx = ly = lz = _FAR
     n_kept = n_nonfinite = n_far = n_assigned = n_written = 0
     for b in range(0, n, INSERT_BLOCK):
@@ -223,94 +228,165 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
                                               counts)
         na, n_written = _assign_run(points, keep, nk, geom, elevation_m, resolution, elevation,
                                     res_col, res_row, has_residuals, flags, stamp, stamps,
-                                    gate, floor_z, floor_reach, written, n_written)
+                                    gate, floor_z, floor_reach, written, held, n_written)
         n_kept += nk
         n_nonfinite += nf
         n_far += nr
         n_assigned += na
-    _untouch(flags, written, n_written)
+    _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written)
     return n_kept, n_nonfinite, n_far, n_assigned, n_written
 
 
+#: ``1 / (n + 2)``, the weight of a reading averaged into a cell whose count bits are ``n``.
+MERGE_WEIGHT = 1.0 / (np.arange(COUNT_MAX + 1) + 2.0)
+
+
 @njit(cache=True)
-def _untouch(flags, written, n_written):
-    """Clear the scratch bit of the cells one call wrote (they stay READ, with their count)."""
-    flat = flags.reshape(-1)
-    for w in range(n_written):
-        flat[written[w]] = flat[written[w]] & ~TOUCHED
+def _call_scratch(n_points, n_cells):
+    """One call's bookkeeping: ``written`` (flat index of each cell it reached, in order) and
+    ``held`` (per such cell: elevation, column and row residual, float64). A cell is reached
+    at most once per pane a point reaches, and never twice."""
+    cap = min(3 * n_points, n_cells) + 1
+    return np.empty(cap, dtype=np.int64), np.empty((cap, 3), dtype=np.float64)
+
+
+@njit(cache=True)
+def _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written):
+    """End a call: store what each cell it reached holds (elevation as float32, residuals
+    quantised) and clear their scratch bit (they stay READ, with their count)."""
+    fl = flags.reshape(-1)
+    el = elevation.reshape(-1)
+    rc = res_col.reshape(-1)
+    rr = res_row.reshape(-1)
+    for s in range(n_written):
+        f = written[s]
+        el[f] = held[s, 0]
+        if has_residuals:
+            rc[f] = _quantise(held[s, 1])
+            rr[f] = _quantise_row(held[s, 2])
+        fl[f] = fl[f] & ~TOUCHED
+
+
+@njit(cache=True, inline="always")
+def _pane_cell(g, k, x, y, inv_r, half_c, cols):
+    """:func:`_pane_column` on the flat pane geometry ``g`` with an unsigned pane index (no
+    negative-index handling in the caller's hot loop)."""
+    b = k * np.uint64(13)
+    if not ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)
+            and (x * g[b + np.uint64(10)] - y * g[b + np.uint64(9)] >= 0.0)):
+        return -1, 0.0, 0.0
+    d = g[b + np.uint64(11)]
+    den = -(x * g[b + np.uint64(5)] + y * g[b + np.uint64(6)])  # = D − h
+    if not den > 1e-12 * d:
+        return -1, 0.0, 0.0
+    h = d - den
+    tc = ((x * g[b + np.uint64(3)] + y * g[b + np.uint64(4)]) * (d / den)
+          - g[b + np.uint64(12)]) * inv_r + half_c
+    j = int(math.floor(tc + 0.5))
+    if j >= cols:
+        j = -1
+    return j, tc, h
 
 
 @njit(cache=True)
 def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-                has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach, written,
+                has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach, written, held,
                 n_written):
     """The loop of :func:`bay_assign`, appending the cells it reaches first to ``written``
-    from ``n_written``; returns ``(n_points_assigned, n_written)``."""
+    (and what they hold to ``held``) from ``n_written``; returns ``(n_points_assigned,
+    n_written)``.
+
+    A cell this call has reached carries the TOUCHED bit, and its float32 elevation slot holds
+    (as int32) its index in ``written`` and ``held`` until :func:`_finish`. Indices are
+    unsigned and the layers flat: numba adds negative-index handling to every signed index,
+    which here cost a tenth of the time.
+    """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
     single_stamp = stamps.shape[0] == 1
+    ucols = np.uint64(cols)
+    pts = points.reshape(-1)
+    g = geom.reshape(-1)
+    el = elevation.reshape(-1)
+    slot_of = el.view(np.int32)  # while TOUCHED: the cell's index in written / held
+    fl_ = flags.reshape(-1)
+    st_ = stamp.reshape(-1)
+    rc = res_col.reshape(-1)
+    rr = res_row.reshape(-1)
+    reach = floor_reach.reshape(-1)
     n_assigned = 0
     for t in range(n_idx):
-        pi = idx[t]
-        x = points[pi, 0]
-        y = points[pi, 1]
-        z = points[pi, 2]
+        p = np.uint64(idx[np.uint64(t)])
+        b = p * np.uint64(3)
+        x = pts[b]
+        y = pts[b + np.uint64(1)]
+        z = pts[b + np.uint64(2)]
         tv = (z - elevation_m) * inv_r + half_r
-        i = int(math.floor(tv + 0.5))
-        if i < 0 or i >= rows:
+        ri = math.floor(tv + 0.5)
+        if not (ri >= 0.0 and ri < rows):
             continue
-        st = stamps[0] if single_stamp else stamps[pi]
+        i = np.uint64(ri)
+        st = stamps[0] if single_stamp else stamps[p]
         reached = 0  # a counter, not a boolean flag: a flag here slows the loop down
-        for k in range(3):
-            j, tc, h = _pane_column(geom, k, x, y, inv_r, half_c, cols)
-            if j < 0:
+        for kk in range(3):
+            k = np.uint64(kk)
+            jj, tc, h = _pane_cell(g, k, x, y, inv_r, half_c, cols)
+            if jj < 0:
                 continue
+            j = np.uint64(jj)
+            fc = tc - jj  # offsets from the cell centre, in cells
+            fr = tv - ri
             reached += 1
             if z <= floor_z:  # a floor reading: the column is clear at least this far
                 rng = min(math.floor(math.sqrt(x * x + y * y) * 1000.0 + 0.5), 65535.0)
-                if rng > floor_reach[k, j]:
-                    floor_reach[k, j] = np.uint16(rng)
-            fl = flags[i, k, j]
-            old = elevation[i, k, j]
-            dh = h - old
+                if rng > reach[k * ucols + j]:
+                    reach[k * ucols + j] = np.uint16(rng)
+            f = (i * np.uint64(3) + k) * ucols + j
+            fl = fl_[f]
             touched = fl & TOUCHED
+            if touched:
+                s = np.uint64(slot_of[f])
+                old = held[s, 0]
+            else:
+                s = np.uint64(n_written)
+                old = np.float64(el[f])
+            dh = h - old
             if gate > 0.0 and (touched or (fl & PLAIN) == READ) and abs(dh) <= gate:
-                # the same surface: average it in (quantising the residuals only here and on
-                # a win, the rare cases on a dense cloud)
+                # the same surface: average it in
                 cnt = (fl & COUNT_MASK) >> COUNT_SHIFT
-                w = 1.0 / (cnt + 2.0)
-                elevation[i, k, j] = old + dh * w
-                stamp[i, k, j] = st
-                if has_residuals:
-                    fc = res_col[i, k, j] / RESIDUAL_SCALE
-                    fr = res_row[i, k, j] / ROW_RESIDUAL_SCALE
-                    res_col[i, k, j] = _quantise(fc + ((tc - j) - fc) * w)
-                    res_row[i, k, j] = _quantise_row(fr + ((tv - i) - fr) * w)
+                w = MERGE_WEIGHT[cnt]
                 if not touched:
-                    written[n_written] = (i * 3 + k) * cols + j
+                    held[s, 1] = rc[f] / RESIDUAL_SCALE if has_residuals else 0.0
+                    held[s, 2] = rr[f] / ROW_RESIDUAL_SCALE if has_residuals else 0.0
+                    written[s] = f
+                    slot_of[f] = np.int32(s)
                     n_written += 1
-                flags[i, k, j] = (READ | TOUCHED) | (min(cnt + 1, COUNT_MAX) << COUNT_SHIFT)
+                held[s, 0] = old + dh * w
+                held[s, 1] += (fc - held[s, 1]) * w
+                held[s, 2] += (fr - held[s, 2]) * w
+                st_[f] = st
+                fl_[f] = (READ | TOUCHED) | (min(cnt + 1, COUNT_MAX) << COUNT_SHIFT)
                 continue
             if touched:
                 tie = 1e-5 * resolution + 2.4e-7 * abs(old)
                 if not dh > tie:
                     if dh < -tie or not has_residuals:  # without residuals the first keeps it
                         continue
-                    if not _wins(dh, tie, _quantise(tc - j), _quantise_row(tv - i),
-                                 res_col[i, k, j], res_row[i, k, j]):
+                    if not _wins(dh, tie, _quantise(fc), _quantise_row(fr),
+                                 _quantise(held[s, 1]), _quantise_row(held[s, 2])):
                         continue
             else:
-                written[n_written] = (i * 3 + k) * cols + j
+                written[s] = f
+                slot_of[f] = np.int32(s)
                 n_written += 1
-            flags[i, k, j] = TOUCHED | READ
-            elevation[i, k, j] = h
-            stamp[i, k, j] = st
-            if has_residuals:
-                res_col[i, k, j] = _quantise(tc - j)
-                res_row[i, k, j] = _quantise_row(tv - i)
+            fl_[f] = TOUCHED | READ
+            held[s, 0] = h
+            held[s, 1] = fc
+            held[s, 2] = fr
+            st_[f] = st
         if reached:
             n_assigned += 1
     return n_assigned, n_written
