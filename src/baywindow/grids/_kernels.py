@@ -56,22 +56,25 @@ def _filter_run(points, start, stop, r2, m2, lx, ly, lz, keep, pos):
 
 
 @njit(cache=True, inline="always")
-def _chain_step(points, i, lx, ly, lz, r2, m2_fast, keep, n):
-    """One step of one chain, without a branch: point ``i`` after the last kept point
-    ``(lx, ly, lz)``. Writes ``i`` to ``keep[n]`` whatever happens (the slot is taken only
-    when the point is kept) and returns ``(lx, ly, lz, n, far)``, the new state and whether
-    the point was a NaN, an inf, or farther than ``max_range`` (``m2_fast`` is ``max_range²``
-    capped at the largest double, so an inf coordinate is never near)."""
-    x = points[i, 0]
-    y = points[i, 1]
-    z = points[i, 2]
+def _chain_step(pts, i, lx, ly, lz, r2, m2_fast, keep, n):
+    """One step of one chain, without a branch: point ``i`` (of the flat cloud ``pts``) after
+    the last kept point ``(lx, ly, lz)``. Writes ``i`` to ``keep[n]`` whatever happens (the
+    slot is taken only when the point is kept) and returns ``(lx, ly, lz, n, far)``, the new
+    state and whether the point was a NaN, an inf, or farther than ``max_range``
+    (``m2_fast`` is ``max_range²`` capped at the largest double, so an inf coordinate is never
+    near). Indices are unsigned: numba adds negative-index handling to every signed one."""
+    b = i * np.uint64(3)
+    x = pts[b]
+    y = pts[b + np.uint64(1)]
+    z = pts[b + np.uint64(2)]
     near = x * x + y * y + z * z <= m2_fast
     dx = x - lx
     dy = y - ly
     dz = z - lz
     k = near & (dx * dx + dy * dy + dz * dz >= r2)
     keep[n] = i
-    return (x if k else lx), (y if k else ly), (z if k else lz), n + k, not near
+    return (x if k else lx), (y if k else ly), (z if k else lz), n + np.uint64(k), \
+        np.uint64(not near)
 
 
 @njit(cache=True)
@@ -82,28 +85,33 @@ def _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts)
     from ``keep[c·length]`` and their number to ``counts[c]``; returns how many points were
     not near. Without branches the four independent dependency chains overlap in the CPU,
     where the plain loop mispredicts about every other point of a dense cloud."""
+    pts = points.reshape(-1)
+    seg = np.uint64(length)
     ax, ay, az = lx, ly, lz
     bx = by = bz = _FAR
     cx = cy = cz = _FAR
     dx = dy = dz = _FAR
-    na = 0
-    nb = length
-    nc = 2 * length
-    nd = 3 * length
-    n_out = 0
-    for t in range(start, start + length):
-        ax, ay, az, na, fa = _chain_step(points, t, ax, ay, az, r2, m2_fast, keep, na)
-        bx, by, bz, nb, fb = _chain_step(points, t + length, bx, by, bz, r2, m2_fast, keep, nb)
-        cx, cy, cz, nc, fc = _chain_step(points, t + 2 * length, cx, cy, cz, r2, m2_fast, keep,
-                                         nc)
-        dx, dy, dz, nd, fd = _chain_step(points, t + 3 * length, dx, dy, dz, r2, m2_fast, keep,
-                                         nd)
+    na = np.uint64(0)
+    nb = seg
+    nc = np.uint64(2) * seg
+    nd = np.uint64(3) * seg
+    n_out = np.uint64(0)
+    t = np.uint64(start)
+    end = t + seg
+    while t < end:
+        ax, ay, az, na, fa = _chain_step(pts, t, ax, ay, az, r2, m2_fast, keep, na)
+        bx, by, bz, nb, fb = _chain_step(pts, t + seg, bx, by, bz, r2, m2_fast, keep, nb)
+        cx, cy, cz, nc, fc = _chain_step(pts, t + np.uint64(2) * seg, cx, cy, cz, r2, m2_fast,
+                                         keep, nc)
+        dx, dy, dz, nd, fd = _chain_step(pts, t + np.uint64(3) * seg, dx, dy, dz, r2, m2_fast,
+                                         keep, nd)
         n_out += fa + fb + fc + fd
+        t += np.uint64(1)
     counts[0] = na
-    counts[1] = nb - length
-    counts[2] = nc - 2 * length
-    counts[3] = nd - 3 * length
-    return n_out
+    counts[1] = nb - seg
+    counts[2] = nc - np.uint64(2) * seg
+    counts[3] = nd - np.uint64(3) * seg
+    return np.int64(n_out)
 
 
 @njit(cache=True)
