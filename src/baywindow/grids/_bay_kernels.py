@@ -101,13 +101,14 @@ def _pane_column(geom, k, x, y, inv_r, half_c, cols):
 @njit(cache=True, inline="always")
 def _quantise(frac):
     """Offset from the cell centre, in cells (within ±0.5), → int16 residual steps."""
-    return np.int16(min(max(round(frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))
+    # np.rint is round(), half to even, without its detour through an integer
+    return np.int16(min(max(np.rint(frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))
 
 
 @njit(cache=True, inline="always")
 def _quantise_row(frac):
     """Offset from the cell centre, in cells (within ±0.5), → int8 row residual steps."""
-    return np.int8(min(max(round(frac * ROW_RESIDUAL_SCALE), -ROW_Q_MAX), ROW_Q_MAX))
+    return np.int8(min(max(np.rint(frac * ROW_RESIDUAL_SCALE), -ROW_Q_MAX), ROW_Q_MAX))
 
 
 @njit(cache=True, inline="always")
@@ -331,6 +332,9 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
         i = np.uint64(ri)
         st = stamps[0] if single_stamp else stamps[p]
         reached = 0  # a counter, not a boolean flag: a flag here slows the loop down
+        rng = -1.0  # a floor reading's horizontal range, mm (computed here, once per point:
+        if z <= floor_z:  # inside the pane loop LLVM hoists the sqrt to every point)
+            rng = min(math.floor(math.sqrt(x * x + y * y) * 1000.0 + 0.5), 65535.0)
         for kk in range(3):
             k = np.uint64(kk)
             jj, tc, h = _pane_cell(g, k, x, y, inv_r, half_c, cols)
@@ -340,8 +344,7 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
             fc = tc - jj  # offsets from the cell centre, in cells
             fr = tv - ri
             reached += 1
-            if z <= floor_z:  # a floor reading: the column is clear at least this far
-                rng = min(math.floor(math.sqrt(x * x + y * y) * 1000.0 + 0.5), 65535.0)
+            if rng >= 0.0:  # a floor reading: the column is clear at least this far
                 if rng > reach[k * ucols + j]:
                     reach[k * ucols + j] = np.uint16(rng)
             f = (i * np.uint64(3) + k) * ucols + j
