@@ -129,6 +129,14 @@ def _wins(dh, tie, qc_new, qr_new, qc_old, qr_old):
     return qc_new < qc_old
 
 
+@njit(cache=True)
+def _tie_wins(dh, tie, fc_new, fr_new, fc_old, fr_old):
+    """:func:`_wins` on residuals in cells, quantised here. A real call, not inlined: the tie is
+    rare, and inlined LLVM hoisted the new reading's quantisation to every point."""
+    return _wins(dh, tie, _quantise(fc_new), _quantise_row(fr_new), _quantise(fc_old),
+                 _quantise_row(fr_old))
+
+
 @njit(cache=True, inline="always")
 def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
                flags, i, k, j):
@@ -378,8 +386,7 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
                 if not dh > tie:
                     if dh < -tie or not has_residuals:  # without residuals the first keeps it
                         continue
-                    if not _wins(dh, tie, _quantise(fc), _quantise_row(fr),
-                                 _quantise(held[s, 1]), _quantise_row(held[s, 2])):
+                    if not _tie_wins(dh, tie, fc, fr, held[s, 1], held[s, 2]):
                         continue
             else:
                 written[s] = f
