@@ -59,10 +59,12 @@ def _filter_run(points, start, stop, r2, m2, lx, ly, lz, keep, pos):
 def _chain_step(pts, i, lx, ly, lz, r2, m2_fast, keep, n):
     """One step of one chain, without a branch: point ``i`` (of the flat cloud ``pts``) after
     the last kept point ``(lx, ly, lz)``. Writes ``i`` to ``keep[n]`` whatever happens (the
-    slot is taken only when the point is kept) and returns ``(lx, ly, lz, n, far)``, the new
-    state and whether the point was a NaN, an inf, or farther than ``max_range``
-    (``m2_fast`` is ``max_range²`` capped at the largest double, so an inf coordinate is never
-    near). Indices are unsigned: numba adds negative-index handling to every signed one."""
+    slot is taken only when the point is kept) and returns ``(lx, ly, lz, n, near)``, the new
+    state and whether the point was near: not a NaN, not an inf, not farther than
+    ``max_range`` (``m2_fast`` is ``max_range²`` capped at the largest double, so an inf
+    coordinate is never near). Counting the near points reuses the mask of the keep decision,
+    where counting the others took a second compare. Indices are unsigned: numba adds
+    negative-index handling to every signed one."""
     b = i * np.uint64(3)
     x = pts[b]
     y = pts[b + np.uint64(1)]
@@ -74,7 +76,7 @@ def _chain_step(pts, i, lx, ly, lz, r2, m2_fast, keep, n):
     k = near & (dx * dx + dy * dy + dz * dz >= r2)
     keep[n] = i
     return (x if k else lx), (y if k else ly), (z if k else lz), n + np.uint64(k), \
-        np.uint64(not near)
+        np.uint64(near)
 
 
 @njit(cache=True)
@@ -95,7 +97,7 @@ def _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts)
     nb = seg
     nc = np.uint64(2) * seg
     nd = np.uint64(3) * seg
-    n_out = np.uint64(0)
+    n_near = np.uint64(0)
     t = np.uint64(start)
     end = t + seg
     while t < end:
@@ -105,13 +107,13 @@ def _filter_chains(points, start, length, r2, m2_fast, lx, ly, lz, keep, counts)
                                          keep, nc)
         dx, dy, dz, nd, fd = _chain_step(pts, t + np.uint64(3) * seg, dx, dy, dz, r2, m2_fast,
                                          keep, nd)
-        n_out += fa + fb + fc + fd
+        n_near += fa + fb + fc + fd
         t += np.uint64(1)
     counts[0] = na
     counts[1] = nb - seg
     counts[2] = nc - np.uint64(2) * seg
     counts[3] = nd - np.uint64(3) * seg
-    return np.int64(n_out)
+    return np.int64(np.uint64(4) * seg - n_near)
 
 
 @njit(cache=True)
