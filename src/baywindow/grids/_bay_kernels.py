@@ -326,6 +326,10 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
     rc = res_col.reshape(-1)
     rr = res_row.reshape(-1)
     reach = floor_reach.reshape(-1)
+    # a band of heights a little wider than the rows' (by a millionth of a cell, far more than
+    # the rounding of the row coordinate), tested before the exact row
+    z_lo = elevation_m - (half_r + 0.5 + 1e-6) * resolution
+    z_hi = elevation_m + (rows - half_r - 0.5 + 1e-6) * resolution
     n_assigned = 0
     for t in range(n_idx):
         p = np.uint64(idx[np.uint64(t)])
@@ -333,6 +337,8 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
         x = pts[b]
         y = pts[b + np.uint64(1)]
         z = pts[b + np.uint64(2)]
+        if not (z >= z_lo and z < z_hi):  # most points of a dense cloud: two compares
+            continue
         tv = (z - elevation_m) * inv_r + half_r
         ri = math.floor(tv + 0.5)
         if not (ri >= 0.0 and ri < rows):
