@@ -313,7 +313,9 @@ class SlidingBayWindowMap:
         sector holds it. A reading within ``merge_within`` resolutions of the elevation a cell
         holds is the same surface and is averaged in (with a reading from this call, or a plain
         one from before); otherwise, within one call, the reading closest to the robot wins the
-        cell, and a cell written by this call loses what it held before.
+        cell, and a cell written by this call loses what it held before. A cell's mean is held in
+        double precision while the call runs and stored (float32 elevation, fixed-point
+        residuals) when it ends.
 
         Parameters
         ----------
