@@ -133,10 +133,9 @@ def octomap_rows(quick: bool) -> list[Row]:
     rows = []
     big = sequential_cloud(1_000_000)
     for res in (0.1, 0.05):
+        # both timed alike: a first insert, then the median of three more into the same map
         tree = octomap.OcTree(res)
-        t0 = time.perf_counter()
-        tree.insertPointCloud(big, np.zeros(3))
-        t_oct = time.perf_counter() - t0
+        t_oct = median_time(lambda tree=tree: tree.insertPointCloud(big, np.zeros(3)), 3)
         bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
         t = median_time(lambda bay=bay: bay.insert(big), 3)
         rows.append(Row("insert the 1,000,000-point sequential cloud, one call", res, t,
