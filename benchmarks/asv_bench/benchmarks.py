@@ -63,8 +63,14 @@ class Move:
         self.bay = full_window(LocalMapConfig(map_resolution=res, compensation=method))
         self.delta = (Pose2D(0.0, 0.0, self.bay.step_angle) if method == "shift"
                       else Pose2D(0.02, 0.01, 0.02))
-        probe = full_window(LocalMapConfig(map_resolution=0.2, compensation=method))
-        probe.move(self.delta)  # compile
+        # one move first (compiling, and making the working arrays a window keeps from move to
+        # move), then back to the full window: the timed move is a running robot's, not the
+        # first of a new window
+        layers = ("elevation_layer", "res_col", "res_row", "flags", "stamp")
+        saved = [getattr(self.bay, n).copy() for n in layers]
+        self.bay.move(self.delta)
+        for n, a in zip(layers, saved, strict=True):
+            getattr(self.bay, n)[...] = a
 
     def time_move(self, method, res):
         self.bay.move(self.delta)

@@ -610,22 +610,19 @@ def rigid_inverse_2d(points, n, dx, dy, dyaw):
 
 
 @njit(cache=True)
-def _place_homes(points, n, geom, elevation_m, resolution, rows, cols):
-    """Phase 1 of :func:`bay_place`: every reading's candidate cells, and per cell the one that
-    wins it. Returns the candidate arrays, their count, the owner grid and the readings that
-    reached no cell."""
+def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c_tc, c_tv, c_h,
+                 occ):
+    """Phase 1 of :func:`bay_place`: every reading's candidate cells (written to the ``c_*``
+    arrays, room for ``3·n`` at least), and per cell the one that wins it (``occ``, reset to
+    −1 here). Returns the candidates' count and the readings that reached no cell."""
+    rows = occ.shape[0]
+    cols = occ.shape[2]
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
-    n_cand_max = 3 * n + 1
-    c_m = np.empty(n_cand_max, dtype=np.int64)
-    c_i = np.empty(n_cand_max, dtype=np.int64)
-    c_k = np.empty(n_cand_max, dtype=np.int64)
-    c_j = np.empty(n_cand_max, dtype=np.int64)
-    c_tc = np.empty(n_cand_max, dtype=np.float64)
-    c_tv = np.empty(n_cand_max, dtype=np.float64)
-    c_h = np.empty(n_cand_max, dtype=np.float64)
-    occ = np.full((rows, 3, cols), -1, dtype=np.int64)
+    occ_flat = occ.reshape(-1)
+    for q in range(occ_flat.size):
+        occ_flat[q] = -1
     # elevations equal to within the float32 storage are a tie, decided as in insert
     tie_r = 1e-5 * resolution
     n_cand = 0
@@ -659,15 +656,20 @@ def _place_homes(points, n, geom, elevation_m, resolution, rows, cols):
                 n_cand += 1
         if n_cand == n_before:
             n_left += 1
-    return c_m, c_i, c_k, c_j, c_tc, c_tv, c_h, n_cand, occ, n_left
+    return n_cand, n_left
 
 
 @njit(cache=True)
-def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, gap_repair):
+def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, placed, gap_repair):
     """Phase 2 of :func:`bay_place`: mark the readings that won a cell and host the others
-    beside their home. Returns ``(n_hosted, n_unplaced)``."""
+    beside their home (``host`` and ``placed`` are reset here). Returns ``(n_hosted,
+    n_unplaced)``."""
     cols = occ.shape[2]
-    placed = np.zeros(n, dtype=np.bool_)
+    host_flat = host.reshape(-1)
+    for q in range(host_flat.size):
+        host_flat[q] = 0
+    for m in range(n):
+        placed[m] = False
     for c in range(n_cand):
         if occ[c_i[c], c_k[c], c_j[c]] == c:
             placed[c_m[c]] = True
@@ -769,7 +771,8 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
 
 @njit(cache=True)
 def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resolution, elevation,
-              res_col, res_row, has_residuals, flags, stamp, gap_repair):
+              res_col, res_row, has_residuals, flags, stamp, gap_repair, c_m, c_i, c_k, c_j,
+              c_tc, c_tv, c_h, occ, host, placed):
     """Re-assign gathered (and moved) readings to the cleared window.
 
     1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
@@ -788,18 +791,22 @@ def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resoluti
 
     A placed reading keeps its averaging count ``counts[m]``.
 
+    The working arrays come from the caller, who keeps them from move to move (a move would
+    otherwise fault in megabytes of fresh pages each time): the candidates ``c_m`` (reading),
+    ``c_i``, ``c_k``, ``c_j`` (cell), ``c_tc``, ``c_tv`` (continuous column and row) and
+    ``c_h`` (elevation), room for ``3·n`` each; ``occ`` (int32, layer shape: the candidate
+    holding each cell) and ``host`` (int8, layer shape: storage column − home column); and
+    ``placed`` (one per reading).
+
     Returns ``(n_left, n_merged, n_hosted, n_derived)``: readings that left the window, that
     were lost to a closer reading with no room beside it, that were hosted, and the derived
     cells written. (Split in four kernels: as one function numba compiled the first loop
     three times slower.)
     """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    c_m, c_i, c_k, c_j, c_tc, c_tv, c_h, n_cand, occ, n_left = _place_homes(
-        points, n, geom, elevation_m, resolution, rows, cols)
-    host = np.zeros((rows, 3, cols), dtype=np.int8)  # storage column − home column
+    n_cand, n_left = _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k,
+                                  c_j, c_tc, c_tv, c_h, occ)
     n_hosted, n_unplaced = _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host,
-                                        gap_repair)
+                                        placed, gap_repair)
     _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
                  res_row, has_residuals, flags, stamp)
     n_derived = 0

@@ -158,6 +158,7 @@ class SlidingBayWindowMap:
         self._yaw_steps = 0
         self._along_acc = np.zeros(3)
         self._along_steps = np.zeros(3, dtype=np.int64)
+        self._work: tuple[np.ndarray, ...] | None = None  # the transform's working arrays
 
     def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """φ (angle each strip column subtends at the robot, radians) and C (distance from each
@@ -451,13 +452,36 @@ class SlidingBayWindowMap:
             self.floor_reach.fill(0)
         return self.last_move
 
+    @property
+    def workspace_nbytes(self) -> int:
+        """Bytes of the transform compensation's working arrays, which the window keeps from
+        move to move once the first move has made them (0 before). Not part of
+        :attr:`nbytes`: nothing of the map is stored there between moves. The pages a move
+        never touched take no memory: a move uses about 80 bytes per reading."""
+        return 0 if self._work is None else sum(a.nbytes for a in self._work)
+
+    def _move_workspace(self) -> tuple[np.ndarray, ...]:
+        """The transform's working arrays, made on first use: the gathered readings (points,
+        stamps, counts, runs, seqs; one per cell, the most readings a window holds) and
+        :func:`~baywindow.grids._bay_kernels.bay_place`'s candidates (three per reading),
+        owners, hosts and placed marks. Kept, because a move allocating them afresh faults
+        in megabytes of new pages each time (a millisecond at 2.5 cm here)."""
+        if self._work is None or self._work[1].dtype != self.stamp.dtype:
+            n = self.rows * 3 * self.cols
+            c = 3 * n + 1
+            self._work = (
+                np.empty((n, 3)), np.empty(n, dtype=self.stamp.dtype),
+                np.empty(n, dtype=np.uint8), np.empty(n, dtype=np.int32),
+                np.empty(n, dtype=np.int32),
+                np.empty(c, dtype=np.int32), np.empty(c, dtype=np.int32),
+                np.empty(c, dtype=np.int32), np.empty(c, dtype=np.int32),
+                np.empty(c), np.empty(c), np.empty(c),
+                np.empty(self.shape, dtype=np.int32), np.empty(self.shape, dtype=np.int8),
+                np.empty(n, dtype=np.bool_))
+        return self._work
+
     def _move_transform(self, delta: Pose2D) -> MoveStats:
-        n_max = self.read_count
-        pts = np.empty((n_max, 3))
-        stamps = np.empty(n_max, dtype=self.stamp.dtype)
-        counts = np.empty(n_max, dtype=np.uint8)
-        runs = np.empty(n_max, dtype=np.int64)
-        seqs = np.empty(n_max, dtype=np.int64)
+        pts, stamps, counts, runs, seqs, *place = self._move_workspace()
         n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
                          self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
                          self.flags, self.stamp, pts, stamps, counts, runs, seqs)
@@ -467,7 +491,7 @@ class SlidingBayWindowMap:
             pts, stamps, counts, runs, seqs, n, self._geom, self.config.map_elevation,
             self.resolution,
             self.elevation_layer, self.res_col, self.res_row, self.has_residuals, self.flags,
-            self.stamp, self.config.gap_repair)
+            self.stamp, self.config.gap_repair, *place)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
 
     def _shift_layers(self, pane: int, count: int, correct: bool) -> int:
