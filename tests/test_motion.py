@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
@@ -362,3 +362,29 @@ def test_a_move_carries_the_averaging_counts():
         assert counts == [2, 2]
         bay.move(Pose2D(0.05, 0.0, 0.0))
         assert sorted((bay.flags[bay.read_mask()] >> 4).tolist()) == [2, 2], method
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=seeds, a=small_motion, b=small_motion)
+def test_a_move_depends_on_the_window_not_on_its_last_move(seed, a, b):
+    """The transform keeps its working arrays from move to move: nothing the last move left in
+    them may reach the next. A window moved by ``a``, set back, then moved by ``b`` must end
+    exactly as a fresh window moved by ``b``."""
+    assume(a != Pose2D())  # a null motion moves nothing
+    cfg = CONFIGS["repair"]
+    used, fresh = SlidingBayWindowMap(cfg), SlidingBayWindowMap(cfg)
+    used.insert(scene(seed))
+    fresh.insert(scene(seed))
+    start = snapshot(used)
+    assert used.workspace_nbytes == 0
+    used.move(a)
+    work = used._work
+    assert used.workspace_nbytes > 0
+    for name, layer in zip(LAYERS, start, strict=True):
+        getattr(used, name)[...] = layer
+    used.move(b)
+    fresh.move(b)
+    assert used._work is work  # kept, not made again
+    assert used.last_move == fresh.last_move
+    for x, y in zip(snapshot(used), snapshot(fresh), strict=True):
+        assert np.array_equal(x, y, equal_nan=True)
