@@ -111,6 +111,29 @@ def room_like_cloud(rng, n):
     return np.column_stack([rng.uniform(-1, 7, n), rng.uniform(-5, 5, n), rng.uniform(-1, 3, n)])
 
 
+@pytest.mark.parametrize("res", [0.025, 0.1, 0.2])
+@pytest.mark.parametrize("elevation", [1.0, -0.35, 123.4])
+def test_insert_at_the_row_edges_matches_reference(res, elevation):
+    """Heights on the outer edges of the first and last rows, one float step either side, and
+    either side of the quick height band the insert tests first (a millionth of a cell wider
+    than the rows): the band must never turn away a point the exact row takes (the reference
+    has no band)."""
+    cfg = LocalMapConfig(map_resolution=res, map_elevation=elevation, max_range=500.0)
+    bay = SlidingBayWindowMap(cfg)
+    half = 0.5 * (bay.rows - 1)
+    zs = []
+    for edge in (elevation - (half + 0.5) * res, elevation + (bay.rows - half - 0.5) * res):
+        zs += [np.nextafter(edge, -np.inf), edge, np.nextafter(edge, np.inf)]
+        zs += [edge + d * res for d in (-2e-6, -1e-9, 1e-9, 2e-6)]  # past the band, inside
+    ys = np.linspace(-1.0, 1.0, 9)
+    pts = np.array([[3.0 + 0.37 * res * m, y, z] for m, z in enumerate(zs) for y in ys])
+    bay.insert(pts)
+    elev, _rc, _rr, flags, _stamp, _ = ref.bay_insert(bay, pts)
+    assert np.array_equal(bay.flags, flags)
+    assert np.array_equal(bay.elevation_layer, elev, equal_nan=True)
+    assert bay.flags[0].any() and bay.flags[-1].any()  # both edge rows were reached
+
+
 @given(st.integers(0, 2**32 - 1), st.integers(1, 3000),
        st.sampled_from([0.025, 0.05, 0.1, 0.2]), st.floats(0, 1), st.booleans())
 def test_insert_matches_reference(seed, n, res, angle, residuals):
