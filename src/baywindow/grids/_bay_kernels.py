@@ -226,7 +226,7 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
     r2 = radius * radius
     m2 = max_range * max_range
     keep = np.empty(max(min(n, INSERT_BLOCK), 1), dtype=np.int64)
-    replay = np.empty(INSERT_BLOCK // 4, dtype=np.int64)
+    replay = np.empty(max(min(n, INSERT_BLOCK) // 4, 1), dtype=np.int64)
     counts = np.zeros(4, dtype=np.int64)
     written, held = _call_scratch(n, flags.size)
     lx = ly = lz = _FAR

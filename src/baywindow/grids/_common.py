@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +15,7 @@ STAMP_WRAP = 65536
 def finite_time(stamp: object) -> float:
     """A time in seconds as a float, or ValueError naming it if it is not finite."""
     value = float(stamp)
-    if not np.isfinite(value):
+    if not math.isfinite(value):  # math, not numpy: a scalar, called on every insert
         raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
     return value
 
