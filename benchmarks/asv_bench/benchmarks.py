@@ -147,6 +147,21 @@ track_nbytes_local.param_names = ["resolution"]
 track_nbytes_local.unit = "bytes"
 
 
+def track_move_workspace_nbytes(res):
+    """Capacity of the working arrays a bay window keeps between transform moves (not part of
+    its ``nbytes``: they hold nothing of the map between moves; a move touches about 80 bytes
+    of them per reading)."""
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    bay.insert(cloud(100_000))
+    bay.move(Pose2D(0.02, 0.0, 0.01))
+    return bay.workspace_nbytes
+
+
+track_move_workspace_nbytes.params = RESOLUTIONS
+track_move_workspace_nbytes.param_names = ["resolution"]
+track_move_workspace_nbytes.unit = "bytes"
+
+
 def track_nbytes_global(res):
     """Bytes of the 20 m × 20 m global map (dissertation table 5)."""
     return GlobalElevationMap(GlobalMapConfig(map_resolution=res)).nbytes
