@@ -97,16 +97,13 @@ def time_move(bay: SlidingBayWindowMap, delta: Pose2D, repeat: int) -> float:
     return statistics.median(times[1:])
 
 
-def building_stream(seconds: float):
-    """Scans of the simulated robot driving through the building: per scan the points in
-    ``base_link``, the same points in ``map`` and the sensor's position in ``map``."""
-    from .sim import URG04LX, Simulation, building
-    from .sim import Path as RobotPath
+def scene_stream(scene, cfg: Config, path, seconds: float):
+    """Scans of the simulated robot on ``path`` in ``scene`` for ``seconds``: per scan the frame,
+    the points in ``base_link``, the same points in ``map`` and the sensor's position in
+    ``map``."""
+    from .sim import URG04LX, Simulation
 
-    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
-    path = RobotPath([("forward", 14.0), ("turn", math.pi / 2), ("forward", 14.0)],
-                     start=Pose2D(-7.5, -7.5, 0.0), speed=0.5, turn_rate=0.5)
-    sim = Simulation(building(), cfg, path, sensor=URG04LX(noise=0.01))
+    sim = Simulation(scene, cfg, path, sensor=URG04LX(noise=0.01))
     out = []
     for f in sim.frames(seconds):
         pts = scan_to_points(f.scan, cfg.sensor, f.motor_angles)
@@ -115,11 +112,54 @@ def building_stream(seconds: float):
         origin = np.array([*pose.transform_points(np.array([[0.0, 0.0, 0.0]]))[0, :2],
                            cfg.sensor.mount_z])
         out.append((f, pts, pm, origin))
-    return cfg, out
+    return out
+
+
+def building_stream(seconds: float):
+    """The robot driving through the building (:func:`scene_stream`); returns its config too."""
+    from .sim import Path as RobotPath
+    from .sim import building
+
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
+    path = RobotPath([("forward", 14.0), ("turn", math.pi / 2), ("forward", 14.0)],
+                     start=Pose2D(-7.5, -7.5, 0.0), speed=0.5, turn_rate=0.5)
+    return cfg, scene_stream(building(), cfg, path, seconds)
+
+
+def reconstruction_stream():
+    """The reconstruction experiment's sweep of the closed room at 10 cm (the robot stands):
+    :func:`scene_stream` of that setting, for its whole duration."""
+    from .sim.experiments import scenario_settings
+
+    setting = next(s for s in scenario_settings("reconstruction") if s.name == "10 cm")
+    return scene_stream(setting.scene, setting.config, setting.path, setting.duration)
+
+
+def _stream_row(octomap, label: str, stream, res: float) -> tuple[Row, float, int]:
+    """baywindow's and OctoMap's insert of a scan stream, a call per scan, at ``res``. Returns
+    the row, OctoMap's time and its tree's memory, bytes."""
+    n_points = sum(len(p) for _, p, _, _ in stream)
+    tree = octomap.OcTree(res)
+    t0 = time.perf_counter()
+    for _, _, pm, origin in stream:
+        tree.insertPointCloud(np.ascontiguousarray(pm), origin)
+    t_oct = time.perf_counter() - t0
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    bay.insert(stream[0][1])  # compiled
+    bay = SlidingBayWindowMap(LocalMapConfig(map_resolution=res))
+    t_ins = 0.0
+    for _, pts, _, _ in stream:
+        t0 = time.perf_counter()
+        bay.insert(pts)
+        t_ins += time.perf_counter() - t0
+    row = Row(f"insert the {label} ({n_points} points, {len(stream)} scans)", res, t_ins,
+              n_points / t_ins, octomap=f"{t_oct / t_ins:.0f}× faster (OctoMap {t_oct:.2f} s)")
+    return row, t_oct, tree.memoryUsage()
 
 
 def octomap_rows(quick: bool) -> list[Row]:
-    """baywindow against OctoMap on the same point stream (the building drive)."""
+    """baywindow against OctoMap on the same points: the 10⁶-point sequential cloud in one call,
+    and a call per scan on the reconstruction experiment's sweep and on the building drive."""
     try:
         import octomap
     except ImportError:
@@ -130,6 +170,7 @@ def octomap_rows(quick: bool) -> list[Row]:
 
     base_cfg, stream = building_stream(40.0)  # 20 m of the building, 400 scans
     n_points = sum(len(p) for _, p, _, _ in stream)
+    recon = reconstruction_stream()  # the closed room, swept from where the robot stands
     rows = []
     big = sequential_cloud(1_000_000)
     for res in (0.1, 0.05):
@@ -150,11 +191,8 @@ def octomap_rows(quick: bool) -> list[Row]:
         rows.append(Row("insert the 1,000,000-point sequential cloud, one call", res, t,
                         len(big) / t, octomap=f"{t_oct / t:.0f}× faster (OctoMap "
                         f"{t_oct:.2f} s)"))
-        tree = octomap.OcTree(res)
-        t0 = time.perf_counter()
-        for _, _, pm, origin in stream:
-            tree.insertPointCloud(np.ascontiguousarray(pm), origin)
-        t_oct = time.perf_counter() - t0
+        rows.append(_stream_row(octomap, "reconstruction stream", recon, res)[0])
+        row, t_oct, mem_o = _stream_row(octomap, "building stream", stream, res)
         cfg = Config.from_dict({**base_cfg.to_dict(),
                                 "local_map": {**base_cfg.local_map.to_dict(),
                                               "map_resolution": res},
@@ -164,21 +202,12 @@ def octomap_rows(quick: bool) -> list[Row]:
         f0 = stream[0][0]
         mapper.process(f0.scan, f0.motor_angles, f0.odom_first, f0.odom_last)  # compile
         mapper = Mapper(cfg)
-        bay = SlidingBayWindowMap(cfg.local_map)
-        t_ins = 0.0
-        for _, pts, _, _ in stream:
-            t0 = time.perf_counter()
-            bay.insert(pts)
-            t_ins += time.perf_counter() - t0
         t0 = time.perf_counter()
         for f, _, _, _ in stream:
             mapper.process(f.scan, f.motor_angles, f.odom_first, f.odom_last)
         t_map = time.perf_counter() - t0
         mem_b = mapper.local.nbytes + mapper.global_map.nbytes
-        mem_o = tree.memoryUsage()
-        rows.append(Row(f"insert the building stream ({n_points} points, {len(stream)} scans)",
-                        res, t_ins, n_points / t_ins,
-                        octomap=f"{t_oct / t_ins:.0f}× faster (OctoMap {t_oct:.2f} s)"))
+        rows.append(row)
         rows.append(Row("Mapper on the building stream (de-skew, move, insert, integrate)",
                         res, t_map, n_points / t_map,
                         octomap=f"{t_oct / t_map:.0f}× faster"))
