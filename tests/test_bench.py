@@ -51,3 +51,36 @@ def test_neighbour_filter_keeps_the_first_point():
     keep = np.empty(3, dtype=np.int64)
     assert K.neighbour_filter(pts, 0.05, 30.0, keep) == (2, 0, 0)
     assert keep[:2].tolist() == [0, 2]
+
+
+def test_stream_row_feeds_both_maps_the_same_scans():
+    """The per-scan comparison gives OctoMap every scan in ``map`` with its sensor origin, and
+    the bay window the same scan in ``base_link``: a stand-in OcTree records what it got."""
+    stream = bench.reconstruction_stream()[:5]
+
+    class Tree:
+        def __init__(self, res):
+            self.res, self.got = res, []
+
+        def insertPointCloud(self, pts, origin):
+            self.got.append((pts.copy(), origin.copy()))
+
+        def memoryUsage(self):
+            return 1234
+
+    trees = []
+
+    class Octomap:
+        @staticmethod
+        def OcTree(res):
+            trees.append(Tree(res))
+            return trees[-1]
+
+    row, t_oct, mem = bench._stream_row(Octomap, "reconstruction stream", stream, 0.1)
+    n = sum(len(p) for _, p, _, _ in stream)
+    assert row.operation == f"insert the reconstruction stream ({n} points, 5 scans)"
+    assert row.seconds > 0 and row.rate == n / row.seconds and t_oct > 0 and mem == 1234
+    assert [t.res for t in trees] == [0.1] and len(trees[0].got) == 5
+    for (pts, origin), (_, p_base, p_map, o) in zip(trees[0].got, stream, strict=True):
+        assert np.array_equal(pts, p_map) and np.array_equal(origin, o)
+        assert p_base.shape == p_map.shape
