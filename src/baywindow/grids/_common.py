@@ -47,6 +47,9 @@ def check_points(points: object, name: str = "points") -> np.ndarray:
         On a wrong shape or a non-numeric dtype (NaN and inf are allowed here: the kernels
         drop and count them).
     """
+    if (type(points) is np.ndarray and points.dtype == np.float64 and points.ndim == 2
+            and points.shape[1] == 3 and points.flags.c_contiguous):
+        return points  # the usual case, checked in a fraction of a microsecond
     arr = np.asarray(points)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating)
                                    or np.issubdtype(arr.dtype, np.integer)):

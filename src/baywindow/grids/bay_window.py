@@ -150,7 +150,7 @@ class SlidingBayWindowMap:
         #: Time of stamp tick 0, seconds (set by the first insert).
         self.stamp_epoch: float | None = None
         self._all_panes = np.ones(3, dtype=np.bool_)
-        self.last_insert = InsertStats()
+        self._last_insert: InsertStats | tuple[int, ...] = InsertStats()
         self.last_move = MoveStats()
         # shift compensation state: motion accumulated since construction, and the columns
         # shifted for it so far (integers, so no remainder is lost)
@@ -159,6 +159,7 @@ class SlidingBayWindowMap:
         self._along_acc = np.zeros(3)
         self._along_steps = np.zeros(3, dtype=np.int64)
         self._work: tuple[np.ndarray, ...] | None = None  # the transform's working arrays
+        self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
 
     def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """φ (angle each strip column subtends at the robot, radians) and C (distance from each
@@ -347,11 +348,18 @@ class SlidingBayWindowMap:
             self.res_row, self.has_residuals, self.flags, self.stamp, st,
             self.config.merge_within * self.resolution,
             -math.inf if self.floor_max_z is None else self.floor_max_z, self.floor_reach)
-        self.last_insert = InsertStats(
-            received=n, nonfinite=n_nonfinite, too_far=n_far,
-            filtered=n - n_nonfinite - n_far - n_kept, assigned=n_assigned,
-            outside=n_kept - n_assigned, cells_written=n_written)
+        # the counts, made into InsertStats when asked for (making it here cost a microsecond
+        # of a scan's eight)
+        self._last_insert = (n, n_nonfinite, n_far, n - n_nonfinite - n_far - n_kept,
+                             n_assigned, n_kept - n_assigned, n_written)
         return n_written
+
+    @property
+    def last_insert(self) -> InsertStats:
+        """What the last :meth:`insert` did with its cloud (all zeros before the first)."""
+        if not isinstance(self._last_insert, InsertStats):
+            self._last_insert = InsertStats(*self._last_insert)
+        return self._last_insert
 
     def to_points(self, pane: str | None = None, *, include_derived: bool = False,
                   return_stamps: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
@@ -568,7 +576,8 @@ class SlidingBayWindowMap:
             t = finite_time(stamp)
             self._fit_epoch(t, t)
             tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)
-            return np.array([min(max(tick, 0), _STAMP_TOP)], dtype=np.uint8)
+            self._one_tick[0] = min(max(tick, 0), _STAMP_TOP)
+            return self._one_tick
         arr = stamp_seconds(stamp, n)
         if arr.size == 0:
             return np.zeros(1, dtype=np.uint8)
