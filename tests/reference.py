@@ -394,8 +394,10 @@ def shift_strip(bay, count, correct=True):
         new_f = np.zeros_like(f)
         new_s = np.zeros_like(st)
         m = e[:, src].astype(np.float64)
-        if correct:
-            m = m * (1.0 - (phi[dst] - phi[src]) / phi_c) + (cv[dst] - cv[src]) * (d - m) / d
+        if correct:  # equation 2, its factors per column as the kernel works them out
+            a = 1.0 - (phi[dst] - phi[src]) / phi_c
+            b = (cv[dst] - cv[src]) / d
+            m = m * a + b * (d - m)
         new_e[:, dst] = np.where(f[:, src] > 0, m, e[:, src]).astype(np.float32)
         new_f[:, dst] = f[:, src]
         new_s[:, dst] = st[:, src]

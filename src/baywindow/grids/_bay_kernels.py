@@ -832,8 +832,14 @@ def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, co
         M_t = M_s · (1 − (φ(t) − φ(s)) / φ_c) + (C(t) − C(s)) · (d − M_s) / d
 
     with ``φ`` the angle each strip column subtends at the robot, ``φ_c`` that of the front
-    pane's central column, ``C`` each column's distance to the circle of radius ``d``.
+    pane's central column, ``C`` each column's distance to the circle of radius ``d``, computed
+    as ``M_s · a + b · (d − M_s)`` with the step's factors ``a = 1 − (φ(t) − φ(s)) / φ_c`` and
+    ``b = (C(t) − C(s)) / d`` worked out once per column.
     Returns the number of read cells dropped off the ends.
+
+    Each layer moves in its own loop of fixed direction, which LLVM vectorises: one loop over
+    all five, its direction a variable, ran at a third of the speed, and in some processes at
+    a sixth, by where the layers happened to lie in memory.
     """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
@@ -850,41 +856,83 @@ def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, co
     rr2 = res_row.reshape(res_row.shape[0], res_row.shape[1] * res_row.shape[2])
     phi_c = phi[(3 * cols) // 2]
     dropped = 0
-    steps = abs(count)
-    if steps > width:
-        steps = width
-    direction = -1 if count < 0 else 1
+    steps = min(abs(count), width)
+    back = count < 0  # towards column 0: destination t takes source t + 1
+    # the factors of a one-column step, per destination t (its source s = t ± 1)
+    fa = np.ones(3 * cols)
+    fb = np.zeros(3 * cols)
+    if correct:
+        for t in range(lo, lo + width):
+            src = t + 1 if back else t - 1
+            if lo <= src < lo + width:
+                fa[t] = 1.0 - (phi[t] - phi[src]) / phi_c
+                fb[t] = (cvec[t] - cvec[src]) / distance
+    last = lo + width - 1
     for _ in range(steps):
         for i in range(rows):
-            if direction < 0:
-                if f2[i, lo] & READ:
-                    dropped += 1
-                rng_start, rng_stop, rng_step = lo, lo + width - 1, 1
-            else:
-                if f2[i, lo + width - 1] & READ:
-                    dropped += 1
-                rng_start, rng_stop, rng_step = lo + width - 1, lo, -1
-            for t in range(rng_start, rng_stop, rng_step):
-                s = t - direction
-                f = f2[i, s] & FILLED
-                f2[i, t] = f
-                s2[i, t] = s2[i, s]
+            if f2[i, lo if back else last] & READ:
+                dropped += 1
+            if back:
+                _shift_row_back(f2, i, lo, last)
+                _shift_row_back(s2, i, lo, last)
                 if has_residuals:
-                    rc2[i, t] = rc2[i, s]
-                    rr2[i, t] = rr2[i, s]
-                m = e2[i, s]
-                if f and correct:
-                    m = (m * (1.0 - (phi[t] - phi[s]) / phi_c)
-                         + (cvec[t] - cvec[s]) * (distance - m) / distance)
-                e2[i, t] = m
-            t_new = rng_stop
-            f2[i, t_new] = 0
-            e2[i, t_new] = np.nan
-            s2[i, t_new] = 0
+                    _shift_row_back(rc2, i, lo, last)
+                    _shift_row_back(rr2, i, lo, last)
+                _shift_row_back(e2, i, lo, last)
+            else:
+                _shift_row_on(f2, i, lo, last)
+                _shift_row_on(s2, i, lo, last)
+                if has_residuals:
+                    _shift_row_on(rc2, i, lo, last)
+                    _shift_row_on(rr2, i, lo, last)
+                _shift_row_on(e2, i, lo, last)
+            enter = last if back else lo
+            f2[i, enter] = 0
+            e2[i, enter] = np.nan
+            s2[i, enter] = 0
             if has_residuals:
-                rc2[i, t_new] = 0
-                rr2[i, t_new] = 0
+                rc2[i, enter] = 0
+                rr2[i, enter] = 0
+            _correct_row(e2, f2, i, lo if back else lo + 1, last if back else last + 1, fa,
+                         fb, distance, correct)
     return dropped
+
+
+@njit(cache=True, inline="always")
+def _correct_row(e2, f2, i, first, stop, fa, fb, distance, correct):
+    """After a one-column step, on row ``i``'s moved cells ``[first, stop)``: clear the hosted
+    bits (a hosted reading loses its home offset), and give each filled cell equation 2's
+    elevation — without a branch, so that the loop vectorises."""
+    e = e2.reshape(-1)
+    f = f2.reshape(-1)
+    base = np.uint64(i * e2.shape[1])
+    for t in range(np.uint64(first), np.uint64(stop)):
+        q = base + t
+        fl = f[q] & FILLED
+        f[q] = fl
+        m = np.float64(e[q])
+        moved = m * fa[t] + fb[t] * (distance - m)
+        e[q] = moved if (correct and fl != 0) else m
+
+
+@njit(cache=True, inline="always")
+def _shift_row_back(a, i, lo, last):
+    """``a[i, lo:last] = a[i, lo + 1:last + 1]``, ascending, on the flat layer."""
+    flat = a.reshape(-1)
+    base = np.uint64(i * a.shape[1])
+    for t in range(np.uint64(lo), np.uint64(last)):
+        flat[base + t] = flat[base + t + np.uint64(1)]
+
+
+@njit(cache=True, inline="always")
+def _shift_row_on(a, i, lo, last):
+    """``a[i, lo + 1:last + 1] = a[i, lo:last]``, descending, on the flat layer."""
+    flat = a.reshape(-1)
+    base = np.uint64(i * a.shape[1])
+    t = np.uint64(last)
+    while t > np.uint64(lo):
+        flat[base + t] = flat[base + t - np.uint64(1)]
+        t -= np.uint64(1)
 
 
 @njit(cache=True)
