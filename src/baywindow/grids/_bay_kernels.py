@@ -623,36 +623,46 @@ def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c
     occ_flat = occ.reshape(-1)
     for q in range(occ_flat.size):
         occ_flat[q] = -1
+    pts = points.reshape(-1)
+    g = geom.reshape(-1)
+    ucols = np.uint64(cols)
     # elevations equal to within the float32 storage are a tie, decided as in insert
     tie_r = 1e-5 * resolution
     n_cand = 0
     n_left = 0
     for m in range(n):
-        x = points[m, 0]
-        y = points[m, 1]
-        tv = (points[m, 2] - elevation_m) * inv_r + half_r
-        i = int(math.floor(tv + 0.5))
+        b = np.uint64(m) * np.uint64(3)
+        x = pts[b]
+        y = pts[b + np.uint64(1)]
+        tv = (pts[b + np.uint64(2)] - elevation_m) * inv_r + half_r
+        ri = math.floor(tv + 0.5)
         n_before = n_cand  # (no boolean flag here: one made this loop 3.6 times slower)
-        if 0 <= i < rows:
-            for k in range(3):
-                j, tc, h = _pane_column(geom, k, x, y, inv_r, half_c, cols)
-                if j < 0:
+        if ri >= 0.0 and ri < rows:
+            i = np.uint64(ri)
+            for kk in range(3):
+                k = np.uint64(kk)
+                jj, tc, h = _pane_cell(g, k, x, y, inv_r, half_c, cols)
+                if jj < 0:
                     continue
-                c_m[n_cand] = m
-                c_i[n_cand] = i
-                c_k[n_cand] = k
-                c_j[n_cand] = j
-                c_tc[n_cand] = tc
-                c_tv[n_cand] = tv
-                c_h[n_cand] = h
-                o = occ[i, k, j]
+                c = np.uint64(n_cand)
+                c_m[c] = m
+                c_i[c] = np.int32(ri)
+                c_k[c] = kk
+                c_j[c] = jj
+                c_tc[c] = tc
+                c_tv[c] = tv
+                c_h[c] = h
+                f = (i * np.uint64(3) + k) * ucols + np.uint64(jj)
+                o = occ_flat[f]
                 if o < 0:
-                    occ[i, k, j] = n_cand
+                    occ_flat[f] = n_cand
                 else:
-                    tie = tie_r + 2.4e-7 * abs(c_h[o])
-                    if _wins(h - c_h[o], tie, _quantise(tc - j), _quantise_row(tv - i),
-                             _quantise(c_tc[o] - j), _quantise_row(c_tv[o] - i)):
-                        occ[i, k, j] = n_cand
+                    # a real call: inlined, LLVM hoisted the quantisation to every reading
+                    uo = np.uint64(o)
+                    tie = tie_r + 2.4e-7 * abs(c_h[uo])
+                    if _tie_wins(h - c_h[uo], tie, tc - jj, tv - ri, c_tc[uo] - jj,
+                                 c_tv[uo] - ri):
+                        occ_flat[f] = n_cand
                 n_cand += 1
         if n_cand == n_before:
             n_left += 1
