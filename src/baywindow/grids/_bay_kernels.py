@@ -848,8 +848,7 @@ def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, co
     Returns the number of read cells dropped off the ends.
 
     Each layer moves in its own loop of fixed direction, which LLVM vectorises: one loop over
-    all five, its direction a variable, ran at a third of the speed, and in some processes at
-    a sixth, by where the layers happened to lie in memory.
+    all five, its direction a variable, ran at a fifth of the speed.
     """
     rows = elevation.shape[0]
     cols = elevation.shape[2]
