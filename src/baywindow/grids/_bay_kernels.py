@@ -881,20 +881,12 @@ def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, co
         for i in range(rows):
             if f2[i, lo if back else last] & READ:
                 dropped += 1
-            if back:
-                _shift_row_back(f2, i, lo, last)
-                _shift_row_back(s2, i, lo, last)
-                if has_residuals:
-                    _shift_row_back(rc2, i, lo, last)
-                    _shift_row_back(rr2, i, lo, last)
-                _shift_row_back(e2, i, lo, last)
-            else:
-                _shift_row_on(f2, i, lo, last)
-                _shift_row_on(s2, i, lo, last)
-                if has_residuals:
-                    _shift_row_on(rc2, i, lo, last)
-                    _shift_row_on(rr2, i, lo, last)
-                _shift_row_on(e2, i, lo, last)
+            _shift_row(f2, i, lo, last, back)
+            _shift_row(s2, i, lo, last, back)
+            if has_residuals:
+                _shift_row(rc2, i, lo, last, back)
+                _shift_row(rr2, i, lo, last, back)
+            _shift_row(e2, i, lo, last, back)
             enter = last if back else lo
             f2[i, enter] = 0
             e2[i, enter] = np.nan
@@ -925,23 +917,21 @@ def _correct_row(e2, f2, i, first, stop, fa, fb, distance, correct):
 
 
 @njit(cache=True, inline="always")
-def _shift_row_back(a, i, lo, last):
-    """``a[i, lo:last] = a[i, lo + 1:last + 1]``, ascending, on the flat layer."""
+def _shift_row(a, i, lo, last, back):
+    """Move row ``i`` of the flat layer one column: ``a[i, lo:last] = a[i, lo + 1:last + 1]``
+    (``back``, ascending) or ``a[i, lo + 1:last + 1] = a[i, lo:last]`` (descending). Each
+    direction is its own loop of fixed step, so that LLVM vectorises it."""
     flat = a.reshape(-1)
     base = np.uint64(i * a.shape[1])
-    for t in range(np.uint64(lo), np.uint64(last)):
-        flat[base + t] = flat[base + t + np.uint64(1)]
-
-
-@njit(cache=True, inline="always")
-def _shift_row_on(a, i, lo, last):
-    """``a[i, lo + 1:last + 1] = a[i, lo:last]``, descending, on the flat layer."""
-    flat = a.reshape(-1)
-    base = np.uint64(i * a.shape[1])
-    t = np.uint64(last)
-    while t > np.uint64(lo):
-        flat[base + t] = flat[base + t - np.uint64(1)]
-        t -= np.uint64(1)
+    one = np.uint64(1)
+    if back:
+        for t in range(np.uint64(lo), np.uint64(last)):
+            flat[base + t] = flat[base + t + one]
+    else:
+        t = np.uint64(last)
+        while t > np.uint64(lo):
+            flat[base + t] = flat[base + t - one]
+            t -= one
 
 
 @njit(cache=True)
