@@ -709,26 +709,36 @@ def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, placed, gap_rep
 @njit(cache=True)
 def _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
                  res_row, has_residuals, flags, stamp):
-    """Phase 3 of :func:`bay_place`: write the winning and hosted readings to the layers."""
+    """Phase 3 of :func:`bay_place`: write the winning and hosted readings to the layers
+    (flat, with unsigned indices)."""
     rows = elevation.shape[0]
-    cols = elevation.shape[2]
+    per_row = np.uint64(3 * elevation.shape[2])
+    occ_ = occ.reshape(-1)
+    host_ = host.reshape(-1)
+    el = elevation.reshape(-1)
+    st_ = stamp.reshape(-1)
+    fl_ = flags.reshape(-1)
+    rc = res_col.reshape(-1)
+    rr = res_row.reshape(-1)
     for i in range(rows):
-        for k in range(3):
-            for j in range(cols):
-                c = occ[i, k, j]
-                if c < 0:
-                    continue
-                elevation[i, k, j] = c_h[c]
-                stamp[i, k, j] = stamps[c_m[c]]
-                f = READ | (counts[c_m[c]] << COUNT_SHIFT)
-                if host[i, k, j] == 1:
-                    f |= HOME_PREV
-                elif host[i, k, j] == -1:
-                    f |= HOME_NEXT
-                flags[i, k, j] = f
-                if has_residuals:
-                    res_col[i, k, j] = _quantise(c_tc[c] - c_j[c])
-                    res_row[i, k, j] = _quantise_row(c_tv[c] - i)
+        q0 = np.uint64(i) * per_row
+        for q in range(q0, q0 + per_row):
+            o = occ_[q]
+            if o < 0:
+                continue
+            c = np.uint64(o)
+            m = np.uint64(c_m[c])
+            el[q] = c_h[c]
+            st_[q] = stamps[m]
+            f = READ | (counts[m] << COUNT_SHIFT)
+            if host_[q] == 1:
+                f |= HOME_PREV
+            elif host_[q] == -1:
+                f |= HOME_NEXT
+            fl_[q] = f
+            if has_residuals:
+                rc[q] = _quantise(c_tc[c] - c_j[c])
+                rr[q] = _quantise_row(c_tv[c] - i)
 
 
 @njit(cache=True)
