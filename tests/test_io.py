@@ -52,6 +52,16 @@ def filled_maps():
     return [bay, omni, g, b2]
 
 
+def with_version(good, path, version):
+    """A copy of the map file ``good`` at ``path`` that claims format ``version``."""
+    with np.load(good) as npz:
+        data = dict(npz)
+    meta = json.loads(str(data.pop("meta")))
+    meta["version"] = version
+    np.savez(path, meta=np.array(json.dumps(meta)), **data)
+    return path
+
+
 @pytest.mark.parametrize("index", [0, 1, 2, 3])
 def test_map_files_round_trip_bit_for_bit(tmp_path, index):
     m = filled_maps()[index]
@@ -72,12 +82,7 @@ def test_bad_map_files_say_what_is_wrong(tmp_path):
     np.savez(foreign, a=np.zeros(3))
     with pytest.raises(MapFileError, match=r"foreign\.npz: not a baywindow map file"):
         load_map(foreign)
-    with np.load(good) as npz:
-        data = dict(npz)
-    meta = json.loads(str(data.pop("meta")))
-    meta["version"] = 99
-    old = tmp_path / "old.npz"
-    np.savez(old, meta=np.array(json.dumps(meta)), **data)
+    old = with_version(good, tmp_path / "old.npz", 99)
     with pytest.raises(MapFileError, match=r"old\.npz: format version 99"):
         load_map(old)
     with pytest.raises(MapFileError, match="no such file"):
@@ -252,12 +257,7 @@ def test_export_and_bad_map_files_from_the_command_line(tmp_path):
     assert (tmp_path / "g.pcd").stat().st_size > 0 and (tmp_path / "g.yaml").exists()
     cut = tmp_path / "cut.npz"
     cut.write_bytes(good.read_bytes()[:100])
-    with np.load(good) as npz:
-        data = dict(npz)
-    meta = json.loads(str(data.pop("meta")))
-    meta["version"] = 3
-    newer = tmp_path / "newer.npz"
-    np.savez(newer, meta=np.array(json.dumps(meta)), **data)
+    newer = with_version(good, tmp_path / "newer.npz", 3)
     for bad, why in ((cut, "not a readable map file"), (newer, "format version 3")):
         res = _cli("export", str(bad), "--pcd", str(tmp_path / "x.pcd"))
         assert res.returncode == 2

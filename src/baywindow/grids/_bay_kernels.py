@@ -63,32 +63,44 @@ PLAIN = np.uint8(15)  # READ | DERIVED | HOME_PREV | HOME_NEXT, to be compared w
 FILLED = np.uint8(3)  # READ | DERIVED
 
 
-@njit(cache=True, inline="always")
-def _in_sector(geom, k, x, y):
-    return (geom[k, 7] * y - geom[k, 8] * x >= 0.0) and (x * geom[k, 10] - y * geom[k, 9] >= 0.0)
+#: Numbers per pane in ``geom``; the kernels index it flat, ``g = geom.reshape(-1)``.
+_PANE_FIELDS = np.uint64(13)
 
 
 @njit(cache=True, inline="always")
-def _project(geom, k, x, y):
-    """Central projection of (x, y) on pane k: ``(ok, c, h)`` with ``c`` in metres from the
-    pane centre along ``u`` and ``h`` the elevation; ``ok`` is False at or behind the robot."""
-    d = geom[k, 11]
-    den = -(x * geom[k, 5] + y * geom[k, 6])  # = D − h
+def _in_sector(g, k, x, y):
+    """Whether ``(x, y)`` lies in pane ``k``'s sector. ``g`` is the flat pane geometry and
+    ``k`` an unsigned pane index: numba adds negative-index handling to every signed index,
+    and these run in the hot loops."""
+    b = k * _PANE_FIELDS
+    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)
+            and (x * g[b + np.uint64(10)] - y * g[b + np.uint64(9)] >= 0.0))
+
+
+@njit(cache=True, inline="always")
+def _project(g, k, x, y):
+    """Central projection of (x, y) on pane k (flat geometry, unsigned index): ``(ok, c, h)``
+    with ``c`` in metres from the pane centre along ``u`` and ``h`` the elevation; ``ok`` is
+    False at or behind the robot."""
+    b = k * _PANE_FIELDS
+    d = g[b + np.uint64(11)]
+    den = -(x * g[b + np.uint64(5)] + y * g[b + np.uint64(6)])  # = D − h
     if not den > 1e-12 * d:
         return False, 0.0, 0.0
     h = d - den
-    c = (x * geom[k, 3] + y * geom[k, 4]) * (d / den) - geom[k, 12]
+    c = (x * g[b + np.uint64(3)] + y * g[b + np.uint64(4)]) * (d / den) - g[b + np.uint64(12)]
     return True, c, h
 
 
 @njit(cache=True, inline="always")
-def _pane_column(geom, k, x, y, inv_r, half_c, cols):
-    """The column of pane ``k`` that the point ``(x, y)`` lands in: ``(j, tc, h)`` with the
-    continuous column coordinate ``tc`` and the elevation ``h``; ``j = -1`` when the point is
-    outside the pane's sector, behind the robot, or past the pane's last column."""
-    if not _in_sector(geom, k, x, y):
+def _pane_column(g, k, x, y, inv_r, half_c, cols):
+    """The column of pane ``k`` (flat geometry, unsigned index) that the point ``(x, y)`` lands
+    in: ``(j, tc, h)`` with the continuous column coordinate ``tc`` and the elevation ``h``;
+    ``j = -1`` when the point is outside the pane's sector, behind the robot, or past the
+    pane's last column."""
+    if not _in_sector(g, k, x, y):
         return -1, 0.0, 0.0
-    ok, c, h = _project(geom, k, x, y)
+    ok, c, h = _project(g, k, x, y)
     if not ok:
         return -1, 0.0, 0.0
     tc = c * inv_r + half_c
@@ -276,27 +288,6 @@ def _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_
         fl[f] = fl[f] & ~TOUCHED
 
 
-@njit(cache=True, inline="always")
-def _pane_cell(g, k, x, y, inv_r, half_c, cols):
-    """:func:`_pane_column` on the flat pane geometry ``g`` with an unsigned pane index (no
-    negative-index handling in the caller's hot loop)."""
-    b = k * np.uint64(13)
-    if not ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)
-            and (x * g[b + np.uint64(10)] - y * g[b + np.uint64(9)] >= 0.0)):
-        return -1, 0.0, 0.0
-    d = g[b + np.uint64(11)]
-    den = -(x * g[b + np.uint64(5)] + y * g[b + np.uint64(6)])  # = D − h
-    if not den > 1e-12 * d:
-        return -1, 0.0, 0.0
-    h = d - den
-    tc = ((x * g[b + np.uint64(3)] + y * g[b + np.uint64(4)]) * (d / den)
-          - g[b + np.uint64(12)]) * inv_r + half_c
-    j = int(math.floor(tc + 0.5))
-    if j >= cols:
-        j = -1
-    return j, tc, h
-
-
 @njit(cache=True)
 def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
                 has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach, written, held,
@@ -351,7 +342,7 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
             rng = min(math.floor(math.sqrt(x * x + y * y) * 1000.0 + 0.5), 65535.0)
         for kk in range(3):
             k = np.uint64(kk)
-            jj, tc, h = _pane_cell(g, k, x, y, inv_r, half_c, cols)
+            jj, tc, h = _pane_column(g, k, x, y, inv_r, half_c, cols)
             if jj < 0:
                 continue
             j = np.uint64(jj)
@@ -552,6 +543,7 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
+    g = geom.reshape(-1)
     n = 0
     run = 0
     for i in range(rows):
@@ -568,9 +560,9 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
                     continue
                 x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
                                      res_row, has_residuals, flags, i, k, j)
-                if k > 0 and _in_sector(geom, k - 1, x, y):
+                if k > 0 and _in_sector(g, np.uint64(k - 1), x, y):
                     # the same reading may also sit in the previous pane: look it up there
-                    ok, c2, _h2 = _project(geom, k - 1, x, y)
+                    ok, c2, _h2 = _project(g, np.uint64(k - 1), x, y)
                     j2 = int(math.floor(c2 * inv_r + half_c + 0.5)) if ok else -9
                     i2 = int(math.floor((z - elevation_m) * inv_r + half_r + 0.5))
                     dup = False
@@ -641,7 +633,7 @@ def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c
             i = np.uint64(ri)
             for kk in range(3):
                 k = np.uint64(kk)
-                jj, tc, h = _pane_cell(g, k, x, y, inv_r, half_c, cols)
+                jj, tc, h = _pane_column(g, k, x, y, inv_r, half_c, cols)
                 if jj < 0:
                     continue
                 c = np.uint64(n_cand)
@@ -752,6 +744,7 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
     max_gap = 2.0 * math.sqrt(2.0) * resolution
+    g = geom.reshape(-1)
     n_derived = 0
     for i in range(rows):
         for k in range(3):
@@ -773,7 +766,7 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
                         px = ax + t * (bx - ax)
                         py = ay + t * (by - ay)
                         pz = az + t * (bz - az)
-                        ok, cc, hd = _project(geom, k, px, py)
+                        ok, cc, hd = _project(g, np.uint64(k), px, py)
                         tc = cc * inv_r + half_c
                         tv = (pz - elevation_m) * inv_r + half_r
                         if dist <= max_gap and ok and abs(tc - jd) <= 0.5 \

@@ -263,8 +263,8 @@ class SlidingBayWindowMap:
             return []
         out = []
         for k in range(3):  # the kernels' own rule, so the two can never disagree
-            j, _tc, _h = K._pane_column(self._geom, k, float(x), float(y), inv_r,
-                                        0.5 * (self.cols - 1), self.cols)
+            j, _tc, _h = K._pane_column(self._geom.reshape(-1), np.uint64(k), float(x),
+                                        float(y), inv_r, 0.5 * (self.cols - 1), self.cols)
             if j >= 0:
                 out.append((PANE_NAMES[k], i, j))
         return out
@@ -272,7 +272,7 @@ class SlidingBayWindowMap:
     def _project(self, k: int, x: float, y: float) -> float | None:
         """Column coordinate (metres from the pane centre) where the ray from the robot
         through ``(x, y)`` meets pane ``k``, or ``None`` at or behind the robot."""
-        ok, c, _h = K._project(self._geom, k, float(x), float(y))
+        ok, c, _h = K._project(self._geom.reshape(-1), np.uint64(k), float(x), float(y))
         return float(c) if ok else None
 
     def cell_of(self, point: object) -> tuple[str, int, int] | None:
