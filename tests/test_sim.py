@@ -142,7 +142,9 @@ def quick_results():
 def test_every_scenario_runs_and_is_scored(quick_results):
     for (scenario, name), r in quick_results.items():
         rec = r.record()
-        for key in ("surface_rms_res", "coverage", "occupancy_iou", "false_occupied"):
+        keys = (("false_free", "free_recall", "unknown_fraction", "ghost_fraction")
+                if scenario == "office" else ("surface_rms_res", "coverage"))
+        for key in (*keys, "occupancy_iou", "false_occupied"):
             assert key in rec, (scenario, name, key)
         assert 0.0 <= rec["false_occupied"] <= 1.0
         if scenario == "rotation":

@@ -250,6 +250,20 @@ class GlobalMapConfig(_Section):
     base_height : float
         Height of ``base_link`` above the floor, metres [0.0]; heights above the floor are
         ``z + base_height``.
+    drop_threshold : float
+        Depth below the floor from which a floor cell is a **drop** (a pit, a stair down, a
+        dock edge) and occupied in :meth:`GlobalElevationMap.occupancy`, metres [0.10].
+    obstacle_memory : float
+        Seconds without a hit after which a ray through an obstacle's cell may clear it [5.0]
+        (``clearing: rays``): longer than a sweep, so that a ray passing an obstacle in the
+        part of its cell it leaves free does not clear it between two sweeps' hits; a person
+        who walked away is cleared that long after the last hit.
+    clearing : {"rays", "window"}
+        How free space is found ["rays"]. ``rays``: each scan's vertical fan clears the cells
+        over which it shows the whole obstacle band empty
+        (:meth:`GlobalElevationMap.clear_scan`, called by the :class:`~baywindow.Mapper` per
+        scan; needs the vertical mounting). ``window``: the bay window's field-of-view polygon
+        at each integration (the previous releases' rule; horizontal mountings always use it).
     """
 
     SECTION: ClassVar[str] = "global_map"
@@ -260,11 +274,19 @@ class GlobalMapConfig(_Section):
     length: float = 20.0
     obstacle_threshold: float = 0.10
     base_height: float = 0.0
+    drop_threshold: float = 0.10
+    obstacle_memory: float = 5.0
+    clearing: Literal["rays", "window"] = "rays"
 
     def __post_init__(self) -> None:
         _check_types(self)
         _positive(self, "map_resolution", "width", "length", "ceiling_threshold",
-                  "ceiling_height", "obstacle_threshold")
+                  "ceiling_height", "obstacle_threshold", "drop_threshold")
+        if not 0.0 <= self.obstacle_memory <= 3000.0:
+            _fail(self.SECTION, "obstacle_memory", self.obstacle_memory,
+                  "must lie in [0, 3000] seconds (the uint16 stamps wrap after 6553.6 s)")
+        if self.clearing not in ("rays", "window"):
+            _fail(self.SECTION, "clearing", self.clearing, "expected 'rays' or 'window'")
         for key in ("width", "length"):
             if self.map_resolution > getattr(self, key):
                 _fail(self.SECTION, "map_resolution", self.map_resolution,

@@ -7,6 +7,7 @@ and last beam feeds :meth:`Mapper.process`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,6 +77,14 @@ class Mapper:
             else SlidingBayWindowMap(config.local_map, floor_max_z=(
                 config.global_map.obstacle_threshold - config.global_map.base_height)))
         self.global_map = GlobalElevationMap(config.global_map)
+        #: Free space from each scan's vertical fan (``global_map.clearing: rays``, vertical
+        #: mounting); else from the window's field of view at each integration.
+        self.rays = (config.global_map.clearing == "rays"
+                     and config.sensor.mounting == "vertical")
+        if not self.rays and config.global_map.clearing == "rays":
+            # the horizontal mounting's fan is no vertical plane: the window's field of view
+            self.global_map = GlobalElevationMap(dataclasses.replace(config.global_map,
+                                                                     clearing="window"))
         self.integrate_every = float(integrate_every)
         self.pose: Pose2D | None = None
         self.scans = 0
@@ -112,6 +121,16 @@ class Mapper:
         rel = Pose2D.between(odom_last, odom_first)  # first beam's frame in the last one's
         if rel.x or rel.y or rel.yaw:
             _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
+        if self.rays:
+            if isinstance(motor_angles, tuple):
+                mid = 0.5 * (motor_angles[0] + motor_angles[1])
+            else:
+                ma = np.asarray(motor_angles, dtype=np.float64)
+                mid = float(ma[ma.size // 2]) if ma.size else 0.0
+            s = self.config.sensor
+            self.global_map.clear_scan(points, odom_last, (s.mount_x, s.mount_y, s.mount_z),
+                                       mid, stamp=scan.stamp,
+                                       angle_increment=abs(scan.angle_increment))
         if self.omni:
             written = self.local.insert(points, odom_last)
         else:

@@ -303,14 +303,196 @@ def fill_polygon(grid, stamp, poly, n_vertices, x0, y0, resolution, value, stamp
 
 
 @njit(cache=True)
+def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, thr_mm,
+               stamp_value, memory_ticks):
+    """Clear the cells along the ray of hit ``n`` from horizontal distance ``d0`` to ``d1``:
+    unknown cells, and cells holding an obstacle that nothing has hit or asserted for more
+    than ``memory_ticks`` stamp ticks (a person who left; an obstacle's cell that a ray crosses
+    beside it, in the part it leaves free, is hit again within a sweep) — never a drop: a beam
+    above the floor's plane does not show that the floor is back. Each only from its central
+    half (off its centre a
+    ray may pass beside an obstacle that fills the rest of the cell; tried: off-centre samples
+    where no neighbour was occupied gave free recall 0.83 for false-free 2.2–3.3 % in the
+    office, against 0.71 and 1.7 %). Returns the cells changed."""
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    if not (R > 0.0 and d1 > d0):
+        return 0
+    ux = (points[n, 0] - ox) / R
+    uy = (points[n, 1] - oy) / R
+    n_set = 0
+    d = step * math.floor(d0 / step) + 0.5 * step
+    while d < d1:
+        x = ox + d * ux
+        y = oy + d * uy
+        d += step
+        fc = (x - x0) * inv_r
+        fr = (y - y0) * inv_r
+        col = int(math.floor(fc + 0.5))
+        row = int(math.floor(fr + 0.5))
+        if row < 0 or row >= rows or col < 0 or col >= cols:
+            continue
+        v = floor[row, col]
+        if not (v == UNKNOWN_MM or v > thr_mm):
+            continue
+        if abs(fc - col) > 0.25 or abs(fr - row) > 0.25:
+            continue
+        if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])
+                                <= memory_ticks):
+            continue  # hit (or asserted by the window) too recently
+        floor[row, col] = 0
+        stamp[row, col] = stamp_value
+        n_set += 1
+    return n_set
+
+
+@njit(cache=True)
+def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, x0, y0, inv_r, drop_below, step,
+               stamp_value):
+    """Along the beam of hit ``n`` (under the floor), mark every cell where the beam ran deeper
+    than ``drop_below`` under the floor's plane as a drop: its floor takes the beam's depth
+    there unless it holds a deeper one. Returns the cells changed."""
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    h = points[n, 2]
+    if not R > 0.0:
+        return 0
+    ux = (points[n, 0] - ox) / R
+    uy = (points[n, 1] - oy) / R
+    slope = (h - oz) / R  # height change per metre
+    d = (oz + drop_below) / -slope  # where the beam is drop_below under the floor
+    n_set = 0
+    while d <= R:
+        depth = oz + slope * d
+        x = ox + d * ux
+        y = oy + d * uy
+        d += step
+        col = int(math.floor((x - x0) * inv_r + 0.5))
+        row = int(math.floor((y - y0) * inv_r + 0.5))
+        if row < 0 or row >= rows or col < 0 or col >= cols:
+            continue
+        mm = max(round(depth * 1000.0), -32767.0)
+        v = floor[row, col]
+        if v != UNKNOWN_MM and (v > 0 or v <= mm):
+            continue  # an obstacle, or a deeper drop already
+        floor[row, col] = np.int16(mm)
+        stamp[row, col] = stamp_value
+        n_set += 1
+    return n_set
+
+
+@njit(cache=True)
+def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolution,
+              obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
+              angle_increment, memory_ticks):
+    """Clear the floor cells over which one scan's vertical fan shows the obstacle band empty.
+
+    ``points[:n_points]`` are the scan's hits in ``map`` (z = height above the floor), from the
+    sensor at ``(ox, oy, oz)``; ``(fx, fy)`` is the horizontal direction of the scan plane
+    (its forward half; hits behind the sensor form the backward half, handled alike). In the
+    plane, at horizontal distance ``d``, the band of heights ``[0, ceiling_threshold]`` is
+    shown empty when no beam that would have crossed it at ``d`` stopped before. A hit at
+    range ``R`` and height ``h`` inside ``(obstacle_threshold, ceiling_threshold)`` stopped a
+    beam in the band, so from ``R − margin`` on the plane's band is not known empty (the space
+    behind it, under a tabletop or a seat, or beyond a low step, is in its shadow); a hit
+    deeper than ``drop_below`` under the floor (a drop) shadows from ``margin`` before its beam
+    went under the floor, and along it the cells where the beam ran deeper than ``drop_below``
+    under the floor's plane are marked as drops (no floor can be there: the beam passed). Each
+    half-plane is known empty only out to its first shadow. The
+    beams that reached the floor (hits from ``−drop_below`` to ``obstacle_threshold`` high)
+    passed over everything nearer, but show the floor only where they hit it: two neighbouring
+    floor hits (consecutive points of one half-plane) at ranges ``R₁ < R₂`` clear the farther
+    one's ray from ``R₁ − margin`` to ``R₂ − margin`` or to the half-plane's first shadow,
+    whichever is nearer — if they lie no farther apart than a cell plus twice the plane's
+    floor-hit spacing there (``R₂²·angle_increment / oz``). A wider gap between the floor hits
+    (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
+    cleared; nor is the floor past a beam that hit anything else.
+
+    Every hit in the band refreshes the stamp of the obstacle its cell holds. How a ray clears
+    cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
+    ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
+    ``stamp_value``. Returns the cells changed.
+    """
+    inv_r = 1.0 / resolution
+    thr_mm = round(obstacle_threshold * 1000.0)
+    shadow = np.full(2, math.inf)
+    rng = np.empty(n_points)
+    half = np.empty(n_points, dtype=np.int8)
+    # pass 1: where each half-plane's first shadow begins
+    for n in range(n_points):
+        dx = points[n, 0] - ox
+        dy = points[n, 1] - oy
+        h = points[n, 2]
+        R = math.sqrt(dx * dx + dy * dy)
+        rng[n] = R
+        hp = 0 if dx * fx + dy * fy >= 0.0 else 1
+        half[n] = hp
+        if not (math.isfinite(R) and math.isfinite(h)):
+            half[n] = -1
+            continue
+        if obstacle_threshold < h < ceiling_threshold:
+            start = R - margin
+            # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
+            col = int(math.floor((points[n, 0] - x0) * inv_r + 0.5))
+            row = int(math.floor((points[n, 1] - y0) * inv_r + 0.5))
+            if 0 <= row < floor.shape[0] and 0 <= col < floor.shape[1] \
+                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
+                stamp[row, col] = stamp_value
+        elif h <= -drop_below:
+            start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0
+        else:
+            continue
+        if start < shadow[hp]:
+            shadow[hp] = start
+    # pass 2: the floor beams clear their rays up to the shadow, pair by pair of neighbouring
+    # floor hits; a beam that went deeper than ``drop_below`` under the floor's plane shows
+    # that the floor is missing where it did
+    step = resolution / 3.0
+    n_set = 0
+    prev = -1  # the previous hit, if it was a floor hit
+    for n in range(n_points):
+        hp = half[n]
+        h = points[n, 2]
+        if hp >= 0 and h <= -drop_below and oz > 0.0:
+            n_set += _mark_drop(points, n, rng[n], ox, oy, oz, floor, stamp, x0, y0, inv_r,
+                                drop_below, step, stamp_value)
+        if hp < 0 or not (-drop_below < h <= obstacle_threshold):
+            prev = -1
+            continue
+        p = prev
+        prev = n
+        if p < 0 or half[p] != hp:
+            continue
+        # the floor is shown between two neighbouring floor hits no farther apart than a cell
+        # and twice the beams' spacing on the floor there: a wider gap (a drop no beam of the
+        # plane went into, seen past by a hit on its far side) stays unknown
+        far = n if rng[n] >= rng[p] else p
+        R = rng[far]
+        near = rng[p] + rng[n] - R
+        spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
+        if R - near > resolution + 2.0 * spacing:
+            continue
+        n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, x0, y0, inv_r,
+                            max(near - margin, 0.0), min(R - margin, shadow[hp]), step,
+                            thr_mm, stamp_value, memory_ticks)
+    return n_set
+
+
+@njit(cache=True)
 def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
-                  ceiling_threshold, ceiling_height, overwrite, stamp_value):
+                  ceiling_threshold, ceiling_height, overwrite, stamp_value,
+                  obstacle_threshold=-math.inf, drop_below=-math.inf):
     """Assign points of the ``map`` frame (z = height above the floor) to the global grids.
 
-    Heights below ``ceiling_threshold`` go to the floor grid (value = height), the others to
-    the ceiling grid (value = ``ceiling_height − height``); both int16 millimetres, the largest
-    value wins. With ``overwrite``, every cell this call reaches first forgets what it held
-    (the local map's content is the newer belief for it). Returns the points assigned.
+    Heights below ``ceiling_threshold`` go to the floor grid (value = height; the one farthest
+    from the floor wins, so a drop's depth is kept as an obstacle's height is), the others to
+    the ceiling grid (value = ``ceiling_height − height``, the largest wins); both int16
+    millimetres. With ``overwrite``, every cell this call reaches first forgets what it held
+    (the local map's content is the newer belief for it). A floor reading (a height from
+    ``−drop_below`` to ``obstacle_threshold``) shows the floor at one spot, not that the cell
+    is free (a seat may stand over it): it goes only to a cell already known (cleared, or
+    holding a reading); with the defaults (−inf: no reading is a floor reading) any reading
+    goes to any cell. Returns the points assigned.
     """
     rows = floor.shape[0]
     cols = floor.shape[1]
@@ -337,7 +519,10 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
             continue
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
-            if mm > floor[row, col]:
+            old = floor[row, col]
+            if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
+                continue
+            if old == UNKNOWN_MM or abs(mm) > abs(old):
                 floor[row, col] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)

@@ -10,7 +10,7 @@ from ..config import GlobalMapConfig
 from ..geometry import Pose2D, cells_per_side
 from . import _bay_kernels as BK
 from . import _kernels as K
-from ._common import stamp_ticks
+from ._common import STAMP_TICK, stamp_ticks
 from .bay_window import SlidingBayWindowMap
 from .omni import OmniMap
 
@@ -122,26 +122,92 @@ class GlobalElevationMap:
         -------
         ndarray, shape (rows, cols), int8
             −1 unknown (never observed), 0 free, 100 occupied (floor height above
-            ``obstacle_threshold``). Row-major with rows along +y, row 0 at ``y0``.
+            ``obstacle_threshold``, or ``drop_threshold`` or more below the floor: a
+            drop). Row-major with rows along +y, row 0 at ``y0``.
         """
-        occ = np.where(self.floor_mm > round(self.config.obstacle_threshold * 1000.0),
+        f = self.floor_mm
+        occ = np.where((f > round(self.config.obstacle_threshold * 1000.0))
+                       | (f <= -round(self.config.drop_threshold * 1000.0)),
                        OCCUPIED, FREE).astype(np.int8)
-        occ[self.floor_mm == K.UNKNOWN_MM] = UNKNOWN
+        occ[f == K.UNKNOWN_MM] = UNKNOWN
         return occ
+
+    def clear_scan(self, points_base: np.ndarray, pose: Pose2D, sensor_xyz: object,
+                   plane_azimuth: float, stamp: float = 0.0,
+                   angle_increment: float = math.radians(360.0 / 1024.0)) -> int:
+        """Clear the floor cells one scan of a **vertical** fan shows free; return how many.
+
+        Within the scan plane, a cell at horizontal distance ``d`` from the sensor is free when
+        the beams show the whole obstacle band (floor to ``ceiling_threshold``) empty there: the
+        beams that reached the floor clear their rays, each up to 1.5 cells before its hit and
+        never past the plane's first *shadow*, the range (less 1.5 cells) of its nearest hit in
+        the band or of its first beam under the floor by more than ``drop_threshold``. The space
+        behind an obstacle, under a tabletop or a seat, over a low step, beyond a drop's edge
+        is so never cleared by that plane (:func:`~baywindow.grids._kernels.fan_clear`). A ray
+        clears a cell only through its central half, so a cell an obstacle fills in part is not
+        cleared by a ray grazing past it. Every hit in the band refreshes the stamp of the
+        obstacle its cell holds, and so does every integration of the window's readings; an
+        obstacle's cell is cleared only once nothing has hit it for ``obstacle_memory``
+        seconds (a person who walked away, once the window no longer holds them). Stamps wrap
+        after 6553.6 s: an obstacle unseen that long may be kept up to ``obstacle_memory``
+        longer than it should.
+
+        Parameters
+        ----------
+        points_base : ndarray, shape (N, 3)
+            The scan's points in ``base_link`` (de-skewed to ``pose``), beam order.
+        pose : Pose2D
+            The robot's pose in ``map``.
+        sensor_xyz : array_like, shape (3,)
+            The laser's centre in ``base_link``, metres.
+        plane_azimuth : float
+            Direction of the scan plane's forward half in ``base_link``, radians (the motor
+            angle, for the vertical mounting).
+        stamp : float
+            Seconds, written to the stamp layer of the cells cleared.
+        angle_increment : float
+            The scan's angle between beams, radians (default the URG-04LX's 360°/1024): the
+            floor is shown only near the floor hits, each clearing back to where its
+            neighbour's hit should lie.
+        """
+        if not isinstance(pose, Pose2D):
+            raise TypeError(f"pose is a {type(pose).__name__}: expected a Pose2D")
+        pts = np.ascontiguousarray(points_base, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points_base has shape {pts.shape}: expected (N, 3)")
+        s = np.asarray(sensor_xyz, dtype=np.float64)
+        if s.shape != (3,) or not np.all(np.isfinite(s)) or not math.isfinite(plane_azimuth):
+            raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
+                             " expected a finite point and angle")
+        if not 0.0 < angle_increment < 0.1:
+            raise ValueError(f"angle_increment = {angle_increment!r}: expected a scan's angle "
+                             "between beams, radians (0 to 0.1)")
+        st = stamp_ticks(stamp)
+        cfg = self.config
+        pm = pose.transform_points(pts)
+        pm[:, 2] += cfg.base_height
+        o = pose.transform_points(s[None, :])[0]
+        a = pose.yaw + plane_azimuth
+        return K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
+                           math.sin(a), self.floor_mm, self.stamp, self.x0, self.y0,
+                           self.resolution, cfg.obstacle_threshold, cfg.ceiling_threshold,
+                           cfg.drop_threshold, 1.5 * self.resolution, st, angle_increment,
+                           np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
                   stamp: float = 0.0) -> int:
         """Fold a local map into the global maps; return the number of local points assigned.
 
-        For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): first the
-        field of view is cleared on the floor grid — per pane, the polygon through the robot's
+        For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
+        ``clearing: window`` first the field of view is cleared on the floor grid — per pane, the polygon through the robot's
         position and, column by column, the reach of that column: its nearest obstacle, or else
         its farthest floor reading (with the window's ``floor_reach``, when the window was made
         with ``floor_max_z = obstacle_threshold − base_height``); between two columns the
         polygon crosses at the nearer reach, and it returns to the robot across empty columns
         (see :func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Cells whose centre
-        lies inside become observed-free.
+        lies inside become observed-free. With ``clearing: rays`` (the default) free space
+        comes from :meth:`clear_scan`, per scan, instead.
         Then every filled cell (readings and the derived values of the motion compensation)
         becomes a point in ``map``: below ``ceiling_threshold`` it goes to
         the floor grid (value = height, the largest wins), otherwise to the ceiling grid
@@ -158,7 +224,8 @@ class GlobalElevationMap:
         st = stamp_ticks(stamp)
         cfg = self.config
         if isinstance(local_map, SlidingBayWindowMap):
-            self.last_cleared = self._clear_field_of_view(local_map, pose, st)
+            self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
+                                 if cfg.clearing == "window" else 0)
             pts = local_map.to_points(include_derived=True)
             pts = pose.transform_points(pts)
             pts[:, 2] += cfg.base_height
@@ -170,9 +237,12 @@ class GlobalElevationMap:
         else:
             raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
                             "SlidingBayWindowMap or an OmniMap")
+        rays = cfg.clearing == "rays"
         return K.global_assign(pts, pts.shape[0], self.floor_mm, self.ceiling_mm, self.stamp,
                                self.x0, self.y0, self.resolution, cfg.ceiling_threshold,
-                               cfg.ceiling_height, overwrite, st)
+                               cfg.ceiling_height, overwrite, st,
+                               cfg.obstacle_threshold if rays else -math.inf,
+                               cfg.drop_threshold if rays else -math.inf)
 
     def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D) -> list[np.ndarray]:
         """The field-of-view polygons of :meth:`integrate`, one ``(V, 2)`` array per pane, in

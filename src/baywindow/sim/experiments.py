@@ -37,6 +37,7 @@ from ..geometry import Pose2D
 from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from ..mapper import Mapper
 from ..motion.sweep import ProfileMotion, sweep_limits
+from .office import office
 from .scene import Scene, closed_room, open_place
 from .simulator import URG04LX, Path, Simulation
 
@@ -73,6 +74,7 @@ class Setting:
     duration: float | None = None
     noise: float = 0.01
     turn_at: float | None = None   # rotation: when the turn starts (map before it)
+    odometry_noise: tuple[float, float] = (0.0, 0.0)  # (per metre, per radian), 1σ
     targets: dict[str, tuple[str, float]] = field(default_factory=dict)
 
 
@@ -171,10 +173,53 @@ def scenario_settings(scenario: str, *, quick: bool = False) -> list[Setting]:
         cfg = _config(motor={"mode": "OMNI"}, local_map={"width": 8.0, "length": 8.0})
         dur = 8.0 if quick else _sweep_time(cfg)
         return [Setting("omni", "omnidirectional, 360°", cfg, room, duration=dur)]
+    if scenario == "office":
+        out = []
+        for res in (0.1, 0.2):
+            for drift in (False, True):
+                if quick and (drift or res == 0.2):
+                    continue
+                cfg = office_robot_config(global_map={"map_resolution": res})
+                targets = {} if drift else dict(OFFICE_TARGETS)
+                name = f"{res * 100:g} cm" + (", odometry drift" if drift else "")
+                out.append(Setting("office", name, cfg, office(0).scene,
+                                   duration=OFFICE_QUICK if quick else None,
+                                   odometry_noise=OFFICE_DRIFT if drift else (0.0, 0.0),
+                                   targets=targets))
+        return out
     raise ValueError(f"scenario = {scenario!r}: expected one of {', '.join(SCENARIOS)}")
 
 
-SCENARIOS = ("reconstruction", "ceiling", "rotation", "navigation", "hwindow", "omni")
+#: The office runs' targets (perfect odometry): what a navigation stack needs to trust the map.
+OFFICE_TARGETS = {"false_free": ("<=", 0.005), "free_recall": (">=", 0.90),
+                  "occupancy_iou": (">=", 0.80), "false_occupied": ("<=", 0.02),
+                  "ghost_fraction": ("<=", 0.01)}
+#: Seconds of the office's short run (the tests'): past the desks, the step, the pole and the
+#: first person.
+OFFICE_QUICK = 20.0
+#: The office runs integrate after every scan (a driving robot's hits then protect their
+#: neighbours from the next scans' clearing at once), seconds.
+OFFICE_INTEGRATE_EVERY = 0.0
+#: Odometry drift of the office's drift runs: 1 % per metre, 1° per radian (1σ).
+OFFICE_DRIFT = (0.01, math.radians(1.0))
+
+
+def office_robot_config(**sections: dict[str, Any]) -> Config:
+    """A realistic robot: base_link 10 cm above the floor (the wheel axles), the URG 35 cm above
+    base_link (45 cm above the floor), sweeping the dissertation's V_WINDOW at its 6.67 s per
+    turn; 10 cm local map, the global map at 10 cm (``sections`` override any key). This is
+    ``examples/config/office_robot.yaml``."""
+    base = Config().to_dict()
+    base["sensor"]["mount_z"] = 0.35
+    base["global_map"]["base_height"] = 0.10
+    base["global_map"]["map_resolution"] = 0.1
+    for name, values in sections.items():
+        base[name].update(values)
+    return Config.from_dict(base)
+
+
+SCENARIOS = ("reconstruction", "ceiling", "rotation", "navigation", "hwindow", "omni",
+             "office")
 
 
 def _sweep_time(config: Config) -> float:
@@ -312,6 +357,8 @@ def score(mapper: Mapper, scene: Scene, true_pose: Pose2D) -> tuple[dict[str, An
 def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = None,
                 seed: int = 0) -> Result:
     """Run one setting of a scenario; ``progress(done, total)`` is called after every scan."""
+    if setting.scenario == "office":
+        return run_office(setting, progress, seed)
     sim = Simulation(setting.scene, setting.config, setting.path,
                      sensor=URG04LX(noise=setting.noise), seed=seed)
     mapper = Mapper(setting.config, integrate_every=0.5)
@@ -336,3 +383,109 @@ def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = 
         metrics["rotation_iou"] = round(_iou(before == 100, after == 100, both), 4)
     return Result(setting, metrics, mapper, true_pose, truth, ideal, seconds,
                   total * 0.1)
+
+
+# ------------------------------------------------------------------------------- the office
+def _octomap_occupancy(tree, grid, cfg) -> np.ndarray:
+    """octomap_server's 2D projection of an OcTree onto ``grid``: every leaf whose centre lies in
+    the obstacle band (``obstacle_threshold`` to ``ceiling_threshold`` above the floor) marks
+    the cells under it: occupied if the leaf is, else free where nothing occupied is."""
+    occ = np.full((grid.ys.size, grid.xs.size), -1, dtype=np.int8)
+    lo, hi = cfg.obstacle_threshold, cfg.ceiling_threshold
+    r = grid.resolution
+    occupied_cells = []
+    for leaf in tree.begin_leafs():
+        x, y, z = leaf.getCoordinate()
+        size = leaf.getSize()
+        if not lo < z < hi:  # octomap_server tests the leaf's centre
+            continue
+        c0 = int(math.floor((x - 0.5 * size - grid.xs[0]) / r + 0.5 + 1e-9))
+        r0 = int(math.floor((y - 0.5 * size - grid.ys[0]) / r + 0.5 + 1e-9))
+        n = max(int(round(size / r)), 1)
+        rs = slice(max(r0, 0), max(min(r0 + n, occ.shape[0]), 0))
+        cs = slice(max(c0, 0), max(min(c0 + n, occ.shape[1]), 0))
+        if tree.isNodeOccupied(leaf):
+            occupied_cells.append((rs, cs))
+        else:
+            block = occ[rs, cs]
+            block[block < 0] = 0
+    for rs, cs in occupied_cells:
+        occ[rs, cs] = 100
+    return occ
+
+
+def run_office(setting: Setting, progress: Callable[[int, int], None] | None = None,
+               seed: int = 0, *, octomap: bool = True, duration: float | None = None
+               ) -> Result:
+    """Drive the office loop of ``seed`` (:func:`~baywindow.sim.office.office`), map it with the
+    real :class:`~baywindow.Mapper` and, when ``octomap-python`` is installed and ``octomap``
+    is true, with OctoMap's per-scan ``insertPointCloud`` from the sensor origin on the same
+    scans (same points, same odometry), projected as octomap_server does. Both are scored with
+    :func:`~baywindow.sim.navscore.nav_score`; OctoMap's figures carry the prefix
+    ``octomap_``. ``duration`` shortens the run (the tests' short runs)."""
+    from ..mapper import _deskew
+    from ..scan import scan_to_points
+    from .navscore import Grid, nav_score
+    from .office import office
+
+    world = office(seed)
+    cfg = setting.config
+    gcfg = cfg.global_map
+    sim = Simulation(world.scene, cfg, world.path, sensor=URG04LX(noise=setting.noise),
+                     odometry_noise=setting.odometry_noise, seed=seed)
+    mapper = Mapper(cfg, integrate_every=OFFICE_INTEGRATE_EVERY)
+    tree = None
+    if octomap:
+        try:
+            import octomap as _octomap
+        except ImportError:  # the bench extra is not installed: baywindow alone
+            _octomap = None
+        if _octomap is not None:
+            tree = _octomap.OcTree(gcfg.map_resolution)
+    dur = duration if duration is not None else (setting.duration or world.path.duration + 1.0)
+    total = int(math.floor(dur / 0.1 + 1e-9))
+    mount = np.array([cfg.sensor.mount_x, cfg.sensor.mount_y])
+    sensor_poses, sensor_times = [], []
+    t0 = time.perf_counter()
+    frame = None
+    for k, frame in enumerate(sim.frames(dur)):
+        mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
+        if tree is not None:
+            pts, beams = scan_to_points(frame.scan, cfg.sensor, frame.motor_angles,
+                                        return_beams=True)
+            rel = Pose2D.between(frame.odom_last, frame.odom_first)
+            if rel.x or rel.y or rel.yaw:
+                _deskew(pts, beams, len(frame.scan), rel.x, rel.y, rel.yaw)
+            pm = frame.odom_last.transform_points(pts)
+            pm[:, 2] += gcfg.base_height
+            ox, oy = frame.odom_last.transform_points(np.array([[*mount, 0.0]]))[0, :2]
+            tree.insertPointCloud(np.ascontiguousarray(pm),
+                                  np.array([ox, oy, cfg.sensor.mount_z + gcfg.base_height]))
+        if k % 5 == 4:
+            tp = frame.true_last
+            sx, sy = tp.transform_points(np.array([[*mount, 0.0]]))[0, :2]
+            sensor_poses.append((sx, sy, tp.yaw))
+            sensor_times.append(frame.scan.stamp + 0.1)
+        if progress is not None:
+            progress(k + 1, total)
+    mapper.integrate()
+    seconds = time.perf_counter() - t0
+    g = mapper.global_map
+    grid = Grid(g.x0 + np.arange(g.cols) * g.resolution, g.y0 + np.arange(g.rows) * g.resolution,
+                g.resolution)
+    lo, hi = sweep_limits(cfg)
+    common = {"t_end": dur, "sensor_poses": np.array(sensor_poses),
+              "sensor_times": np.array(sensor_times), "max_range": URG04LX().range_max,
+              "half_fov": max(abs(lo), abs(hi)), "ceiling_threshold": gcfg.ceiling_threshold,
+              "obstacle_threshold": gcfg.obstacle_threshold, "named": world.named}
+    occ = g.occupancy()
+    metrics: dict[str, Any] = {"seed": seed, **nav_score(occ, grid, world.scene, **common)}
+    if tree is not None:
+        r = gcfg.map_resolution
+        # OctoMap's own grid: voxel faces on multiples of the resolution, centres between
+        ogrid = Grid(grid.xs - 0.5 * r, grid.ys - 0.5 * r, r)
+        o = nav_score(_octomap_occupancy(tree, ogrid, gcfg), ogrid, world.scene, **common)
+        metrics.update({f"octomap_{k}": v for k, v in o.items()})
+    true_pose = frame.true_last if frame is not None else world.path.start
+    truth = _truth_occupancy(g, world.scene.at(dur))
+    return Result(setting, metrics, mapper, true_pose, truth, None, seconds, total * 0.1)

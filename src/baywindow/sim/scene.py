@@ -13,7 +13,59 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["Scene", "building", "closed_room", "open_place", "person", "table"]
+__all__ = ["Mover", "Scene", "building", "closed_room", "open_place", "person", "table"]
+
+
+@dataclass(frozen=True)
+class Mover:
+    """An object that moves through a scene: its primitives, placed relative to a reference
+    point, carried along a piecewise-linear track.
+
+    Attributes
+    ----------
+    boxes : ndarray, shape (B, 6)
+        Boxes ``(x0, y0, z0, x1, y1, z1)`` relative to the reference point, metres.
+    cylinders : ndarray, shape (C, 5)
+        Cylinders ``(cx, cy, radius, z0, z1)`` relative to the reference point, metres.
+    track : ndarray, shape (K, 3)
+        Waypoints ``(t, x, y)``: seconds and the reference point's ``map`` position; before the
+        first and after the last the object stands at that waypoint. Times must increase.
+    name : str
+        What it is (for reports).
+    """
+
+    boxes: np.ndarray
+    cylinders: np.ndarray
+    track: np.ndarray
+    name: str = "mover"
+
+    def __post_init__(self) -> None:
+        track = np.asarray(self.track, dtype=np.float64).reshape(-1, 3)
+        if track.shape[0] == 0 or np.any(np.diff(track[:, 0]) <= 0.0):
+            raise ValueError(f"mover {self.name!r}: track times must be given and increase")
+        object.__setattr__(self, "track", track)
+        object.__setattr__(self, "boxes", np.asarray(self.boxes, dtype=np.float64
+                                                     ).reshape(-1, 6))
+        object.__setattr__(self, "cylinders", np.asarray(self.cylinders, dtype=np.float64
+                                                         ).reshape(-1, 5))
+
+    def position(self, t: float) -> tuple[float, float]:
+        """The reference point's ``(x, y)`` at time ``t``, metres."""
+        tr = self.track
+        return (float(np.interp(t, tr[:, 0], tr[:, 1])),
+                float(np.interp(t, tr[:, 0], tr[:, 2])))
+
+    def placed(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The primitives at time ``t``, in ``map``: ``(boxes, cylinders)``."""
+        x, y = self.position(t)
+        b = self.boxes + np.array([x, y, 0.0, x, y, 0.0])
+        c = self.cylinders + np.array([x, y, 0.0, 0.0, 0.0])
+        return b, c
+
+    @property
+    def leaves_at(self) -> float:
+        """Time of the last waypoint, seconds (where it then stays)."""
+        return float(self.track[-1, 0])
 
 
 @dataclass
@@ -33,6 +85,12 @@ class Scene:
     table_top : tuple or None
         ``(x0, y0, x1, y1, height)`` of the table in the scene, if any (for the ceiling
         experiment's check of the floor under it).
+    movers : tuple of Mover
+        Objects that move (people); :meth:`at` places them.
+    pits : ndarray, shape (P, 5)
+        Holes in the floor ``(x0, y0, x1, y1, depth)``: no floor inside, a bottom ``depth``
+        metres down, vertical walls (a pit, a stairwell, a loading dock's edge). Boxes may
+        stand in a pit (z below 0: a stair's steps).
     """
 
     boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
@@ -40,8 +98,13 @@ class Scene:
     ceiling: float = math.inf
     name: str = "scene"
     table_top: tuple[float, float, float, float, float] | None = None
+    movers: tuple[Mover, ...] = ()
+    pits: np.ndarray = field(default_factory=lambda: np.zeros((0, 5)))
 
     def __post_init__(self) -> None:
+        self.pits = np.ascontiguousarray(np.reshape(self.pits, (-1, 5)), dtype=np.float64)
+        if np.any(self.pits[:, 2:4] <= self.pits[:, 0:2]) or np.any(self.pits[:, 4] <= 0.0):
+            raise ValueError("a pit needs x0 < x1, y0 < y1 and a positive depth")
         self.boxes = np.ascontiguousarray(np.reshape(self.boxes, (-1, 6)), dtype=np.float64)
         self.cylinders = np.ascontiguousarray(np.reshape(self.cylinders, (-1, 5)),
                                               dtype=np.float64)
@@ -49,6 +112,25 @@ class Scene:
             raise ValueError("a box has an upper corner below its lower corner")
         if np.any(self.cylinders[:, 2] <= 0) or np.any(self.cylinders[:, 4] < self.cylinders[:, 3]):
             raise ValueError("a cylinder has a non-positive radius or an inverted height")
+        self.movers = tuple(self.movers)
+
+    def at(self, t: float) -> Scene:
+        """The scene at time ``t`` seconds: the static primitives and every mover where it is
+        then, as a static scene (the scene itself when nothing moves)."""
+        if not self.movers:
+            return self
+        boxes, cyls = [self.boxes], [self.cylinders]
+        for m in self.movers:
+            b, c = m.placed(t)
+            boxes.append(b)
+            cyls.append(c)
+        return Scene(np.concatenate(boxes), np.concatenate(cyls), ceiling=self.ceiling,
+                     name=self.name, table_top=self.table_top, pits=self.pits)
+
+    def static(self) -> Scene:
+        """The scene without its movers."""
+        return Scene(self.boxes, self.cylinders, ceiling=self.ceiling, name=self.name,
+                     table_top=self.table_top, pits=self.pits)
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, max_range: float = math.inf
              ) -> np.ndarray:
@@ -57,7 +139,8 @@ class Scene:
         dirs = np.ascontiguousarray(dirs, dtype=np.float64)
         origins = np.ascontiguousarray(np.broadcast_to(origins, dirs.shape), dtype=np.float64)
         out = np.empty(dirs.shape[0])
-        _cast(origins, dirs, self.boxes, self.cylinders, self.ceiling, max_range, out)
+        _cast(origins, dirs, self.boxes, self.cylinders, self.ceiling, max_range, out,
+              self.pits)
         return out
 
     def distance_to_surface(self, points: np.ndarray) -> np.ndarray:
@@ -88,12 +171,14 @@ class Scene:
 
     def occupancy(self, xs: np.ndarray, ys: np.ndarray, resolution: float,
                   ceiling_threshold: float, obstacle_threshold: float, *,
-                  centre_only: bool = False) -> np.ndarray:
+                  centre_only: bool = False, margin: float = 0.0) -> np.ndarray:
         """True occupancy of the grid cells centred at ``xs`` (columns) × ``ys`` (rows): a cell
-        is occupied when any part of its square (with ``centre_only``: its centre) holds a solid
+        is occupied when any part of its square (with ``centre_only``: its centre; with
+        ``margin``: of its square shrunk by ``margin`` metres on every side) holds a solid
         point whose height lies between ``obstacle_threshold`` and ``ceiling_threshold``.
         Returns a bool ``(rows, cols)``."""
-        half = 0.0 if centre_only else 0.5 * resolution
+        half = 0.0 if centre_only else max(0.5 * resolution - margin, 0.0)
+        centre_only = centre_only or half == 0.0
         X, Y = np.meshgrid(xs, ys)
         occ = np.zeros(X.shape, dtype=bool)
         for x0, y0, z0, x1, y1, z1 in self.boxes:
@@ -114,16 +199,37 @@ class Scene:
 
 
 @njit(cache=True)
-def _cast(origins, dirs, boxes, cylinders, ceiling, max_range, out):
+def _cast(origins, dirs, boxes, cylinders, ceiling, max_range, out, pits):
     for n in range(dirs.shape[0]):
         ox, oy, oz = origins[n, 0], origins[n, 1], origins[n, 2]
         dx, dy, dz = dirs[n, 0], dirs[n, 1], dirs[n, 2]
         best = max_range
-        # floor (z = 0) and ceiling planes, seen from between them
+        # floor (z = 0) and ceiling planes, seen from between them; a pit has no floor but a
+        # bottom and four walls
         if dz < 0.0 and oz > 0.0:
             t = -oz / dz
-            if t < best:
-                best = t
+            hx = ox + t * dx
+            hy = oy + t * dy
+            in_pit = -1
+            for p in range(pits.shape[0]):
+                if pits[p, 0] < hx < pits[p, 2] and pits[p, 1] < hy < pits[p, 3]:
+                    in_pit = p
+            if in_pit < 0:
+                if t < best:
+                    best = t
+            else:
+                x0, y0, x1, y1, depth = pits[in_pit]
+                tb = (-depth - oz) / dz  # the bottom
+                if tb < best and x0 <= ox + tb * dx <= x1 and y0 <= oy + tb * dy <= y1:
+                    best = tb
+                for a, lo, hi in ((0, x0, x1), (1, y0, y1)):  # the walls, seen from inside
+                    d = dx if a == 0 else dy
+                    o = ox if a == 0 else oy
+                    if d != 0.0:
+                        w = hi if d > 0.0 else lo
+                        tw = (w - o) / d
+                        if t < tw < best and -depth <= oz + tw * dz <= 0.0:
+                            best = tw
         if dz > 0.0 and oz < ceiling:
             t = (ceiling - oz) / dz
             if t < best:

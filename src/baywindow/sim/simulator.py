@@ -191,9 +191,11 @@ class Simulation:
         self._last_true = true_poses[-1].copy()
         return out
 
-    def cast_scan(self, theta: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    def cast_scan(self, theta: np.ndarray, poses: np.ndarray, scene: Scene | None = None
+                  ) -> np.ndarray:
         """Ranges of one scan (metres, 0 for no echo, noise added) for per-beam motor angles
-        ``theta`` (radians) and per-beam robot poses ``(beams, 3)`` in ``map``."""
+        ``theta`` (radians) and per-beam robot poses ``(beams, 3)`` in ``map``, in ``scene``
+        (default: the simulation's scene; its movers are placed per scan by :meth:`frames`)."""
         sen = self.sensor
         beta = sen.angle_min + sen.angle_increment * np.arange(sen.beams)
         cb, sb = np.cos(beta), np.sin(beta)
@@ -209,7 +211,7 @@ class Simulation:
             poses[:, 0] + cy * self.mount[0] - sy * self.mount[1],
             poses[:, 1] + sy * self.mount[0] + cy * self.mount[1],
             np.full(sen.beams, self.mount[2] + self.config.global_map.base_height)])
-        rho = self.scene.cast(origins, dirs, sen.range_max)
+        rho = (self.scene if scene is None else scene).cast(origins, dirs, sen.range_max)
         if sen.noise > 0.0:
             rho = rho * (1.0 + sen.noise * self.rng.standard_normal(sen.beams))
         rho[~np.isfinite(rho) | (rho > sen.range_max)] = 0.0  # error code 0: no echo
@@ -228,7 +230,8 @@ class Simulation:
             t = stamp + beams * sen.time_increment
             theta = self.sweep.angle(t)
             poses = self.path.pose(t)
-            rho = self.cast_scan(theta, poses)
+            # movers stand where they are at the scan's middle (a person moves ~1 cm per scan)
+            rho = self.cast_scan(theta, poses, self.scene.at(stamp + 0.5 * sen.scan_time))
             scan = LaserScan(ranges=rho, angle_min=sen.angle_min,
                              angle_increment=sen.angle_increment,
                              time_increment=sen.time_increment, range_min=sen.range_min,

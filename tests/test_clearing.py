@@ -1,0 +1,224 @@
+"""Free space from the scans' own vertical fans, and drops: behaviour against hand-worked scenes
+and the simulator's ground truth (issues 12 and 19)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from baywindow import Config, GlobalElevationMap, Mapper, Pose2D
+from baywindow.grids import _kernels as K
+from baywindow.io.mapserver import write_map_server
+from baywindow.sim.experiments import office_robot_config, run_office, scenario_settings
+from baywindow.sim.scene import Scene
+from baywindow.sim.simulator import URG04LX, Path, Simulation
+
+SENSOR_Z = 0.45
+
+
+def _gmap(res=0.1, **kw):
+    cfg = Config.from_dict({"global_map": {"map_resolution": res, "width": 10.0,
+                                           "length": 10.0, **kw}}).global_map
+    return GlobalElevationMap(cfg)
+
+
+def _fan(floor_ranges, hits=(), az=0.0, jitter=0.0):
+    """A scan plane along azimuth ``az`` from a sensor at (0, 0, 0.45): floor hits at the given
+    horizontal ranges, plus ``hits`` = (range, height) elsewhere. Points in map (z = height)."""
+    rows = [(r, 0.0) for r in floor_ranges] + list(hits)
+    out = np.array([(r * math.cos(az), r * math.sin(az) + jitter, h) for r, h in rows])
+    return out
+
+
+def _clear(g, pts, az=0.0, oy=0.0, stamp=100):
+    return K.fan_clear(pts, len(pts), 0.0, oy, SENSOR_Z, math.cos(az), math.sin(az), g.floor_mm,
+                       g.stamp, g.x0, g.y0, g.resolution, g.config.obstacle_threshold,
+                       g.config.ceiling_threshold, g.config.drop_threshold,
+                       1.5 * g.resolution, np.uint16(stamp), math.radians(360 / 1024),
+                       np.uint16(50))
+
+
+def _row_states(g, y=0.0, xs=np.arange(0.0, 5.01, 0.1)):
+    occ = g.occupancy()
+    return {round(float(x), 2): int(occ[g.cell_of(float(x), y)]) for x in xs}
+
+
+def test_floor_beams_clear_their_ray_to_a_cell_and_a_half_before_the_hit():
+    g = _gmap()
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05)))
+    states = _row_states(g)
+    # the farthest floor hit is 3.95 m: cleared out to 3.95 − 0.15 = 3.80 m (cell centres
+    # sampled within ±2.5 cm), nothing beyond
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.75), states
+    assert all(states[x] == -1 for x in states if x >= 3.9), states
+    # off the ray: untouched
+    assert g.occupancy()[g.cell_of(2.0, 0.3)] == -1
+
+
+def test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pass_under():
+    """A chair seat 45 cm up at 2 m: the beams under it reach the floor out to 4 m, but the band
+    behind the seat's front is not shown empty — not cleared."""
+    g = _gmap()
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05), hits=[(2.0, 0.45), (2.0, 0.44)]))
+    states = _row_states(g)
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 1.8), states
+    assert all(states[x] == -1 for x in states if x >= 1.9), states
+
+
+def test_a_hit_above_the_band_or_a_floor_level_hit_shadows_nothing():
+    g = _gmap()  # ceiling_threshold 1.0, obstacle_threshold 0.1
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05), hits=[(2.0, 1.6), (2.5, 0.05)]))
+    states = _row_states(g)
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.75), states
+
+
+def test_a_drop_shadows_from_where_its_beam_went_under_the_floor():
+    """Floor out to 2 m, then beams that end 0.4 m under the floor at 2.3–3 m: each crossed the
+    floor's plane at R·0.45/0.85, about 1.2–1.6 m; nothing past that is cleared, and where the
+    beams ran deeper than the drop threshold the cells are drops."""
+    g = _gmap()
+    pit = [(r, -0.4) for r in np.arange(2.3, 3.0, 0.05)]
+    _clear(g, _fan(np.arange(0.02, 2.0, 0.05), hits=pit))
+    states = _row_states(g)
+    first_under = 2.3 * SENSOR_Z / (SENSOR_Z + 0.4)
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= first_under - 0.2), states
+    assert all(states[x] != 0 for x in states if x >= first_under - 0.1), states
+    # where a beam ran more than drop_threshold (0.1 m) under the floor's plane there is no
+    # floor: a drop, occupied (from 0.55 / 0.85 of the nearest such beam's range on)
+    deep = 2.3 * (SENSOR_Z + 0.1) / (SENSOR_Z + 0.4)
+    assert all(states[x] == 100 for x in states if deep + 0.1 <= x <= 2.9), states
+    assert all(states[x] == -1 for x in states if x >= 3.1), states
+
+
+def test_a_ray_clears_a_cell_only_through_its_central_half():
+    g = _gmap()
+    # a ray along y = 0.04 crosses the row of cells centred at y = 0 off their centres
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05), jitter=0.04), oy=0.04)
+    assert (g.occupancy() == 0).sum() == 0
+    g2 = _gmap()
+    _clear(g2, _fan(np.arange(0.02, 4.0, 0.05), jitter=0.02), oy=0.02)
+    assert (g2.occupancy() == 0).sum() > 30
+
+
+def test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centre():
+    """A person who left: the cell held a reading 1.2 m high, asserted at tick 40; fans at
+    ticks 60 and 90 (2 s, 5 s later: within the 5 s memory) keep it, one at tick 91 clears it.
+    A fan that hits it refreshes it."""
+    g = _gmap()
+    row, col = g.cell_of(2.0, 0.0)
+    g.floor_mm[row, col] = 1200
+    g.stamp[row, col] = 40
+    for tick in (60, 90):
+        _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=tick)
+        assert g.occupancy()[row, col] == 100
+    hit = _fan(np.arange(0.02, 1.9, 0.05), hits=[(2.0, 0.5)], az=0.0)
+    _clear(g, hit, stamp=95)  # the person is back: refreshed at 95
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=140)
+    assert g.occupancy()[row, col] == 100
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=146)
+    assert g.occupancy()[row, col] == 0
+
+
+def test_floor_readings_alone_do_not_make_a_cell_free():
+    """A reading of the floor under a seat shows the floor at one spot, not an empty cell."""
+    g = _gmap()
+    pts = np.array([[2.0, 0.0, 0.01], [2.0, 0.0, 0.3]])
+    n = K.global_assign(pts[:1], 1, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0,
+                        2.0, False, np.uint16(0), 0.1, 0.1)
+    assert n == 0 and g.occupancy()[g.cell_of(2.0, 0.0)] == -1
+    K.global_assign(pts[1:], 1, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0,
+                    2.0, False, np.uint16(0), 0.1, 0.1)
+    assert g.occupancy()[g.cell_of(2.0, 0.0)] == 100
+
+
+def test_the_reading_farthest_from_the_floor_wins_a_cell_so_drops_stay_occupied():
+    g = _gmap()
+    pts = np.array([[2.0, 0.0, 0.3], [2.0, 0.0, -0.45], [2.0, 0.0, 0.02]])
+    K.global_assign(pts, 3, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0, 2.0, False,
+                    np.uint16(0))
+    row, col = g.cell_of(2.0, 0.0)
+    assert g.floor_mm[row, col] == -450 and g.occupancy()[row, col] == 100
+
+
+def _drive(scene, config, path, duration, seed=0):
+    sim = Simulation(scene, config, path, sensor=URG04LX(noise=0.01), seed=seed)
+    mapper = Mapper(config, integrate_every=0.5)
+    for f in sim.frames(duration):
+        mapper.process(f.scan, f.motor_angles, f.odom_first, f.odom_last)
+    mapper.integrate()
+    return mapper
+
+
+def _pit_cells(g, pit, inset):
+    x0, y0, x1, y1, _ = pit
+    xs = g.x0 + np.arange(g.cols) * g.resolution
+    ys = g.y0 + np.arange(g.rows) * g.resolution
+    X, Y = np.meshgrid(xs, ys)
+    return (X > x0 + inset) & (X < x1 - inset) & (Y > y0 + inset) & (Y < y1 - inset)
+
+
+@pytest.mark.parametrize("kind", ["pit", "stair down", "dock edge"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_drop_offs_in_front_of_a_driving_robot_are_never_free(kind, seed, tmp_path):
+    """A 40 cm pit 2–3.5 m ahead, a stair down (two 17 cm steps), a loading dock's edge (1.2 m,
+    running past the sensor's range): every cell more than a cell inside is occupied (a drop)
+    or unknown, none free — in ``occupancy()`` and in the map-server export. Offsets vary with
+    the seed. (A ray that crosses a drop's corner between two floor hits of its plane may clear
+    a cell on the edge: floor hits are 5 cm apart at 2 m, 20 cm at 4 m.)"""
+    rng = np.random.default_rng(seed)
+    ox, oy = rng.uniform(0.0, 0.1, 2)
+    boxes = [(-1.0, -3.0, 0.0, 6.5, -2.9, 2.5), (-1.0, 2.9, 0.0, 6.5, 3.0, 2.5)]
+    if kind == "pit":
+        pit = (2.0 + ox, -0.6 + oy, 3.5 + ox, 0.6 + oy, 0.4)
+    elif kind == "stair down":
+        pit = (2.0 + ox, -0.6 + oy, 3.5 + ox, 0.6 + oy, 0.51)
+        boxes += [(2.0 + ox, -0.6 + oy, -0.51, 2.3 + ox, 0.6 + oy, -0.17),
+                  (2.3 + ox, -0.6 + oy, -0.51, 2.6 + ox, 0.6 + oy, -0.34)]
+    else:  # the side walls end at the edge: the yard below is open
+        boxes = [(-1.0, -3.0, 0.0, 2.5 + ox, -2.9, 2.5), (-1.0, 2.9, 0.0, 2.5 + ox, 3.0, 2.5)]
+        pit = (2.5 + ox, -8.0, 9.0, 8.0, 1.2)
+    scene = Scene(np.array(boxes), pits=np.array([pit]), name=kind)
+    cfg = office_robot_config()
+    path = Path([("forward", 1.0)], start=Pose2D(0.0, 0.0, 0.0), speed=0.2, wait=3.0)
+    mapper = _drive(scene, cfg, path, path.duration + 1.0, seed=seed)
+    g = mapper.global_map
+    occ = g.occupancy()
+    inside = _pit_cells(g, pit, g.resolution)  # centres more than a cell inside the edge
+    assert inside.sum() > 20
+    assert not np.any(occ[inside] == 0), f"{int((occ[inside] == 0).sum())} drop cells free"
+    if kind == "pit":  # its bottom is in view: marked as a drop
+        assert np.mean(occ[inside] == 100) > 0.1
+    else:  # the steps and the dock's floor lie in the edge's shadow: unknown, and the far
+        # wall or the edge marked as a drop
+        assert np.any(occ[_pit_cells(g, pit, -g.resolution)] == 100)
+    # the floor before it is free: the map does not get there by refusing everything
+    before = _pit_cells(g, (0.6, -0.5, pit[0] - 0.3, 0.5, 0.0), 0.0)
+    assert np.mean(occ[before] == 0) > 0.8
+    pgm, _yaml = write_map_server(occ, g.resolution, (g.x0 - 0.5 * g.resolution,
+                                                      g.y0 - 0.5 * g.resolution),
+                                  tmp_path / "map")
+    img = _read_pgm(pgm)[::-1]  # row 0 of the image is the top (largest y)
+    assert not np.any(img[inside] == 254)
+
+
+def _read_pgm(path):
+    data = path.read_bytes()
+    parts = data.split(maxsplit=4)
+    w, h = int(parts[1]), int(parts[2])
+    return np.frombuffer(parts[4][-w * h:], dtype=np.uint8).reshape(h, w)
+
+
+def test_the_office_maps_safer_with_fan_clearing_than_with_the_windows_field_of_view():
+    """The office's first 25 s at 10 cm (the robot drives past the desks, the step, the pole and
+    the people): free space from the fans marks fewer occupied cells free than the previous
+    releases' field of view, and finds more free space."""
+    setting = next(s for s in scenario_settings("office") if s.name == "10 cm")
+    rays = run_office(setting, seed=3, octomap=False, duration=25.0).metrics
+    old_cfg = office_robot_config(global_map={"map_resolution": 0.1, "clearing": "window"})
+    old = run_office(type(setting)(**{**setting.__dict__, "config": old_cfg}), seed=3,
+                     octomap=False, duration=25.0).metrics
+    assert rays["false_free"] < 0.5 * old["false_free"], (rays, old)
+    assert rays["occupancy_iou"] > old["occupancy_iou"]
+    # the short run ends with person A just gone from where it stood: its cells are the most
+    # of either map's false-occupied ones
+    assert rays["false_occupied"] <= old["false_occupied"] + 0.02
