@@ -38,7 +38,10 @@ def _clear(g, pts, az=0.0, oy=0.0, stamp=100):
                        np.uint16(50))
 
 
-def _row_states(g, y=0.0, xs=np.arange(0.0, 5.01, 0.1)):
+_XS = np.arange(0.0, 5.01, 0.1)
+
+
+def _row_states(g, y=0.0, xs=_XS):
     occ = g.occupancy()
     return {round(float(x), 2): int(occ[g.cell_of(float(x), y)]) for x in xs}
 

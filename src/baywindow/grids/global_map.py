@@ -200,8 +200,8 @@ class GlobalElevationMap:
         """Fold a local map into the global maps; return the number of local points assigned.
 
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
-        ``clearing: window`` first the field of view is cleared on the floor grid — per pane, the polygon through the robot's
-        position and, column by column, the reach of that column: its nearest obstacle, or else
+        ``clearing: window`` first the field of view is cleared on the floor grid — per pane,
+        the polygon through the robot's position and, column by column, the reach of that column: its nearest obstacle, or else
         its farthest floor reading (with the window's ``floor_reach``, when the window was made
         with ``floor_max_z = obstacle_threshold − base_height``); between two columns the
         polygon crosses at the nearer reach, and it returns to the robot across empty columns
