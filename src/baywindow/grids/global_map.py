@@ -201,8 +201,8 @@ class GlobalElevationMap:
 
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
         ``clearing: window`` first the field of view is cleared on the floor grid — per pane,
-        the polygon through the robot's position and, column by column, the reach of that column: its nearest obstacle, or else
-        its farthest floor reading (with the window's ``floor_reach``, when the window was made
+        the polygon through the robot's position and, column by column, the reach of that
+        column: its nearest obstacle, or else its farthest floor reading (with the window's ``floor_reach``, when the window was made
         with ``floor_max_z = obstacle_threshold − base_height``); between two columns the
         polygon crosses at the nearer reach, and it returns to the robot across empty columns
         (see :func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Cells whose centre
