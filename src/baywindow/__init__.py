@@ -4,7 +4,10 @@ The public names robot code imports::
 
     from baywindow import (Config, ConfigError, LocalMapConfig, GlobalMapConfig, MotorConfig,
                            SensorConfig, Pose2D, LaserScan, scan_to_points,
-                           SlidingBayWindowMap, OmniMap, GlobalElevationMap)
+                           SlidingBayWindowMap, OmniMap, GlobalElevationMap, Mapper)
+
+Start from ``Config.default()`` (the commented defaults that ship with the package) or your
+own file (``baywindow config --write my_robot.yaml`` writes a copy to edit).
 
 Metres and radians throughout; degrees only in the motor section of the configuration.
 """
@@ -17,6 +20,7 @@ from .config import (
     LocalMapConfig,
     MotorConfig,
     SensorConfig,
+    UnitWarning,
 )
 from .geometry import Pane, Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
@@ -24,7 +28,17 @@ from .grids._common import InsertStats
 from .mapper import Mapper
 from .scan import LaserScan, scan_to_points
 
-__version__ = "0.1.0"
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("baywindow")  # [project] version of pyproject.toml, as installed
+    except PackageNotFoundError:  # pragma: no cover - run from a source tree, not installed
+        return "0+unknown"
+
+
+__version__ = _version()
 
 __all__ = [
     "Config",
@@ -42,6 +56,7 @@ __all__ = [
     "Pose2D",
     "SensorConfig",
     "SlidingBayWindowMap",
+    "UnitWarning",
     "__version__",
     "scan_to_points",
 ]

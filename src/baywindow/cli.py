@@ -1,4 +1,5 @@
-"""The ``baywindow`` command.
+"""The ``baywindow`` command: map with a rotating 2D LIDAR, in the simulator, from a ROS bag or
+live.
 
 Verbs:
 
@@ -6,38 +7,117 @@ Verbs:
   in the simulator, scored against ground truth: pictures, map-server occupancy maps and
   ``metrics.json`` in the output folder, and the metrics table at the end. Scenarios:
   reconstruction (the default), ceiling, rotation, navigation, hwindow, omni, or ``all``.
-* ``baywindow record BAG [--scenario NAME] [--ros1]`` — record a simulated run into a ROS 2
-  (or ROS 1) bag: scans, motor angle, odometry. Recording a live run needs the hardware
-  adapters, which are not there yet.
-* ``baywindow replay BAG [--config FILE] [--out DIR] [topics…]`` — run the Mapper on a ROS 1
-  or ROS 2 bag and write the same outputs as the demo, plus the maps as map files and point
-  clouds.
-* ``baywindow run --hokuyo URL --can INTERFACE:CHANNEL [--node-id N] --config FILE
-  [--duration S] [--emulate]`` — map live with a Hokuyo and the EPOS2 sweep motor (a
-  stationary robot), and write the same outputs as the demo; ``--emulate`` runs it against the
-  URG emulator and a virtual EPOS2 over the simulated closed room, faster than real time.
+* ``baywindow record BAG [--scenario NAME] [--ros1] [--force]`` — record a simulated run into a
+  ROS 2 (or ROS 1) bag: scans, motor angle, odometry.
+* ``baywindow replay BAG [--config FILE] [--out DIR] [topics…] [--standing]`` — run the Mapper
+  on a ROS 1 or ROS 2 bag and write the same outputs as the demo, plus the maps as map files
+  and point clouds.
+* ``baywindow run --hokuyo URL --can INTERFACE:CHANNEL [--node-id N] [--config FILE]
+  [--odometry udp://HOST:PORT] [--duration S] [--emulate]`` — map live with a Hokuyo and the
+  EPOS2 sweep motor, the robot's odometry from a UDP stream (standing still without it), and
+  write the same outputs as the demo; ``--emulate`` runs it against the URG emulator and a
+  virtual EPOS2 in the simulated closed room, faster than real time.
 * ``baywindow export MAPFILE [--pcd F] [--ply F] [--map-server STEM]`` — a saved map as point
   clouds, and a global map's occupancy as a map-server pair.
-* ``baywindow bench [--full]`` — speed and memory in one table, against the numpy reference,
-  OctoMap and the dissertation's tables 4 and 5.
-* ``baywindow config`` — print the default (or a given) configuration as YAML.
+* ``baywindow bench [--full]`` — speed and memory in one table, against OctoMap and the
+  dissertation's tables 4 and 5.
+* ``baywindow config [--config FILE] [--write FILE]`` — print the default (or a given)
+  configuration as YAML, or write the commented default file to edit.
 
-Bad files end with a one-line message naming the file and the problem, and exit code 2.
+Every everyday failure (a bad file, a missing device, a missing optional extra, an output that
+exists) ends with a one-line message that says what to do, and exit code 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from . import __version__
 from .config import Config, ConfigError
 
 DEFAULT_SCENARIO = "reconstruction"
+#: the optional extra that provides each module the command may import
+EXTRAS = {"canopen": "hw", "can": "hw", "serial": "hw", "rosbags": "ros",
+          "matplotlib": "plot", "octomap": "bench"}
+
+
+class CliError(Exception):
+    """An everyday failure: printed as one line (with a hint), exit code 2."""
+
+    def __init__(self, message: str, hint: str = "") -> None:
+        super().__init__(message)
+        self.hint = hint
+
+    def line(self) -> str:
+        return str(self) + (f" ({self.hint})" if self.hint else "")
+
+
+def _kernels_cached() -> bool:
+    """Whether numba's cache holds the main kernels (else the first scan compiles them)."""
+    try:
+        from numba.core.registry import CPUDispatcher
+
+        from . import mapper, scan
+        from .grids import _bay_kernels, _kernels
+
+        for mod in (_bay_kernels, _kernels, scan, mapper):
+            for obj in vars(mod).values():
+                if isinstance(obj, CPUDispatcher) and obj._cache is not None:
+                    index = getattr(getattr(obj._cache, "_cache_file", None), "_index_path", None)
+                    if index is not None and not Path(index).exists():
+                        return False
+        return True
+    except Exception:  # numba's cache layout is not public: say nothing rather than fail
+        return True
+
+
+def _compile_note() -> None:
+    if not _kernels_cached():
+        print("baywindow: compiling kernels (first run only, about 15 s)", file=sys.stderr,
+              flush=True)
+
+
+class _Progress:
+    """A progress bar that starts at the first completed scan, so that its rate and ETA leave
+    out the first scan's kernel compilation."""
+
+    def __init__(self, total: int | None, desc: str, disable: bool) -> None:
+        self.total, self.desc, self.disable = total, desc, disable
+        self.bar = None
+
+    def __call__(self, done: int, *_ignored) -> None:
+        if self.disable:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, initial=done, desc=self.desc, unit="scan",
+                            leave=False, file=sys.stderr)
+        else:
+            self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _out_folder(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out}: is a file, not a folder", "give a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _load_config(path: str | None) -> Config:
+    return Config.from_yaml(path) if path else Config()
 
 
 def _slug(text: str) -> str:
@@ -75,25 +155,22 @@ def _demo(args: argparse.Namespace) -> int:
         names = list(SCENARIOS)
     for n in names:
         if n not in SCENARIOS:
-            print(f"baywindow: scenario {n!r} is not one of {', '.join(SCENARIOS)}, all",
-                  file=sys.stderr)
-            return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-
+            raise CliError(f"scenario {n!r} is not one of {', '.join(SCENARIOS)}, all")
+    out = _out_folder(args.out)
     metrics_path = out / "metrics.json"
     records = []
     t_all = time.perf_counter()
+    _compile_note()
     for name in names:
         for setting in scenario_settings(name, quick=args.quick):
             folder = out / name / _slug(setting.name)
             folder.mkdir(parents=True, exist_ok=True)
             total = int(round((setting.duration or 0.0) / 0.1))
-            with tqdm(total=total, desc=f"{name}: {setting.name}", unit="scan",
-                      leave=False, file=sys.stderr, disable=args.no_progress) as bar:
-                result = run_setting(setting, progress=lambda done, _t, b=bar: b.update(
-                    done - b.n))
+            bar = _Progress(total, f"{name}: {setting.name}", args.no_progress)
+            try:
+                result = run_setting(setting, progress=bar)
+            finally:
+                bar.close()
             rec = result.record()
             records.append(rec)
             _write_outputs(result.mapper, folder, f"{name}: {setting.name}",
@@ -139,39 +216,60 @@ def _record(args: argparse.Namespace) -> int:
     from .sim.simulator import URG04LX, Simulation
 
     if args.scenario not in SCENARIOS:
-        print(f"baywindow: scenario {args.scenario!r} is not one of {', '.join(SCENARIOS)}",
-              file=sys.stderr)
-        return 2
+        raise CliError(f"scenario {args.scenario!r} is not one of {', '.join(SCENARIOS)}")
+    bag = Path(args.bag)
+    if bag.exists() or bag.is_symlink():
+        looks_like_bag = (bag.is_file() and bag.suffix == ".bag") or (
+            bag.is_dir() and (bag / "metadata.yaml").exists())
+        if not args.force:
+            raise CliError(f"{bag}: exists already", "--force overwrites it")
+        if not looks_like_bag:
+            raise CliError(f"{bag}: exists and is not a ROS bag; not overwriting it even with "
+                           "--force", "choose another name")
+    if not bag.parent.is_dir():
+        raise CliError(f"{bag}: folder {bag.parent} does not exist", "create it first")
+    import importlib.util
+
+    if importlib.util.find_spec("rosbags") is None:
+        raise ModuleNotFoundError("No module named 'rosbags'", name="rosbags")
+    if bag.exists():
+        import shutil
+
+        shutil.rmtree(bag) if bag.is_dir() else bag.unlink()
     st = scenario_settings(args.scenario, quick=args.quick)[0]
     sim = Simulation(st.scene, st.config, st.path, sensor=URG04LX(noise=st.noise))
     frames = ((f.scan, f.motor_angles, f.odom_first, f.odom_last)
               for f in sim.frames(st.duration))
-    path = write_bag(args.bag, frames, ros1=args.ros1)
+    path = write_bag(bag, frames, ros1=args.ros1)
     print(f"recorded {args.scenario}: {st.name} into {path}")
     return 0
 
 
 def _replay(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from .io.bag import BagError, BagReport, read_bag
     from .mapper import Mapper
 
-    config = Config.from_yaml(args.config) if args.config else Config()
+    config = _load_config(args.config)
+    out = _out_folder(args.out)
     report = BagReport(str(args.bag))
     mapper = Mapper(config, integrate_every=args.integrate_every)
+    bar = _Progress(None, "replay", args.no_progress)
     try:
         frames = read_bag(args.bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
-                          joint_name=args.joint_name, odom_topic=args.odom_topic, report=report)
-        for scan, motor, o0, o1 in tqdm(frames, desc="replay", unit="scan", file=sys.stderr,
-                                        disable=args.no_progress):
+                          joint_name=args.joint_name, odom_topic=args.odom_topic,
+                          standing=args.standing, report=report)
+        first = True
+        for scan, motor, o0, o1 in frames:
+            if first:
+                _compile_note()
+                first = False
             mapper.process(scan, motor, o0, o1)
+            bar(mapper.scans)
     except BagError as exc:
-        print(f"baywindow: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(str(exc)) from None
+    finally:
+        bar.close()
     mapper.integrate()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     written = _write_outputs(mapper, out, f"replay of {Path(args.bag).name}")
     print("\n".join(report.lines()))
     print(f"wrote {len(written)} files to {out}/")
@@ -182,11 +280,25 @@ def _export(args: argparse.Namespace) -> int:
     from .grids import GlobalElevationMap
     from .io import MapFileError, load_map, map_points, write_map_server, write_pcd, write_ply
 
+    targets = [Path(p) for p in (args.pcd, args.ply) if p]
+    if args.map_server:
+        stem = Path(args.map_server)
+        targets += [stem.with_suffix(".pgm"), stem.with_suffix(".yaml")]
+    if not targets:
+        raise CliError(f"{args.mapfile}: nothing to write", "give --pcd, --ply or --map-server")
     try:
         m = load_map(args.mapfile)
     except MapFileError as exc:
-        print(f"baywindow: {exc}", file=sys.stderr)
-        return 2
+        raise CliError(str(exc)) from None
+    # everything is checked before anything is written
+    if args.map_server and not isinstance(m, GlobalElevationMap):
+        raise CliError(f"{args.mapfile}: a {type(m).__name__} has no occupancy grid; "
+                       "--map-server needs a global map (global_map.npz)")
+    for t in targets:
+        if not t.parent.is_dir():
+            raise CliError(f"{t}: folder {t.parent} does not exist", "create it first")
+        if t.is_dir():
+            raise CliError(f"{t}: is a folder", "give a file name")
     pts, vals = map_points(m)
     done = []
     if args.pcd:
@@ -194,10 +306,6 @@ def _export(args: argparse.Namespace) -> int:
     if args.ply:
         done.append(write_ply(args.ply, pts, vals))
     if args.map_server:
-        if not isinstance(m, GlobalElevationMap):
-            print(f"baywindow: {args.mapfile}: a {type(m).__name__} has no occupancy grid; "
-                  "--map-server needs a global map", file=sys.stderr)
-            return 2
         done.extend(write_map_server(m.occupancy(), m.resolution,
                                      (m.x0 - m.resolution / 2, m.y0 - m.resolution / 2),
                                      args.map_server))
@@ -212,125 +320,299 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(quick=not args.full)
 
 
+def _hardware_error(exc: BaseException) -> bool:
+    """Whether ``exc`` comes from a device: baywindow's hardware adapters, canopen,
+    python-can or pyserial."""
+    mod = type(exc).__module__ or ""
+    return mod.startswith("baywindow.hw") or mod.split(".")[0] in ("canopen", "can", "serial")
+
+
 def _run(args: argparse.Namespace) -> int:
+    import importlib.util
     import math
 
+    for mod in ("canopen", "can", "serial"):
+        if importlib.util.find_spec(mod) is None:
+            raise ModuleNotFoundError(f"No module named {mod!r}", name=mod)
     import canopen
 
-    from .hw.epos2 import Epos2, Epos2Error
-    from .hw.hokuyo import Hokuyo, HokuyoError
-    from .live import EmulatedRig, run_live
+    from .hw.epos2 import Epos2
+    from .hw.hokuyo import Hokuyo
+    from .live import EmulatedRig, OdometryError, open_odometry, run_live
     from .motion.sweep import sweep_limits
 
-    config = Config.from_yaml(args.config) if args.config else Config()
-    rig = None
-    if args.emulate:
-        from .sim.scene import closed_room
-
-        if not args.config:  # the rig's sensor sits 40 cm up, as in the demo
-            config = Config.from_dict({**config.to_dict(), "sensor": {
-                **config.sensor.to_dict(), "mount_z": 0.4}})
-        rig = EmulatedRig(closed_room(), config, channel="baywindow-run")
-        url, interface, channel, node_id = rig.url, "virtual", rig.channel, rig.node_id
+    config = _load_config(args.config)
+    if args.emulate and not args.config:  # the rig's sensor sits 40 cm up, as in the demo
+        config = Config.from_dict({**config.to_dict(), "sensor": {
+            **config.sensor.to_dict(), "mount_z": 0.4}})
+    if args.integrate_every is not None:
+        config = Config.from_dict({**config.to_dict(), "global_map": {
+            **config.global_map.to_dict(), "integrate_every": args.integrate_every}})
+    if not args.emulate and not (args.hokuyo and args.can):
+        raise CliError("run needs --hokuyo URL and --can INTERFACE:CHANNEL",
+                       "or --emulate to try it against the emulators")
+    if not args.emulate:
+        interface, sep, channel = args.can.partition(":")
+        if not sep or not interface or not channel:
+            raise CliError(f"--can {args.can}: expected INTERFACE:CHANNEL",
+                           "e.g. socketcan:can0")
+    out = _out_folder(args.out)
+    odometry = None
+    if args.odometry:
+        try:
+            odometry = open_odometry(args.odometry, clock="run" if args.emulate else "host")
+        except OdometryError as exc:
+            raise CliError(str(exc)) from None
+        print(f"baywindow: odometry: listening on {odometry.url} ({odometry.clock} clock)",
+              file=sys.stderr, flush=True)
     else:
-        if not (args.hokuyo and args.can):
-            print("baywindow: run needs --hokuyo URL and --can INTERFACE:CHANNEL (or --emulate)",
-                  file=sys.stderr)
-            return 2
-        url, node_id = args.hokuyo, args.node_id
-        interface, _, channel = args.can.partition(":")
-    network = canopen.Network()
+        print("baywindow: no --odometry: the robot is taken as standing still",
+              file=sys.stderr)
+    rig = network = None
+    url, node_id = args.hokuyo, args.node_id
+    interface, _, channel = (args.can or "virtual:").partition(":")
+    bar = _Progress(int(args.duration / 0.1) + 1, "run", args.no_progress)
     try:
-        network.connect(interface=interface, channel=channel)
+        if args.emulate:
+            from .sim.scene import closed_room
+
+            rig = EmulatedRig(closed_room(), config, channel=f"baywindow-run-{os.getpid()}",
+                              trajectory=odometry.pose if odometry else None)
+            url, interface, channel, node_id = rig.url, "virtual", rig.channel, rig.node_id
+        network = canopen.Network()
+        try:
+            network.connect(interface=interface, channel=channel)
+        except Exception as exc:
+            raise CliError(f"CAN bus {interface}:{channel}: cannot open it: {exc}",
+                           "is the adapter plugged in and the interface up? "
+                           "(ip link set can0 up type can bitrate 1000000)") from None
         lo, hi = (math.degrees(v) for v in sweep_limits(config))
         motor = Epos2(network, node_id, limits_deg=(lo, hi), turn_time=config.motor.turn_time,
                       acceleration_deg=config.motor.acceleration)
         motor.enable()
+        _compile_note()
         with Hokuyo(url) as urg:
             mapper, stats = run_live(urg, motor, config, duration=args.duration,
+                                     odometry=odometry, progress=bar,
                                      after_scan=rig.scan_done if rig else None)
         motor.disable()
-    except (HokuyoError, Epos2Error, OSError) as exc:
-        print(f"baywindow: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:
+        if not _hardware_error(exc):
+            raise
+        where = f"Hokuyo {url}" if "hokuyo" in type(exc).__module__ else (
+            f"EPOS2 node {node_id} on {interface}:{channel}")
+        raise CliError(f"{where}: {exc}", "check the device's cable, power and settings; "
+                       "--emulate tries the same run without devices") from None
     finally:
-        network.disconnect()
+        bar.close()
+        if network is not None:
+            network.disconnect()
         if rig is not None:
             rig.close()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+        if odometry is not None:
+            odometry.close()
     written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
+    if odometry is not None:
+        print(odometry.summary())
     print(f"{stats.scans} scans, {stats.targets} motor targets, {mapper.points} points; "
           f"wrote {len(written)} files to {out}/")
     return 0
 
 
 def _config(args: argparse.Namespace) -> int:
+    from .config import default_yaml_text
+
+    if args.write:
+        if args.config:
+            raise CliError("--write writes the commented default file; give --config or "
+                           "--write, not both", "copy your own file instead")
+        target = Path(args.write)
+        if target.exists() and not args.force:
+            raise CliError(f"{target}: exists already", "--force overwrites it")
+        if not target.parent.is_dir():
+            raise CliError(f"{target}: folder {target.parent} does not exist",
+                           "create it first")
+        target.write_text(default_yaml_text(), encoding="utf-8")
+        print(f"wrote the default configuration to {target}: set the sensor mount "
+              "(sensor.mount_x/y/z) for your robot, then pass it with --config")
+        return 0
     import yaml
 
-    config = Config.from_yaml(args.config) if args.config else Config()
+    config = _load_config(args.config)
     sys.stdout.write(yaml.safe_dump(config.to_dict(), sort_keys=False))
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``baywindow`` console script."""
-    parser = argparse.ArgumentParser(prog="baywindow", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="verb", required=True)
-    p = sub.add_parser("demo", help="run the dissertation's experiments in the simulator")
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the descriptions' line breaks and shows every option's default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("%(default)" not in text and action.default not in (None, False, [],
+                                                                 argparse.SUPPRESS)
+                and (action.option_strings or action.nargs in ("?", "*"))):
+            text += " (default: %(default)s)"
+        return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, exit code 2."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="baywindow", formatter_class=_Formatter,
+                     description="Sliding bay window 3D mapping for rotating 2D LIDARs: in the "
+                                 "simulator, from ROS bags, or live.",
+                     epilog="Run 'baywindow VERB --help' for a verb's options. Start with "
+                            "'baywindow demo --quick'.")
+    parser.add_argument("--version", action="version", version=f"baywindow {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB", title="verbs",
+                                parser_class=_Parser)
+
+    def verb(name: str, text: str, description: str = "") -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=text, description=description or text[0].upper()
+                              + text[1:] + ".", formatter_class=_Formatter)
+
+    p = verb("demo", "run the dissertation's experiments in the simulator, scored against "
+             "ground truth")
     p.add_argument("scenario", nargs="*",
                    help="reconstruction (default), ceiling, rotation, navigation, hwindow, "
                         "omni, or all")
-    p.add_argument("--out", default="out", help="output folder [out]")
+    p.add_argument("--out", default="out", help="output folder (created if missing)")
     p.add_argument("--quick", action="store_true", help="shorter runs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
-    p = sub.add_parser("record", help="record a simulated run into a ROS bag")
+    p = verb("record", "record a simulated run into a ROS bag")
     p.add_argument("bag", help="output: a ROS 2 bag folder, or a .bag file with --ros1")
-    p.add_argument("--scenario", default="navigation", help="scenario to simulate [navigation]")
+    p.add_argument("--scenario", default="navigation", help="scenario to simulate")
     p.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
     p.add_argument("--quick", action="store_true", help="the scenario's short version")
+    p.add_argument("--force", action="store_true", help="overwrite an existing bag")
     p.set_defaults(func=_record)
-    p = sub.add_parser("replay", help="map a ROS 1 or ROS 2 bag")
+    p = verb("replay", "map a ROS 1 or ROS 2 bag: scans, the motor's joint and odometry")
     p.add_argument("bag", help="a ROS 2 bag folder or a ROS 1 .bag file")
-    p.add_argument("--config", help="YAML configuration (default: built-in defaults)")
-    p.add_argument("--out", default="out/replay", help="output folder [out/replay]")
-    p.add_argument("--scan-topic", default="/scan")
-    p.add_argument("--joint-topic", default="/joint_states")
-    p.add_argument("--joint-name", default="sweep_motor", help="the motor's joint [sweep_motor]")
-    p.add_argument("--odom-topic", default="/odom", help="odometry; /tf is used without it")
-    p.add_argument("--integrate-every", type=float, default=0.5, help="seconds [0.5]")
+    p.add_argument("--config", help="YAML configuration (default: the built-in defaults, "
+                                    "see 'baywindow config')")
+    p.add_argument("--out", default="out/replay", help="output folder (created if missing)")
+    p.add_argument("--scan-topic", default="/scan", help="sensor_msgs/LaserScan topic")
+    p.add_argument("--joint-topic", default="/joint_states",
+                   help="sensor_msgs/JointState topic with the sweep motor's angle")
+    p.add_argument("--joint-name", default="sweep_motor",
+                   help="the sweep motor's joint in those messages (an error lists the bag's "
+                        "joints when it is not there)")
+    p.add_argument("--odom-topic", default="/odom",
+                   help="nav_msgs/Odometry topic; without it, odom → base_link on /tf")
+    p.add_argument("--standing", action="store_true",
+                   help="the robot stood still: map a bag that has no odometry")
+    p.add_argument("--integrate-every", type=float, default=None,
+                   help="seconds between integrations into the global map (default: "
+                        "global_map.integrate_every of the configuration, 0.5; 0 on a moving "
+                        "robot clears more floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_replay)
-    p = sub.add_parser("run", help="map live with a Hokuyo and the EPOS2 sweep motor")
+    p = verb("run", "map live with a Hokuyo and the EPOS2 sweep motor (or --emulate)",
+             "Map live with a Hokuyo URG and the EPOS2 sweep motor, the robot's odometry from "
+             "a UDP stream of 't x y yaw' lines (the robot standing still without it), and "
+             "write the maps to --out. Needs the hw extra: pip install \"baywindow[hw]\".")
     p.add_argument("--hokuyo", help="pyserial URL of the sensor (/dev/ttyACM0, socket://…)")
     p.add_argument("--can", help="python-can INTERFACE:CHANNEL of the EPOS2 (socketcan:can0)")
-    p.add_argument("--node-id", type=int, default=1, help="the EPOS2's node id [1]")
-    p.add_argument("--config", help="YAML configuration (default: built-in defaults)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds of scans [30]")
-    p.add_argument("--emulate", action="store_true", help="against the emulators")
-    p.add_argument("--out", default="out/run", help="output folder [out/run]")
+    p.add_argument("--node-id", type=int, default=1, help="the EPOS2's CANopen node id")
+    p.add_argument("--config", help="YAML configuration (default: the built-in defaults; "
+                                    "set your sensor mount)")
+    p.add_argument("--odometry", metavar="URL",
+                   help="odometry source: udp://HOST:PORT receiving 't x y yaw' lines "
+                        "(options ?clock=host|run&wait=S; docs/odometry.md)")
+    p.add_argument("--integrate-every", type=float, default=None,
+                   help="seconds between integrations into the global map (default: "
+                        "global_map.integrate_every of the configuration, 0.5)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds of scans")
+    p.add_argument("--emulate", action="store_true",
+                   help="against the URG emulator and a virtual EPOS2 in a simulated room "
+                        "(odometry then drives the emulated robot, clock=run)")
+    p.add_argument("--out", default="out/run", help="output folder (created if missing)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
-    p = sub.add_parser("export", help="a saved map as point clouds or a map-server pair")
+    p = verb("export", "a saved map as point clouds or a map-server pair")
     p.add_argument("mapfile", help="a map file (.npz) written by baywindow")
     p.add_argument("--pcd", help="write a binary PCD file")
     p.add_argument("--ply", help="write a binary PLY file")
-    p.add_argument("--map-server", help="write STEM.pgm + STEM.yaml (global maps)")
+    p.add_argument("--map-server", metavar="STEM",
+                   help="write STEM.pgm + STEM.yaml (global maps only)")
     p.set_defaults(func=_export)
-    p = sub.add_parser("bench", help="measure speed and memory (about a minute)")
+    p = verb("bench", "measure speed and memory (a few seconds; --full for longer)",
+             "Measure speed and memory of the main operations in one table: a few seconds "
+             "quick (plus the kernels' first compilation), a minute or more with --full and "
+             "the bench extra's OctoMap comparison.")
     p.add_argument("--full", action="store_true", help="more repetitions, a longer drive")
     p.set_defaults(func=_bench)
-    p = sub.add_parser("config", help="print the (default or given) configuration as YAML")
+    p = verb("config", "print the configuration as YAML, or write the commented default file")
     p.add_argument("--config", help="YAML configuration to validate and print")
+    p.add_argument("--write", metavar="FILE",
+                   help="write the commented default configuration to FILE, to edit")
+    p.add_argument("--force", action="store_true", help="with --write: overwrite FILE")
     p.set_defaults(func=_config)
+    return parser
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"baywindow: warning: {message}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``baywindow`` console script.
+
+    Returns the exit code: 0 on success, 2 on an everyday failure (one line on stderr), 1 on
+    an unexpected error (one line; ``BAYWINDOW_TRACEBACK=1`` shows the traceback).
+    """
+    import warnings
+
+    parser = _parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return 0
     args = parser.parse_args(argv)
+    if args.verb is None:
+        parser.print_help()
+        return 0
+    show = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         return int(args.func(args))
     except BrokenPipeError:  # e.g. piped into `head`
         return 0
-    except (ConfigError, OSError, ValueError) as exc:
-        print(f"baywindow: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        print("baywindow: interrupted", file=sys.stderr)
+        return 130
+    except CliError as exc:
+        print(f"baywindow: {exc.line()}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:
+        extra = EXTRAS.get((exc.name or "").split(".")[0])
+        hint = f'pip install "baywindow[{extra}]"' if extra else "reinstall baywindow"
+        print(f"baywindow {args.verb}: needs {exc.name or exc}: {hint}", file=sys.stderr)
+        return 2
+    except ImportError as exc:
+        print(f"baywindow {args.verb}: {exc}", file=sys.stderr)
+        return 2
+    except (ConfigError, OSError, ValueError) as exc:
+        print(f"baywindow: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+              file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if os.environ.get("BAYWINDOW_TRACEBACK"):
+            raise
+        if _hardware_error(exc):
+            print(f"baywindow: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 2
+        print(f"baywindow: unexpected {type(exc).__name__}: {exc} (BAYWINDOW_TRACEBACK=1 "
+              "shows where; please report it)", file=sys.stderr)
+        return 1
+    finally:
+        warnings.showwarning = show
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -17,7 +17,11 @@ else is radians.
 
 Every bad value raises :class:`ConfigError` naming the section, the key and the value; a
 configuration object is only ever returned whole and valid (the dataclasses are frozen and
-validate in ``__post_init__``).
+validate in ``__post_init__``). Values that are valid but look like a unit mistake (limits in
+radians in the degree section, a mount in centimetres) draw a :class:`UnitWarning`.
+
+:meth:`Config.default` loads the commented default file that ships with the package (the same
+as ``Config()``); ``baywindow config --write FILE`` writes a copy of it to edit.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import dataclasses
 import math
 import os
 import typing
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
@@ -39,6 +44,7 @@ __all__ = [
     "LocalMapConfig",
     "MotorConfig",
     "SensorConfig",
+    "UnitWarning",
 ]
 
 MOTOR_MODES = ("V_WINDOW", "H_WINDOW", "OMNI", "SET")
@@ -49,6 +55,33 @@ class ConfigError(ValueError):
 
     The message names the section, the key and the offending value.
     """
+
+
+class UnitWarning(UserWarning):
+    """A value that is valid but looks like a unit mistake: degrees where radians are expected
+    (or the other way round), centimetres or millimetres where metres are expected.
+
+    Warnings that could repeat on every scan (a motor angle, a scan's ranges, a pose's yaw) are
+    given once per cause in a process; :func:`reset_unit_warnings` shows them again. Turn them
+    into errors with ``warnings.simplefilter("error", baywindow.UnitWarning)``.
+    """
+
+
+_warned: set[str] = set()
+
+
+def unit_warning(message: str, *, cause: str | None = None, stacklevel: int = 3) -> None:
+    """Warn with a :class:`UnitWarning`; with ``cause``, only the first time for that cause."""
+    if cause is not None:
+        if cause in _warned:
+            return
+        _warned.add(cause)
+    warnings.warn(message, UnitWarning, stacklevel=stacklevel)
+
+
+def reset_unit_warnings() -> None:
+    """Forget which once-per-cause unit warnings were given, so that they show again."""
+    _warned.clear()
 
 
 def _fail(section: str, key: str, value: Any, why: str) -> typing.NoReturn:
@@ -167,7 +200,9 @@ class LocalMapConfig(_Section):
         Keep the rounding residuals of every cell, so cells turn back into exact points and the
         transform compensation does not accumulate rounding error [true].
     compensation : {"transform", "shift"}
-        Motion compensation method of the bay window (DESIGN §3) ["transform"].
+        Motion compensation method of the bay window ["transform"]: ``transform`` moves every
+        reading by the robot's exact motion; ``shift`` moves whole rows and columns by whole
+        cells (faster, coarser).
     gap_repair : bool
         With the transform compensation: keep a reading that loses its cell to a closer one in
         the free column beside it, and fill the one-column gaps a move opens inside a surface
@@ -250,6 +285,15 @@ class GlobalMapConfig(_Section):
     base_height : float
         Height of ``base_link`` above the floor, metres [0.0]; heights above the floor are
         ``z + base_height``.
+    integrate_every : float
+        Seconds of scan time between two integrations of the local map into the global map
+        [0.5]; 0 integrates after every scan. :class:`~baywindow.Mapper` uses it unless given
+        ``integrate_every`` itself. **On a moving robot** this decides how much floor is
+        cleared: the local map only holds what lies in front of the robot now, so floor seen
+        between two integrations that has left the window by the next one never reaches the
+        global map. The issue that added this key measured, at 0.5 m/s, 51 % of the floor
+        free with 0.5 s and 80 % with 0: use 0 (or about 0.1) on a robot that drives, keep
+        0.5 on a standing one (it loses nothing and integrates less often).
     """
 
     SECTION: ClassVar[str] = "global_map"
@@ -260,11 +304,15 @@ class GlobalMapConfig(_Section):
     length: float = 20.0
     obstacle_threshold: float = 0.10
     base_height: float = 0.0
+    integrate_every: float = 0.5
 
     def __post_init__(self) -> None:
         _check_types(self)
         _positive(self, "map_resolution", "width", "length", "ceiling_threshold",
                   "ceiling_height", "obstacle_threshold")
+        if not 0.0 <= self.integrate_every <= 3600.0:
+            _fail(self.SECTION, "integrate_every", self.integrate_every,
+                  "must lie in [0, 3600] seconds (0: after every scan)")
         for key in ("width", "length"):
             if self.map_resolution > getattr(self, key):
                 _fail(self.SECTION, "map_resolution", self.map_resolution,
@@ -293,10 +341,24 @@ class MotorConfig(_Section):
     Attributes
     ----------
     mode : {"V_WINDOW", "H_WINDOW", "OMNI", "SET"}
-        Sweep pattern ["V_WINDOW"].
+        Sweep pattern ["V_WINDOW"]. The motion is always back and forth (the cables must not
+        wind up). The sweep range of each mode, with the default ``local_map`` (it follows
+        the local map's geometry, not ``ang_min``/``ang_max``):
+
+        * ``V_WINDOW`` (sensor vertical): between the azimuths of the bay window's outer
+          edges, **±66.1°** with the defaults;
+        * ``H_WINDOW`` (sensor horizontal): tilting between the angles under which the front
+          pane's top and bottom edges are seen, −32.5° to +7.8° with ``mount_z`` 0 (−28.3° to
+          +13.4° with ``mount_z`` 0.4 m);
+        * ``OMNI``: 0° to 360°;
+        * ``SET``: ``ang_min`` to ``ang_max``.
+
+        ``baywindow config`` does not show these; :func:`baywindow.motion.sweep.sweep_limits`
+        computes them (radians) for any configuration.
     ang_max, ang_min : float
-        Sweep limits in mode ``SET``, **degrees** [90, −90]. The motion is always back and forth
-        (the cables must not wind up), so the span is at most 360°.
+        Sweep limits, **degrees** [90, −90], used **in mode SET only** (ignored in the other
+        modes). The span is at most 360°. Limits both within ±2 draw a :class:`UnitWarning`:
+        they are probably radians.
     turn_time : float
         Seconds per output turn at the profile velocity [6.67, the dissertation's].
     acceleration : float
@@ -322,19 +384,35 @@ class MotorConfig(_Section):
         for key in ("ang_min", "ang_max"):
             if abs(getattr(self, key)) > 360.0:
                 _fail(self.SECTION, key, getattr(self, key), "must lie within ±360°")
+        if max(abs(self.ang_min), abs(self.ang_max)) < 2.0:
+            used = "" if self.mode == "SET" else f" (used in mode SET only; mode is {self.mode})"
+            unit_warning(f"motor.ang_min = {self.ang_min!r}, motor.ang_max = {self.ang_max!r}: "
+                         f"these are degrees; they look like radians ({self.ang_min!r} rad = "
+                         f"{math.degrees(self.ang_min):.1f}°, {self.ang_max!r} rad = "
+                         f"{math.degrees(self.ang_max):.1f}°){used}", stacklevel=4)
 
 
 @dataclass(frozen=True)
 class SensorConfig(_Section):
-    """Where the rotating LIDAR sits on the robot (DESIGN §2).
+    """Where the rotating LIDAR sits on the robot.
 
     ``base_link → laser`` is ``translation(mount_x, mount_y, mount_z) · Rz(motor) · Rx(−90°)``
     in vertical mounting and ``translation · Ry(motor)`` in horizontal mounting.
 
+    .. warning::
+       **The defaults put the sensor at the origin of ``base_link``** (``mount_z`` 0: on the
+       floor when ``base_link`` is on the floor), as the dissertation's parameter list has
+       it. **Measure your robot and set the mount**, or every height in the maps is off by
+       the sensor's height: floors become obstacles or obstacles vanish. The simulator, the
+       demo and ``baywindow run --emulate`` use ``mount_z`` 0.4 m;
+       ``examples/config/office_robot.yaml`` is a realistic robot's file.
+
     Attributes
     ----------
     mount_x, mount_y, mount_z : float
-        Position of the laser's optical centre on the motor axis in ``base_link``, metres [0].
+        Position of the laser's optical centre on the motor axis in ``base_link``, metres [0,
+        see the warning above]. A value beyond 5 m draws a :class:`UnitWarning` (centimetres
+        or millimetres?).
     mounting : {"vertical", "horizontal"}
         ``vertical``: the URG tipped on its side, scanning a vertical plane that the motor turns
         about z (modes V_WINDOW, OMNI, SET). ``horizontal``: scanning a horizontal plane that the
@@ -349,6 +427,12 @@ class SensorConfig(_Section):
 
     def __post_init__(self) -> None:
         _check_types(self)
+        for key in ("mount_x", "mount_y", "mount_z"):
+            v = getattr(self, key)
+            if abs(v) > 5.0:
+                unit_warning(f"sensor.{key} = {v!r}: metres are expected; a mount {v!r} m from "
+                             f"base_link looks like centimetres ({v / 100:g} m) or millimetres "
+                             f"({v / 1000:g} m)", stacklevel=4)
 
 
 _SECTIONS: dict[str, type[_Section]] = {
@@ -371,6 +455,8 @@ class Config:
     0.1
     >>> Config.from_dict({"local_map": {"map_resolution": 0.05}}).local_map.map_resolution
     0.05
+    >>> Config.default() == Config()
+    True
     """
 
     local_map: LocalMapConfig = field(default_factory=LocalMapConfig)
@@ -412,6 +498,17 @@ class Config:
                                   f"(known sections: {', '.join(sorted(_SECTIONS))})")
         return cls(**{name: sec.from_dict(data.get(name)) for name, sec in _SECTIONS.items()})
 
+    @classmethod
+    def default(cls) -> Config:
+        """The default configuration, loaded from the commented file that ships with the
+        package (``baywindow/data/default.yaml``): the dissertation's parameters, equal to
+        ``Config()``. It works from any directory.
+
+        Note the sensor mount: the defaults put the sensor at ``base_link``'s origin
+        (:class:`SensorConfig`); set yours.
+        """
+        return cls.from_yaml(default_yaml_path())
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """The configuration as a nested dict, the layout of the YAML file."""
         return {name: getattr(self, name).to_dict() for name in _SECTIONS}
@@ -447,3 +544,14 @@ class Config:
         import yaml
 
         Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False), encoding="utf-8")
+
+
+def default_yaml_path() -> Path:
+    """The commented default configuration file installed with the package."""
+    return Path(__file__).resolve().parent / "data" / "default.yaml"
+
+
+def default_yaml_text() -> str:
+    """The text of the commented default configuration file (what ``baywindow config --write``
+    writes)."""
+    return default_yaml_path().read_text(encoding="utf-8")

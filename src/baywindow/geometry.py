@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import LocalMapConfig
+from .config import LocalMapConfig, unit_warning
 
 __all__ = ["PANE_NAMES", "Pane", "Pose2D", "bay_window_panes", "cells_per_side", "wrap_angle"]
 
@@ -39,6 +39,7 @@ class Pose2D:
     """A rigid transform of the plane: translation ``(x, y)`` metres, rotation ``yaw`` radians.
 
     ``pose_a_b`` maps coordinates in frame ``b`` to frame ``a``: ``p_a = R(yaw)·p_b + t``.
+    A ``yaw`` beyond ±2π draws a :class:`~baywindow.UnitWarning` (degrees?), once per process.
 
     Examples
     --------
@@ -61,6 +62,10 @@ class Pose2D:
             if not math.isfinite(value):
                 raise ValueError(f"Pose2D.{name} = {value!r}: must be finite")
             object.__setattr__(self, name, float(value))
+        if abs(self.yaw) > 2.0 * math.pi + 1e-9:
+            unit_warning(f"Pose2D.yaw = {self.yaw!r}: radians are expected; beyond 2π it looks "
+                         f"like degrees ({math.radians(self.yaw):.4g} rad if it is)",
+                         cause="pose-yaw", stacklevel=4)
 
     def compose(self, other: Pose2D) -> Pose2D:
         """``self ∘ other``: apply ``other`` first, then ``self``."""

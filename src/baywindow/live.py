@@ -4,24 +4,37 @@ The :class:`SweepController` drives the motor back and forth between the limits 
 configured mode (the same :func:`~baywindow.motion.sweep.sweep_limits` the simulator uses) and
 tags each scan with the motor angle at its first and last beam. :class:`EmulatedRig` puts the
 URG emulator and a virtual EPOS2 on a simulated scene, in lockstep on one emulated clock, so
-the whole live path runs with no device attached and faster than real time.
+the whole live path runs with no device attached and faster than real time; given a
+trajectory, the emulated robot drives it.
+
+Odometry reaches :func:`run_live` as a callable ``odometry(t) → Pose2D``. :class:`StreamOdometry`
+is such a callable fed with stamped poses from any transport; :class:`UdpOdometry` receives
+them as ``t x y yaw`` text lines over UDP (:func:`open_odometry` opens ``udp://HOST:PORT``).
+The pose at each scan's first and last beam is interpolated between the samples around it
+(:func:`baywindow.motion.pose_on_track`).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
+import socket
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
 from .config import Config
-from .geometry import Pose2D
+from .geometry import Pose2D, wrap_angle
 from .mapper import Mapper
+from .motion import pose_on_track
 from .motion.sweep import sweep_limits
 
-__all__ = ["EmulatedRig", "SweepController", "run_live"]
+__all__ = ["EmulatedRig", "OdometryError", "StreamOdometry", "SweepController", "UdpOdometry",
+           "open_odometry", "run_live"]
 
 
 class SweepController:
@@ -60,10 +73,23 @@ class EmulatedRig:
     Scan ``k`` starts at ``k · 0.1`` s; its ranges are ray-cast with the virtual drive's angle
     at every beam's time. The emulator waits for the live loop to finish a scan before it makes
     the next one (:meth:`scan_done`), so the loop reads the motor angle of the scan it has.
+
+    Parameters
+    ----------
+    scene : Scene
+        The simulated world (``map`` frame).
+    config : Config
+        Sweep and sensor mount.
+    trajectory : callable, optional
+        ``trajectory(t) → Pose2D``: the robot's true pose in ``map`` at emulated time ``t``
+        (seconds from the first scan), evaluated at each scan's first and last beam (linear in
+        between). Default: standing at the origin. With a :class:`StreamOdometry`'s
+        :meth:`~StreamOdometry.pose`, the emulated robot drives what the odometry says.
     """
 
     def __init__(self, scene, config: Config, *, noise: float = 0.01, channel: str = "baywindow",
-                 node_id: int = 1, seed: int = 0) -> None:
+                 node_id: int = 1, seed: int = 0,
+                 trajectory: Callable[[float], Pose2D] | None = None) -> None:
         import canopen
 
         from .hw.epos2_emulator import EmulatedClock, VirtualEpos2
@@ -76,6 +102,7 @@ class EmulatedRig:
         self.drive_network.connect(interface="virtual", channel=channel)
         self.drive = VirtualEpos2(self.drive_network, node_id, clock=self.clock)
         self._ready = threading.Semaphore(1)
+        self.trajectory = trajectory
         self.urg = URGEmulator(self._ranges)
         self.channel, self.node_id = channel, node_id
 
@@ -89,9 +116,18 @@ class EmulatedRig:
         sen = self.sim.sensor
         t = k * sen.scan_time + np.arange(sen.beams) * sen.time_increment
         theta = np.radians(np.broadcast_to(self.drive.angle_deg(t), t.shape))
-        rho = self.sim.cast_scan(theta, np.zeros((sen.beams, 3)))
+        rho = self.sim.cast_scan(theta, self._poses(t))
         self.clock.t = float(t[-1])  # the loop reads the motor as the last beam is taken
         return np.round(rho * 1000.0).astype(np.int64)
+
+    def _poses(self, t: np.ndarray) -> np.ndarray:
+        """The robot's poses ``(beams, 3)`` at the beam times ``t``."""
+        if self.trajectory is None:
+            return np.zeros((t.size, 3))
+        p0, p1 = self.trajectory(float(t[0])), self.trajectory(float(t[-1]))
+        f = (t - t[0]) / (t[-1] - t[0]) if t[-1] > t[0] else np.zeros(t.size)
+        return np.column_stack([p0.x + f * (p1.x - p0.x), p0.y + f * (p1.y - p0.y),
+                                p0.yaw + f * wrap_angle(p1.yaw - p0.yaw)])
 
     def scan_done(self) -> None:
         """The loop has processed a scan: let the emulator make the next."""
@@ -110,6 +146,234 @@ class EmulatedRig:
         self.close()
 
 
+class OdometryError(ValueError):
+    """An odometry source cannot be opened; the message names the URL and the problem."""
+
+
+class StreamOdometry:
+    """Odometry from a stream of stamped poses, as the callable :func:`run_live` takes.
+
+    A transport (:class:`UdpOdometry`, or your own thread) calls :meth:`feed` with each sample;
+    ``source(t)`` gives the pose at the loop's time ``t`` (a scan's first or last beam),
+    interpolated between the samples around it. Samples may arrive out of order; a repeated
+    time is dropped.
+
+    Parameters
+    ----------
+    clock : {"host", "run"}
+        The samples' time base. ``host``: seconds of the host clock (``time.time()``), the
+        clock the Hokuyo's scans are stamped with. ``run``: seconds since the first scan (the
+        first time ``source(t)`` is asked for is 0), as with ``baywindow run --emulate``.
+    wait : float
+        Seconds to wait for a sample at or after the time asked for before holding the latest
+        pose (counted in :attr:`late`) [0.5]. Once a wait ran out, the next queries do not wait
+        until a new sample arrives.
+    keep : float
+        Seconds of samples kept before the newest [60].
+
+    Attributes
+    ----------
+    samples : int
+        Samples received.
+    late : int
+        Queries answered by holding the newest pose because no sample at or after their time
+        came within ``wait`` (or with no sample at all: the origin).
+    early : int
+        Queries before the first sample (answered with the first pose).
+    """
+
+    def __init__(self, *, clock: str = "host", wait: float = 0.5, keep: float = 60.0) -> None:
+        if clock not in ("host", "run"):
+            raise OdometryError(f"clock = {clock!r}: expected host or run")
+        if not (math.isfinite(wait) and wait >= 0.0):
+            raise OdometryError(f"wait = {wait!r}: must be ≥ 0 seconds")
+        self.clock, self.wait, self.keep = clock, float(wait), float(keep)
+        self._times: list[float] = []
+        self._poses: list[Pose2D] = []
+        self._cond = threading.Condition()
+        self._origin: float | None = None
+        self._fed = 0
+        self._fed_at_timeout = -1
+        self.closed = False
+        self.samples = self.late = self.early = 0
+
+    def feed(self, t: float, pose: Pose2D) -> None:
+        """Add the sample ``pose`` at stream time ``t`` (seconds)."""
+        if not math.isfinite(t):
+            raise ValueError(f"odometry time {t!r}: must be finite")
+        with self._cond:
+            i = bisect.bisect_left(self._times, t)
+            if i < len(self._times) and self._times[i] == t:
+                return
+            self._times.insert(i, t)
+            self._poses.insert(i, pose)
+            cut = bisect.bisect_left(self._times, self._times[-1] - self.keep)
+            if cut:
+                del self._times[:cut], self._poses[:cut]
+            self.samples += 1
+            self._fed += 1
+            self._cond.notify_all()
+
+    def pose(self, t: float) -> Pose2D:
+        """The pose at stream time ``t``: waits up to ``wait`` seconds for a sample at or after
+        ``t``, then interpolates (or holds the nearest end of the stream)."""
+        with self._cond:
+            if not (self._times and self._times[-1] >= t) and self._fed != self._fed_at_timeout:
+                deadline = time.monotonic() + self.wait
+                while not (self._times and self._times[-1] >= t) and not self.closed:
+                    left = deadline - time.monotonic()
+                    if left <= 0.0:
+                        self._fed_at_timeout = self._fed
+                        break
+                    self._cond.wait(left)
+            if not self._times:
+                self.late += 1
+                return Pose2D()
+            if t > self._times[-1]:
+                self.late += 1
+            elif t < self._times[0]:
+                self.early += 1
+            return pose_on_track(t, self._times, self._poses)
+
+    def __call__(self, t: float) -> Pose2D:
+        """The pose at the loop's time ``t`` (a scan stamp, host clock)."""
+        if self.clock == "run":
+            if self._origin is None:
+                self._origin = t
+            t = t - self._origin
+        return self.pose(t)
+
+    def close(self) -> None:
+        """Stop waiting for samples."""
+        with self._cond:
+            self.closed = True
+            self._cond.notify_all()
+
+    def summary(self) -> str:
+        """One line: what the stream delivered."""
+        out = f"odometry: {self.samples} samples"
+        if self.late:
+            out += f", {self.late} queries after the newest sample (pose held)"
+        if self.early:
+            out += f", {self.early} before the first"
+        return out
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class UdpOdometry(StreamOdometry):
+    """Odometry as UDP datagrams of text lines ``t x y yaw`` (seconds, metres, metres,
+    radians; the robot's ``base_link`` in its odometry frame), one sample per line, any number
+    of lines per datagram. Lines starting with ``#`` and blank lines are skipped; other lines
+    that are not four numbers are counted in :attr:`bad` and skipped.
+
+    Parameters
+    ----------
+    host, port : str, int
+        Address to listen on (port 0: any free port, see :attr:`address`).
+    **kwargs
+        ``clock``, ``wait``, ``keep`` of :class:`StreamOdometry`.
+
+    Raises
+    ------
+    OdometryError
+        If the address cannot be bound.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.bad = 0
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.bind((host, port))
+        except OSError as exc:
+            self._sock.close()
+            raise OdometryError(f"udp://{host}:{port}: cannot listen: {exc.strerror or exc}"
+                                ) from None
+        self._sock.settimeout(0.1)
+        self._thread = threading.Thread(target=self._receive, daemon=True,
+                                        name="baywindow-udp-odometry")
+        self._thread.start()
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """The ``(host, port)`` listened on."""
+        return self._sock.getsockname()[:2]
+
+    @property
+    def url(self) -> str:
+        """``udp://HOST:PORT`` listened on."""
+        host, port = self.address
+        return f"udp://{host}:{port}"
+
+    def _receive(self) -> None:
+        while not self.closed:
+            try:
+                data = self._sock.recv(65536)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            for line in data.decode("utf-8", "replace").splitlines():
+                line = line.strip()
+                if not line or line.startswith("#"):
+                    continue
+                try:
+                    t, x, y, yaw = (float(v) for v in line.replace(",", " ").split())
+                    self.feed(t, Pose2D(x, y, yaw))
+                except ValueError:
+                    self.bad += 1
+
+    def summary(self) -> str:
+        out = super().summary()
+        return out + (f", {self.bad} lines that were not 't x y yaw' skipped" if self.bad else "")
+
+    def close(self) -> None:
+        """Stop receiving and close the socket."""
+        super().close()
+        self._thread.join(timeout=1.0)
+        self._sock.close()
+
+
+def open_odometry(url: str, *, clock: str | None = None) -> StreamOdometry:
+    """An odometry source from a URL: ``udp://HOST:PORT`` (:class:`UdpOdometry`), with the
+    options ``?clock=host|run&wait=SECONDS``. ``clock`` sets the default time base.
+
+    Raises
+    ------
+    OdometryError
+        On an unknown scheme, a bad option or an address that cannot be bound.
+    """
+    parts = urlsplit(url)
+    if parts.scheme != "udp":
+        raise OdometryError(f"{url}: unknown odometry source; expected udp://HOST:PORT")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if port is None or not parts.hostname:
+        raise OdometryError(f"{url}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5601")
+    opts = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+    unknown = set(opts) - {"clock", "wait"}
+    if unknown:
+        raise OdometryError(f"{url}: unknown option {', '.join(sorted(unknown))} (options: "
+                            "clock, wait)")
+    try:
+        wait = float(opts.get("wait", 0.5))
+    except ValueError:
+        wait = math.nan
+    if not (math.isfinite(wait) and wait >= 0.0):
+        raise OdometryError(f"{url}: wait = {opts['wait']!r}: expected seconds ≥ 0")
+    clock = opts.get("clock", clock or "host")
+    if clock not in ("host", "run"):
+        raise OdometryError(f"{url}: clock = {clock!r}: expected host or run")
+    return UdpOdometry(parts.hostname, port, clock=clock, wait=wait)
+
+
 @dataclass
 class LiveStats:
     """What a live run did."""
@@ -124,9 +388,13 @@ def run_live(hokuyo, motor, config: Config, *, duration: float,
              progress: Callable[[int], None] | None = None) -> tuple[Mapper, LiveStats]:
     """Map live for ``duration`` seconds of sensor time.
 
-    ``odometry(t)`` gives the robot's pose at time ``t`` (a stationary robot by default). The
-    motor angle at a scan's last beam is read as the scan arrives; its first beam takes the
-    previous reading (linear in between).
+    ``odometry(t)`` gives the robot's pose in its odometry frame at time ``t`` (host clock,
+    the scans' stamps), e.g. a :class:`StreamOdometry`; it is asked at each scan's first and
+    last beam. Without it the robot is taken as standing at the origin. The motor angle at a
+    scan's last beam is read as the scan arrives; its first beam takes the previous reading
+    (linear in between). ``progress(scans)`` is called after every scan, ``after_scan()`` too
+    (the emulated rig's hook). The global map integrates every
+    ``config.global_map.integrate_every`` seconds.
     """
     mapper = Mapper(config)
     ctrl = SweepController(motor, config)

@@ -52,9 +52,10 @@ class Mapper:
     config : Config
         All parameters; ``motor.mode`` OMNI selects the omnidirectional local map, any other
         mode the sliding bay window.
-    integrate_every : float
-        Seconds of scan time between two integrations into the global map [0.5]. 0 integrates
-        after every scan.
+    integrate_every : float, optional
+        Seconds of scan time between two integrations into the global map; 0 integrates
+        after every scan. Default: ``config.global_map.integrate_every`` (0.5 s unless
+        configured; see there for a moving robot).
 
     Attributes
     ----------
@@ -64,9 +65,11 @@ class Mapper:
         Odometry pose of the local map's ``base_link`` (the last scan's last beam).
     """
 
-    def __init__(self, config: Config, *, integrate_every: float = 0.5) -> None:
+    def __init__(self, config: Config, *, integrate_every: float | None = None) -> None:
         if not isinstance(config, Config):
             raise TypeError(f"config is a {type(config).__name__}: expected a Config")
+        if integrate_every is None:
+            integrate_every = config.global_map.integrate_every
         if not integrate_every >= 0.0:
             raise ValueError(f"integrate_every = {integrate_every!r}: must be ≥ 0 seconds")
         self.config = config

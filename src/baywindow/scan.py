@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from .config import SensorConfig
+from .config import SensorConfig, unit_warning
 
 __all__ = ["LaserScan", "scan_to_points"]
 
@@ -159,6 +159,13 @@ def scan_to_points(
         Points in ``base_link``, metres, ``M ≤ N``.
     beams : ndarray, shape (M,), int64
         Only with ``return_beams``: the beam index of each point.
+
+    Warns
+    -----
+    UnitWarning
+        Once per process each: a motor angle beyond ±2π (degrees given?), and a scan whose
+        every beam with a reading above ``range_min`` lies beyond ``range_max`` (millimetres
+        given?).
     """
     n = len(scan)
     if np.ndim(motor_angle) == 0:
@@ -175,12 +182,27 @@ def scan_to_points(
             raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
         if not np.all(np.isfinite(motor)):
             raise ValueError("per-beam motor angles must be finite")
+    if np.ndim(motor_angle) == 0:
+        widest = max(abs(start), abs(end))
+    else:
+        widest = max(-float(motor.min()), float(motor.max())) if n else 0.0
+    if widest > 2.0 * math.pi + 1e-6:
+        unit_warning(f"motor angle ±{widest!r}: radians are expected; beyond 2π it looks like "
+                     "degrees (math.radians converts)", cause="motor-angle")
     ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
     mount = np.array([sensor.mount_x, sensor.mount_y, sensor.mount_z], dtype=np.float64)
     out = np.empty((n, 3), dtype=np.float64)
     beams = np.empty(n, dtype=np.int64)
     k = _scan_to_points(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
                         scan.range_max, motor, mount, sensor.mounting == "horizontal", out, beams)
+    if k == 0 and n:
+        with np.errstate(invalid="ignore"):
+            beyond = np.isfinite(ranges) & (ranges > scan.range_max)
+        if beyond.any():
+            unit_warning(f"scan at t = {scan.stamp:.3f} s: every beam with a reading is beyond "
+                         f"range_max = {scan.range_max:g} m (up to {ranges[beyond].max():g}): "
+                         "ranges in millimetres? LaserScan.ranges are metres",
+                         cause="ranges-beyond-max")
     if return_beams:
         return out[:k], beams[:k]
     return out[:k]

@@ -5,8 +5,10 @@ publishes: the scans as ``sensor_msgs/LaserScan`` on ``/scan``, the sweep motor'
 ``sensor_msgs/JointState`` on ``/joint_states`` (joint ``sweep_motor``, at the first and the last
 beam of every scan) and the odometry as ``nav_msgs/Odometry`` on ``/odom`` (same instants).
 Replay reads ROS 1 (``.bag``) and ROS 2 bags alike, with configurable topic names, and takes
-the odometry from ``/tf`` (``odom → base_link``) when no odometry topic is there. Stamps that go
-backwards, missing topics and gaps are reported, not fatal.
+the odometry from ``/tf`` (``odom → base_link``) when no odometry topic is there. A motor joint
+that is not in the bag is an error that lists the joints the bag has (a robot's
+``/joint_states`` usually lists its wheels first), and so is missing odometry unless the robot
+is declared standing. Stamps that go backwards and gaps are reported, not fatal.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import Pose2D
+from ..motion import pose_on_track
 from ..scan import LaserScan
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
@@ -89,15 +92,27 @@ def write_bag(path: str | os.PathLike[str],
                                      Pose2D]],
               *, ros1: bool = False, scan_topic: str = "/scan",
               joint_topic: str = "/joint_states", odom_topic: str = "/odom",
-              odometry_on_tf: bool = False) -> Path:
+              odometry_on_tf: bool = False, joint_name: str = MOTOR_JOINT,
+              other_joints: tuple[str, ...] = (), odometry: bool = True) -> Path:
     """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
     or, with ``ros1``, a ROS 1 ``.bag`` file. ``motor_angles`` is per beam or ``(first, last)``;
     the motor angle and the odometry are recorded at the first and the last beam, the odometry
-    on ``odom_topic`` or, with ``odometry_on_tf``, as ``odom → base_link`` on ``/tf``."""
+    on ``odom_topic`` or, with ``odometry_on_tf``, as ``odom → base_link`` on ``/tf``.
+
+    ``joint_name`` names the motor's joint; ``other_joints`` are listed before it in every
+    ``JointState`` (at position 0), as a robot's wheels are. ``odometry`` False records none.
+
+    Raises
+    ------
+    FileExistsError
+        If ``path`` exists already (nothing is written).
+    """
     _rosbags()
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
+    if path.exists():
+        raise FileExistsError(f"{path}: exists already; remove it or choose another name")
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     if "tf2_msgs/msg/TFMessage" not in store.types:  # the ROS 1 store lacks it
         from rosbags.typesys import get_types_from_msg
@@ -140,7 +155,9 @@ def write_bag(path: str | os.PathLike[str],
         c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
         c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
                                         typestore=store)
-        if odometry_on_tf:
+        if not odometry:
+            c_odom = None
+        elif odometry_on_tf:
             c_odom = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
         else:
             c_odom = writer.add_connection(odom_topic, "nav_msgs/msg/Odometry",
@@ -166,10 +183,13 @@ def write_bag(path: str | os.PathLike[str],
             writer.write(c_scan, log_time(t0), serialize(msg, "sensor_msgs/msg/LaserScan"))
             for t, ang, o in ((t0, m0, o0), (t1, m1, o1)):
                 js = T["sensor_msgs/msg/JointState"](
-                    header=header(t, "base_link"), name=[MOTOR_JOINT],
-                    position=np.array([float(ang)]), velocity=np.zeros(0), effort=np.zeros(0))
+                    header=header(t, "base_link"), name=[*other_joints, joint_name],
+                    position=np.array([0.0] * len(other_joints) + [float(ang)]),
+                    velocity=np.zeros(0), effort=np.zeros(0))
                 writer.write(c_joint, log_time(t), serialize(js, "sensor_msgs/msg/JointState"))
-                if odometry_on_tf:
+                if c_odom is None:
+                    pass
+                elif odometry_on_tf:
                     z, w = _quat_yaw(o.yaw)
                     tf = T["geometry_msgs/msg/TransformStamped"](
                         header=header(t, "odom"), child_frame_id="base_link",
@@ -220,18 +240,27 @@ def _interp(t: float, ts: np.ndarray, vs: np.ndarray) -> float:
 
 
 def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
-             joint_topic: str = "/joint_states", joint_name: str | None = MOTOR_JOINT,
-             odom_topic: str = "/odom", report: BagReport | None = None
+             joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
+             odom_topic: str = "/odom", standing: bool = False,
+             report: BagReport | None = None
              ) -> Iterator[tuple[LaserScan, tuple[float, float], Pose2D, Pose2D]]:
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
-    odometry interpolated at the first and the last beam. ``report`` collects what was found.
+    odometry interpolated at the first and the last beam
+    (:func:`baywindow.motion.pose_on_track`). ``report`` collects what was found.
+
+    The motor angle is the position of the joint ``joint_name`` in the ``JointState``
+    messages on ``joint_topic`` that list it (other messages, a wheel publisher's, are skipped).
+    The odometry comes from ``odom_topic``, or ``odom → base_link`` on ``/tf`` without it; with
+    ``standing`` a bag without odometry is mapped as a robot standing still.
 
     Raises
     ------
     BagError
-        The bag cannot be opened (missing, truncated, not a bag), holds no scans, or a topic has
-        the wrong type.
+        The bag cannot be opened (missing, truncated, not a bag), holds no scans, a topic has
+        the wrong type, no message on ``joint_topic`` has the joint ``joint_name`` (the message
+        lists the joints it has), or there is no odometry and ``standing`` is not given.
+        Raised before the first frame is yielded.
     """
     _rosbags()
     from rosbags.highlevel import AnyReader
@@ -256,7 +285,12 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         if scan_topic not in conns:
             raise BagError(f"{path}: no scans: topic {scan_topic} is not in the bag "
                            f"(topics: {', '.join(sorted(conns)) or 'none'})")
+        if joint_topic not in conns:
+            raise BagError(f"{path}: no motor angles: topic {joint_topic} is not in the bag "
+                           f"(topics: {', '.join(sorted(conns)) or 'none'}); give "
+                           "--joint-topic")
         joints_t, joints_v, odom_t, odom_v, scans = [], [], [], [], []
+        joints_seen: dict[str, None] = {}
         want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf") if t in conns]
         for conn, _ns, raw in reader.messages(connections=want):
             try:
@@ -269,7 +303,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                 scans.append((stamp, msg))
             elif conn.topic == joint_topic:
                 names = list(msg.name)
-                k = names.index(joint_name) if joint_name in names else (0 if names else -1)
+                joints_seen.update(dict.fromkeys(names))
+                k = names.index(joint_name) if joint_name in names else -1
                 if k >= 0 and len(msg.position) > k:
                     joints_t.append(stamp)
                     joints_v.append(float(msg.position[k]))
@@ -290,17 +325,21 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     if not scans:
         raise BagError(f"{path}: the bag holds no scans on {scan_topic}")
     if not joints_t:
-        rep.missing.append(f"no motor angles on {joint_topic}: the sensor is taken as still "
-                           "at angle 0")
-    if odom_topic in conns:
-        rep.odometry_from = odom_topic
-    elif odom_t:
-        rep.odometry_from = "/tf (odom → base_link)"
+        have = ", ".join(joints_seen) or "none"
+        raise BagError(f"{path}: no joint {joint_name!r} on {joint_topic} (joints in the bag: "
+                       f"{have}); give the sweep motor's joint with --joint-name")
+    if odom_t:
+        rep.odometry_from = odom_topic if odom_topic in conns else "/tf (odom → base_link)"
+    elif standing:
+        rep.odometry_from = "nowhere: the robot is taken as standing still (--standing)"
     else:
-        rep.odometry_from = "nowhere: the robot is taken as standing still"
-        rep.missing.append(f"no odometry on {odom_topic} or /tf")
+        raise BagError(f"{path}: no odometry: no {odom_topic} and no odom → base_link on /tf "
+                       f"(topics: {', '.join(sorted(conns))}); give --odom-topic, or "
+                       "--standing if the robot stood still")
     jt, jv = _sorted(joints_t, joints_v)
     ot, ov = _sorted(odom_t, odom_v)
+    track_t = [float(t) for t in ot]
+    track = [Pose2D(float(x), float(y), float(yaw)) for x, y, yaw in ov]
     last = None
     for stamp, msg in scans:
         if last is not None and stamp < last:
@@ -316,9 +355,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         last = stamp
         t1 = _t(stamp + (len(scan) - 1) * scan.time_increment)
         motor = ((_interp(stamp, jt, jv), _interp(t1, jt, jv)) if len(jt) else (0.0, 0.0))
-        if len(ot):
-            poses = [Pose2D(*(_interp(t, ot, ov[:, c]) for c in range(2)),
-                            _interp_yaw(t, ot, ov[:, 2])) for t in (stamp, t1)]
+        if track:
+            poses = [pose_on_track(t, track_t, track) for t in (stamp, t1)]
         else:
             poses = [Pose2D(), Pose2D()]
         rep.scans += 1
@@ -330,13 +368,3 @@ def _sorted(ts, vs):
         return np.zeros(0), np.zeros((0, 3))
     order = np.argsort(np.asarray(ts), kind="stable")
     return np.asarray(ts)[order], np.asarray(vs)[order]
-
-
-def _interp_yaw(t: float, ts: np.ndarray, yaws: np.ndarray) -> float:
-    unwrapped = np.unwrap(yaws)
-    v = _interp(t, ts, unwrapped)
-    i = int(np.searchsorted(ts, t))
-    for k in (i - 1, i):
-        if 0 <= k < len(ts) and abs(ts[k] - t) < 1e-6:
-            return float(yaws[k])
-    return math.atan2(math.sin(v), math.cos(v))

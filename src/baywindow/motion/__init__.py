@@ -7,11 +7,13 @@ they take.
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections.abc import Sequence
 
 from ..geometry import Pose2D, wrap_angle
 
-__all__ = ["interpolate_pose", "odometry_delta"]
+__all__ = ["interpolate_pose", "odometry_delta", "pose_on_track"]
 
 
 def odometry_delta(pose_prev: Pose2D, pose_curr: Pose2D) -> Pose2D:
@@ -48,3 +50,32 @@ def interpolate_pose(t: float, t0: float, pose0: Pose2D, t1: float, pose1: Pose2
     a = (t - t0) / (t1 - t0)
     return Pose2D(pose0.x + a * (pose1.x - pose0.x), pose0.y + a * (pose1.y - pose0.y),
                   wrap_angle(pose0.yaw + a * wrap_angle(pose1.yaw - pose0.yaw)))
+
+
+def pose_on_track(t: float, times: Sequence[float], poses: Sequence[Pose2D], *,
+                  exact_within: float = 1e-6) -> Pose2D:
+    """The pose at time ``t`` on a track of stamped poses (``times`` ascending, seconds), by
+    :func:`interpolate_pose` between the two samples around ``t``.
+
+    A sample within ``exact_within`` seconds of ``t`` is returned as it is (so a pose recorded
+    at a scan's beam comes back bit for bit); before the first or after the last sample the
+    track holds its end pose (no extrapolation).
+
+    Raises
+    ------
+    ValueError
+        If the track is empty, or ``times`` and ``poses`` differ in length.
+    """
+    if len(times) != len(poses):
+        raise ValueError(f"{len(times)} times and {len(poses)} poses")
+    if not len(times):
+        raise ValueError("an empty track has no pose")
+    i = bisect.bisect_left(times, t)
+    for k in (i - 1, i):
+        if 0 <= k < len(times) and abs(times[k] - t) < exact_within:
+            return poses[k]
+    if i == 0:
+        return poses[0]
+    if i >= len(times):
+        return poses[-1]
+    return interpolate_pose(t, times[i - 1], poses[i - 1], times[i], poses[i])
