@@ -357,8 +357,8 @@ class MotorConfig(_Section):
         computes them (radians) for any configuration.
     ang_max, ang_min : float
         Sweep limits, **degrees** [90, −90], used **in mode SET only** (ignored in the other
-        modes). The span is at most 360°. Limits both within ±2 draw a :class:`UnitWarning`:
-        they are probably radians.
+        modes). The span is at most 360°. A limit within ±2 (other than 0) draws a
+        :class:`UnitWarning`: it is probably radians.
     turn_time : float
         Seconds per output turn at the profile velocity [6.67, the dissertation's].
     acceleration : float
@@ -384,12 +384,12 @@ class MotorConfig(_Section):
         for key in ("ang_min", "ang_max"):
             if abs(getattr(self, key)) > 360.0:
                 _fail(self.SECTION, key, getattr(self, key), "must lie within ±360°")
-        if max(abs(self.ang_min), abs(self.ang_max)) < 2.0:
-            used = "" if self.mode == "SET" else f" (used in mode SET only; mode is {self.mode})"
-            unit_warning(f"motor.ang_min = {self.ang_min!r}, motor.ang_max = {self.ang_max!r}: "
-                         f"these are degrees; they look like radians ({self.ang_min!r} rad = "
-                         f"{math.degrees(self.ang_min):.1f}°, {self.ang_max!r} rad = "
-                         f"{math.degrees(self.ang_max):.1f}°){used}", stacklevel=4)
+        used = "" if self.mode == "SET" else f" (used in mode SET only; mode is {self.mode})"
+        for key in ("ang_max", "ang_min"):
+            v = getattr(self, key)
+            if 0.0 < abs(v) < 2.0:
+                unit_warning(f"motor.{key} = {v!r}: degrees are expected; it looks like radians "
+                             f"({v!r} rad = {math.degrees(v):.1f}°){used}", stacklevel=4)
 
 
 @dataclass(frozen=True)
