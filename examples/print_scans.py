@@ -4,7 +4,7 @@
     python examples/print_scans.py socket://192.168.0.10:10940
     python examples/print_scans.py --emulate
 
-Needs ``pip install 'baywindow[hw]'``.
+Needs ``pip install "baywindow[hw]"``.
 """
 
 from __future__ import annotations
@@ -14,14 +14,16 @@ import contextlib
 
 import numpy as np
 
+from baywindow.cli import HelpFormatter
 from baywindow.hw.hokuyo import Hokuyo, HokuyoError
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()),
+                                 formatter_class=HelpFormatter)
     ap.add_argument("url", nargs="?", help="pyserial URL or device of the sensor")
     ap.add_argument("--emulate", action="store_true", help="talk to the built-in emulator")
-    ap.add_argument("--count", type=int, default=10, help="scans to print [10]")
+    ap.add_argument("--count", type=int, default=10, help="scans to print")
     args = ap.parse_args()
     with contextlib.ExitStack() as stack:
         url = args.url

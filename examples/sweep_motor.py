@@ -5,7 +5,7 @@ angle, or do it against the virtual EPOS2 with --emulate.
     python examples/sweep_motor.py --emulate
 
 The EPOS2's USB port speaks maxon's protocol, not CANopen: use a CAN adapter. Needs
-``pip install 'baywindow[hw]'``.
+``pip install "baywindow[hw]"``.
 """
 
 from __future__ import annotations
@@ -17,17 +17,19 @@ import time
 import canopen
 
 from baywindow import Config
+from baywindow.cli import HelpFormatter
 from baywindow.hw.epos2 import Epos2, Epos2Error
 from baywindow.live import SweepController
 from baywindow.motion.sweep import sweep_limits
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--can", help="python-can INTERFACE:CHANNEL")
-    ap.add_argument("--node-id", type=int, default=1)
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()),
+                                 formatter_class=HelpFormatter)
+    ap.add_argument("--can", help="python-can INTERFACE:CHANNEL of the EPOS2 (socketcan:can0)")
+    ap.add_argument("--node-id", type=int, default=1, help="the EPOS2's CANopen node id")
     ap.add_argument("--config", help="YAML configuration (mode and limits)")
-    ap.add_argument("--seconds", type=float, default=10.0, help="how long to sweep [10]")
+    ap.add_argument("--seconds", type=float, default=10.0, help="how long to sweep, seconds")
     ap.add_argument("--emulate", action="store_true", help="against the virtual EPOS2")
     args = ap.parse_args()
     config = Config.from_yaml(args.config) if args.config else Config()

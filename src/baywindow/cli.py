@@ -60,19 +60,20 @@ class CliError(Exception):
 
 
 def _kernels_cached() -> bool:
-    """Whether numba's cache holds the main kernels (else the first scan compiles them)."""
+    """Whether numba's cache holds kernels of the scan conversion and of both map modules
+    (a run that has mapped once compiled them), so that the first scan will not compile."""
     try:
         from numba.core.registry import CPUDispatcher
 
-        from . import mapper, scan
+        from . import scan
         from .grids import _bay_kernels, _kernels
 
-        for mod in (_bay_kernels, _kernels, scan, mapper):
-            for obj in vars(mod).values():
-                if isinstance(obj, CPUDispatcher) and obj._cache is not None:
-                    index = getattr(getattr(obj._cache, "_cache_file", None), "_index_path", None)
-                    if index is not None and not Path(index).exists():
-                        return False
+        for mod in (scan, _bay_kernels, _kernels):
+            indexes = [getattr(getattr(obj._cache, "_cache_file", None), "_index_path", None)
+                       for obj in vars(mod).values()
+                       if isinstance(obj, CPUDispatcher) and obj._cache is not None]
+            if not any(i is not None and Path(i).exists() for i in indexes):
+                return False
         return True
     except Exception:  # numba's cache layout is not public: say nothing rather than fail
         return True
@@ -443,8 +444,9 @@ def _config(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Keeps the descriptions' line breaks and shows every option's default."""
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the descriptions' line breaks and shows every option's default (leaving out the
+    defaults that say nothing: none, false, empty); for the examples' scripts too."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
@@ -463,7 +465,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="baywindow", formatter_class=_Formatter,
+    parser = _Parser(prog="baywindow", formatter_class=HelpFormatter,
                      description="Sliding bay window 3D mapping for rotating 2D LIDARs: in the "
                                  "simulator, from ROS bags, or live.",
                      epilog="Run 'baywindow VERB --help' for a verb's options. Start with "
@@ -474,7 +476,7 @@ def _parser() -> argparse.ArgumentParser:
 
     def verb(name: str, text: str, description: str = "") -> argparse.ArgumentParser:
         return sub.add_parser(name, help=text, description=description or text[0].upper()
-                              + text[1:] + ".", formatter_class=_Formatter)
+                              + text[1:] + ".", formatter_class=HelpFormatter)
 
     p = verb("demo", "run the dissertation's experiments in the simulator, scored against "
              "ground truth")
