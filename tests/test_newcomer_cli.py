@@ -239,3 +239,30 @@ def test_the_kernel_cache_check_sees_compiled_kernels(tmp_path, monkeypatch):
             monkeypatch.setattr(obj._cache._cache_file, "_index_path",
                                 str(tmp_path / "none.nbi"))
     assert not cli._kernels_cached()
+
+
+def test_bench_runs_without_the_source_trees_reference(monkeypatch, capsys):
+    from baywindow import bench
+
+    monkeypatch.setattr(bench, "load_reference", lambda: None)  # as outside a clone
+    assert bench.main(quick=True) == 0
+    out, err = capsys.readouterr()
+    assert "| insert, one 682-point scan | 10 cm |" in out
+    note = [ln for ln in err.splitlines() if "numpy" in ln]
+    assert len(note) == 1 and "clone" in note[0] and "need" not in note[0]
+
+
+def test_writers_name_a_missing_folder_not_a_temporary_file(tmp_path):
+    import numpy as np
+
+    from baywindow.io import write_map_server, write_pcd, write_ply
+
+    pts, vals = np.zeros((2, 3)), np.zeros(2)
+    for write, target in ((write_pcd, "a.pcd"), (write_ply, "a.ply")):
+        with pytest.raises(FileNotFoundError) as err:
+            write(tmp_path / "missing" / target, pts, vals)
+        assert ".tmp" not in str(err.value) and "missing does not exist" in str(err.value)
+    with pytest.raises(FileNotFoundError) as err:
+        write_map_server(np.zeros((3, 3), np.int8), 0.1, (0.0, 0.0), tmp_path / "missing" / "m")
+    assert ".tmp" not in str(err.value) and "missing does not exist" in str(err.value)
+    assert not (tmp_path / "missing").exists()

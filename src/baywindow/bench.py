@@ -1,7 +1,9 @@
-"""``baywindow bench``: a quick run (under a minute) of the headline measurements in one table.
+"""``baywindow bench``: a quick run (a few seconds, plus the kernels' first compilation) of the
+headline measurements in one table.
 
 Operation, resolution, time per call, points (or cells) per second, speed-up over the plain-numpy
-reference (``tests/reference.py``, found when run from a clone), ratio against OctoMap
+reference (``tests/reference.py`` of the source tree: measured when run in a clone, left out
+with a one-line note otherwise), ratio against OctoMap
 (``octomap-python``, the ``bench`` extra) and memory beside the dissertation's tables 4 and 5,
 and the machine it ran on. The asv suite in ``benchmarks/asv_bench`` measures the same
 operations more carefully; timings are never asserted in tests.
@@ -328,6 +330,8 @@ def main(quick: bool = True) -> int:
     print(f"machine: {machine()}")
     print(table(rows))
     if load_reference() is None:
-        print("(speed-ups over numpy need tests/reference.py: run from a clone)", file=sys.stderr)
+        print("(no speed-ups over numpy: the numpy reference is part of the source tree's "
+              "tests, not of the installed package; run baywindow bench in a clone for them)",
+              file=sys.stderr)
     print(f"\n{time.perf_counter() - t0:.0f} s in all, compilation included")
     return 0

@@ -51,6 +51,8 @@ def _check(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _atomic(path: Path, data: bytes) -> Path:
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(data)
     os.replace(tmp, path)

@@ -1,6 +1,6 @@
 """Sweep patterns of the motor, and the profile-position motion that follows them.
 
-One source of motor targets for the simulator and the real motor alike (DESIGN §6): the sweep
+One source of motor targets for the simulator and the real motor alike: the sweep
 always goes back and forth between two limits (the cables must not wind up), computed from the
 local map's parameters:
 
