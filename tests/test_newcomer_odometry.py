@@ -52,8 +52,9 @@ def test_run_emulate_with_udp_odometry_maps_a_5_m_drive_like_the_simulator(tmp_p
     port = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "baywindow.cli", "run", "--emulate", "--odometry",
-         f"udp://127.0.0.1:{port}?wait=5", "--duration", str(DURATION), "--integrate-every", "0",
-         "--no-progress", "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         f"udp://127.0.0.1:{port}?wait=5", "--duration", str(DURATION),
+         "--integrate-every", "0", "--no-progress", "--out", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     err_lines = []
     for line in proc.stderr:  # the sender starts once `run` listens
         err_lines.append(line)

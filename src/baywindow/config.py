@@ -291,9 +291,9 @@ class GlobalMapConfig(_Section):
         ``integrate_every`` itself. **On a moving robot** this decides how much floor is
         cleared: the local map only holds what lies in front of the robot now, so floor seen
         between two integrations that has left the window by the next one never reaches the
-        global map. The issue that added this key measured, at 0.5 m/s, 51 % of the floor
-        free with 0.5 s and 80 % with 0: use 0 (or about 0.1) on a robot that drives, keep
-        0.5 on a standing one (it loses nothing and integrates less often).
+        global map. Driving 5 m at 0.5 m/s through the simulated closed room, 0.5 s leaves
+        332 cells free, 0.1 s and 0 leave 470 (with about the same obstacles): use 0 (or about 0.1)
+        on a robot that drives; 0.5 loses nothing on a standing one.
     """
 
     SECTION: ClassVar[str] = "global_map"
