@@ -366,9 +366,10 @@ def _run(args: argparse.Namespace) -> int:
             raise CliError(str(exc)) from None
         print(f"baywindow: odometry: listening on {odometry.url} ({odometry.clock} clock)",
               file=sys.stderr, flush=True)
-    else:
-        print("baywindow: no --odometry: the robot is taken as standing still",
-              file=sys.stderr)
+    import logging
+
+    for name in ("canopen", "can"):  # their warnings would be a second line; the error says it
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     rig = network = None
     url, node_id = args.hokuyo, args.node_id
     interface, _, channel = (args.can or "virtual:").partition(":")
@@ -385,8 +386,8 @@ def _run(args: argparse.Namespace) -> int:
             network.connect(interface=interface, channel=channel)
         except Exception as exc:
             raise CliError(f"CAN bus {interface}:{channel}: cannot open it: {exc}",
-                           "is the adapter plugged in and the interface up? "
-                           "(ip link set can0 up type can bitrate 1000000)") from None
+                           "is the adapter plugged in and the interface up? e.g. ip link set "
+                           "can0 up type can bitrate 1000000") from None
         lo, hi = (math.degrees(v) for v in sweep_limits(config))
         motor = Epos2(network, node_id, limits_deg=(lo, hi), turn_time=config.motor.turn_time,
                       acceleration_deg=config.motor.acceleration)
@@ -413,8 +414,8 @@ def _run(args: argparse.Namespace) -> int:
         if odometry is not None:
             odometry.close()
     written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
-    if odometry is not None:
-        print(odometry.summary())
+    print(odometry.summary() if odometry is not None
+          else "odometry: none (no --odometry): the robot was taken as standing still")
     print(f"{stats.scans} scans, {stats.targets} motor targets, {mapper.points} points; "
           f"wrote {len(written)} files to {out}/")
     return 0
