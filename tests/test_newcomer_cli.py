@@ -270,3 +270,26 @@ def test_writers_name_a_missing_folder_not_a_temporary_file(tmp_path):
         write_map_server(np.zeros((3, 3), np.int8), 0.1, (0.0, 0.0), tmp_path / "missing" / "m")
     assert ".tmp" not in str(err.value) and "missing does not exist" in str(err.value)
     assert not (tmp_path / "missing").exists()
+
+
+def test_help_and_docstrings_cite_nothing_a_user_cannot_see():
+    """Item 10 for the command and the modules a newcomer reads first: no DESIGN.md, no
+    "the … issue"."""
+    import inspect
+    import re
+
+    from baywindow import bench, cli, config, live, motion, scan
+    from baywindow.io import bag
+    from baywindow.motion import sweep
+
+    parser = cli._parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    texts = [parser.format_help()] + [p.format_help() for p in sub.choices.values()]
+    for mod in (bench, cli, config, live, motion, scan, bag, sweep):
+        texts.append(mod.__doc__ or "")
+        for _, obj in inspect.getmembers(mod, lambda o: inspect.isclass(o)
+                                         or inspect.isfunction(o)):
+            if getattr(obj, "__module__", "") == mod.__name__:
+                texts.append(inspect.getdoc(obj) or "")
+    cited = [t for t in texts if re.search(r"DESIGN|\bthe [\w ]*issue\b", t)]
+    assert cited == []
