@@ -56,6 +56,7 @@ def test_motor_angle_is_interpolated_per_beam():
     assert np.allclose(per_beam, pts)
 
 
+@pytest.mark.filterwarnings("ignore::baywindow.UnitWarning")  # all beyond range_max: on purpose
 @given(arrays(np.float64, st.integers(1, 800),
               elements=st.one_of(st.floats(0, 6), st.just(np.nan), st.just(np.inf))),
        st.floats(-3, 3), st.floats(-3, 3), st.booleans())
