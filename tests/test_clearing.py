@@ -225,3 +225,10 @@ def test_the_office_maps_safer_with_fan_clearing_than_with_the_windows_field_of_
     # the short run ends with person A just gone from where it stood: its cells are the most
     # of either map's false-occupied ones
     assert rays["false_occupied"] <= old["false_occupied"] + 0.02
+
+
+def test_the_office_robot_file_is_the_office_scenarios_configuration():
+    from pathlib import Path as P
+
+    path = P(__file__).resolve().parents[1] / "examples" / "config" / "office_robot.yaml"
+    assert Config.from_yaml(path) == office_robot_config()

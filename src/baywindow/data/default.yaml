@@ -40,6 +40,10 @@ global_map:
   base_height: 0.0          # metres: height of base_link above the floor
   integrate_every: 0.5      # seconds between two folds of the local map into the global map;
                             # a MOVING robot clears much more floor with 0 (every scan)
+  drop_threshold: 0.1       # metres: a floor this far below the floor's plane is a drop (occupied)
+  obstacle_memory: 5.0      # seconds without a hit before a ray may clear an obstacle's cell
+  clearing: rays            # free space from each scan's vertical fan; "window": the bay
+                            # window's field of view (horizontal mountings always use it)
 
 # The sweep motor. Angles in DEGREES, as in the dissertation's file.
 # The sweep range follows the mode and the local map, not ang_min/ang_max:

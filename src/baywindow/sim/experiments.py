@@ -197,9 +197,6 @@ OFFICE_TARGETS = {"false_free": ("<=", 0.005), "free_recall": (">=", 0.90),
 #: Seconds of the office's short run (the tests'): past the desks, the step, the pole and the
 #: first person.
 OFFICE_QUICK = 20.0
-#: The office runs integrate after every scan (a driving robot's hits then protect their
-#: neighbours from the next scans' clearing at once), seconds.
-OFFICE_INTEGRATE_EVERY = 0.0
 #: Odometry drift of the office's drift runs: 1 % per metre, 1° per radian (1σ).
 OFFICE_DRIFT = (0.01, math.radians(1.0))
 
@@ -207,12 +204,13 @@ OFFICE_DRIFT = (0.01, math.radians(1.0))
 def office_robot_config(**sections: dict[str, Any]) -> Config:
     """A realistic robot: base_link 10 cm above the floor (the wheel axles), the URG 35 cm above
     base_link (45 cm above the floor), sweeping the dissertation's V_WINDOW at its 6.67 s per
-    turn; 10 cm local map, the global map at 10 cm (``sections`` override any key). This is
-    ``examples/config/office_robot.yaml``."""
+    turn; 10 cm local map, the global map at 10 cm, integrated after every scan (a driving
+    robot); ``sections`` override any key. This is ``examples/config/office_robot.yaml``."""
     base = Config().to_dict()
     base["sensor"]["mount_z"] = 0.35
     base["global_map"]["base_height"] = 0.10
     base["global_map"]["map_resolution"] = 0.1
+    base["global_map"]["integrate_every"] = 0.0
     for name, values in sections.items():
         base[name].update(values)
     return Config.from_dict(base)
@@ -433,7 +431,7 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     gcfg = cfg.global_map
     sim = Simulation(world.scene, cfg, world.path, sensor=URG04LX(noise=setting.noise),
                      odometry_noise=setting.odometry_noise, seed=seed)
-    mapper = Mapper(cfg, integrate_every=OFFICE_INTEGRATE_EVERY)
+    mapper = Mapper(cfg)
     tree = None
     if octomap:
         try:
