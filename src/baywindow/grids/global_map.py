@@ -202,12 +202,14 @@ class GlobalElevationMap:
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
         ``clearing: window`` first the field of view is cleared on the floor grid — per pane,
         the polygon through the robot's position and, column by column, the reach of that
-        column: its nearest obstacle, or else its farthest floor reading (with the window's ``floor_reach``, when the window was made
-        with ``floor_max_z = obstacle_threshold − base_height``); between two columns the
-        polygon crosses at the nearer reach, and it returns to the robot across empty columns
-        (see :func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Cells whose centre
-        lies inside become observed-free. With ``clearing: rays`` (the default) free space
-        comes from :meth:`clear_scan`, per scan, instead.
+        column: its nearest obstacle, or else its farthest floor reading (with the window's
+        ``floor_reach``, when the window was made with ``floor_max_z = obstacle_threshold −
+        base_height``); between two columns the polygon crosses at the nearer reach, and it
+        returns to the robot across empty columns (see
+        :func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Cells whose centre lies
+        inside become observed-free. With ``clearing: rays`` (the default) free space comes
+        from :meth:`clear_scan`, per scan, instead, and a floor reading goes only to a cell
+        already known (it shows the floor at one spot, not that nothing stands over it).
         Then every filled cell (readings and the derived values of the motion compensation)
         becomes a point in ``map``: below ``ceiling_threshold`` it goes to
         the floor grid (value = height, the largest wins), otherwise to the ceiling grid
