@@ -121,6 +121,17 @@ def _load_config(path: str | None) -> Config:
     return Config.from_yaml(path) if path else Config()
 
 
+def _positive_int(text: str) -> int:
+    """An argparse type: a whole number ≥ 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be 1 or more")
+    return value
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
 
@@ -148,6 +159,48 @@ def _table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
+NAV_COLUMNS = ("false_free", "free_recall", "occupancy_iou", "false_occupied",
+               "unknown_fraction", "ghost_fraction")
+
+
+def _nav_table(records: list[dict]) -> str:
+    """The office runs' navigation figures: per setting the mean and, over several seeds, the
+    range, baywindow's beside OctoMap's on the same scans where OctoMap was installed."""
+    import math
+
+    def cell(values: list) -> str:
+        vals = [v for v in values if v is not None and not (isinstance(v, float)
+                                                            and math.isnan(v))]
+        if not vals:
+            return "–"
+        mean = sum(vals) / len(vals)
+        if len(vals) == 1:
+            return f"{mean:.4f}"
+        return f"{mean:.4f} ({min(vals):.4f}–{max(vals):.4f})"
+
+    settings: dict[str, list[dict]] = {}
+    for r in records:
+        settings.setdefault(r["setting"], []).append(r)
+    has_octo = any("octomap_false_free" in r for r in records)
+    head = ["setting", "seeds", "map", *NAV_COLUMNS, "targets"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, rs in settings.items():
+        met = {k: [r["targets"][k]["met"] for r in rs
+                   if k in r["targets"] and r["targets"][k]["met"] is not None]
+               for k in rs[0]["targets"]}
+        verdict = ", ".join(f"{k} {rs[0]['targets'][k]['op']} {rs[0]['targets'][k]['value']:g}:"
+                            + (f" {sum(bool(m) for m in v)}/{len(v)} met" if v else " n/a")
+                            for k, v in met.items()) or "–"
+        lines.append(f"| {name} | {len(rs)} | baywindow | "
+                     + " | ".join(cell([r.get(c) for r in rs]) for c in NAV_COLUMNS)
+                     + f" | {verdict} |")
+        if has_octo:
+            lines.append(f"| {name} | {len(rs)} | OctoMap | "
+                         + " | ".join(cell([r.get(f"octomap_{c}") for r in rs])
+                                      for c in NAV_COLUMNS) + " | – |")
+    return "\n".join(lines)
+
+
 def _demo(args: argparse.Namespace) -> int:
     from .sim.experiments import SCENARIOS, run_setting, scenario_settings
 
@@ -164,21 +217,31 @@ def _demo(args: argparse.Namespace) -> int:
     _compile_note()
     for name in names:
         for setting in scenario_settings(name, quick=args.quick):
-            folder = out / name / _slug(setting.name)
-            folder.mkdir(parents=True, exist_ok=True)
-            total = int(round((setting.duration or 0.0) / 0.1))
-            bar = _Progress(total, f"{name}: {setting.name}", args.no_progress)
-            try:
-                result = run_setting(setting, progress=bar)
-            finally:
-                bar.close()
-            rec = result.record()
-            records.append(rec)
-            _write_outputs(result.mapper, folder, f"{name}: {setting.name}",
-                           truth=result.truth_occupancy)
-            (folder / "metrics.json").write_text(json.dumps(rec, indent=2))
+            seeds = range(args.seeds) if name == "office" else (0,)
+            for seed in seeds:
+                folder = out / name / _slug(setting.name)
+                if name == "office":
+                    folder = folder / f"seed-{seed}"
+                folder.mkdir(parents=True, exist_ok=True)
+                total = int(round((setting.duration or 0.0) / 0.1))
+                label = f"{name}: {setting.name}" + (f", seed {seed}" if name == "office"
+                                                      else "")
+                bar = _Progress(total, label, args.no_progress)
+                try:
+                    result = run_setting(setting, progress=bar, seed=seed)
+                finally:
+                    bar.close()
+                rec = result.record()
+                records.append(rec)
+                _write_outputs(result.mapper, folder, label, truth=result.truth_occupancy)
+                (folder / "metrics.json").write_text(json.dumps(rec, indent=2))
     metrics_path.write_text(json.dumps(records, indent=2))
-    print(_table(records))
+    chapter5 = [r for r in records if r["scenario"] != "office"]
+    office = [r for r in records if r["scenario"] == "office"]
+    if chapter5:
+        print(_table(chapter5))
+    if office:
+        print(("\n" if chapter5 else "") + _nav_table(office))
     print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml, map files, point clouds and "
           f"metrics.json per setting) in "
           f"{time.perf_counter() - t_all:.1f} s")
@@ -483,9 +546,13 @@ def _parser() -> argparse.ArgumentParser:
              "ground truth")
     p.add_argument("scenario", nargs="*",
                    help="reconstruction (default), ceiling, rotation, navigation, hwindow, "
-                        "omni, or all")
+                        "omni, office (a realistic robot driving through an office, scored "
+                        "for navigation beside OctoMap), or all")
     p.add_argument("--out", default="out", help="output folder (created if missing)")
     p.add_argument("--quick", action="store_true", help="shorter runs")
+    p.add_argument("--seeds", type=_positive_int, default=1,
+                   help="office scenario: run seeds 0 … N−1 (scene offsets, noise) "
+                        "(default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_demo)
     p = verb("record", "record a simulated run into a ROS bag")
