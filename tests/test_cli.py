@@ -41,8 +41,9 @@ def test_demo_rejects_an_unknown_scenario(capsys, tmp_path):
 
 def test_sequential_cloud_maps_the_room():
     """The synthetic room seen by a swept scanner: the crate in front of the robot
-    (x 3.0–3.6, y 0.3–0.9, 0.8 m high) is occupied, the way to it free."""
-    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
+    (x 3.0–3.6, y 0.3–0.9, 0.8 m high) is occupied, the way to it free (the window's field of
+    view: a cloud without its scans cannot clear by the fans' rays)."""
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}, "global_map": {"clearing": "window"}})
     bay = SlidingBayWindowMap(cfg.local_map)
     bay.insert(sequential_cloud(100_000, cfg, noise=0.0))
     g = GlobalElevationMap(cfg.global_map)
