@@ -288,6 +288,27 @@ def run(quick: bool = True) -> list[Row]:
     return rows
 
 
+def navigation_table(seed: int = 0) -> str:
+    """The office run of ``seed`` at 10 cm (perfect odometry): what a planner gets wrong,
+    baywindow beside OctoMap's per-scan ``insertPointCloud`` on the same scans, projected as
+    octomap_server does (:func:`baywindow.sim.experiments.run_office`)."""
+    from .sim.experiments import run_office, scenario_settings
+
+    setting = next(s for s in scenario_settings("office") if s.name == "10 cm")
+    m = run_office(setting, seed=seed).metrics
+    keys = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
+            "ghost_fraction")
+    lines = [f"navigation, office loop of seed {seed} at 10 cm (the same scans)",
+             "| map | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
+    lines.append("| baywindow | " + " | ".join(f"{m[k]:.4f}" for k in keys) + " |")
+    if "octomap_false_free" in m:
+        lines.append("| OctoMap | " + " | ".join(f"{m['octomap_' + k]:.4f}" for k in keys)
+                     + " |")
+    else:
+        lines.append("| OctoMap | skipped: pip install 'baywindow[bench]' (octomap-python) |")
+    return "\n".join(lines)
+
+
 def _fmt_time(t: float | None) -> str:
     if t is None:
         return ""
@@ -329,6 +350,8 @@ def main(quick: bool = True) -> int:
     rows = run(quick)
     print(f"machine: {machine()}")
     print(table(rows))
+    if not quick:
+        print("\n" + navigation_table())
     if load_reference() is None:
         print("(no speed-ups over numpy: the numpy reference is part of the source tree's "
               "tests, not of the installed package; run baywindow bench in a clone for them)",
