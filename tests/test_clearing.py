@@ -34,7 +34,7 @@ def _clear(g, pts, az=0.0, oy=0.0, stamp=100):
     return K.fan_clear(pts, len(pts), 0.0, oy, SENSOR_Z, math.cos(az), math.sin(az), g.floor_mm,
                        g.stamp, g.x0, g.y0, g.resolution, g.config.obstacle_threshold,
                        g.config.ceiling_threshold, g.config.drop_threshold,
-                       1.5 * g.resolution, np.uint16(stamp), math.radians(360 / 1024),
+                       g.resolution, np.uint16(stamp), math.radians(360 / 1024),
                        np.uint16(50))
 
 
@@ -46,13 +46,13 @@ def _row_states(g, y=0.0, xs=_XS):
     return {round(float(x), 2): int(occ[g.cell_of(float(x), y)]) for x in xs}
 
 
-def test_floor_beams_clear_their_ray_to_a_cell_and_a_half_before_the_hit():
+def test_floor_beams_clear_their_ray_to_a_cell_before_the_hit():
     g = _gmap()
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05)))
     states = _row_states(g)
-    # the farthest floor hit is 3.95 m: cleared out to 3.95 − 0.15 = 3.80 m (cell centres
+    # the farthest floor hit is 3.97 m: cleared out to 3.97 − 0.1 = 3.87 m (cell centres
     # sampled within ±2.5 cm), nothing beyond
-    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.75), states
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.8), states
     assert all(states[x] == -1 for x in states if x >= 3.9), states
     # off the ray: untouched
     assert g.occupancy()[g.cell_of(2.0, 0.3)] == -1
@@ -65,14 +65,14 @@ def test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pas
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05), hits=[(2.0, 0.45), (2.0, 0.44)]))
     states = _row_states(g)
     assert all(states[x] == 0 for x in states if 0.1 <= x <= 1.8), states
-    assert all(states[x] == -1 for x in states if x >= 1.9), states
+    assert all(states[x] == -1 for x in states if x >= 1.95), states
 
 
 def test_a_hit_above_the_band_or_a_floor_level_hit_shadows_nothing():
     g = _gmap()  # ceiling_threshold 1.0, obstacle_threshold 0.1
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05), hits=[(2.0, 1.6), (2.5, 0.05)]))
     states = _row_states(g)
-    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.75), states
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.8), states
 
 
 def test_a_drop_shadows_from_where_its_beam_went_under_the_floor():
@@ -232,3 +232,19 @@ def test_the_office_robot_file_is_the_office_scenarios_configuration():
 
     path = P(__file__).resolve().parents[1] / "examples" / "config" / "office_robot.yaml"
     assert Config.from_yaml(path) == office_robot_config()
+
+
+def test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle():
+    g = _gmap()
+    r, c = g.cell_of(2.0, 0.0)
+    g.floor_mm[r, c - 1] = g.floor_mm[r, c + 1] = 0          # free either side of (r, c)
+    g.floor_mm[r + 3, c - 1] = g.floor_mm[r + 3, c + 2] = 0  # a gap of two cells
+    g.floor_mm[r - 3, c - 1] = g.floor_mm[r - 3, c + 1] = 0
+    g.floor_mm[r - 4, c + 1] = 400                           # an obstacle by that gap
+    occ = g.occupancy()
+    assert occ[r, c] == 0
+    assert occ[r + 3, c] == -1 and occ[r + 3, c + 1] == -1
+    assert occ[r - 3, c] == -1
+    window = _gmap(clearing="window")
+    window.floor_mm[r, c - 1] = window.floor_mm[r, c + 1] = 0
+    assert window.occupancy()[r, c] == -1

@@ -21,6 +21,22 @@ FREE = np.int8(0)
 OCCUPIED = np.int8(100)
 
 
+def _bridge_combs(occ: np.ndarray) -> None:
+    """In place: every unknown cell of ``occ`` whose two opposite neighbours (left and right,
+    below and above, or either diagonal pair) are free, and whose 3 × 3 block holds no occupied
+    cell, becomes free. One pass: a gap of two cells stays unknown."""
+    free = np.pad(occ == FREE, 1)
+    pad_obst = np.pad(occ == OCCUPIED, 1)
+    rows, cols = occ.shape
+    near = np.zeros(occ.shape, dtype=bool)
+    for dr in range(3):
+        for dc in range(3):
+            near |= pad_obst[dr:dr + rows, dc:dc + cols]
+    between = ((free[1:-1, :-2] & free[1:-1, 2:]) | (free[:-2, 1:-1] & free[2:, 1:-1])
+               | (free[:-2, :-2] & free[2:, 2:]) | (free[:-2, 2:] & free[2:, :-2]))
+    occ[(occ == UNKNOWN) & between & ~near] = FREE
+
+
 class GlobalElevationMap:
     """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1, DESIGN §5).
 
@@ -123,13 +139,18 @@ class GlobalElevationMap:
         ndarray, shape (rows, cols), int8
             −1 unknown (never observed), 0 free, 100 occupied (floor height above
             ``obstacle_threshold``, or ``drop_threshold`` or more below the floor: a
-            drop). Row-major with rows along +y, row 0 at ``y0``.
+            drop). Row-major with rows along +y, row 0 at ``y0``. With ``clearing: rays`` an
+            unknown cell between two free ones (opposite neighbours, across or diagonally)
+            with no obstacle or drop in its 3 × 3 block is free: the comb that a sweep's
+            scan planes, 5.4° apart at the dissertation's speed, leave between them.
         """
         f = self.floor_mm
         occ = np.where((f > round(self.config.obstacle_threshold * 1000.0))
                        | (f <= -round(self.config.drop_threshold * 1000.0)),
                        OCCUPIED, FREE).astype(np.int8)
         occ[f == K.UNKNOWN_MM] = UNKNOWN
+        if self.config.clearing == "rays":
+            _bridge_combs(occ)
         return occ
 
     def clear_scan(self, points_base: np.ndarray, pose: Pose2D, sensor_xyz: object,
@@ -139,8 +160,8 @@ class GlobalElevationMap:
 
         Within the scan plane, a cell at horizontal distance ``d`` from the sensor is free when
         the beams show the whole obstacle band (floor to ``ceiling_threshold``) empty there: the
-        beams that reached the floor clear their rays, each up to 1.5 cells before its hit and
-        never past the plane's first *shadow*, the range (less 1.5 cells) of its nearest hit in
+        beams that reached the floor clear their rays, each up to a cell before its hit and
+        never past the plane's first *shadow*, the range (less a cell) of its nearest hit in
         the band or of its first beam under the floor by more than ``drop_threshold``. The space
         behind an obstacle, under a tabletop or a seat, over a low step, beyond a drop's edge
         is so never cleared by that plane (:func:`~baywindow.grids._kernels.fan_clear`). A ray
@@ -191,7 +212,7 @@ class GlobalElevationMap:
         return K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
                            math.sin(a), self.floor_mm, self.stamp, self.x0, self.y0,
                            self.resolution, cfg.obstacle_threshold, cfg.ceiling_threshold,
-                           cfg.drop_threshold, 1.5 * self.resolution, st, angle_increment,
+                           cfg.drop_threshold, self.resolution, st, angle_increment,
                            np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
 
     # ------------------------------------------------------------------ integration
