@@ -2,21 +2,39 @@
 ``socket://host:10940``, ``loop://``).
 
 Start-up does what the real drivers do: a line feed and a flush (a unit may be streaming or
-holding garbage), ``QT``, the switch to ``SCIP2.0`` (the URG-04LX boots in SCIP 1.1), ``VV``,
-``PP`` and ``II`` into :attr:`Hokuyo.info`, then ``BM`` (status 02, already on, is fine). The scan
-geometry comes from ``PP``, never from constants. Replies are read up to their terminator
-(an empty line), never by ``in_waiting``. Every line's checksum is verified; a scan with a bad
-line, a missing line, garbage or a short read is dropped, counted in :attr:`Hokuyo.stats`, and
-the stream resynchronises on the next reply. A vanished device raises
-:class:`HokuyoDisconnected`; :meth:`Hokuyo.reopen` recovers. No exception but this module's
-escapes.
+holding garbage), ``QT`` with its reply drained, the switch to ``SCIP2.0`` (the URG-04LX boots in
+SCIP 1.1), ``VV``, ``PP`` and ``II`` into :attr:`Hokuyo.info`, then ``BM`` (status 02, already on,
+is fine). The scan geometry comes from ``PP``, never from constants, and is checked before use.
+
+The reader's guarantees (docs/hardware.md):
+
+* **Replies are matched by their full echo.** A command's reply is the one whose echo is the
+  command itself and whose status is not the stream status ``99``; stale stream replies are
+  skipped and counted (``stale``). Leaving :meth:`Hokuyo.scans` sends ``QT`` and drains the
+  scans still in flight up to the ``QT`` reply (``discarded``); a stream left open is stopped by
+  the next command.
+* **Bounded waits.** Every line has a total deadline of ``timeout`` seconds from when its
+  reading began, however many bytes keep arriving; a line longer than ``max_line`` bytes is
+  discarded as garbage. A stream gives up after ten line timeouts in a row.
+* **Timestamps.** The 24-bit millisecond counter is unwrapped and mapped to host time; the
+  mapping is reset by :meth:`Hokuyo.open`/:meth:`Hokuyo.reopen`. A stamp that is not a plausible
+  step forward (more than the host time elapsed since the previous stamp plus 5 s) is a clock
+  jump: the scan gets an estimated stamp, and if the next stamp confirms the new clock, the
+  mapping continues from it (a sensor clock restart); otherwise the old mapping stays (one bad
+  stamp). Counted in ``clock_jumps``.
+* **Books that add up.** In a stream, every scan the sensor sent is delivered (``scans``) or
+  counted in ``dropped`` = ``bad_checksum`` + ``short`` (a damaged reply: bad checksum or
+  characters, cut short, missing lines) + ``lost`` (scans of which nothing usable arrived,
+  inferred from the gap between the stamps of consecutive replies).
+* **Typed errors only.** A vanished device raises :class:`HokuyoDisconnected`
+  (:meth:`Hokuyo.reopen` recovers); no exception but this module's escapes.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -25,6 +43,12 @@ from .scip import ScipError, checksum, decode, decode_block  # checksum, decode:
 
 __all__ = ["Hokuyo", "HokuyoDisconnected", "HokuyoError", "HokuyoProtocolError",
            "HokuyoTimeout", "checksum", "decode"]
+
+#: a stamp more than this beyond the host time elapsed since the previous one is a clock jump
+STAMP_SLACK_MS = 5000
+#: most lines in one reply (a GD/MD of all 1081 steps of any URG is 53 data lines)
+MAX_REPLY_LINES = 200
+_WRAP = 1 << 24
 
 
 class HokuyoError(Exception):
@@ -51,9 +75,19 @@ class Hokuyo:
     url : str
         pyserial URL or device path.
     timeout : float
-        Seconds to wait for a line.
+        Seconds allowed for one line, from when its reading begins [0.5].
     connect : bool
         Open and start the sensor now.
+    max_line : int
+        Longest line accepted, bytes [256]; longer runs are discarded as garbage.
+
+    Attributes
+    ----------
+    stats : dict
+        ``scans`` delivered; ``dropped`` = ``bad_checksum`` + ``short`` + ``lost`` (scans the
+        sensor sent in a stream that were not delivered); ``discarded`` (scans in flight when a
+        stream was stopped); ``garbage`` lines, ``stale`` replies, line ``timeouts``,
+        ``clock_jumps``.
 
     Examples
     --------
@@ -62,33 +96,62 @@ class Hokuyo:
     ...         print(scan.stamp, len(scan))
     """
 
-    def __init__(self, url: str, *, timeout: float = 0.5, connect: bool = True) -> None:
+    def __init__(self, url: str, *, timeout: float = 0.5, connect: bool = True,
+                 max_line: int = 256) -> None:
+        if not (isinstance(timeout, int | float) and math.isfinite(timeout) and timeout > 0):
+            raise ValueError(f"timeout = {timeout!r}: need a positive number of seconds")
         self.url = url
-        self.timeout = timeout
+        self.timeout = float(timeout)
+        self.max_line = int(max_line)
         self._port = None
         self._buf = bytearray()
+        self._skipping = False  # inside an overlong line: discard up to its LF
+        self._pushback: bytes | None = None
         self.info: dict[str, str | int] = {}
-        self.stats = {"scans": 0, "dropped": 0, "bad_checksum": 0, "short": 0, "garbage": 0,
-                      "timeouts": 0}
-        self._wrap = 0
-        self._last_ms: int | None = None
-        self._offset: float | None = None
+        self.stats = {"scans": 0, "dropped": 0, "bad_checksum": 0, "short": 0, "lost": 0,
+                      "discarded": 0, "garbage": 0, "stale": 0, "timeouts": 0,
+                      "clock_jumps": 0}
+        # time sources (tests put them on a virtual clock)
+        self._clock: Callable[[], float] = time.monotonic
+        self._wallclock: Callable[[], float] = time.time
+        self._sleep: Callable[[float], None] = time.sleep
+        self._stream: object | None = None  # the running stream's token
+        self._stream_cmd = b""
+        self._reset_clock()
         if connect:
             self.open()
 
     # ------------------------------------------------------------------ connection
     def open(self) -> None:
-        """Open the port and run the start-up sequence."""
+        """Open the port and run the start-up sequence (the timestamp mapping starts anew)."""
         try:
             import serial
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise HokuyoError("the Hokuyo needs pyserial: pip install 'baywindow[hw]'") from exc
         self._buf = bytearray()
+        self._skipping = False
+        self._pushback = None
+        self._stream = None
+        self._reset_clock()
         try:
             self._port = serial.serial_for_url(self.url, timeout=self.timeout)
-        except (serial.SerialException, OSError, ValueError) as exc:
+        except Exception as exc:  # SerialException, OSError, ValueError: a bad or absent port
             raise HokuyoDisconnected(f"{self.url}: cannot open: {exc}") from None
-        self._startup()
+        try:
+            self._startup()
+        except HokuyoError:
+            self._close_port()
+            raise
+        except Exception as exc:  # a net under the checks: nothing but HokuyoError escapes
+            self._close_port()
+            raise HokuyoProtocolError(f"{self.url}: start-up failed: {exc!r}") from None
+
+    def _close_port(self) -> None:
+        try:
+            self._port.close()
+        except Exception:
+            pass
+        self._port = None
 
     def close(self) -> None:
         """Stop the laser (``QT``) and close the port; safe to call twice."""
@@ -98,11 +161,8 @@ class Hokuyo:
             self._write(b"QT")
         except HokuyoError:
             pass
-        try:
-            self._port.close()
-        except Exception:
-            pass
-        self._port = None
+        self._stream = None
+        self._close_port()
 
     def reopen(self) -> None:
         """Close and open again (after :class:`HokuyoDisconnected`)."""
@@ -117,68 +177,88 @@ class Hokuyo:
 
     # ------------------------------------------------------------------ framing
     def _write(self, cmd: bytes) -> None:
-        import serial
-
+        if self._port is None:
+            raise HokuyoDisconnected(f"{self.url}: not open")
         try:
             self._port.write(cmd + b"\n")
             self._port.flush()
-        except (serial.SerialException, OSError, AttributeError) as exc:
+        except Exception as exc:  # SerialException, OSError, a closed port's AttributeError
             raise HokuyoDisconnected(f"{self.url}: write failed: {exc}") from None
 
-    def _readline(self) -> bytes:
-        """The next line without its LF. Waits for a byte, then takes what else has arrived
-        into a buffer (``in_waiting`` is not trusted: pyserial's ``socket://`` says 0 or 1); a
-        reply ends at its terminator, never at a byte count."""
-        import serial
-
+    def _readline(self, deadline: float | None = None) -> bytes:
+        """The next line without its LF, within ``deadline`` (``timeout`` from now by
+        default) however many bytes arrive; overlong lines are dropped as garbage. Waits for
+        a byte, then takes what else has arrived (``in_waiting`` is not trusted: pyserial's
+        ``socket://`` says 0 or 1)."""
+        if self._pushback is not None:
+            ln, self._pushback = self._pushback, None
+            return ln
+        if deadline is None:
+            deadline = self._clock() + self.timeout
         buf = self._buf
-        deadline = None
         while True:
             k = buf.find(b"\n")
             if k >= 0:
                 ln = bytes(buf[:k])
                 del buf[:k + 1]
+                if self._skipping:  # the tail of an overlong line
+                    self._skipping = False
+                    continue
+                if len(ln) > self.max_line:
+                    self.stats["garbage"] += 1
+                    continue
                 return ln
-            try:
-                chunk = self._port.read(1)  # waits up to the timeout
-                if chunk:  # then take whatever else has arrived, without waiting
-                    self._port.timeout = 0
-                    try:
-                        chunk += self._port.read(65536)
-                    finally:
-                        self._port.timeout = self.timeout
-            except (serial.SerialException, OSError, AttributeError, TypeError) as exc:
-                raise HokuyoDisconnected(f"{self.url}: read failed: {exc}") from None
-            if chunk:
-                buf += chunk
-                deadline = None
-                continue
-            now = time.monotonic()
-            if deadline is None:
-                deadline = now  # read() already waited one timeout
-            if now >= deadline:
+            if len(buf) > self.max_line:
+                if not self._skipping:
+                    self.stats["garbage"] += 1
+                buf.clear()
+                self._skipping = True
+            remaining = deadline - self._clock()
+            if remaining <= 0:
                 self.stats["timeouts"] += 1
                 raise HokuyoTimeout(f"{self.url}: no complete line within {self.timeout} s "
                                     f"(got {bytes(buf[:20])!r})")
+            port = self._port
+            if port is None:
+                raise HokuyoDisconnected(f"{self.url}: not open")
+            try:
+                port.timeout = remaining
+                chunk = port.read(1)  # waits up to the remaining time
+                if chunk:  # then take whatever else has arrived, without waiting
+                    port.timeout = 0
+                    chunk += port.read(4096)
+            except Exception as exc:  # SerialException, OSError, TypeError of a closed port
+                raise HokuyoDisconnected(f"{self.url}: read failed: {exc}") from None
+            if chunk:
+                buf += chunk
 
-    def _read_reply(self, echo_prefix: bytes) -> tuple[bytes, bytes, list[bytes]]:
-        """Read one reply whose echo starts with ``echo_prefix``: ``(echo, status, lines)``.
-        Lines before the echo are garbage and are skipped (and counted)."""
+    def _read_reply(self, match: Callable[[bytes], bool],
+                    deadline: float) -> tuple[bytes, list[bytes], str]:
+        """Read one reply whose echo satisfies ``match``: ``(echo, lines, how)``, where
+        ``lines[0]`` is the status and ``how`` is ``"ok"`` (ended by its empty line),
+        ``"cut"`` (another echo or too many lines came first) or ``"timeout"`` (a line timed
+        out after the echo). Lines before the echo are garbage (counted); the echo must come
+        by ``deadline``."""
         while True:
-            ln = self._readline()
-            if ln.startswith(echo_prefix):
-                echo = ln
+            ln = self._readline(deadline)
+            if match(ln):
                 break
             if ln:
                 self.stats["garbage"] += 1
-        status = self._readline()
-        lines = []
+        echo, lines = ln, []
         while True:
-            ln = self._readline()
+            try:
+                ln = self._readline()
+            except HokuyoTimeout:
+                return echo, lines, "timeout"
             if not ln:
-                break
+                return echo, lines, "ok"
+            if match(ln):
+                self._pushback = ln
+                return echo, lines, "cut"
             lines.append(ln)
-        return echo, status, lines
+            if len(lines) > MAX_REPLY_LINES:
+                return echo, lines, "cut"
 
     @staticmethod
     def _status(status: bytes) -> bytes:
@@ -189,59 +269,121 @@ class Hokuyo:
         return status[:2]
 
     def _command(self, cmd: bytes, ok: tuple[bytes, ...] = (b"00",)) -> list[bytes]:
+        """Send ``cmd`` and return its reply's data lines. The reply is the one whose echo is
+        ``cmd`` exactly and whose status is not ``99`` (a stale stream reply)."""
+        self._stop_stream()
         self._write(cmd)
-        try:
-            _, status, lines = self._read_reply(cmd[:2])
-            st = self._status(status)
-        except ScipError as exc:
-            raise HokuyoProtocolError(f"{self.url}: {cmd.decode()}: {exc}") from None
+        t_end = self._clock() + max(4 * self.timeout, 2.0)
+        while True:
+            deadline = min(self._clock() + self.timeout, t_end)
+            _, lines, how = self._read_reply(lambda ln: ln == cmd, deadline)
+            try:
+                if not lines:
+                    raise ScipError("reply without a status line")
+                st = self._status(lines[0])
+            except ScipError as exc:
+                raise HokuyoProtocolError(f"{self.url}: {_show(cmd)}: {exc}") from None
+            if st == b"99":
+                self.stats["stale"] += 1
+                if self._clock() >= t_end:
+                    raise HokuyoProtocolError(f"{self.url}: {_show(cmd)}: a stream is still "
+                                              "running")
+                continue
+            break
+        if how == "timeout":
+            raise HokuyoTimeout(f"{self.url}: {_show(cmd)}: the reply stopped half-way")
+        if how != "ok":
+            raise HokuyoProtocolError(f"{self.url}: {_show(cmd)}: the reply was cut short")
         if st not in ok:
-            raise HokuyoProtocolError(f"{self.url}: {cmd.decode()} answered status "
+            raise HokuyoProtocolError(f"{self.url}: {_show(cmd)} answered status "
                                       f"{st.decode(errors='replace')}")
-        return lines
+        return lines[1:]
+
+    def _is_stream_echo(self, ln: bytes) -> bool:
+        cmd = self._stream_cmd
+        return (len(ln) == len(cmd) and ln[:13] == cmd[:13]
+                and ln[13:15].isdigit() and ln[15:] == cmd[15:])
+
+    def _stop_stream(self) -> None:
+        """If a stream is running, send ``QT`` and drain what is in flight up to its reply."""
+        if self._stream is None:
+            return
+        self._stream = None
+        self._write(b"QT")
+        t_end = self._clock() + max(4 * self.timeout, 2.0)
+        while True:
+            deadline = min(self._clock() + self.timeout, t_end)
+            try:
+                echo, lines, _ = self._read_reply(
+                    lambda ln: ln == b"QT" or self._is_stream_echo(ln), deadline)
+            except HokuyoTimeout:
+                return  # the next command skips whatever stale replies still come
+            if echo == b"QT" and lines and lines[0] == b"00P":
+                return
+            if echo != b"QT":
+                self.stats["discarded"] += 1
 
     @staticmethod
-    def _pairs(lines: list[bytes]) -> dict[str, str]:
-        out = {}
+    def _pairs(lines: list[bytes]) -> dict[str, str | int]:
+        out: dict[str, str | int] = {}
         for ln in lines:
             # "KEY:value;c": the checksum is the last character (it may itself be ';') and
             # covers what stands before the ';' just ahead of it
             body, sep, csum = ln[:-2], ln[-2:-1], ln[-1:]
             if sep != b";" or checksum(body) != csum:
                 raise ScipError(f"information line {ln!r} has a bad checksum")
-            key, _, value = body.partition(b":")
-            text = value.decode(errors="replace")
-            out[key.decode()] = int(text) if text.isdigit() else text  # DMAX → 5600
+            key, colon, value = body.partition(b":")
+            if not colon or not key or not key.isascii() or not key.isalnum():
+                raise ScipError(f"information line {ln!r} has no KEY:")
+            text = value.decode("utf-8", errors="replace")
+            out[key.decode("ascii")] = int(text) if text.isascii() and text.isdigit() else text
         return out
 
     def _startup(self) -> None:
-        import serial
-
         self._write(b"")
-        try:
-            self._port.reset_input_buffer()
-            self._buf.clear()
-        except (serial.SerialException, OSError) as exc:
-            raise HokuyoDisconnected(f"{self.url}: {exc}") from None
-        for _ in range(3):  # a stream may still be running: stop it, flush what it sent
+        self._flush_input()
+        for attempt in range(3):  # a stream may still be running: stop it, drain what it sent
             try:
                 self._command(b"QT", ok=(b"00", b"E"))
                 break
             except (HokuyoTimeout, HokuyoProtocolError):
-                time.sleep(0.05)
-                self._port.reset_input_buffer()
-                self._buf.clear()
+                if attempt == 2:
+                    raise
+                self._sleep(0.05)
+                self._flush_input()
         self._command(b"SCIP2.0", ok=(b"0", b"0E", b"E", b"00"))
         try:
-            self.info = {}
+            info: dict[str, str | int] = {}
             for cmd in (b"VV", b"PP", b"II"):
-                self.info.update(self._pairs(self._command(cmd)))
+                info.update(self._pairs(self._command(cmd)))
         except ScipError as exc:
             raise HokuyoProtocolError(f"{self.url}: {exc}") from None
+        self._check_pp(info)
+        self.info = info
         self._command(b"BM", ok=(b"00", b"02"))
+
+    def _flush_input(self) -> None:
+        try:
+            self._port.reset_input_buffer()
+        except Exception as exc:
+            raise HokuyoDisconnected(f"{self.url}: {exc}") from None
+        self._buf.clear()
+        self._skipping = False
+        self._pushback = None
+
+    def _check_pp(self, info: dict) -> None:
         for key in ("DMIN", "DMAX", "ARES", "AMIN", "AMAX", "AFRT", "SCAN"):
-            if key not in self.info:
+            if key not in info:
                 raise HokuyoProtocolError(f"{self.url}: PP did not report {key}")
+            if not isinstance(info[key], int):
+                raise HokuyoProtocolError(f"{self.url}: PP {key} = {info[key]!r} is not a "
+                                          "number")
+        if not (0 < info["ARES"] and 0 <= info["AMIN"] <= info["AMAX"] <= 9999
+                and 0 < info["SCAN"] and 0 <= info["DMIN"] < info["DMAX"]):
+            raise HokuyoProtocolError(
+                f"{self.url}: implausible PP geometry (ARES {info['ARES']}, AMIN "
+                f"{info['AMIN']}, AMAX {info['AMAX']}, SCAN {info['SCAN']}, DMIN "
+                f"{info['DMIN']}, DMAX {info['DMAX']})")
 
     # ------------------------------------------------------------------ geometry
     def _pp(self, key: str) -> int:
@@ -267,27 +409,55 @@ class Hokuyo:
         """Seconds per scan (60 / SCAN rpm)."""
         return 60.0 / self._pp("SCAN")
 
-    # ------------------------------------------------------------------ scans
-    def _stamp(self, ms: int) -> float:
-        """The 24-bit millisecond counter, unwrapped, mapped to host time (seconds)."""
-        if self._last_ms is not None and ms < self._last_ms - (1 << 23):
-            self._wrap += 1 << 24
-        self._last_ms = ms
-        t = (ms + self._wrap) / 1000.0
-        if self._offset is None:
-            self._offset = time.time() - t
-        return t + self._offset
+    # ------------------------------------------------------------------ timestamps
+    def _reset_clock(self) -> None:
+        self._last_ms: int | None = None   # raw 24-bit stamp last accepted
+        self._last_u = 0                   # its unwrapped value, ms
+        self._last_host = 0.0              # host monotonic time it arrived
+        self._offset = 0.0                 # host seconds = unwrapped ms / 1000 + offset
+        self._cand: tuple[int, float, float] | None = None  # a jump awaiting confirmation
 
-    def _to_scan(self, lines: list[bytes], width: int) -> LaserScan:
-        if not lines:
-            raise ScipError("no timestamp line")
-        ts = lines[0]
-        if len(ts) != 5 or checksum(ts[:4]) != ts[4:]:
-            raise ScipError(f"timestamp line {ts!r} has a bad checksum")
-        values = decode_block(lines[1:], width)
+    def _stamp(self, ms: int) -> tuple[float, int | None, str]:
+        """Map a 24-bit stamp to host time (seconds): ``(t, step_ms, kind)``. ``kind`` is
+        ``"first"`` (a new mapping), ``"ok"`` (``step_ms`` after the previous stamp),
+        ``"jump"`` (implausible; ``t`` is an estimate) or ``"restart"`` (the jump before was
+        confirmed: the sensor's clock restarted, the mapping continues from it)."""
+        host = self._clock()
+        if self._last_ms is None:
+            self._last_ms, self._last_u, self._last_host = ms, 0, host
+            self._offset = self._wallclock()
+            return self._offset, None, "first"
+        delta = (ms - self._last_ms) % _WRAP
+        elapsed_ms = (host - self._last_host) * 1000.0
+        if delta <= elapsed_ms + STAMP_SLACK_MS and elapsed_ms < (1 << 23) - STAMP_SLACK_MS:
+            self._cand = None
+            self._last_ms, self._last_host = ms, host
+            self._last_u += delta
+            return self._last_u / 1000.0 + self._offset, delta, "ok"
+        self.stats["clock_jumps"] += 1
+        t_last = self._last_u / 1000.0 + self._offset
+        t_est = t_last + max(elapsed_ms / 1000.0, self.scan_time)
+        if self._cand is not None:
+            c_ms, c_host, c_t = self._cand
+            d2 = (ms - c_ms) % _WRAP
+            if d2 <= (host - c_host) * 1000.0 + STAMP_SLACK_MS:  # the new clock holds
+                self._cand = None
+                self._last_ms, self._last_u, self._last_host = ms, d2, host
+                self._offset = c_t
+                return d2 / 1000.0 + c_t, None, "restart"
+            t_est = max(t_est, c_t + self.scan_time)
+        self._cand = (ms, host, t_est)
+        return t_est, None, "jump"
+
+    # ------------------------------------------------------------------ scans
+    def _values(self, lines: list[bytes], width: int) -> np.ndarray:
+        values = decode_block(lines, width)
         n = self.last_step - self.first_step + 1
         if values.size != n:
             raise ScipError(f"{values.size} readings, expected {n}")
+        return values
+
+    def _laser_scan(self, values: np.ndarray, stamp: float) -> LaserScan:
         ares = self._pp("ARES")
         return LaserScan(ranges=values.astype(np.float64) / 1000.0,
                          angle_min=(self.first_step - self._pp("AFRT")) * 2 * math.pi / ares,
@@ -295,10 +465,20 @@ class Hokuyo:
                          time_increment=self.scan_time / ares,
                          range_min=self._pp("DMIN") / 1000.0,
                          range_max=self._pp("DMAX") / 1000.0,
-                         stamp=self._stamp(decode(ts[:4])), scan_time=self.scan_time)
+                         stamp=stamp, scan_time=self.scan_time)
+
+    @staticmethod
+    def _stamp_ms(lines: list[bytes]) -> int:
+        if not lines:
+            raise ScipError("no timestamp line")
+        ts = lines[0]
+        if len(ts) != 5 or checksum(ts[:4]) != ts[4:]:
+            raise ScipError(f"timestamp line {ts!r} has a bad checksum")
+        return decode(ts[:4])
 
     def scan(self) -> LaserScan:
-        """One scan with ``GD`` (all measurable steps, no clustering)."""
+        """One scan with ``GD`` (all measurable steps, no clustering); stops a running
+        stream first."""
         cmd = f"GD{self.first_step:04d}{self.last_step:04d}00".encode()
         try:
             lines = self._command(cmd)
@@ -308,56 +488,129 @@ class Hokuyo:
             self._command(b"BM", ok=(b"00", b"02"))
             lines = self._command(cmd)
         try:
-            return self._to_scan(lines, 3)
+            ms = self._stamp_ms(lines)
+            values = self._values(lines[1:], 3)
         except ScipError as exc:
             raise HokuyoProtocolError(f"{self.url}: {exc}") from None
+        t, _, _ = self._stamp(ms)
+        self.stats["scans"] += 1
+        return self._laser_scan(values, t)
+
+    def _count(self, key: str, n: int = 1) -> None:
+        self.stats[key] += n
+        self.stats["dropped"] += n
 
     def scans(self, count: int = 0) -> Iterator[LaserScan]:
-        """Stream scans with ``MD``; ``count`` 0 streams until the caller stops iterating
-        (the stream is then stopped with ``QT``).
+        """Stream scans with ``MD``; ``count`` 0 streams until the caller stops iterating.
+        Leaving the loop (or any later command) stops the stream with ``QT`` and drains the
+        scans in flight.
 
-        Scans that arrive damaged are dropped and counted in :attr:`stats`; the stream
+        Scans that arrive damaged are dropped, scans that never arrive are inferred from the
+        timestamps, and both are counted in :attr:`stats` (``dropped``); the stream
         resynchronises on the next reply.
 
         Raises
         ------
         HokuyoDisconnected
-            The device vanished; call :meth:`reopen`.
+            The device vanished; call :meth:`reopen`. A reply it cut short is counted first.
         HokuyoTimeout
             Nothing arrived for ten line timeouts in a row.
+        HokuyoProtocolError
+            The sensor stopped the stream with an error status.
+        HokuyoError
+            The stream was stopped by a later command and then resumed.
         """
-        if not 0 <= count <= 99:
+        if not (isinstance(count, int) and 0 <= count <= 99):
             raise ValueError(f"count = {count!r}: the MD command takes 0 (endless) to 99")
+        self._stop_stream()
         cmd = f"MD{self.first_step:04d}{self.last_step:04d}000{count:02d}".encode()
-        self._command(cmd)
-        got = 0
-        silent = 0
+        token = object()
+        self._stream_cmd = cmd
+        period_ms = self.scan_time * 1000.0
+        slots = 0        # scans of this stream delivered or dropped
+        pending = 0      # replies seen since the last stamp the gaps are counted from
+        started = False  # a stamp of this stream has been seen
         try:
-            while count == 0 or got < count:
+            try:
+                self._command(cmd)
+            finally:
+                self._stream = token  # the sensor may be streaming: stopped in the end
+            silent = 0
+            while count == 0 or slots < count:
+                if self._stream is not token:
+                    raise HokuyoError(f"{self.url}: the stream was stopped by a later command")
                 try:
-                    _, status, lines = self._read_reply(b"MD")
+                    echo, lines, how = self._read_reply(self._is_stream_echo,
+                                                        self._clock() + self.timeout)
                     silent = 0
                 except HokuyoTimeout:
                     silent += 1
                     if silent >= 10:
                         raise
                     continue
+                except HokuyoDisconnected:
+                    if self._buf and self._stream_cmd.startswith(bytes(self._buf[:15])):
+                        self._count("short")  # a reply the disconnect cut inside its echo
+                        slots += 1
+                    raise
+                # a reply: status, stamp, data
                 try:
-                    if self._status(status) != b"99":
-                        raise ScipError(f"stream status {status!r}")
-                    scan = self._to_scan(lines, 3)
+                    st = self._status(lines[0]) if lines else b""
+                except ScipError:
+                    st = b"??"
+                if st not in (b"99", b"??", b""):
+                    if st == b"00":  # a repeated first reply: not a scan
+                        continue
+                    raise HokuyoProtocolError(f"{self.url}: the stream stopped with status "
+                                              f"{st.decode(errors='replace')}")
+                ms = None
+                try:
+                    ms = self._stamp_ms(lines[1:])
+                except ScipError:
+                    pass
+                t = None
+                if ms is not None:
+                    t, step, kind = self._stamp(ms)
+                    if kind == "ok" and started:
+                        lost = round(step / period_ms) - 1 - pending
+                        if lost > 0:
+                            self._count("lost", lost)
+                            slots += lost
+                        pending = 0
+                    elif kind == "jump":
+                        pending += 1
+                    else:
+                        pending = 0
+                    started = True
+                else:
+                    pending += 1
+                try:
+                    if how != "ok":
+                        raise ScipError(f"reply cut short ({how})")
+                    if st != b"99":
+                        raise ScipError(f"status line {lines[0] if lines else b''!r} is bad")
+                    if t is None:
+                        raise ScipError("bad or missing timestamp")
+                    values = self._values(lines[2:], 3)
                 except ScipError as exc:
-                    self.stats["dropped"] += 1
-                    key = "bad_checksum" if "checksum" in str(exc) else "short"
-                    self.stats[key] += 1
-                    got += 1
+                    self._count("bad_checksum" if "checksum" in str(exc) else "short")
+                    slots += 1
                     continue
                 self.stats["scans"] += 1
-                got += 1
-                yield scan
+                slots += 1
+                yield self._laser_scan(values, t)
+                if count and echo[13:15] == b"00":
+                    break  # the sensor's last scan of this count
         finally:
-            if count == 0 or got < count:
+            if self._stream is token:
                 try:
-                    self._write(b"QT")
+                    if count == 0 or slots < count:
+                        self._stop_stream()
+                    else:
+                        self._stream = None
                 except HokuyoError:
-                    pass
+                    self._stream = None
+
+
+def _show(cmd: bytes) -> str:
+    return cmd.decode("ascii", errors="replace")
