@@ -166,3 +166,175 @@ def test_sdo_abort_from_the_drive_is_a_typed_error(rig):
     drive.node._read_callbacks.insert(0, abort)  # before the drive's own answer
     with pytest.raises(Epos2Error, match="0x6041"):
         _ = motor.statusword
+
+
+# ---------------------------------------------------------------- issue 17.7: CiA 402 fidelity
+def sw(motor):
+    return motor.statusword
+
+
+def cw(motor, value):
+    motor._write(0x6040, value)
+
+
+def test_the_drive_enforces_its_software_limits(rig):
+    motor, _drive, clock = rig
+    motor.enable()
+    motor._write(0x607D, 1000, 2)  # the drive's own limit, tighter than the driver's
+    motor.move_to(10.0)            # 4389 counts: inside the driver's limits
+    clock.advance(10.0)
+    assert motor._read(0x6064) == 1000
+    assert sw(motor) & 0x0800      # internal limit active
+    motor.move_to(-1.0)
+    clock.advance(10.0)
+    assert motor._read(0x6064) == round(-1.0 * 2000 * 79 / 360) and not sw(motor) & 0x0800
+
+
+def test_halt_stops_and_resumes(rig):
+    motor, _drive, clock = rig
+    motor.enable()
+    motor.move_to(60.0)
+    clock.advance(1.0)
+    cw(motor, 0x010F)  # halt
+    clock.advance(3.0)
+    held = motor.position_deg
+    clock.advance(5.0)
+    assert motor.position_deg == pytest.approx(held) and held < 57.0  # not the 60° target
+    assert sw(motor) & 0x0400  # halted at rest: target reached (CiA 402)
+    cw(motor, 0x000F)
+    clock.advance(10.0)
+    assert motor.position_deg == pytest.approx(60.0, abs=0.01)
+
+
+def test_relative_and_buffered_set_points(rig):
+    motor, _drive, clock = rig
+    motor.enable()
+    step = round(10.0 * 2000 * 79 / 360)
+
+    def setpoint(value, control):
+        motor._write(0x607A, value)
+        cw(motor, control)
+        assert sw(motor) & 0x1000  # acknowledged
+        cw(motor, 0x000F)
+
+    setpoint(step, 0x003F)          # absolute, at once: 10°
+    setpoint(step, 0x004F | 0x10)   # relative, buffered: +10° after the first
+    clock.advance(0.2)
+    assert 0.0 < motor.position_deg < 10.0   # still on the first move
+    assert sw(motor) & 0x1000                 # the buffer is full: no new set-point yet
+    clock.advance(30.0)
+    assert motor.position_deg == pytest.approx(20.0, abs=0.01)
+    assert not sw(motor) & 0x1000 and sw(motor) & 0x0400
+
+
+def test_quick_stop_enters_quick_stop_active(rig):
+    motor, _drive, clock = rig
+    motor.enable()
+    motor.move_to(60.0)
+    clock.advance(1.0)
+    cw(motor, 0x000B)  # quick stop with the enable bits set
+    assert sw(motor) & 0x6F == 0x07
+    clock.advance(5.0)
+    p = motor.position_deg
+    clock.advance(5.0)
+    assert motor.position_deg == pytest.approx(p) and p < 60.0
+    cw(motor, 0x000F)  # transition 16: back to operation enabled
+    assert sw(motor) & 0x6F == 0x27
+    cw(motor, 0x0002)
+    cw(motor, 0x0000)  # transition 12
+    assert sw(motor) & 0x4F == 0x40
+
+
+def test_direct_transition_3_plus_4(rig):
+    motor, _drive, _ = rig
+    cw(motor, 0x0006)
+    assert sw(motor) & 0x6F == 0x21
+    cw(motor, 0x000F)
+    assert sw(motor) & 0x6F == 0x27
+
+
+def test_emcy_on_fault_and_boot_up_after_reset(rig):
+    motor, drive, _ = rig
+    motor.enable()
+    drive.inject_fault(0x8611)
+    err = motor.node.emcy.wait(0x8611, timeout=2.0)
+    assert err is not None and err.code == 0x8611 and err.register & 0x01
+    assert motor._read(0x1001) & 0x01 and motor._read(0x1003, 0) >= 1
+    motor.fault_reset()
+    import time
+
+    t_end = time.monotonic() + 2.0  # the EMCY "error reset" (code 0) clears the active list
+    while motor.node.emcy.active and time.monotonic() < t_end:
+        time.sleep(0.005)
+    assert not motor.node.emcy.active and motor.node.emcy.log[-1].code == 0x0000
+    motor.node.nmt.state = "RESET"
+    motor.node.nmt.wait_for_bootup(2.0)
+    assert sw(motor) == 0x0140 and motor._read(0x6060) == 0
+
+
+def test_identity_objects_and_access_rules(rig):
+    import canopen
+
+    motor, _drive, _ = rig
+    assert motor._read(0x1000) & 0xFFFF == 402
+    assert motor._read(0x6502) & 0x01  # profile position supported
+    assert motor.node.sdo[0x1018][1].raw == 0xFB
+    with pytest.raises(canopen.SdoAbortedError) as err:
+        motor.node.sdo.download(0x6041, 0, b"\x00\x00")
+    assert err.value.code == 0x06010002
+    with pytest.raises(canopen.SdoAbortedError) as err:
+        motor.node.sdo.download(0x6060, 0, bytes([99]))
+    assert err.value.code == 0x06090030
+    assert motor._read(0x6060) == 0
+
+
+# ---------------------------------------------------------------- issue 17.8: the handshake
+def test_the_driver_waits_for_set_point_acknowledge(rig):
+    motor, drive, _clock = rig
+    motor.enable()
+    log = []
+    orig_sw, orig_control = drive._statusword, drive._control
+    drive._statusword = lambda: (lambda v: (log.append(("sw", v)), v)[1])(orig_sw())
+    drive._control = lambda c: (log.append(("cw", c)), orig_control(c))[1]
+    motor.move_to(20.0)
+    i = log.index(("cw", 0x003F))
+    j = log.index(("cw", 0x000F), i)
+    assert any(k == "sw" and v & 0x1000 for k, v in log[i:j])  # acknowledged before 0x0F
+
+
+def test_no_acknowledge_is_an_error(rig):
+    motor, drive, _ = rig
+    motor.enable()
+    motor.timeout = 0.2
+    drive._new_setpoint = lambda cw, now: None  # a drive that never takes the set-point
+    with pytest.raises(Epos2Error, match="acknowledge"):
+        motor.move_to(20.0)
+
+
+def test_the_planner_matches_the_sweep_profile_from_rest():
+    """From rest to rest the virtual drive's trapezoid is motion.sweep's ProfileMotion."""
+    from baywindow.hw.epos2_emulator import Trajectory
+    from baywindow.motion.sweep import ProfileMotion
+
+    for start, goal, vel, acc in ((0.0, 60.0, 54.0, 180.0), (10.0, -5.0, 54.0, 180.0),
+                                  (0.0, 1.0, 54.0, 180.0)):
+        tr = Trajectory(0.0, start)
+        tr.replan(0.0, Trajectory.plan(0.0, start, 0.0, goal, vel, acc, acc))
+        ref = ProfileMotion(start, goal, vel, acc)
+        t = np.linspace(0.0, ref.duration + 1.0, 500)
+        assert np.allclose(tr.position(t), ref.position(t), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-100, 100), st.floats(-100, 100), st.floats(-200, 200),
+       st.floats(1, 100), st.floats(1, 500), st.floats(1, 500))
+def test_the_planner_ends_at_rest_on_the_goal_within_its_limits(p, goal, v, vmax, acc, dec):
+    from baywindow.hw.epos2_emulator import Trajectory
+
+    tr = Trajectory(0.0, p)
+    tr.replan(0.0, Trajectory.plan(0.0, p, v, goal, vmax, acc, dec))
+    end_p, end_v = tr.state(tr.end + 1.0)
+    assert end_p == pytest.approx(goal, abs=1e-6) and end_v == 0.0
+    t = np.linspace(0.0, tr.end, 2000)
+    vel = np.gradient(tr.position(t), t) if tr.end > 0 else np.zeros(1)
+    assert np.all(np.abs(vel[1:-1]) <= max(abs(v), vmax) * 1.01 + 1e-6)

@@ -2,9 +2,10 @@
 ``canopen`` package on any python-can interface (socketcan, pcan, kvaser, ixxat, virtual).
 
 The EPOS2's USB port speaks maxon's own protocol, not CANopen: this driver needs a CAN adapter
-on the drive's CAN connector. Everything goes by SDO. The object dictionary entries it uses are
-built in code (:func:`epos2_od`). Degrees are the motor's user-facing unit (the output shaft,
-after the gearhead); counts are the drive's.
+on the drive's CAN connector. Everything goes by SDO. The object dictionary entries it uses
+are read from the EDS the project ships for the virtual drive (:func:`epos2_od`,
+``epos2_virtual.eds``); the driver uses only entries a real EPOS2 has. Degrees are the motor's
+user-facing unit (the output shaft, after the gearhead); counts are the drive's.
 
 **Cable safety**: a target outside the configured angle limits is refused with
 :class:`Epos2LimitError` before anything reaches the bus, and the limits are also written to
@@ -17,16 +18,20 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
-from canopen import objectdictionary as cod
+__all__ = ["EDS_PATH", "STATUS", "Epos2", "Epos2BusError", "Epos2Error", "Epos2Fault",
+           "Epos2LimitError", "Epos2NoResponse", "epos2_od", "open_network"]
 
-__all__ = ["STATUS", "Epos2", "Epos2Error", "Epos2Fault", "Epos2LimitError", "epos2_od"]
+#: the EDS of the virtual EPOS2 (the entries the driver and the emulator use)
+EDS_PATH = Path(__file__).with_name("epos2_virtual.eds")
 
 #: CiA 402 statusword values (masked with 0x006F) of the states the driver walks through
 STATUS = {"switch_on_disabled": 0x0040, "ready_to_switch_on": 0x0021, "switched_on": 0x0023,
           "operation_enabled": 0x0027, "fault": 0x0008}
 CW_SHUTDOWN, CW_SWITCH_ON, CW_ENABLE, CW_DISABLE, CW_FAULT_RESET = 0x06, 0x07, 0x0F, 0x00, 0x80
 CW_NEW_SETPOINT, CW_CHANGE_NOW = 0x10, 0x20
+SW_SETPOINT_ACK = 0x1000
 
 
 class Epos2Error(Exception):
@@ -41,46 +46,54 @@ class Epos2LimitError(Epos2Error, ValueError):
     """A target outside the configured angle limits (the cables would wind up)."""
 
 
-def _var(name: str, index: int, sub: int, dtype: int, default: int = 0) -> cod.ODVariable:
-    v = cod.ODVariable(name, index, sub)
-    v.data_type = dtype
-    v.access_type = "rw"
-    v.default = default
-    return v
+class Epos2BusError(Epos2Error):
+    """The CAN bus could not be opened; the message names ``INTERFACE:CHANNEL``."""
 
 
-def epos2_od() -> cod.ObjectDictionary:
-    """The object dictionary entries the driver (and the virtual drive) use."""
-    od = cod.ObjectDictionary()
-    for name, index, dtype, default in (
-            ("error_register", 0x1001, cod.UNSIGNED8, 0),
-            ("heartbeat", 0x1017, cod.UNSIGNED16, 0),
-            ("controlword", 0x6040, cod.UNSIGNED16, 0),
-            ("statusword", 0x6041, cod.UNSIGNED16, 0x0140),
-            ("modes_of_operation", 0x6060, cod.INTEGER8, 0),
-            ("modes_of_operation_display", 0x6061, cod.INTEGER8, 0),
-            ("position_actual", 0x6064, cod.INTEGER32, 0),
-            ("max_following_error", 0x6065, cod.UNSIGNED32, 2000),
-            ("velocity_actual", 0x606C, cod.INTEGER32, 0),
-            ("target_position", 0x607A, cod.INTEGER32, 0),
-            ("max_profile_velocity", 0x607F, cod.UNSIGNED32, 12000),
-            ("profile_velocity", 0x6081, cod.UNSIGNED32, 1000),
-            ("profile_acceleration", 0x6083, cod.UNSIGNED32, 10000),
-            ("profile_deceleration", 0x6084, cod.UNSIGNED32, 10000)):
-        od.add_object(_var(name, index, 0, dtype, default))
-    for name, index, subs in (
-            ("error_history", 0x1003, (("count", cod.UNSIGNED8), ("newest", cod.UNSIGNED32))),
-            ("software_position_limit", 0x607D, (("count", cod.UNSIGNED8),
-                                                  ("min", cod.INTEGER32),
-                                                  ("max", cod.INTEGER32))),
-            ("encoder", 0x2210, (("count", cod.UNSIGNED8), ("pulses", cod.UNSIGNED32)))):
-        rec = cod.ODRecord(name, index)
-        for sub, (sname, dtype) in enumerate(subs):
-            default = 500 if (index == 0x2210 and sub == 1) else (len(subs) - 1 if sub == 0
-                                                                   else 0)
-            rec.add_member(_var(f"{name}.{sname}", index, sub, dtype, default))
-        od.add_object(rec)
-    return od
+class Epos2NoResponse(Epos2Error):
+    """The drive did not answer an SDO; the message names the node id and the bitrate and
+    says what to check (wiring, node id, bitrate)."""
+
+
+def open_network(can: str, *, bitrate: int | None = None):
+    """A ``canopen.Network`` connected to the CAN bus ``INTERFACE:CHANNEL``
+    (``socketcan:can0``, ``pcan:PCAN_USBBUS1``, ``virtual:test``).
+
+    Parameters
+    ----------
+    can : str
+        python-can interface and channel, separated by a colon.
+    bitrate : int, optional
+        Bits/s (1000000 … 125000 for an EPOS2); ``None`` leaves the adapter's setting
+        (socketcan takes it from ``ip link``).
+
+    Raises
+    ------
+    Epos2BusError
+        The text is malformed or the bus cannot be opened; the message names the bus.
+    """
+    import canopen
+
+    interface, sep, channel = str(can).partition(":")
+    if not (sep and interface and channel):
+        raise Epos2BusError(f"CAN bus {can!r}: give it as INTERFACE:CHANNEL, e.g. "
+                            "socketcan:can0")
+    network = canopen.Network()
+    kwargs = {} if bitrate is None else {"bitrate": int(bitrate)}
+    try:
+        network.connect(interface=interface, channel=channel, **kwargs)
+    except Exception as exc:  # python-can raises OSError, ValueError, CanError, ImportError…
+        raise Epos2BusError(f"cannot open the CAN bus {interface}:{channel}: {exc}") from None
+    network.baywindow_bus = f"{interface}:{channel}"
+    network.baywindow_bitrate = bitrate
+    return network
+
+
+def epos2_od():
+    """The object dictionary of the virtual EPOS2, from the shipped EDS (a fresh copy)."""
+    import canopen
+
+    return canopen.import_od(str(EDS_PATH))
 
 
 @dataclass(frozen=True)
@@ -133,13 +146,15 @@ class Epos2:
     acceleration_deg : float
         Profile acceleration and deceleration, output degrees/s² [180].
     timeout : float
-        Seconds to wait for a state change.
+        Seconds to wait for a state change or a set-point acknowledge.
+    bitrate : int, optional
+        The bus's bitrate, bits/s, for error messages (:func:`open_network` records it).
     """
 
     def __init__(self, network, node_id: int, *, limits_deg: tuple[float, float] = (-90.0, 90.0),
                  counts_per_degree: float = 2000 * 79 / 360, gear: float = 79.0,
                  turn_time: float = 6.67, acceleration_deg: float = 180.0,
-                 timeout: float = 1.0) -> None:
+                 timeout: float = 1.0, bitrate: int | None = None) -> None:
         lo, hi = (float(v) for v in limits_deg)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi and hi - lo <= 360.0):
             raise Epos2LimitError(f"limits_deg = {limits_deg!r}: need min < max, at most 360° "
@@ -149,28 +164,49 @@ class Epos2:
         self.turn_time = turn_time
         self.acceleration_deg = acceleration_deg
         self.timeout = timeout
+        self.node_id = node_id
+        self.bus = getattr(network, "baywindow_bus", None)
+        self.bitrate = bitrate if bitrate is not None else getattr(network, "baywindow_bitrate",
+                                                                   None)
         self.node = network.add_node(node_id, epos2_od())
         self._faulted = False
         self.sent_targets: list[int] = []  # every target written to 0x607A, in counts
 
     # ------------------------------------------------------------------ SDO access
+    def _sdo_error(self, what: str, exc: Exception) -> Epos2Error:
+        import canopen
+
+        if isinstance(exc, canopen.SdoCommunicationError) and "response" in str(exc).lower():
+            rate = f"{self.bitrate} bit/s" if self.bitrate else "the bus's (not given)"
+            on = f" on {self.bus}" if self.bus else ""
+            return Epos2NoResponse(
+                f"EPOS2 node {self.node_id}{on} did not answer ({what}: {exc}); check the CAN "
+                f"wiring and termination, that the drive is powered, that its node id is "
+                f"{self.node_id} and that its bitrate matches {rate} (0x2001, or its DIP "
+                "switches)")
+        return Epos2Error(f"{what}: {exc}")
+
     def _read(self, index: int, sub: int = 0) -> int:
         import canopen
 
         try:
-            entry = self.node.sdo[index] if sub == 0 else self.node.sdo[index][sub]
+            entry = self.node.sdo[index]
+            if sub or not hasattr(entry, "raw"):  # a record or an array
+                entry = entry[sub]
             return int(entry.raw)
         except (canopen.SdoAbortedError, canopen.SdoCommunicationError, KeyError) as exc:
-            raise Epos2Error(f"reading 0x{index:04X}:{sub}: {exc}") from None
+            raise self._sdo_error(f"reading 0x{index:04X}:{sub}", exc) from None
 
     def _write(self, index: int, value: int, sub: int = 0) -> None:
         import canopen
 
         try:
-            entry = self.node.sdo[index] if sub == 0 else self.node.sdo[index][sub]
+            entry = self.node.sdo[index]
+            if sub or not hasattr(entry, "raw"):  # a record or an array
+                entry = entry[sub]
             entry.raw = int(value)
         except (canopen.SdoAbortedError, canopen.SdoCommunicationError, KeyError) as exc:
-            raise Epos2Error(f"writing 0x{index:04X}:{sub} = {value}: {exc}") from None
+            raise self._sdo_error(f"writing 0x{index:04X}:{sub} = {value}", exc) from None
 
     @property
     def statusword(self) -> int:
@@ -239,12 +275,20 @@ class Epos2:
     def move_to(self, degrees: float) -> None:
         """Go to an absolute angle of the output shaft, degrees, at once (change immediately).
 
+        The set-point handshake of CiA 402 profile position: wait until the drive can take a
+        new set-point (statusword bit 12, set-point acknowledge, clear), write the target
+        (0x607A), raise new set-point with change immediately (controlword 0x3F), **wait for
+        the drive to acknowledge it (bit 12 set)**, then clear new set-point (0x0F). A drive
+        that does not acknowledge within ``timeout`` raises :class:`Epos2Error`.
+
         Raises
         ------
         Epos2LimitError
             The target lies outside the limits (nothing is sent).
         Epos2Fault
             The drive is (or was found) in fault.
+        Epos2Error
+            No set-point acknowledge within ``timeout``, or an SDO failed.
         """
         deg = float(degrees)
         lo, hi = self.limits_deg
@@ -254,10 +298,27 @@ class Epos2:
         if self._faulted or self.fault is not None:
             raise Epos2Fault("the drive is in fault: fault_reset() first")
         counts = self.units.counts(deg)
+        self._wait_ack(False, "ready for a new set-point")
         self.sent_targets.append(counts)
         self._write(0x607A, counts)
         self._write(0x6040, CW_ENABLE | CW_NEW_SETPOINT | CW_CHANGE_NOW)
+        self._wait_ack(True, "set-point acknowledge")
         self._write(0x6040, CW_ENABLE)
+
+    def _wait_ack(self, want: bool, what: str) -> None:
+        t_end = time.monotonic() + self.timeout
+        while True:
+            sw = self.statusword
+            if bool(sw & SW_SETPOINT_ACK) == want:
+                return
+            if sw & 0x0008:
+                self._faulted = True
+                raise Epos2Fault(f"drive in fault waiting for {what} (statusword 0x{sw:04X})")
+            if time.monotonic() > t_end:
+                raise Epos2Error(f"no {what} (statusword bit 12 "
+                                 f"{'set' if want else 'clear'}) within {self.timeout} s: "
+                                 f"statusword 0x{sw:04X}")
+            time.sleep(0.001)
 
     @property
     def position_deg(self) -> float:
