@@ -300,7 +300,11 @@ class Hokuyo:
         return lines[1:]
 
     def _is_stream_echo(self, ln: bytes) -> bool:
+        """A stream reply's echo: the MD command with the remaining count (always ``00`` in
+        an endless stream) in place of the scan count."""
         cmd = self._stream_cmd
+        if cmd[13:15] == b"00":
+            return ln == cmd
         return (len(ln) == len(cmd) and ln[:13] == cmd[:13]
                 and ln[13:15].isdigit() and ln[15:] == cmd[15:])
 
