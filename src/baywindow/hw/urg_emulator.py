@@ -241,10 +241,14 @@ class URGEmulator:
     def _take_slot(self, not_before: int | None = None) -> int:
         """The stamp (step 0) of the first rotation starting at or after now (and
         ``not_before``), later than any stamp given before; off real time, the sensor's clock
-        jumps ahead to it."""
+        jumps ahead to it. Off real time, a stream's next scan is the next rotation after the
+        previous one even when the client was slow to take it."""
         period = round(U.SCAN_TIME * 1000)
         now = self.clock_ms
-        t = now if not_before is None else max(now, not_before)
+        if not_before is not None and not self.realtime:
+            t = not_before  # off real time a stream's scans follow each other, however slow
+        else:               # the client: none is skipped
+            t = now if not_before is None else max(now, not_before)
         slot = self._start_ms + -(-(t - self._start_ms) // period) * period
         while self._last_slot is not None and slot <= self._last_slot:
             slot += period
