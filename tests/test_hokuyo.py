@@ -179,3 +179,35 @@ def test_example_prints_scans_from_the_emulator():
                          capture_output=True, text=True, check=False, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("of 682 beams") == 3 and "'dropped': 0" in res.stdout
+
+
+def test_ten_minutes_with_corrupt_lines_a_garbage_burst_and_a_disconnect_every_minute():
+    """Issue 17: 6000 scans (10 min of sensor time, streamed as fast as the socket goes) with
+    1 % of all lines corrupted, a 2 s garbage burst in place of 20 scans, and the connection
+    cut half-way through a reply every minute. Every clean scan is delivered, every other one
+    is counted, and delivered + dropped equals the number sent."""
+    faults = Faults(corrupt_line=0.01, burst_at=2050, burst_scans=20, disconnect_every=600,
+                    stop_after=6000, seed=11)
+    with URGEmulator(source, faults=faults) as emu:
+        urg = Hokuyo(emu.url)
+        delivered, disconnects = 0, 0
+        while True:
+            try:
+                for s in urg.scans():
+                    got = np.round(s.ranges * 1000).astype(int)
+                    k = index_of(s)
+                    assert np.array_equal(got, source(k)) or np.array_equal(got, source(k + 4000))
+                    delivered += 1
+            except HokuyoDisconnected:
+                disconnects += 1
+                if emu.scans_sent >= 6000:
+                    break
+                urg.reopen()
+        urg.close()
+        st = urg.stats
+        assert emu.scans_sent == 6000 and disconnects == 10
+        assert 0.2 * 6000 < emu.corrupted < 0.5 * 6000  # ≈ 36 lines a scan, 1 % each
+        assert delivered == st["scans"] == emu.scans_sent - emu.corrupted  # every clean one
+        assert st["dropped"] == emu.corrupted == st["bad_checksum"] + st["short"] + st["lost"]
+        assert delivered + st["dropped"] == emu.scans_sent
+        assert st["garbage"] > 0 and st["lost"] >= 20 - 5  # the burst's scans, by their stamps

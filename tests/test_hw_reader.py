@@ -7,6 +7,7 @@ of its timeout, so seconds of silence or babble cost nothing and the time the re
 be checked exactly.
 """
 
+import bisect
 import math
 
 import numpy as np
@@ -66,7 +67,8 @@ class ScriptedURG:
         self.clock = clock
         self.timeout = None
         self.rx = bytearray()
-        self.events = []  # [time, bytes], sorted
+        self.events = []  # (time, sequence, bytes), sorted
+        self._seq = 0
         self.pp = pp
         self.clock_ms = clock_ms  # the sensor's clock at virtual time 0 of this port
         self.t0 = clock.t
@@ -78,8 +80,8 @@ class ScriptedURG:
 
     # -- the device side
     def at(self, t, data):
-        self.events.append([t, bytes(data)])
-        self.events.sort(key=lambda e: e[0])
+        bisect.insort(self.events, (t, self._seq, bytes(data)))
+        self._seq += 1
 
     def now_ms(self):
         return self.clock_ms + round((self.clock.t - self.t0) * 1000)
@@ -114,8 +116,10 @@ class ScriptedURG:
 
     # -- the pyserial side
     def _deliver(self):
-        while self.events and self.events[0][0] <= self.clock.t:
-            self.rx += self.events.pop(0)[1]
+        k = bisect.bisect_right(self.events, (self.clock.t, math.inf))
+        if k:
+            self.rx += b"".join(e[2] for e in self.events[:k])
+            del self.events[:k]
 
     def read(self, n=1):
         self._deliver()

@@ -107,6 +107,9 @@ class Hokuyo:
         self._buf = bytearray()
         self._skipping = False  # inside an overlong line: discard up to its LF
         self._pushback: bytes | None = None
+        self._reply_open = False  # inside a reply (its echo read, not its end)
+        self._garbage_run = 0     # garbage lines since the last empty line
+        self._orphans = 0         # garbage runs ended by an empty line (replies sans echo)
         self.info: dict[str, str | int] = {}
         self.stats = {"scans": 0, "dropped": 0, "bad_checksum": 0, "short": 0, "lost": 0,
                       "discarded": 0, "garbage": 0, "stale": 0, "timeouts": 0,
@@ -242,23 +245,32 @@ class Hokuyo:
         while True:
             ln = self._readline(deadline)
             if match(ln):
+                self._garbage_run = 0
                 break
             if ln:
                 self.stats["garbage"] += 1
+                self._garbage_run += 1
+            elif self._garbage_run:  # garbage lines ended like a reply: one whose echo died
+                self._orphans += 1
+                self._garbage_run = 0
         echo, lines = ln, []
+        self._reply_open = True  # stays so if the device vanishes inside the reply
         while True:
             try:
                 ln = self._readline()
             except HokuyoTimeout:
+                self._reply_open = False
                 return echo, lines, "timeout"
-            if not ln:
-                return echo, lines, "ok"
-            if match(ln):
-                self._pushback = ln
+            if not ln or match(ln) or len(lines) >= MAX_REPLY_LINES:
+                self._reply_open = False
+                if not ln:
+                    return echo, lines, "ok"
+                if match(ln):
+                    self._pushback = ln
+                else:
+                    lines.append(ln)
                 return echo, lines, "cut"
             lines.append(ln)
-            if len(lines) > MAX_REPLY_LINES:
-                return echo, lines, "cut"
 
     @staticmethod
     def _status(status: bytes) -> bytes:
@@ -530,6 +542,8 @@ class Hokuyo:
         cmd = f"MD{self.first_step:04d}{self.last_step:04d}000{count:02d}".encode()
         token = object()
         self._stream_cmd = cmd
+        self._orphans = self._garbage_run = 0
+        self._reply_open = False
         period_ms = self.scan_time * 1000.0
         slots = 0        # scans of this stream delivered or dropped
         pending = 0      # replies seen since the last stamp the gaps are counted from
@@ -553,10 +567,15 @@ class Hokuyo:
                         raise
                     continue
                 except HokuyoDisconnected:
-                    if self._buf and self._stream_cmd.startswith(bytes(self._buf[:15])):
-                        self._count("short")  # a reply the disconnect cut inside its echo
-                        slots += 1
+                    if self._reply_open or self._garbage_run or self._buf:
+                        self._orphans += 1  # the reply the disconnect cut
                     raise
+                finally:
+                    n, self._orphans = self._orphans, 0
+                    if n:  # replies whose echo was destroyed: damaged, their slots seen
+                        self._count("short", n)
+                        slots += n
+                        pending += n
                 # a reply: status, stamp, data
                 try:
                     st = self._status(lines[0]) if lines else b""

@@ -62,14 +62,22 @@ def decode_block(lines: list[bytes], width: int) -> np.ndarray:
         On a bad checksum, a character outside the SCIP range, or a length that is not a
         multiple of ``width``.
     """
-    parts = []
-    for ln in lines:
-        if len(ln) < 2:
-            raise ScipError(f"data line {ln!r} is too short")
-        if checksum(ln[:-1]) != ln[-1:]:
-            raise ScipError(f"data line {ln[:12]!r}… has a bad checksum")
-        parts.append(ln[:-1])
-    data = np.frombuffer(b"".join(parts), dtype=np.uint8)
+    if not lines:
+        return np.zeros(0, dtype=np.int64)
+    lengths = np.fromiter((len(ln) for ln in lines), dtype=np.int64, count=len(lines))
+    if lengths.min() < 2:
+        k = int(np.argmin(lengths))
+        raise ScipError(f"data line {lines[k]!r} is too short")
+    buf = np.frombuffer(b"".join(lines), dtype=np.uint8)
+    ends = np.cumsum(lengths)
+    last = buf[ends - 1].astype(np.int64)  # each line's checksum character
+    sums = np.add.reduceat(buf.astype(np.int64), ends - lengths) - last
+    bad = np.flatnonzero((sums & 0x3F) + 0x30 != last)
+    if bad.size:
+        raise ScipError(f"data line {lines[int(bad[0])][:12]!r}… has a bad checksum")
+    keep = np.ones(buf.size, dtype=bool)
+    keep[ends - 1] = False
+    data = buf[keep]
     if data.size % width:
         raise ScipError(f"{data.size} data characters is not a multiple of {width}")
     if data.size and (data.min() < 0x30 or data.max() > 0x6F):

@@ -245,11 +245,12 @@ class URGEmulator:
         previous one even when the client was slow to take it."""
         period = round(U.SCAN_TIME * 1000)
         now = self.clock_ms
-        if not_before is not None and not self.realtime:
-            t = not_before  # off real time a stream's scans follow each other, however slow
-        else:               # the client: none is skipped
-            t = now if not_before is None else max(now, not_before)
-        slot = self._start_ms + -(-(t - self._start_ms) // period) * period
+        if not_before is None:  # the next rotation to start
+            slot = self._start_ms + -(-(now - self._start_ms) // period) * period
+        elif not self.realtime:  # off real time a stream's scans follow each other, however
+            slot = not_before    # slow the client
+        else:                    # the rotation under way, if it started at or after not_before
+            slot = max(not_before, self._start_ms + (now - self._start_ms) // period * period)
         while self._last_slot is not None and slot <= self._last_slot:
             slot += period
         self._last_slot = slot
