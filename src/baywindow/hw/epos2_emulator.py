@@ -198,6 +198,12 @@ class VirtualEpos2:
         self._reset_application(position=0.0)
         self._boot()
 
+    def close(self) -> None:
+        """Leave the bus (the node id is free again)."""
+        self.network.unsubscribe(0, self._on_nmt)
+        if self.network.get(self.node_id) is self.node:
+            del self.network[self.node_id]
+
     # ------------------------------------------------------------------ life cycle
     def _reset_application(self, position: float) -> None:
         self.state = "switch_on_disabled"
