@@ -338,3 +338,40 @@ def test_the_planner_ends_at_rest_on_the_goal_within_its_limits(p, goal, v, vmax
     t = np.linspace(0.0, tr.end, 2000)
     vel = np.gradient(tr.position(t), t) if tr.end > 0 else np.zeros(1)
     assert np.all(np.abs(vel[1:-1]) <= max(abs(v), vmax) * 1.01 + 1e-6)
+
+
+# ---------------------------------------------------------------- issue 18.7: the drive's errors
+@pytest.mark.parametrize("can", ["socketcan:baywindow-no-such-can", "nosuchinterface:can0"])
+def test_a_bus_that_cannot_be_opened_is_named(can):
+    from baywindow.hw.epos2 import Epos2BusError, open_network
+
+    with pytest.raises(Epos2BusError) as err:
+        open_network(can)
+    assert can in str(err.value)
+
+
+@pytest.mark.parametrize("can", ["can0", ":can0", "socketcan:"])
+def test_a_malformed_bus_says_how_to_write_it(can):
+    from baywindow.hw.epos2 import Epos2BusError, open_network
+
+    with pytest.raises(Epos2BusError, match="INTERFACE:CHANNEL"):
+        open_network(can)
+
+
+def test_a_silent_drive_names_node_id_and_bitrate():
+    from baywindow.hw.epos2 import Epos2NoResponse, open_network
+
+    net = open_network(f"virtual:silent-{next(_channels)}", bitrate=500000)
+    try:
+        motor = Epos2(net, 42, timeout=0.2)
+        motor.node.sdo.RESPONSE_TIMEOUT = 0.05
+        motor.node.sdo.MAX_RETRIES = 1  # canopen: 0 would retry for ever
+        with pytest.raises(Epos2NoResponse) as err:
+            motor.enable()
+        msg = str(err.value)
+        for part in ("node 42", "virtual:silent", "500000 bit/s", "wiring", "node id",
+                     "bitrate"):
+            assert part in msg, (part, msg)
+        assert isinstance(err.value, Epos2Error)  # callers catching Epos2Error still do
+    finally:
+        net.disconnect()
