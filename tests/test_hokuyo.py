@@ -211,3 +211,32 @@ def test_ten_minutes_with_corrupt_lines_a_garbage_burst_and_a_disconnect_every_m
         assert st["dropped"] == emu.corrupted == st["bad_checksum"] + st["short"] + st["lost"]
         assert delivered + st["dropped"] == emu.scans_sent
         assert st["garbage"] > 0 and st["lost"] >= 20 - 5  # the burst's scans, by their stamps
+
+
+def test_a_slow_consumer_leaves_a_stream_and_the_sensor_answers_at_once():
+    """Issue 17.1 against the real-time emulator: a consumer taking 0.25 s a scan leaves the
+    stream; the scans in flight are drained and the next GD is answered."""
+    import time
+
+    with URGEmulator(source, realtime=True) as emu, Hokuyo(emu.url) as urg:
+        for n, _ in enumerate(urg.scans(), 1):
+            time.sleep(0.25)
+            if n == 3:
+                break
+        s = urg.scan()
+        assert len(s) == 682 and urg.stats["discarded"] >= 1
+        assert len(list(urg.scans(count=2))) == 2
+
+
+def test_reopen_after_the_sensor_rebooted():
+    with URGEmulator(source, clock_start_ms=7_776_800) as emu:
+        urg = Hokuyo(emu.url)
+        before = list(urg.scans(count=3))
+        emu.reboot(clock_start_ms=0)  # power cycle: the connection drops, the clock restarts
+        with pytest.raises(HokuyoDisconnected):
+            list(urg.scans(count=3))
+        urg.reopen()
+        after = list(urg.scans(count=3))
+        urg.close()
+    assert 0.0 < after[0].stamp - before[-1].stamp < 10.0  # host time, not the sensor's
+    assert np.allclose(np.diff([s.stamp for s in after]), 0.1)
