@@ -64,14 +64,14 @@ def decode_block(lines: list[bytes], width: int) -> np.ndarray:
     """
     if not lines:
         return np.zeros(0, dtype=np.int64)
-    lengths = np.fromiter((len(ln) for ln in lines), dtype=np.int64, count=len(lines))
+    lengths = np.fromiter(map(len, lines), dtype=np.int64, count=len(lines))
     if lengths.min() < 2:
         k = int(np.argmin(lengths))
         raise ScipError(f"data line {lines[k]!r} is too short")
     buf = np.frombuffer(b"".join(lines), dtype=np.uint8)
     ends = np.cumsum(lengths)
-    last = buf[ends - 1].astype(np.int64)  # each line's checksum character
-    sums = np.add.reduceat(buf.astype(np.int64), ends - lengths) - last
+    last = buf[ends - 1]  # each line's checksum character
+    sums = np.add.reduceat(buf, ends - lengths, dtype=np.int64) - last
     bad = np.flatnonzero((sums & 0x3F) + 0x30 != last)
     if bad.size:
         raise ScipError(f"data line {lines[int(bad[0])][:12]!r}… has a bad checksum")
@@ -82,8 +82,8 @@ def decode_block(lines: list[bytes], width: int) -> np.ndarray:
         raise ScipError(f"{data.size} data characters is not a multiple of {width}")
     if data.size and (data.min() < 0x30 or data.max() > 0x6F):
         raise ScipError("data characters outside the SCIP range")
-    v = (data.astype(np.int64) - 0x30).reshape(-1, width)
-    out = np.zeros(v.shape[0], dtype=np.int64)
-    for k in range(width):
+    v = data.reshape(-1, width).astype(np.int64) - 0x30
+    out = v[:, 0].copy()
+    for k in range(1, width):
         out = (out << 6) | v[:, k]
     return out

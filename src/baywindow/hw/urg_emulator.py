@@ -345,6 +345,8 @@ class URGEmulator:
     def _values(self, start: int, end: int, cluster: int, width: int) -> np.ndarray:
         measured = np.asarray(self.ranges(self.scans_made), dtype=np.int64)
         self.scans_made += 1
+        if start == U.AMIN and end == U.AMAX and cluster == 1 and width == 3:
+            return measured  # the usual request: the measurable steps as they are
         steps = np.arange(start, end + 1)
         inside = (steps >= U.AMIN) & (steps <= U.AMAX)
         v = np.full(steps.size, _ERROR_OUTSIDE, dtype=np.int64)
