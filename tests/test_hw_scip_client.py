@@ -229,3 +229,25 @@ def test_protocol_errors_keep_the_server_alive(client):
     finally:
         other.close()
     assert emu.errors == []
+
+
+def test_rs_mid_stream_stops_it_and_resets_the_clock(client):
+    c, _ = client
+    to_scip2(c)
+    c.ask("TM0")
+    time.sleep(0.2)
+    before = value(c.ask("TM1")[1][0][:4])  # at least 200 ms since the emulator started
+    c.ask("TM2")
+    c.send("MD0044072500000")
+    assert c.status(c.reply()[1][0]) == "00"
+    assert c.reply()[0] == b"MD0044072500000"
+    c.send("RS")
+    for _ in range(200):
+        echo, lines = c.reply()
+        if echo == b"RS":
+            break
+    assert c.status(lines[0]) == "00"
+    assert c.info(c.ask("II")[1])["LASR"] == "OFF"
+    c.ask("TM0")
+    after = value(c.ask("TM1")[1][0][:4])
+    assert before >= 200 and after < before  # the timer restarted at RS
