@@ -179,3 +179,64 @@ def test_example_prints_scans_from_the_emulator():
                          capture_output=True, text=True, check=False, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.count("of 682 beams") == 3 and "'dropped': 0" in res.stdout
+
+
+def test_ten_minutes_with_corrupt_lines_a_garbage_burst_and_a_disconnect_every_minute():
+    """Issue 17: 6000 scans (10 min of sensor time, streamed as fast as the socket goes) with
+    1 % of all lines corrupted, a 2 s garbage burst in place of 20 scans, and the connection
+    cut half-way through a reply every minute. Every clean scan is delivered, every other one
+    is counted, and delivered + dropped equals the number sent."""
+    faults = Faults(corrupt_line=0.01, burst_at=2050, burst_scans=20, disconnect_every=600,
+                    stop_after=6000, seed=11)
+    with URGEmulator(source, faults=faults) as emu:
+        urg = Hokuyo(emu.url)
+        delivered, disconnects = 0, 0
+        while True:
+            try:
+                for s in urg.scans():
+                    got = np.round(s.ranges * 1000).astype(int)
+                    k = index_of(s)
+                    assert np.array_equal(got, source(k)) or np.array_equal(got, source(k + 4000))
+                    delivered += 1
+            except HokuyoDisconnected:
+                disconnects += 1
+                if emu.scans_sent >= 6000:
+                    break
+                urg.reopen()
+        urg.close()
+        st = urg.stats
+        assert emu.scans_sent == 6000 and disconnects == 10
+        assert 0.2 * 6000 < emu.corrupted < 0.5 * 6000  # ≈ 36 lines a scan, 1 % each
+        assert delivered == st["scans"] == emu.scans_sent - emu.corrupted  # every clean one
+        assert st["dropped"] == emu.corrupted == st["bad_checksum"] + st["short"] + st["lost"]
+        assert delivered + st["dropped"] == emu.scans_sent
+        assert st["garbage"] > 0 and st["lost"] >= 20 - 5  # the burst's scans, by their stamps
+
+
+def test_a_slow_consumer_leaves_a_stream_and_the_sensor_answers_at_once():
+    """Issue 17.1 against the real-time emulator: a consumer taking 0.25 s a scan leaves the
+    stream; the scans in flight are drained and the next GD is answered."""
+    import time
+
+    with URGEmulator(source, realtime=True) as emu, Hokuyo(emu.url) as urg:
+        for n, _ in enumerate(urg.scans(), 1):
+            time.sleep(0.25)
+            if n == 3:
+                break
+        s = urg.scan()
+        assert len(s) == 682 and urg.stats["discarded"] >= 1
+        assert len(list(urg.scans(count=2))) == 2
+
+
+def test_reopen_after_the_sensor_rebooted():
+    with URGEmulator(source, clock_start_ms=7_776_800) as emu:
+        urg = Hokuyo(emu.url)
+        before = list(urg.scans(count=3))
+        emu.reboot(clock_start_ms=0)  # power cycle: the connection drops, the clock restarts
+        with pytest.raises(HokuyoDisconnected):
+            list(urg.scans(count=3))
+        urg.reopen()
+        after = list(urg.scans(count=3))
+        urg.close()
+    assert 0.0 < after[0].stamp - before[-1].stamp < 10.0  # host time, not the sensor's
+    assert np.allclose(np.diff([s.stamp for s in after]), 0.1)
