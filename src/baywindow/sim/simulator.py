@@ -16,6 +16,7 @@ import numpy as np
 
 from ..config import Config
 from ..geometry import Pose2D, wrap_angle
+from ..hw import urg04lx as P
 from ..motion.sweep import SweepPattern
 from ..scan import LaserScan
 from .scene import Scene
@@ -26,15 +27,16 @@ __all__ = ["URG04LX", "Frame", "Path", "Simulation"]
 @dataclass(frozen=True)
 class URG04LX:
     """The sensor model: the URG-04LX's PP parameters (ARES 1024, AMIN 44, AMAX 725, AFRT 384,
-    SCAN 600 rpm, DMIN 20 mm, DMAX 5600 mm) and its range noise."""
+    SCAN 600 rpm, DMIN 20 mm, DMAX 5600 mm, from :mod:`baywindow.hw.urg04lx`, which the
+    emulator uses too) and its range noise."""
 
-    steps_per_turn: int = 1024
-    first_step: int = 44
-    last_step: int = 725
-    front_step: int = 384
-    scan_time: float = 0.1
-    range_min: float = 0.02
-    range_max: float = 5.6
+    steps_per_turn: int = P.ARES
+    first_step: int = P.AMIN
+    last_step: int = P.AMAX
+    front_step: int = P.AFRT
+    scan_time: float = P.SCAN_TIME
+    range_min: float = P.DMIN / 1000.0
+    range_max: float = P.DMAX / 1000.0
     noise: float = 0.01  # relative range noise, 1σ (the URG-04LX: about 1 % to 3 %)
 
     @property
