@@ -296,8 +296,11 @@ def fill_polygon(shape, poly, x0, y0, resolution):
 
 
 def global_assign(points, shape, x0, y0, resolution, ceiling_threshold, ceiling_height,
-                  floor=None, ceiling=None, overwrite=False):
-    """Expected floor and ceiling int16 layers after assigning map-frame points."""
+                  floor=None, ceiling=None, overwrite=False, obstacle_threshold=-np.inf,
+                  drop_below=-np.inf):
+    """Expected floor and ceiling int16 layers after assigning map-frame points: the ceiling's
+    largest value wins; the floor's value farthest from 0 (on a tie the larger); a floor
+    reading (``−drop_below < z ≤ obstacle_threshold``) counts only in a cell known before."""
     floor = np.full(shape, UNKNOWN_MM, np.int16) if floor is None else floor.copy()
     ceiling = np.full(shape, UNKNOWN_MM, np.int16) if ceiling is None else ceiling.copy()
     pts = points[np.all(np.isfinite(points), axis=1)]
@@ -306,12 +309,30 @@ def global_assign(points, shape, x0, y0, resolution, ceiling_threshold, ceiling_
     ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
     pts, row, col = pts[ok], row[ok], col[ok]
     is_floor = pts[:, 2] < ceiling_threshold
-    for grid, sel, value in ((floor, is_floor, pts[:, 2]),
-                             (ceiling, ~is_floor, ceiling_height - pts[:, 2])):
-        mm = np.clip(np.round(value[sel] * 1000.0), -32767, 32767).astype(np.int16)
-        if overwrite:
-            grid[row[sel], col[sel]] = UNKNOWN_MM
-        np.maximum.at(grid, (row[sel], col[sel]), mm)
+    sel = ~is_floor
+    mm = np.clip(np.round((ceiling_height - pts[sel, 2]) * 1000.0), -32767, 32767
+                 ).astype(np.int16)
+    if overwrite:
+        ceiling[row[sel], col[sel]] = UNKNOWN_MM
+    np.maximum.at(ceiling, (row[sel], col[sel]), mm)
+    z = pts[is_floor, 2]
+    r, c = row[is_floor], col[is_floor]
+    mm = np.clip(np.round(z * 1000.0), -32767, 32767).astype(np.int64)
+    if overwrite:
+        floor[r, c] = UNKNOWN_MM
+    known_before = floor[r, c] != UNKNOWN_MM
+    floorlike = (z > -drop_below) & (z <= obstacle_threshold)
+    keep = known_before | ~floorlike
+    best = {}
+    for rr, cc, v in zip(r[keep], c[keep], mm[keep], strict=True):
+        key = (int(rr), int(cc))
+        old = best.get(key)
+        if old is None or abs(v) > abs(old) or (abs(v) == abs(old) and v > old):
+            best[key] = int(v)
+    for (rr, cc), v in best.items():
+        old = int(floor[rr, cc])
+        if old == UNKNOWN_MM or abs(v) > abs(old) or (abs(v) == abs(old) and v > old):
+            floor[rr, cc] = v
     return floor, ceiling
 
 

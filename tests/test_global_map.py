@@ -54,11 +54,15 @@ def test_field_of_view_matches_reference(seed, n, res, with_floor_reach):
         assert np.allclose(out[k, :counts[k]], expected[k], rtol=0, atol=1e-9)
 
 
+#: The previous releases' free space: the window's field of view at each integration.
+WINDOW = Config.from_dict({"global_map": {"clearing": "window"}})
+
+
 def test_open_floor_is_free_to_the_farthest_floor_reading():
     """In the open (no wall behind), only the floor shows free space: with the window's floor
     reach the field of view runs out to the farthest floor reading, less a cell; without it,
     to the nearest, the only one the floor row of a vertical pane keeps. A thin post stops it."""
-    c = Config()
+    c = WINDOW  # the window's field of view (clearing: window)
     xs, ys = np.meshgrid(np.linspace(0.8, 4.5, 80), np.linspace(-0.6, 0.6, 25))
     floor = np.column_stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)])
     post = np.column_stack([np.full(30, 2.0), np.zeros(30), np.linspace(0.0, 0.6, 30)])
@@ -147,8 +151,8 @@ def test_fill_polygon_by_hand():
                                                                       (6, 6)]
 
 
-@given(st.integers(0, 2**32 - 1), st.integers(0, 3000), st.booleans())
-def test_global_assign_matches_reference(seed, n, overwrite):
+@given(st.integers(0, 2**32 - 1), st.integers(0, 3000), st.booleans(), st.booleans())
+def test_global_assign_matches_reference(seed, n, overwrite, rays):
     cfg = GlobalMapConfig(map_resolution=0.2)
     g = GlobalElevationMap(cfg)
     rng = np.random.default_rng(seed)
@@ -157,15 +161,16 @@ def test_global_assign_matches_reference(seed, n, overwrite):
     pts = np.column_stack([rng.uniform(-11, 11, n), rng.uniform(-11, 11, n),
                            rng.uniform(-0.5, 2.5, n)])
     pts[rng.random(n) < 0.02] = np.nan
+    thr = (0.1, 0.1) if rays else (-np.inf, -np.inf)
     exp_f, exp_c = ref.global_assign(pts, g.shape, g.x0, g.y0, 0.2, 1.0, 2.0, g.floor_mm,
-                                     g.ceiling_mm, overwrite)
+                                     g.ceiling_mm, overwrite, *thr)
     K.global_assign(pts, n, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.2, 1.0, 2.0,
-                    overwrite, np.uint16(1))
+                    overwrite, np.uint16(1), *thr)
     assert np.array_equal(g.floor_mm, exp_f) and np.array_equal(g.ceiling_mm, exp_c)
 
 
 def test_wall_in_front_clears_the_way_and_is_occupied():
-    c = Config()
+    c = WINDOW  # the window's field of view (clearing: window)
     bay = SlidingBayWindowMap(LocalMapConfig(merge_within=0.0))  # the tie rule, below
     bay.insert(wall_cloud())
     g = GlobalElevationMap(c.global_map)
@@ -185,7 +190,7 @@ def test_wall_in_front_clears_the_way_and_is_occupied():
 
 
 def test_pose_rotates_the_local_map_into_map():
-    c = Config()
+    c = WINDOW  # the window's field of view (clearing: window)
     bay = SlidingBayWindowMap(c.local_map)
     bay.insert(wall_cloud())
     g = GlobalElevationMap(c.global_map)
@@ -228,7 +233,7 @@ def test_bad_arguments():
 
 
 def test_omni_map_feeds_the_global_map():
-    c = Config()
+    c = WINDOW  # the window's field of view (clearing: window)
     omni = OmniMap(c.local_map, c.global_map)
     pts = np.array([[1.0, 0.0, 0.5], [1.0, 0.5, 0.0], [0.0, -1.0, 1.5]])
     omni.insert(pts, Pose2D(2.0, 1.0, math.pi / 2))

@@ -239,8 +239,10 @@ class GlobalElevationMap:
         ``stamp`` (seconds) is written to the stamp layer of the cells updated.
 
         For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
-        carry their own positions): every global cell its readings reach forgets what it held
-        and takes the largest of them — the omni grid is the newer belief for its area.
+        carry their own positions): with ``clearing: window`` every global cell its readings
+        reach forgets what it held and takes the largest of them — the omni grid is the newer
+        belief for its area; with ``rays`` its readings are assigned as a window's are (the
+        fans clear what moved).
         """
         if not isinstance(pose, Pose2D):
             raise TypeError(f"pose is a {type(pose).__name__}: expected a Pose2D")
@@ -256,7 +258,9 @@ class GlobalElevationMap:
         elif isinstance(local_map, OmniMap):
             self.last_cleared = 0
             pts = local_map.to_points()
-            overwrite = True
+            # with the window's field of view the omni grid is the newer belief for its cells;
+            # with rays, a cleared cell must not lose its free space to the reset
+            overwrite = cfg.clearing == "window"
         else:
             raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
                             "SlidingBayWindowMap or an OmniMap")

@@ -395,7 +395,9 @@ def _octomap_occupancy(tree, grid, cfg) -> np.ndarray:
     for leaf in tree.begin_leafs():
         x, y, z = leaf.getCoordinate()
         size = leaf.getSize()
-        if not lo < z < hi:  # octomap_server tests the leaf's centre
+        # octomap_server tests the leaf's centre; a voxel whose centre lies on the threshold
+        # (the floor's 20 cm voxel, centred at 0.1 m in float32) is the floor's
+        if not lo + 1e-4 < z < hi - 1e-4:
             continue
         c0 = int(math.floor((x - 0.5 * size - grid.xs[0]) / r + 0.5 + 1e-9))
         r0 = int(math.floor((y - 0.5 * size - grid.ys[0]) / r + 0.5 + 1e-9))
