@@ -487,8 +487,8 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     Heights below ``ceiling_threshold`` go to the floor grid (value = height; the one farthest
     from the floor wins, so a drop's depth is kept as an obstacle's height is), the others to
     the ceiling grid (value = ``ceiling_height − height``, the largest wins); both int16
-    millimetres (on a tie of distances from the floor the larger value wins, so the result does
-    not depend on the points' order). With ``overwrite``, every cell this call reaches first forgets what it held
+    millimetres (on a tie of distances from the floor the larger value wins, so the result
+    does not depend on the points' order). With ``overwrite``, every cell this call reaches first forgets what it held
     (the local map's content is the newer belief for it). A floor reading (a height from
     ``−drop_below`` to ``obstacle_threshold``) shows the floor at one spot, not that the cell
     is free (a seat may stand over it): it goes only to a cell already known (cleared, or
@@ -523,7 +523,8 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
             old = floor[row, col]
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
-            if old == UNKNOWN_MM or abs(mm) > abs(old) or (abs(mm) == abs(old) and mm > old):
+            if (old == UNKNOWN_MM or abs(mm) > abs(old)
+                    or (abs(mm) == abs(old) and mm > old)):
                 floor[row, col] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
