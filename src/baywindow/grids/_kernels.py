@@ -489,11 +489,11 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     the ceiling grid (value = ``ceiling_height − height``, the largest wins); both int16
     millimetres (on a tie of distances from the floor the larger value wins, so the result
     does not depend on the points' order). With ``overwrite``, every cell this call reaches
-    first forgets what it held (the local map's content is the newer belief for it). A floor reading (a height from
-    ``−drop_below`` to ``obstacle_threshold``) shows the floor at one spot, not that the cell
-    is free (a seat may stand over it): it goes only to a cell already known (cleared, or
-    holding a reading); with the defaults (−inf: no reading is a floor reading) any reading
-    goes to any cell. Returns the points assigned.
+    first forgets what it held (the local map's content is the newer belief for it). A floor
+    reading (a height from ``−drop_below`` to ``obstacle_threshold``) shows the floor at one
+    spot, not that the cell is free (a seat may stand over it): it goes only to a cell already
+    known (cleared, or holding a reading); with the defaults (−inf: no reading is a floor
+    reading) any reading goes to any cell. Returns the points assigned.
     """
     rows = floor.shape[0]
     cols = floor.shape[1]
