@@ -5,11 +5,15 @@ place in the steps that odometry delivers at 10 Hz, with no new scans; the windo
 after every step. Each reading is tagged (its stamp holds an identifier) so that where it ends
 up can be compared with where the motion says it is.
 
-Run: ``python benchmarks/compensation.py [--rate RAD_PER_S] [--resolution M]``. Prints, per
-method, the RMS world-position error of the surviving readings (in resolutions), the fraction of
-readings kept (of those whose true position is still inside the window), the derived cells, and
-the readings kept although their true position has left the window, the derived cells, and the
-empty columns (columns that a perfect compensation would fill but the map leaves empty).
+Run: ``python benchmarks/compensation.py [--rate RAD_PER_S] [--resolution M]``. Prints two
+tables of the shift mode first (issue 19): its translation error beside the transform's after
+driving forward (:func:`translation_error`), and the error after ``k`` shift steps of a
+rotation for each elevation correction of a step (:func:`shift_step_error`, equation 2 and
+its terms); then, per method, the RMS world-position error of the surviving readings (in
+resolutions), the fraction of readings kept (of those whose true position is still inside the
+window), the readings kept although their true position has left the window, the derived
+cells, and the empty columns (columns that a perfect compensation would fill but the map
+leaves empty).
 """
 
 from __future__ import annotations
@@ -63,6 +67,81 @@ def filled_columns(bay: SlidingBayWindowMap) -> np.ndarray:
     return bay.filled_mask().any(axis=0)  # (3, cols)
 
 
+def tagged_window(cfg: LocalMapConfig, cloud: np.ndarray
+                  ) -> tuple[SlidingBayWindowMap, np.ndarray]:
+    """A window of ``cfg`` holding ``cloud``, each reading tagged with its identifier, and the
+    exact readings by identifier (a window with residuals holds them to float precision)."""
+    exact = SlidingBayWindowMap(LocalMapConfig(**{**cfg.to_dict(), "error_compensation": True}))
+    exact.insert(cloud)
+    readings = exact.to_points()
+    bay = SlidingBayWindowMap(cfg)
+    carry_identifiers(bay)
+    bay.insert(cloud)
+    assert np.array_equal(bay.read_mask(), exact.read_mask())
+    i, k, j = np.nonzero(bay.read_mask())
+    bay.stamp[i, k, j] = np.arange(len(i))
+    return bay, readings
+
+
+def position_error(bay: SlidingBayWindowMap, truth: np.ndarray) -> np.ndarray:
+    """Distance of every reading the window holds from its true position, in resolutions
+    (``truth`` by identifier: the exact readings moved by the motion)."""
+    pts, secs = bay.to_points(return_stamps=True)
+    return np.linalg.norm(pts - truth[identifiers(secs)], axis=1) / bay.resolution
+
+
+def rms(err: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(err**2))) if len(err) else float("nan")
+
+
+def translation_error(method: str, forward: float, *, step: float = 0.05,
+                      resolution: float = 0.1, cloud: np.ndarray | None = None
+                      ) -> tuple[float, float, int]:
+    """Drive ``forward`` metres straight ahead in ``step`` moves (odometry of a robot at
+    0.5 m/s, 10 Hz) with no new scans; return the RMS and max position error of the readings
+    kept (resolutions) and how many of them stand in a cell their true position does not
+    project to (their home cell is wrong)."""
+    cfg = LocalMapConfig(**{**Config().local_map.to_dict(), "map_resolution": resolution,
+                            "compensation": method, "merge_within": 0.0})
+    if cloud is None:
+        cloud = sequential_cloud(300_000, noise=0.0, room=compact_room())
+    bay, readings = tagged_window(cfg, cloud)
+    n = max(1, round(forward / step))
+    for _ in range(n):
+        bay.move(Pose2D(forward / n, 0.0, 0.0))
+    truth = Pose2D(forward, 0.0, 0.0).inverse_transform_points(readings)
+    err = position_error(bay, truth)
+    _pts, secs = bay.to_points(return_stamps=True)
+    ids = identifiers(secs)
+    names = ("right", "front", "left")
+    wrong = 0
+    for (i, k, j), m in zip(zip(*np.nonzero(bay.read_mask()), strict=True), ids, strict=True):
+        f = bay.flags[i, k, j]
+        home = j - int(f & 4 > 0) + int(f & 8 > 0)
+        if (names[k], i, home) not in bay.cells_of(truth[m]):
+            wrong += 1
+    return rms(err), float(err.max()) if len(err) else float("nan"), wrong
+
+
+def shift_step_error(correction: str, k: int, *, resolution: float = 0.1,
+                     cloud: np.ndarray | None = None) -> tuple[float, float]:
+    """Turn left in place by ``k`` shift steps (``k`` moves of one :attr:`step_angle` each)
+    with the shift mode's elevation ``correction`` (see
+    :meth:`~baywindow.SlidingBayWindowMap.shift_factors`); return the RMS and max position
+    error of the readings kept, in resolutions, against their exact re-projection."""
+    cfg = LocalMapConfig(**{**Config().local_map.to_dict(), "map_resolution": resolution,
+                            "compensation": "shift", "merge_within": 0.0})
+    if cloud is None:
+        cloud = sequential_cloud(300_000, noise=0.0, room=compact_room())
+    bay, readings = tagged_window(cfg, cloud)
+    bay._shift_factors = bay.shift_factors(correction)
+    for _ in range(k):
+        bay.move(Pose2D(0.0, 0.0, bay.step_angle))
+    truth = Pose2D(0.0, 0.0, k * bay.step_angle).inverse_transform_points(readings)
+    err = position_error(bay, truth)
+    return rms(err), float(err.max()) if len(err) else float("nan")
+
+
 def rotation_experiment(name: str, method: str, error_compensation: bool, gap_repair: bool,
                         *, resolution: float = 0.1, rate: float = 0.5, angle: float = math.pi / 2,
                         cloud: np.ndarray | None = None) -> Result:
@@ -113,6 +192,26 @@ def main() -> None:
     ap.add_argument("--resolution", type=float, default=0.1, help="local map resolution [0.1]")
     args = ap.parse_args()
     cloud = sequential_cloud(300_000, noise=0.0, room=compact_room())
+    print(f"Translation: straight ahead in 5 cm moves, {args.resolution * 100:g} cm window, "
+          "compact room; error of the readings kept, in resolutions")
+    print("| method | forward | RMS | max | readings in a wrong cell |")
+    print("|---|---|---|---|---|")
+    for method in ("shift", "transform"):
+        for fwd in (0.3, 1.0):
+            r, mx, wrong = translation_error(method, fwd, resolution=args.resolution,
+                                             cloud=cloud)
+            print(f"| {method} | {fwd:g} m | {r:.3g} | {mx:.3g} | {wrong} |")
+    print()
+    print("Rotation by k shift steps (k moves of one step angle), RMS (max) error of the "
+          "readings kept, in resolutions, per elevation correction of a step")
+    ks = (1, 10, 30)
+    print("| correction | " + " | ".join(f"k = {k}" for k in ks) + " |")
+    print("|---|" + "---|" * len(ks))
+    for corr in ("equation2", "dissertation", "distance", "range", "none"):
+        cells = [shift_step_error(corr, k, resolution=args.resolution, cloud=cloud)
+                 for k in ks]
+        print(f"| {corr} | " + " | ".join(f"{r:.3g} ({mx:.3g})" for r, mx in cells) + " |")
+    print()
     print(f"Rotation test: 90° left in place at {args.rate} rad/s, odometry at 10 Hz "
           f"({args.rate * 0.1:.3f} rad per step), {args.resolution * 100:g} cm window, "
           "synthetic closed room (walls 3.8 m away)")

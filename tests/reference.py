@@ -380,25 +380,37 @@ def bay_move_plain(bay, dx, dy, dyaw):
 
 def shift_strip(bay, count, correct=True):
     """Expected (elevation, flags, stamp) after shifting the whole strip ``count`` columns
-    (negative: towards column 0), one column at a time, with equation 2 on each step."""
+    (negative: towards column 0), one column at a time, for a rotation.
+
+    Worked out from the geometry, point by point: a moved reading stands on the central ray of
+    its source column's centre at its elevation (``p = P_s·(D_s − h)/D_s``, ``P_s`` where that
+    ray meets the pane); a rotation keeps its range from the robot, so it goes to the same
+    range on the destination column's central ray (``p' = P_t·|p|/|P_t|``), and its new
+    elevation is ``n_t·(p' − o_t)``. Without ``correct`` elevations move unchanged."""
     rows, cols = bay.rows, bay.cols
+    o, u, n, _, _ = pane_arrays(bay)
+    c = (np.arange(cols) - 0.5 * (cols - 1)) * bay.resolution
+    # per strip column: its pane's centre, normal, distance, and the centre ray's pane point
+    k = np.repeat(np.arange(3), cols)
+    centre = o[k, :2] + np.tile(c, 3)[:, None] * u[k, :2]
+    normal = n[k, :2]
+    dist = -np.sum(n[k] * o[k], axis=1)
     e = bay.elevation_layer.reshape(rows, 3 * cols).astype(np.float32).copy()
     f = (bay.flags.reshape(rows, 3 * cols) & 3).copy()
     st = bay.stamp.reshape(rows, 3 * cols).copy()
-    phi, cv, d = bay.phi, bay.cvec, bay.config.map_distance
-    phi_c = phi[(3 * cols) // 2]
     for _ in range(abs(count)):
         src = np.arange(1, 3 * cols) if count < 0 else np.arange(0, 3 * cols - 1)
         dst = src - 1 if count < 0 else src + 1
         new_e = np.full_like(e, np.nan)
         new_f = np.zeros_like(f)
         new_s = np.zeros_like(st)
-        m = e[:, src].astype(np.float64)
-        if correct:  # equation 2, its factors per column as the kernel works them out
-            a = 1.0 - (phi[dst] - phi[src]) / phi_c
-            b = (cv[dst] - cv[src]) / d
-            m = m * a + b * (d - m)
-        new_e[:, dst] = np.where(f[:, src] > 0, m, e[:, src]).astype(np.float32)
+        h = e[:, src].astype(np.float64)
+        if correct:
+            p = centre[src] * ((dist[src] - h) / dist[src])[..., None]   # (rows, m, 2)
+            ray = centre[dst] / np.linalg.norm(centre[dst], axis=1)[:, None]
+            moved = ray * np.linalg.norm(p, axis=2)[..., None]
+            h = np.sum((moved - (o[k[dst], :2])) * normal[dst], axis=2)
+        new_e[:, dst] = np.where(f[:, src] > 0, h, e[:, src]).astype(np.float32)
         new_f[:, dst] = f[:, src]
         new_s[:, dst] = st[:, src]
         e, f, st = new_e, new_f, new_s

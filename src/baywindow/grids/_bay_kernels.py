@@ -832,81 +832,58 @@ def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resoluti
 
 # --------------------------------------------------------------------------- shift compensation
 @njit(cache=True)
-def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, pane, count, phi, cvec,
-              distance, correct):
-    """Shift the window's content by ``count`` columns (negative: towards column 0).
+def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, count, fa, fb):
+    """Shift the whole ``rows × 3·cols`` strip by ``count`` columns (negative: towards column
+    0), for a rotation of the robot.
 
-    ``pane`` < 0 shifts the whole ``rows × 3·cols`` strip (a rotation); otherwise only that
-    pane (a translation along it). Columns that leave an end are dropped, those that enter are
-    empty; a hosted reading loses its home offset (the shift is an approximation anyway). With
-    ``correct``, each moved elevation follows the dissertation's equation 2 for every
-    one-column step from source column ``s`` to destination ``t``::
-
-        M_t = M_s · (1 − (φ(t) − φ(s)) / φ_c) + (C(t) − C(s)) · (d − M_s) / d
-
-    with ``φ`` the angle each strip column subtends at the robot, ``φ_c`` that of the front
-    pane's central column, ``C`` each column's distance to the circle of radius ``d``, computed
-    as ``M_s · a + b · (d − M_s)`` with the step's factors ``a = 1 − (φ(t) − φ(s)) / φ_c`` and
-    ``b = (C(t) − C(s)) / d`` worked out once per column.
+    Columns that leave an end are dropped, those that enter are empty; a hosted reading loses
+    its home offset (the shift is an approximation anyway). Each one-column step from source
+    column ``s`` to destination ``t`` gives every moved filled cell the elevation
+    ``M_t = fa[t] · M_s + fb[t]``, the factors of the step's direction worked out once by the
+    caller (:meth:`~baywindow.SlidingBayWindowMap.shift_factors`: the reading keeps its range
+    from the robot; ``fa = 1``, ``fb = 0`` moves elevations unchanged).
     Returns the number of read cells dropped off the ends.
 
     Each layer moves in its own loop of fixed direction, which LLVM vectorises: one loop over
     all five, its direction a variable, ran at a fifth of the speed.
     """
     rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    if pane < 0:
-        lo = 0
-        width = 3 * cols
-    else:
-        lo = pane * cols
-        width = cols
-    e2 = elevation.reshape(rows, 3 * cols)
-    f2 = flags.reshape(rows, 3 * cols)
-    s2 = stamp.reshape(rows, 3 * cols)
+    width = 3 * elevation.shape[2]
+    e2 = elevation.reshape(rows, width)
+    f2 = flags.reshape(rows, width)
+    s2 = stamp.reshape(rows, width)
     rc2 = res_col.reshape(res_col.shape[0], res_col.shape[1] * res_col.shape[2])
     rr2 = res_row.reshape(res_row.shape[0], res_row.shape[1] * res_row.shape[2])
-    phi_c = phi[(3 * cols) // 2]
     dropped = 0
     steps = min(abs(count), width)
     back = count < 0  # towards column 0: destination t takes source t + 1
-    # the factors of a one-column step, per destination t (its source s = t ± 1)
-    fa = np.ones(3 * cols)
-    fb = np.zeros(3 * cols)
-    if correct:
-        for t in range(lo, lo + width):
-            src = t + 1 if back else t - 1
-            if lo <= src < lo + width:
-                fa[t] = 1.0 - (phi[t] - phi[src]) / phi_c
-                fb[t] = (cvec[t] - cvec[src]) / distance
-    last = lo + width - 1
+    last = width - 1
     for _ in range(steps):
         for i in range(rows):
-            if f2[i, lo if back else last] & READ:
+            if f2[i, 0 if back else last] & READ:
                 dropped += 1
-            _shift_row(f2, i, lo, last, back)
-            _shift_row(s2, i, lo, last, back)
+            _shift_row(f2, i, 0, last, back)
+            _shift_row(s2, i, 0, last, back)
             if has_residuals:
-                _shift_row(rc2, i, lo, last, back)
-                _shift_row(rr2, i, lo, last, back)
-            _shift_row(e2, i, lo, last, back)
-            enter = last if back else lo
+                _shift_row(rc2, i, 0, last, back)
+                _shift_row(rr2, i, 0, last, back)
+            _shift_row(e2, i, 0, last, back)
+            enter = last if back else 0
             f2[i, enter] = 0
             e2[i, enter] = np.nan
             s2[i, enter] = 0
             if has_residuals:
                 rc2[i, enter] = 0
                 rr2[i, enter] = 0
-            _correct_row(e2, f2, i, lo if back else lo + 1, last if back else last + 1, fa,
-                         fb, distance, correct)
+            _correct_row(e2, f2, i, 0 if back else 1, last if back else last + 1, fa, fb)
     return dropped
 
 
 @njit(cache=True, inline="always")
-def _correct_row(e2, f2, i, first, stop, fa, fb, distance, correct):
+def _correct_row(e2, f2, i, first, stop, fa, fb):
     """After a one-column step, on row ``i``'s moved cells ``[first, stop)``: clear the hosted
-    bits (a hosted reading loses its home offset), and give each filled cell equation 2's
-    elevation — without a branch, so that the loop vectorises."""
+    bits (a hosted reading loses its home offset), and give each filled cell its corrected
+    elevation ``fa[t]·M + fb[t]`` — without a branch, so that the loop vectorises."""
     e = e2.reshape(-1)
     f = f2.reshape(-1)
     base = np.uint64(i * e2.shape[1])
@@ -915,8 +892,8 @@ def _correct_row(e2, f2, i, first, stop, fa, fb, distance, correct):
         fl = f[q] & FILLED
         f[q] = fl
         m = np.float64(e[q])
-        moved = m * fa[t] + fb[t] * (distance - m)
-        e[q] = moved if (correct and fl != 0) else m
+        moved = m * fa[t] + fb[t]
+        e[q] = moved if fl != 0 else m
 
 
 @njit(cache=True, inline="always")
@@ -935,15 +912,3 @@ def _shift_row(a, i, lo, last, back):
         while t > np.uint64(lo):
             flat[base + t] = flat[base + t - one]
             t -= one
-
-
-@njit(cache=True)
-def bay_offset_elevation(elevation, flags, pane, offset):
-    """Add ``offset`` metres to every filled elevation of one pane (a translation along its
-    normal)."""
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
-    for i in range(rows):
-        for j in range(cols):
-            if flags[i, pane, j] & FILLED:
-                elevation[i, pane, j] = elevation[i, pane, j] + offset

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,13 +9,23 @@ import numpy as np
 #: Per-cell time stamps are uint16 ticks of this many seconds, wrapping every 6553.6 s.
 STAMP_TICK = 0.1
 STAMP_WRAP = 65536
+#: Latest time stamp the maps take, seconds (about 31,700 years; a Unix time in seconds is
+#: 1.7e9, one in nanoseconds 1.7e18 and refused). Far inside the float64 range where a 0.1 s
+#: tick is still exact, and the maps' tick arithmetic never overflows.
+MAX_STAMP = 1e12
+
+
+def _bad_time(stamp: object) -> ValueError:
+    return ValueError(f"stamp = {stamp!r}: must be a finite time in seconds within "
+                      f"[0, {MAX_STAMP:g}]")
 
 
 def finite_time(stamp: object) -> float:
-    """A time in seconds as a float, or ValueError naming it if it is not finite."""
+    """A time stamp in seconds as a float; ValueError naming it unless it is finite and within
+    ``[0, MAX_STAMP]``."""
     value = float(stamp)
-    if not math.isfinite(value):  # math, not numpy: a scalar, called on every insert
-        raise ValueError(f"stamp = {stamp!r}: must be a finite time in seconds")
+    if not 0.0 <= value <= MAX_STAMP:  # also False for NaN (math, not numpy: a scalar)
+        raise _bad_time(stamp)
     return value
 
 
@@ -28,13 +37,17 @@ def stamp_seconds(stamp: object, n: int) -> np.ndarray:
     arr = np.asarray(stamp, dtype=np.float64)
     if arr.shape != (n,):
         raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError("stamp = an array holding non-finite times: must be finite seconds")
+    ok = (arr >= 0.0) & (arr <= MAX_STAMP)  # False for NaN too
+    if not np.all(ok):
+        bad = arr[np.flatnonzero(~ok)[0]]
+        raise ValueError(f"stamp = an array holding {bad!r}: every time must be finite "
+                         f"seconds within [0, {MAX_STAMP:g}]")
     return arr
 
 
 def stamp_ticks(stamp: float) -> np.uint16:
-    """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks)."""
+    """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks). ValueError
+    unless ``stamp`` is a finite time within ``[0, MAX_STAMP]`` (:func:`finite_time`)."""
     return np.uint16(int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP)
 
 

@@ -12,7 +12,7 @@ from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_sid
 from . import _bay_kernels as K
 from ._common import InsertStats, check_points, finite_time, stamp_seconds
 
-__all__ = ["MoveStats", "SlidingBayWindowMap"]
+__all__ = ["MAX_MOVE", "MoveStats", "SlidingBayWindowMap"]
 
 #: The bay window's stamps are uint8 ticks of this many seconds after :attr:`stamp_epoch`.
 LOCAL_STAMP_TICK = 0.25
@@ -22,6 +22,31 @@ _STAMP_TOP = 255
 _STAMP_REBASE = 191
 #: Longest ``max_age`` that :meth:`SlidingBayWindowMap.clear_older_than` can tell, seconds.
 MAX_LOCAL_AGE = _STAMP_REBASE * LOCAL_STAMP_TICK
+#: Longest translation :meth:`SlidingBayWindowMap.move` takes, metres: no odometry step is
+#: that long; a longer one is a unit or overflow error, refused before it changes anything.
+MAX_MOVE = 1e8
+_TWO_PI = 2.0 * math.pi
+
+
+def _checked_motion(delta: object) -> tuple[float, float, float]:
+    """``(dx, dy, dyaw)`` of a motion, the yaw wrapped into ``(−π, π]``; TypeError if it is no
+    Pose2D, ValueError naming the coordinate if one is not finite or the translation is longer
+    than :data:`MAX_MOVE`."""
+    if not isinstance(delta, Pose2D):
+        raise TypeError(f"delta is a {type(delta).__name__}: expected a Pose2D")
+    dx, dy, dyaw = delta.x, delta.y, delta.yaw
+    for name, v in (("x", dx), ("y", dy), ("yaw", dyaw)):
+        if not math.isfinite(v):
+            raise ValueError(f"delta.{name} = {v!r}: must be finite")
+    for name, v in (("x", dx), ("y", dy)):
+        if abs(v) > MAX_MOVE:
+            raise ValueError(f"delta.{name} = {v!r} m: a motion longer than {MAX_MOVE:g} m "
+                             "between two moves is no odometry step (a unit error?)")
+    # IEEE remainder is exact: 2π (the float) wraps to 0.0, not to a rounding crumb
+    dyaw = math.remainder(dyaw, _TWO_PI)
+    if dyaw == -math.pi:
+        dyaw = math.pi
+    return dx, dy, dyaw
 
 
 @dataclass(frozen=True)
@@ -139,6 +164,7 @@ class SlidingBayWindowMap:
             [-(p.normal @ p.origin), p.col_axis @ p.origin]]) for p in self.panes])
         self.phi, self.cvec = self._shift_vectors()
         self.step_angle = float(self.phi[(3 * self.cols) // 2])
+        self._shift_factors = self.shift_factors()
         shape = (self.rows, 3, self.cols)
         self.elevation_layer = np.full(shape, np.nan, dtype=np.float32)
         res_shape = shape if self.has_residuals else (1, 1, 1)  # a single zero, never written
@@ -152,8 +178,10 @@ class SlidingBayWindowMap:
         self._all_panes = np.ones(3, dtype=np.bool_)
         self._last_insert: InsertStats | tuple[int, ...] = InsertStats()
         self.last_move = MoveStats()
-        # shift compensation state: motion accumulated since construction, and the columns
-        # shifted for it so far (integers, so no remainder is lost)
+        # shift compensation state: yaw accumulated since construction, and the columns
+        # shifted for it so far (integers, so no remainder is lost). The along-pane pair is
+        # what map files of the former translation shift hold; translations are re-binned
+        # exactly now, so it stays zero (kept so those files still load)
         self._yaw_acc = 0.0
         self._yaw_steps = 0
         self._along_acc = np.zeros(3)
@@ -176,6 +204,70 @@ class SlidingBayWindowMap:
             phi.append(np.abs(np.arctan2(cross, dot)))
             cvec.append(np.hypot(centre[:, 0], centre[:, 1]) - d)
         return np.concatenate(phi), np.concatenate(cvec)
+
+    #: The elevation corrections of a shift step that :meth:`shift_factors` knows.
+    SHIFT_CORRECTIONS = ("range", "none", "distance", "equation2", "dissertation")
+
+    def shift_factors(self, correction: str = "range") -> tuple[tuple[np.ndarray, np.ndarray],
+                                                                 tuple[np.ndarray, np.ndarray]]:
+        """The factors ``(fa, fb)`` of a one-column shift step, ``M_t = fa[t]·M_s + fb[t]``
+        for the cell moved from source column ``s`` to destination ``t`` (strip order): first
+        for a step towards column 0 (``s = t + 1``), then away from it (``s = t − 1``).
+
+        ``correction`` (see ``docs/design-motion.md``, where each is measured):
+
+        ``"range"`` (what the window uses)
+            The reading keeps its horizontal range from the robot, as a rotation does: with
+            ``R_j`` the distance from the robot to column ``j``'s centre on its pane and
+            ``D_j`` that pane's distance, a reading of elevation ``M_s`` lies at range
+            ``ρ = R_s·(D_s − M_s)/D_s``, and ``M_t = D_t − ρ·D_t/R_t``.
+        ``"distance"``
+            Equation 2's distance term alone, linearised: ``M_t = M_s + (C(t) − C(s))·(d −
+            M_s)/d``, ``C`` the distance of each column's centre to the circle of radius ``d``
+            (the first-order form of ``"range"`` on the front pane).
+        ``"equation2"``
+            Both terms of equation 2 as the window had them, destination minus source:
+            ``M_t = M_s·(1 − (φ(t) − φ(s))/φ_c) + (C(t) − C(s))·(d − M_s)/d``.
+        ``"dissertation"``
+            Equation 2 with the dissertation's signs, source minus destination.
+        ``"none"``
+            Elevations move unchanged.
+
+        Returns
+        -------
+        ((fa, fb), (fa, fb)) : ndarrays of shape (3·cols,), float64
+            Towards column 0, then away from it; ``fa = 1``, ``fb = 0`` where a column has no
+            source (it enters empty).
+        """
+        if correction not in self.SHIFT_CORRECTIONS:
+            raise ValueError(f"correction = {correction!r}: expected one of "
+                             f"{', '.join(self.SHIFT_CORRECTIONS)}")
+        n = 3 * self.cols
+        d = self.config.map_distance
+        phi, cv = self.phi, self.cvec
+        phi_c = phi[n // 2]
+        c = (np.arange(self.cols) - 0.5 * (self.cols - 1)) * self.resolution
+        dist = np.repeat(self._geom[:, 11], self.cols)  # D of each strip column's pane
+        rng = np.concatenate([np.hypot(p.origin[0] + c * p.col_axis[0],
+                                       p.origin[1] + c * p.col_axis[1]) for p in self.panes])
+        out = []
+        for src_off in (1, -1):
+            t = np.arange(max(0, -src_off), n - max(0, src_off))
+            s = t + src_off
+            fa, fb = np.ones(n), np.zeros(n)
+            if correction == "range":
+                k = (dist[t] * rng[s]) / (rng[t] * dist[s])
+                fa[t], fb[t] = k, dist[t] - k * dist[s]
+            elif correction == "distance":
+                b = (cv[t] - cv[s]) / d
+                fa[t], fb[t] = 1.0 - b, b * d
+            elif correction in ("equation2", "dissertation"):
+                sign = 1.0 if correction == "equation2" else -1.0
+                a = 1.0 - sign * (phi[t] - phi[s]) / phi_c
+                b = sign * (cv[t] - cv[s]) / d
+                fa[t], fb[t] = a - b, b * d
+            out.append((fa, fb))
+        return out[0], out[1]
 
     # ------------------------------------------------------------------ properties
     @property
@@ -424,15 +516,25 @@ class SlidingBayWindowMap:
             reading). A jump in depth
             between neighbours (an edge) is never bridged, and a derived point is never
             farther than ``√2·r`` from a reading, so no obstacle is invented.
-        ``shift`` (the dissertation's approximation)
-            Translation: every elevation changes by the motion's component along the pane's
-            normal (``h ← h − n·Δt``), and a pane's columns shift by one each time the motion
-            along the pane accumulates a whole cell. Rotation: each time the accumulated yaw
-            passes the step angle (:attr:`step_angle`, the angle the front pane's central cell
-            subtends at the robot) the whole ``rows × 3·cols`` strip shifts by one column and
-            each moved elevation is corrected with equation 2 (see
-            :func:`~baywindow.grids._bay_kernels.bay_shift`). Motion is accumulated exactly, so
-            no remainder is lost between calls.
+        ``shift`` (the dissertation's approximation, for rotations)
+            Translation: under the central projection a point's column is where the ray from
+            the robot through it meets the pane, so a translation changes columns unevenly
+            (driving towards the pane moves a point outwards, even into the next pane); no
+            whole-column shift can follow it. Shift mode re-bins translations exactly, as
+            ``transform`` does (with its gap repair when ``gap_repair`` is on). Rotation:
+            each time the accumulated yaw passes the step angle (:attr:`step_angle`, the angle
+            the front pane's central cell subtends at the robot) the whole ``rows × 3·cols``
+            strip shifts by one column and each moved elevation is corrected so that the
+            reading keeps its range from the robot (the distance term of the dissertation's
+            equation 2, in its exact form; see :func:`~baywindow.grids._bay_kernels.bay_shift`
+            and ``docs/design-motion.md``). The yaw is accumulated exactly, so no remainder is
+            lost between calls. A motion with both is translated first, then turned (the
+            order of ``R(−Δyaw)·(p − Δt)``).
+
+        The motion is checked before anything changes: a coordinate that is not finite, or a
+        translation longer than :data:`MAX_MOVE` metres (no odometry step is that long; such
+        a value is a unit or overflow error), raises ValueError and leaves the window as it
+        was. The yaw is taken modulo a full turn, into ``(−π, π]``: a whole turn is no motion.
 
         Parameters
         ----------
@@ -444,16 +546,23 @@ class SlidingBayWindowMap:
         -------
         MoveStats
             Also kept in :attr:`last_move`.
+
+        Raises
+        ------
+        TypeError
+            If ``delta`` is not a Pose2D.
+        ValueError
+            If a coordinate is not finite or the translation is longer than :data:`MAX_MOVE`;
+            the window is left as it was.
         """
-        if not isinstance(delta, Pose2D):
-            raise TypeError(f"delta is a {type(delta).__name__}: expected a Pose2D")
-        if delta.x == 0.0 and delta.y == 0.0 and delta.yaw == 0.0:
+        dx, dy, dyaw = _checked_motion(delta)
+        if dx == 0.0 and dy == 0.0 and dyaw == 0.0:
             self.last_move = MoveStats()
         else:
             if self.config.compensation == "transform":
-                self.last_move = self._move_transform(delta)
+                self.last_move = self._move_transform(dx, dy, dyaw)
             else:
-                self.last_move = self._move_shift(delta)
+                self.last_move = self._move_shift(dx, dy, dyaw)
             # a kept reach stands for a beam from where the robot was, binned to the column it
             # was seen in: moved, it would reach past what stood nearer (parallax) or beside
             # it (a turn re-bins it to within half a column), so any move forgets it
@@ -488,12 +597,12 @@ class SlidingBayWindowMap:
                 np.empty(n, dtype=np.bool_))
         return self._work
 
-    def _move_transform(self, delta: Pose2D) -> MoveStats:
+    def _move_transform(self, dx: float, dy: float, dyaw: float) -> MoveStats:
         pts, stamps, counts, runs, seqs, *place = self._move_workspace()
         n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
                          self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
                          self.flags, self.stamp, pts, stamps, counts, runs, seqs)
-        K.rigid_inverse_2d(pts, n, delta.x, delta.y, delta.yaw)
+        K.rigid_inverse_2d(pts, n, dx, dy, dyaw)
         self._clear_layers()
         left, merged, hosted, derived = K.bay_place(
             pts, stamps, counts, runs, seqs, n, self._geom, self.config.map_elevation,
@@ -502,38 +611,27 @@ class SlidingBayWindowMap:
             self.stamp, self.config.gap_repair, *place)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
 
-    def _shift_layers(self, pane: int, count: int, correct: bool) -> int:
-        return K.bay_shift(self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
-                           self.flags, self.stamp, pane, count, self.phi, self.cvec,
-                           self.config.map_distance, correct)
-
-    def _move_shift(self, delta: Pose2D) -> MoveStats:
+    def _move_shift(self, dx: float, dy: float, dyaw: float) -> MoveStats:
         readings = self.read_count
-        dropped = 0
-        t = np.array([delta.x, delta.y])
-        for k, pane in enumerate(self.panes):
-            along = float(pane.col_axis[:2] @ t)
-            normal = float(pane.normal[:2] @ t)
-            if normal != 0.0:
-                K.bay_offset_elevation(self.elevation_layer, self.flags, k, np.float32(-normal))
-            if along != 0.0:
-                self._along_acc[k] += along
-                target = math.floor(self._along_acc[k] / self.resolution + 0.5)
-                steps = target - int(self._along_steps[k])
-                if steps:
-                    # the content moves against the motion: towards column 0 when u·Δt > 0
-                    dropped += self._shift_layers(k, -steps, False)
-                    self._along_steps[k] = target
+        left = merged = hosted = derived = 0
+        if dx != 0.0 or dy != 0.0:
+            # translations re-binned exactly: no column shift can follow a central projection
+            t = self._move_transform(dx, dy, 0.0)
+            left, merged, hosted, derived = t.left, t.merged, t.hosted, t.derived
         shifted = 0
-        if delta.yaw != 0.0:
-            self._yaw_acc += delta.yaw
+        if dyaw != 0.0:
+            self._yaw_acc += dyaw
             target = math.floor(self._yaw_acc / self.step_angle + 0.5)
             shifted = target - self._yaw_steps
             if shifted:
                 # turning left moves static content clockwise: towards strip column 0
-                dropped += self._shift_layers(-1, -shifted, True)
+                back = shifted > 0
+                fa, fb = self._shift_factors[0 if back else 1]
+                merged += K.bay_shift(self.elevation_layer, self.res_col, self.res_row,
+                                      self.has_residuals, self.flags, self.stamp, -shifted,
+                                      fa, fb)
                 self._yaw_steps = target
-        return MoveStats("shift", readings, 0, dropped, 0, 0, shifted)
+        return MoveStats("shift", readings, left, merged, hosted, derived, shifted)
 
     def clear_older_than(self, now: float, max_age: float) -> int:
         """Forget readings (and derived cells) older than ``max_age`` seconds at time ``now``;
