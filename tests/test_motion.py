@@ -95,12 +95,34 @@ CONFIGS = {
 @pytest.mark.parametrize("name", CONFIGS)
 @given(seed=seeds)
 def test_identity_motion_changes_nothing(name, seed):
+    """No motion is no change; and a translation too small to move any reading out of its
+    cell (a micrometre) runs the kernels and gives the same layers back, to the rounding of
+    the residuals. (A micro-radian turn is left out: at a hinge it can hand a cell from one
+    reading to another, see the report of issue 19.)"""
     bay, _ = tagged(CONFIGS[name], seed)
     before = snapshot(bay)
     bay.move(Pose2D())
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(before, snapshot(bay),
                                                                     strict=True))
     assert bay.last_move.method == "none"
+    if not bay.has_residuals:
+        return  # without residuals a hinge reading's two copies are two points: they compete
+    for tiny in (Pose2D(1e-6, 0.0, 0.0), Pose2D(0.0, -1e-6, 0.0)):
+        bay.move(tiny)
+        assert bay.last_move.method == bay.config.compensation
+        assert bay.last_move.left == 0 and bay.last_move.merged == 0
+        bay.move(tiny.inverse())
+        after = snapshot(bay)
+        assert np.array_equal(after[3], before[3])  # flags: every cell as it was
+        assert np.array_equal(after[4], before[4])  # each reading in its own cell
+        read = (before[3] & 1) > 0
+        # float precision of the layers (a hinge reading comes back from the other pane's
+        # float32 copy), as in test_motion_then_inverse_gives_back_the_cells
+        assert np.all(np.abs(after[0][read] - before[0][read])
+                      <= 1e-4 * bay.resolution + 1e-6 * np.abs(before[0][read]))
+        diff = after[1][read].astype(int) - before[1][read]
+        assert np.max(np.abs(diff), initial=0) <= 2
+        assert np.array_equal(after[2], before[2])
 
 
 @pytest.mark.parametrize("name", CONFIGS)

@@ -103,3 +103,57 @@ def test_bad_input_leaves_the_map_alone():
     assert omni.center == snap[2]
     assert omni.insert(np.array([[np.nan, 0, 0], [1e4, 0, 0]]), Pose2D()) == 0
     assert omni.last_insert.nonfinite == 1 and omni.last_insert.too_far == 1
+
+
+@given(st.integers(0, 2**32 - 1), st.floats(-3.1, 3.1), st.floats(-2, 2), st.floats(-2, 2))
+def test_readings_land_in_the_cell_of_their_map_position_off_the_cell_grid(seed, yaw, x, y):
+    """The grid centre snaps to whole cells from its anchor, so at most poses the robot stands
+    off the centre by a sub-cell offset: every reading must still land in the cell that holds
+    its own map position (worked out with the pose, not the kernel's offset), and every
+    filled cell centre lies within half a cell of a reading."""
+    omni = make()
+    omni.move_to(Pose2D(0.013, -0.021, 0.0))  # anchor off the robot's later positions
+    pose = Pose2D(x, y, yaw)
+    rng = np.random.default_rng(seed)
+    n = 50
+    pts = np.column_stack([rng.uniform(-1.4, 1.4, n), rng.uniform(-1.4, 1.4, n),
+                           rng.uniform(-0.1, 0.5, n)])
+    omni.insert(pts, pose)
+    keep, _, _ = ref.neighbour_filter(pts, 0.05, omni.config.max_range)
+    pts = pts[keep]
+    cx, cy = omni.center
+    off = (pose.x - cx, pose.y - cy)
+    assert max(abs(off[0]), abs(off[1])) <= 0.05 + 1e-9
+    world = pose.transform_points(pts)
+    height = pts[:, 2] + omni.global_config.base_height
+    floor = omni.floor
+    kept = 0
+    for p, h in zip(world, height, strict=True):
+        cell = omni.cell_of(p[0], p[1])
+        if cell is None:
+            continue
+        # nearest to a cell edge than float rounding: either cell is right
+        fx = (p[0] - cx) / 0.1 % 1.0
+        fy = (p[1] - cy) / 0.1 % 1.0
+        if min(abs(fx - 0.5), abs(fy - 0.5)) < 1e-9:
+            continue
+        assert np.isfinite(floor[cell]) and floor[cell] >= h - 1e-6
+        kept += 1
+    centres = omni.to_points()
+    for c in centres:
+        d = np.abs(world[:, :2] - c[:2])
+        assert np.any(np.all(d <= 0.05 + 1e-9, axis=1))
+    assert len(centres) <= kept or kept == 0
+
+
+def test_the_sub_cell_offset_by_hand():
+    """Anchored at the origin, the robot at (0.14, 0.03) facing +y: the grid centre snaps to
+    (0.1, 0.0), 4 cm and 3 cm off the robot. A point 0.5 m ahead and 4 cm right of the robot
+    is at map (0.18, 0.53): 0.08 m and 0.53 m from the centre, logical cell (20, 16). The
+    offset taken the wrong way round would put it 0.00 m across: cell (20, 15)."""
+    omni = make()
+    omni.move_to(Pose2D())
+    omni.insert(np.array([[0.5, -0.04, 0.3]]), Pose2D(0.14, 0.03, math.pi / 2))
+    assert omni.center == pytest.approx((0.1, 0.0))
+    assert omni.cell_of(0.18, 0.53) == (20, 16)
+    assert np.argwhere(np.isfinite(omni.floor)).tolist() == [[20, 16]]
