@@ -33,7 +33,7 @@ METHODS = (
     ("transform, error correction, no gap repair", "transform", True, False),
     ("transform, no error correction (dissertation)", "transform", False, False),
     ("transform, no error correction, gap repair", "transform", False, True),
-    ("shift with equation 2 (dissertation)", "shift", True, False),
+    ("shift, range kept on each step (equation 2 re-derived)", "shift", True, False),
 )
 
 

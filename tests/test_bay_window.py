@@ -111,6 +111,7 @@ def room_like_cloud(rng, n):
     return np.column_stack([rng.uniform(-1, 7, n), rng.uniform(-5, 5, n), rng.uniform(-1, 3, n)])
 
 
+@pytest.mark.twin
 @pytest.mark.parametrize("res", [0.025, 0.1, 0.2])
 @pytest.mark.parametrize("elevation", [1.0, -0.35, 123.4])
 def test_insert_at_the_row_edges_matches_reference(res, elevation):
@@ -134,6 +135,7 @@ def test_insert_at_the_row_edges_matches_reference(res, elevation):
     assert bay.flags[0].any() and bay.flags[-1].any()  # both edge rows were reached
 
 
+@pytest.mark.twin
 @given(st.integers(0, 2**32 - 1), st.integers(1, 3000),
        st.sampled_from([0.025, 0.05, 0.1, 0.2]), st.floats(0, 1), st.booleans())
 def test_insert_matches_reference(seed, n, res, angle, residuals):
@@ -184,6 +186,7 @@ def test_floor_reach_is_the_farthest_floor_reading_while_the_robot_stands():
 
 @given(st.integers(0, 2**32 - 1), st.integers(1, 2000), st.sampled_from([0.05, 0.1, 0.2]),
        st.sampled_from([0.0, 0.5, 1.5, 4.0]), st.booleans())
+@pytest.mark.twin
 def test_second_insert_merges_with_what_the_cells_hold(seed, n, res, merge, residuals):
     """A second cloud (the same scene seen again with noise, plus new points) averages into
     the plain readings within the gate and overwrites the others, as the reference says."""
@@ -233,6 +236,7 @@ def test_merging_averages_noise_away():
     assert bay.flags[15, 1, 15] >> 4 == 0
 
 
+@pytest.mark.twin
 @given(st.integers(0, 2**32 - 1), st.integers(0, 2000), st.floats(0.01, 0.5))
 def test_neighbour_filter_matches_reference(seed, n, radius):
     rng = np.random.default_rng(seed)
@@ -251,6 +255,7 @@ def test_neighbour_filter_matches_reference(seed, n, radius):
 @given(st.integers(0, 2**32 - 1), st.integers(8192, 40000),
        st.sampled_from([0.0005, 0.005, 0.05, 0.3]), st.sampled_from([0.0, 0.05, 0.5, math.inf]),
        st.sampled_from([30.0, 2.0, math.inf]), st.sampled_from(["clean", "bad", "same"]))
+@pytest.mark.twin
 def test_chained_neighbour_filter_matches_reference(seed, n, step, radius, max_range, kind):
     """Long clouds run as four chains mended afterwards: the result must be the sequential
     filter's exactly, for dense and sparse clouds, NaN, inf, far and overflowing points, and
@@ -273,6 +278,7 @@ def test_chained_neighbour_filter_matches_reference(seed, n, step, radius, max_r
     assert (n_nonfinite, n_far) == (exp_nf, exp_far)
 
 
+@pytest.mark.twin
 @pytest.mark.parametrize("residuals", [True, False])
 def test_blocked_insert_of_a_long_cloud_matches_reference(residuals):
     """``insert`` filters and assigns a long cloud block by block (the filter's state and the

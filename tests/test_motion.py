@@ -238,6 +238,7 @@ def test_derived_cells_never_stand_away_from_readings(seed, delta):
         assert nearest <= math.sqrt(2.0) * bay.resolution + 1e-9
 
 
+@pytest.mark.twin
 @given(seed=seeds, delta=small_motion)
 def test_plain_transform_matches_reference(seed, delta):
     bay, _ = tagged(CONFIGS["plain"], seed)
@@ -271,6 +272,7 @@ def test_gap_repair_closes_the_empty_column():
 
 
 # ----------------------------------------------------------------- shift
+@pytest.mark.twin
 @given(seed=seeds, k=st.integers(-6, 6), split=st.booleans())
 def test_shift_rotation_moves_cells_exactly_k_columns(seed, k, split):
     bay, _ = tagged(CONFIGS["shift"], seed)

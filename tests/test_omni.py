@@ -26,6 +26,7 @@ def test_floor_and_ceiling_by_hand():
     assert omni.nbytes == 2 * 31 * 31 * 4
 
 
+@pytest.mark.twin
 @given(st.integers(0, 2**32 - 1), st.integers(1, 2000), st.floats(-3.1, 3.1),
        st.floats(-5, 5), st.floats(-5, 5))
 def test_insert_matches_reference(seed, n, yaw, x, y):

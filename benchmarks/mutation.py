@@ -1,0 +1,416 @@
+"""Mutation check: does a behaviour test kill each hand-made mutant of the core?
+
+Each mutant of :data:`MUTANTS` replaces one exact snippet of one source file. The script copies
+the repository (its tracked and untracked, not ignored, files) to two scratch directories,
+and in each, mutant after mutant: writes the mutated file, clears the numba caches the change
+can reach, runs the mutant's killing tests with ``-x -q`` and the twin comparisons deselected
+(``-m "not twin" -k "not matches_reference"``: a mutant must die by a behaviour test, not by
+the numpy twin that may share its mistake), and puts the file back. A mutant whose tests all
+pass has survived.
+
+Run: ``python benchmarks/mutation.py [--jobs 2] [--only NAME ...] [--markdown FILE]``.
+Prints a markdown table; exits 1 if a mutant survived, if its snippet is not found exactly
+once in its file, or if its tests could not run (no test selected, a collection error). Two
+jobs run at a time (the machine has two cores); on that machine the whole list takes about ten
+minutes.
+
+To add a mutant, append a dict to :data:`MUTANTS`: ``name`` (short, unique), ``file`` (path
+from the repository root), ``original`` (an exact snippet, found once in the file),
+``replacement``, and ``tests`` (pytest node ids: the tests that should kill it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import queue
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BK = "src/baywindow/grids/_bay_kernels.py"
+KK = "src/baywindow/grids/_kernels.py"
+BAY = "src/baywindow/grids/bay_window.py"
+OMNI = "src/baywindow/grids/omni.py"
+T_BAY = "tests/test_bay_window.py"
+T_MOTION = "tests/test_motion.py"
+T_SHIFT = "tests/test_shift_projection.py"
+T_CELLS = "tests/test_behaviour_cells.py"
+T_FILTER = "tests/test_behaviour_filter.py"
+T_FAIL = "tests/test_behaviour_failures.py"
+T_OMNI = "tests/test_omni.py"
+T_GLOBAL = "tests/test_global_map.py"
+T_GLOBAL_B = "tests/test_behaviour_global.py"
+
+#: The mutants. Plain dicts, so that the list is easy to extend (see the module docstring).
+MUTANTS: list[dict] = [
+    # ------------------------------------------------------------ the neighbour filter
+    dict(name="filter radius doubled (plain loop)", file=KK,
+         original="        if dx * dx + dy * dy + dz * dz < r2:\n            continue\n"
+                  "        keep[pos] = i",
+         replacement="        if dx * dx + dy * dy + dz * dz < 4.0 * r2:\n            continue\n"
+                     "        keep[pos] = i",
+         tests=[T_FILTER]),
+    dict(name="filter forgets the last kept x (plain loop)", file=KK,
+         original="        keep[pos] = i\n        pos += 1\n        lx = x\n",
+         replacement="        keep[pos] = i\n        pos += 1\n",
+         tests=[T_FILTER]),
+    dict(name="filter max_range 22 % longer", file=KK,
+         original="            if q > m2:\n                n_far += 1\n",
+         replacement="            if q > 1.5 * m2:\n                n_far += 1\n",
+         tests=[T_FILTER, f"{T_BAY}::test_points_a_kilometre_away_are_dropped_and_counted"]),
+    dict(name="filter radius doubled (chains)", file=KK,
+         original="    k = near & (dx * dx + dy * dy + dz * dz >= r2)",
+         replacement="    k = near & (dx * dx + dy * dy + dz * dz >= 4.0 * r2)",
+         tests=[T_FILTER]),
+    dict(name="filter chain keeps its first x", file=KK,
+         original="return (x if k else lx), (y if k else ly)",
+         replacement="return (lx), (y if k else ly)",
+         tests=[T_FILTER]),
+    dict(name="filter mending drops chain 0", file=KK,
+         original="    pos = counts[0]  # chain 0 started from the true state",
+         replacement="    pos = 0  # chain 0 started from the true state",
+         tests=[T_FILTER]),
+    dict(name="filter mending never meets the guessed run", file=KK,
+         original="                met = True  # both keep i",
+         replacement="                met = False  # both keep i",
+         tests=[T_FILTER]),
+    # ------------------------------------------------------------ the assignment (insert)
+    dict(name="column bound j > cols", file=BK,
+         original="    if j >= cols:\n        j = -1",
+         replacement="    if j > cols:\n        j = -1",
+         tests=[T_CELLS]),
+    dict(name="row rounds down", file=BK,
+         original="        ri = math.floor(tv + 0.5)\n        if not (ri >= 0.0 and ri < rows):",
+         replacement="        ri = math.floor(tv)\n        if not (ri >= 0.0 and ri < rows):",
+         tests=[f"{T_BAY}::test_hand_worked_cells", T_CELLS]),
+    dict(name="sector widened", file=BK,
+         original="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)",
+         replacement="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= -0.3)",
+         tests=[f"{T_BAY}::test_hand_worked_cells", T_CELLS]),
+    dict(name="elevation sign", file=BK,
+         original="    h = d - den\n",
+         replacement="    h = den - d\n",
+         tests=[f"{T_BAY}::test_hand_worked_cells"]),
+    dict(name="farthest reading wins", file=BK,
+         original="                if not dh > tie:\n                    if dh < -tie",
+         replacement="                if dh > tie:\n                    if dh < -tie",
+         tests=[f"{T_BAY}::test_closest_reading_wins_then_next_insert_overwrites"]),
+    dict(name="insert tie rule inverted", file=BK,
+         original="                    if not _tie_wins(dh, tie, fc, fr, held[s, 1], held[s, 2]):",
+         replacement="                    if _tie_wins(dh, tie, fc, fr, held[s, 1], held[s, 2]):",
+         tests=[f"{T_CELLS}::test_an_equal_elevation_tie_in_one_insert"]),
+    dict(name="insert tie by centre without residuals", file=BK,
+         original="if dh < -tie or not has_residuals:  # without residuals the first keeps it",
+         replacement="if dh < -tie:  # without residuals the first keeps it",
+         tests=[f"{T_CELLS}::test_an_equal_elevation_tie_in_one_insert"]),
+    dict(name="merge replaces instead of averaging", file=BK,
+         original="                held[s, 0] = old + dh * w",
+         replacement="                held[s, 0] = old + dh",
+         tests=[f"{T_BAY}::test_merging_averages_noise_away"]),
+    dict(name="column residual sign", file=BK,
+         original="np.int16(min(max(np.rint(frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))",
+         replacement="np.int16(min(max(np.rint(-frac * RESIDUAL_SCALE), -Q_MAX), Q_MAX))",
+         tests=[f"{T_BAY}::test_hand_worked_cells"]),
+    dict(name="floor reach keeps the nearest", file=BK,
+         original="                if rng > reach[k * ucols + j]:",
+         replacement="                if rng < reach[k * ucols + j]:",
+         tests=[f"{T_BAY}::test_floor_reach_is_the_farthest_floor_reading_while_the_robot_stands"]),
+    # ------------------------------------------------------------ transform compensation
+    dict(name="rigid motion: rotation sign", file=BK,
+         original="        points[m, 0] = c * x + s * y",
+         replacement="        points[m, 0] = c * x - s * y",
+         tests=[f"{T_MOTION}::test_every_kept_reading_is_where_the_motion_says"]),
+    dict(name="move: farther reading wins", file=BK,
+         original="                    if _tie_wins(h - c_h[uo], tie,",
+         replacement="                    if _tie_wins(c_h[uo] - h, tie,",
+         tests=[f"{T_MOTION}::test_every_kept_reading_is_where_the_motion_says",
+                f"{T_MOTION}::test_motion_then_inverse_gives_back_the_cells"]),
+    dict(name="hosted reading's home on the wrong side", file=BK,
+         original="    if f & HOME_PREV:\n        home = j - 1",
+         replacement="    if f & HOME_PREV:\n        home = j + 1",
+         tests=[f"{T_MOTION}::test_every_kept_reading_is_where_the_motion_says"]),
+    dict(name="derived cells ignore run adjacency", file=BK,
+         original="if runs[ma] == runs[mb] and seqs[mb] == seqs[ma] + 1 and c_tc[c] > c_tc[a]:",
+         replacement="if c_tc[c] > c_tc[a]:",
+         tests=[f"{T_CELLS}::test_a_gap_the_sensor_saw_is_never_bridged"]),
+    dict(name="derived cells bridge any distance", file=BK,
+         original="    max_gap = 2.0 * math.sqrt(2.0) * resolution",
+         replacement="    max_gap = 20.0 * math.sqrt(2.0) * resolution",
+         tests=[f"{T_MOTION}::test_derived_cells_never_stand_away_from_readings"]),
+    dict(name="gather: a run goes on across an empty column", file=BK,
+         original="                if not (f & FILLED):\n                    run += 1\n"
+                  "                    seq = 0\n                    continue",
+         replacement="                if not (f & FILLED):\n                    continue",
+         tests=[f"{T_CELLS}::test_a_gap_the_sensor_saw_is_never_bridged"]),
+    # ------------------------------------------------------------ shift compensation
+    dict(name="shift turns the wrong way", file=BAY,
+         original="self.flags, self.stamp, -shifted,",
+         replacement="self.flags, self.stamp, shifted,",
+         tests=[T_SHIFT]),
+    dict(name="equation 2 dropped (no elevation correction)", file=BK,
+         original="        moved = m * fa[t] + fb[t]",
+         replacement="        moved = m",
+         tests=[T_SHIFT]),
+    dict(name="equation 2 sign: source and destination swapped", file=BAY,
+         original="                k = (dist[t] * rng[s]) / (rng[t] * dist[s])",
+         replacement="                k = (dist[t] * rng[t]) / (rng[s] * dist[s])",
+         tests=[T_SHIFT]),
+    dict(name="equation 2: factors of the other direction", file=BAY,
+         original="fa, fb = self._shift_factors[0 if back else 1]",
+         replacement="fa, fb = self._shift_factors[1 if back else 0]",
+         tests=[T_SHIFT]),
+    dict(name="equation 2: the dissertation's linear term as default", file=BAY,
+         original="        self._shift_factors = self.shift_factors()",
+         replacement="        self._shift_factors = self.shift_factors(\"equation2\")",
+         tests=[T_SHIFT]),
+    dict(name="shift: yaw steps rounded down", file=BAY,
+         original="            target = math.floor(self._yaw_acc / self.step_angle + 0.5)",
+         replacement="            target = math.floor(self._yaw_acc / self.step_angle)",
+         tests=[T_SHIFT]),
+    dict(name="shift: translation the wrong way", file=BAY,
+         original="            t = self._move_transform(dx, dy, 0.0)",
+         replacement="            t = self._move_transform(-dx, -dy, 0.0)",
+         tests=[T_SHIFT]),
+    dict(name="shift: translation as the former elevation offset", file=BAY,
+         original="            t = self._move_transform(dx, dy, 0.0)\n"
+                  "            left, merged, hosted, derived = t.left, t.merged, t.hosted, "
+                  "t.derived",
+         replacement="            n = self.panes[1].normal[:2] @ (dx, dy)\n"
+                     "            self.elevation_layer[self.filled_mask()] -= n",
+         tests=[T_SHIFT]),
+    dict(name="move: yaw not wrapped", file=BAY,
+         original="    dyaw = math.remainder(dyaw, _TWO_PI)",
+         replacement="    dyaw = dyaw",
+         tests=[T_FAIL]),
+    dict(name="move: no check of absurd motions", file=BAY,
+         original="        if abs(v) > MAX_MOVE:",
+         replacement="        if abs(v) > MAX_MOVE * 1e30:",
+         tests=[T_FAIL]),
+    # ------------------------------------------------------------ the omni map
+    dict(name="omni sub-cell offset sign", file=OMNI,
+         original="pose.x - cx, pose.y - cy,",
+         replacement="cx - pose.x, cy - pose.y,",
+         tests=[T_OMNI]),
+    dict(name="omni rotation sign", file=KK,
+         original="        mx = cos_yaw * x - sin_yaw * y + rel_x",
+         replacement="        mx = cos_yaw * x + sin_yaw * y + rel_x",
+         tests=[T_OMNI]),
+    dict(name="omni ceiling value sign", file=KK,
+         original="            value = ceiling_height - height\n        grid = floor",
+         replacement="            value = height - ceiling_height\n        grid = floor",
+         tests=[T_OMNI]),
+    dict(name="omni grid centre not snapped to the nearest cell", file=OMNI,
+         original="        target = (math.floor((pose.x - ax) / self.resolution + 0.5),",
+         replacement="        target = (math.floor((pose.x - ax) / self.resolution),",
+         tests=[T_OMNI]),
+    # ------------------------------------------------------------ the global map's assign
+    dict(name="global assign: smallest wins", file=KK,
+         original="            if mm > floor[row, col]:\n"
+                  "                floor[row, col] = np.int16(mm)",
+         replacement="            if mm < floor[row, col] or floor[row, col] == UNKNOWN_MM:\n"
+                     "                floor[row, col] = np.int16(mm)",
+         tests=[T_GLOBAL_B]),
+    dict(name="global assign: column rounds down", file=KK,
+         original="        col = int(math.floor((x - x0) * inv_r + 0.5))\n"
+                  "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
+                  "        if row < 0",
+         replacement="        col = int(math.floor((x - x0) * inv_r))\n"
+                     "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
+                     "        if row < 0",
+         tests=[T_GLOBAL_B]),
+    dict(name="global assign: ceiling value sign", file=KK,
+         original="mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)",
+         replacement="mm = min(max(round((z - ceiling_height) * 1000.0), -32767.0), 32767.0)",
+         tests=[T_GLOBAL_B, f"{T_GLOBAL}::test_ceiling_split_and_values"]),
+    dict(name="global assign: overwrite ignored", file=KK,
+         original="    if overwrite:\n        for n in range(n_points):",
+         replacement="    if False:\n        for n in range(n_points):",
+         tests=[T_GLOBAL_B]),
+    dict(name="global assign: stamp not written", file=KK,
+         original="        stamp[row, col] = stamp_value\n        n_assigned += 1",
+         replacement="        n_assigned += 1",
+         tests=[T_GLOBAL_B]),
+]
+
+#: numba caches a kernel next to its source; one compiled into another file's kernel is not
+#: re-checked when its own file changes. The caches a change of each file can reach:
+CACHES = {
+    KK: ["src/baywindow/grids/__pycache__/_kernels.*.nb*",
+         "src/baywindow/grids/__pycache__/_bay_kernels.*.nb*"],
+    BK: ["src/baywindow/grids/__pycache__/_bay_kernels.*.nb*"],
+}
+PYTEST_FLAGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not twin", "-k",
+                "not matches_reference"]
+
+
+@dataclass
+class Outcome:
+    name: str
+    file: str
+    tests: list[str]
+    result: str  # killed, survived, not found, error, timeout
+    seconds: float
+    detail: str = ""
+
+
+def check_snippets(mutants: list[dict]) -> list[Outcome]:
+    """The mutants whose snippet is not found exactly once (they cannot be tried)."""
+    bad = []
+    for m in mutants:
+        text = (ROOT / m["file"]).read_text(encoding="utf-8")
+        count = text.count(m["original"])
+        if count != 1:
+            bad.append(Outcome(m["name"], m["file"], m["tests"], "not found", 0.0,
+                               f"snippet found {count} times"))
+    return bad
+
+
+def scratch_copy(dest: Path) -> None:
+    """Copy the repository's files (tracked, and untracked but not ignored) to ``dest``."""
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard",
+                            "-z"], cwd=ROOT, check=True, capture_output=True).stdout
+    for rel in filter(None, files.decode().split("\0")):
+        src = ROOT / rel
+        if not src.is_file():
+            continue  # deleted in the work tree
+        out = dest / rel
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(src, out)
+
+
+def clear_caches(copy: Path, file: str) -> None:
+    for pattern in CACHES.get(file, []):
+        for p in copy.glob(pattern):
+            p.unlink()
+    for p in (copy / Path(file).parent / "__pycache__").glob(Path(file).stem + ".*.pyc"):
+        p.unlink()
+
+
+def environment(copy: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
+    env["PYTHONPATH"] = str(copy / "src")  # the copy's package, before the installed one
+    env["NUMBA_NUM_THREADS"] = "1"
+    return env
+
+
+def check_import(copy: Path) -> None:
+    out = subprocess.run([sys.executable, "-c", "import baywindow; print(baywindow.__file__)"],
+                         cwd=copy, env=environment(copy), capture_output=True, text=True)
+    where = Path(out.stdout.strip()).resolve()
+    if copy.resolve() not in where.parents:
+        raise SystemExit(f"the scratch copy {copy} imports baywindow from {where}: "
+                         "mutants would not be tried")
+
+
+def try_mutant(copy: Path, m: dict, timeout: float) -> Outcome:
+    path = copy / m["file"]
+    text = path.read_text(encoding="utf-8")
+    t0 = time.perf_counter()
+    try:
+        path.write_text(text.replace(m["original"], m["replacement"], 1), encoding="utf-8")
+        clear_caches(copy, m["file"])
+        try:
+            run = subprocess.run([sys.executable, "-m", "pytest", *PYTEST_FLAGS, *m["tests"]],
+                                 cwd=copy, env=environment(copy), capture_output=True,
+                                 text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return Outcome(m["name"], m["file"], m["tests"], "timeout",
+                           time.perf_counter() - t0, f"tests still running after {timeout} s")
+    finally:
+        path.write_text(text, encoding="utf-8")
+        clear_caches(copy, m["file"])
+    last = (run.stdout.strip().splitlines() or [""])[-1]
+    dt = time.perf_counter() - t0
+    if run.returncode == 0:
+        return Outcome(m["name"], m["file"], m["tests"], "survived", dt, last)
+    if run.returncode == 1:
+        failed = next((ln.split(" ")[1] for ln in run.stdout.splitlines()
+                       if ln.startswith("FAILED ")), "")
+        return Outcome(m["name"], m["file"], m["tests"], "killed", dt, failed or last)
+    return Outcome(m["name"], m["file"], m["tests"], "error", dt,
+                   f"pytest exit {run.returncode}: {last}")
+
+
+def run_all(mutants: list[dict], jobs: int, timeout: float) -> list[Outcome]:
+    todo: queue.Queue = queue.Queue()
+    for m in mutants:
+        todo.put(m)
+    results: list[Outcome] = []
+    lock = threading.Lock()
+    with tempfile.TemporaryDirectory(prefix="baywindow-mutants-") as tmp:
+        copies = []
+        for w in range(jobs):
+            copy = Path(tmp) / f"copy{w}"
+            scratch_copy(copy)
+            check_import(copy)
+            copies.append(copy)
+
+        def worker(copy: Path) -> None:
+            while True:
+                try:
+                    m = todo.get_nowait()
+                except queue.Empty:
+                    return
+                out = try_mutant(copy, m, timeout)
+                with lock:
+                    results.append(out)
+                    print(f"{out.result:>9}  {out.seconds:6.1f} s  {out.name}", flush=True)
+
+        threads = [threading.Thread(target=worker, args=(c,)) for c in copies]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    order = {m["name"]: i for i, m in enumerate(mutants)}
+    return sorted(results, key=lambda o: order[o.name])
+
+
+def table(outcomes: list[Outcome], wall: float, jobs: int) -> str:
+    killed = sum(o.result in ("killed", "timeout") for o in outcomes)
+    lines = [f"{killed} of {len(outcomes)} mutants killed by a behaviour test "
+             f"({jobs} jobs, {wall / 60:.1f} min wall clock; twin comparisons deselected).", "",
+             "| mutant | file | result | s | killed by / detail |", "|---|---|---|---|---|"]
+    for o in outcomes:
+        detail = o.detail.replace("|", "\\|")
+        lines.append(f"| {o.name} | `{Path(o.file).name}` | {o.result} | {o.seconds:.0f} "
+                     f"| {detail} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--jobs", type=int, default=2, help="mutants tried at once [2]")
+    ap.add_argument("--only", nargs="*", help="only the mutants whose name contains one of these")
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds per mutant [300]")
+    ap.add_argument("--markdown", type=Path, help="also write the table to this file")
+    args = ap.parse_args()
+    names = [m["name"] for m in MUTANTS]
+    if len(set(names)) != len(names):
+        raise SystemExit("two mutants share a name")
+    mutants = [m for m in MUTANTS
+               if not args.only or any(s in m["name"] for s in args.only)]
+    t0 = time.perf_counter()
+    missing = check_snippets(mutants)
+    lost = {o.name for o in missing}
+    outcomes = missing + run_all([m for m in mutants if m["name"] not in lost],
+                                 max(1, args.jobs), args.timeout)
+    order = {m["name"]: i for i, m in enumerate(mutants)}
+    outcomes.sort(key=lambda o: order[o.name])
+    text = table(outcomes, time.perf_counter() - t0, args.jobs)
+    print()
+    print(text)
+    if args.markdown:
+        args.markdown.write_text(text + "\n", encoding="utf-8")
+    bad = [o for o in outcomes if o.result not in ("killed", "timeout")]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
