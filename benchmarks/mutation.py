@@ -16,7 +16,9 @@ minutes.
 
 To add a mutant, append a dict to :data:`MUTANTS`: ``name`` (short, unique), ``file`` (path
 from the repository root), ``original`` (an exact snippet, found once in the file),
-``replacement``, and ``tests`` (pytest node ids: the tests that should kill it).
+``replacement``, ``tests`` (pytest node ids: the tests that should kill it), and, for a kernel
+that others compile into theirs, ``also``: the files whose numba caches it reaches (the
+neighbour filter of ``_kernels.py`` is compiled into the bay window's insert).
 """
 
 from __future__ import annotations
@@ -41,6 +43,10 @@ OMNI = "src/baywindow/grids/omni.py"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
+T_TURN = [f"{T_SHIFT}::test_a_turn_keeps_the_range_of_readings_on_column_rays",
+          f"{T_SHIFT}::test_shift_turn_error_against_exact_reprojection"]
+T_TRANSLATE = [f"{T_SHIFT}::test_a_point_driven_towards_changes_pane",
+               f"{T_SHIFT}::test_shift_translates_as_the_transform_then_turns"]
 T_CELLS = "tests/test_behaviour_cells.py"
 T_FILTER = "tests/test_behaviour_filter.py"
 T_FAIL = "tests/test_behaviour_failures.py"
@@ -51,33 +57,33 @@ T_GLOBAL_B = "tests/test_behaviour_global.py"
 #: The mutants. Plain dicts, so that the list is easy to extend (see the module docstring).
 MUTANTS: list[dict] = [
     # ------------------------------------------------------------ the neighbour filter
-    dict(name="filter radius doubled (plain loop)", file=KK,
+    dict(name="filter radius doubled (plain loop)", file=KK, also=[BK],
          original="        if dx * dx + dy * dy + dz * dz < r2:\n            continue\n"
                   "        keep[pos] = i",
          replacement="        if dx * dx + dy * dy + dz * dz < 4.0 * r2:\n            continue\n"
                      "        keep[pos] = i",
          tests=[T_FILTER]),
-    dict(name="filter forgets the last kept x (plain loop)", file=KK,
+    dict(name="filter forgets the last kept x (plain loop)", file=KK, also=[BK],
          original="        keep[pos] = i\n        pos += 1\n        lx = x\n",
          replacement="        keep[pos] = i\n        pos += 1\n",
          tests=[T_FILTER]),
-    dict(name="filter max_range 22 % longer", file=KK,
+    dict(name="filter max_range 22 % longer", file=KK, also=[BK],
          original="            if q > m2:\n                n_far += 1\n",
          replacement="            if q > 1.5 * m2:\n                n_far += 1\n",
          tests=[T_FILTER, f"{T_BAY}::test_points_a_kilometre_away_are_dropped_and_counted"]),
-    dict(name="filter radius doubled (chains)", file=KK,
+    dict(name="filter radius doubled (chains)", file=KK, also=[BK],
          original="    k = near & (dx * dx + dy * dy + dz * dz >= r2)",
          replacement="    k = near & (dx * dx + dy * dy + dz * dz >= 4.0 * r2)",
          tests=[T_FILTER]),
-    dict(name="filter chain keeps its first x", file=KK,
+    dict(name="filter chain keeps its first x", file=KK, also=[BK],
          original="return (x if k else lx), (y if k else ly)",
          replacement="return (lx), (y if k else ly)",
          tests=[T_FILTER]),
-    dict(name="filter mending drops chain 0", file=KK,
+    dict(name="filter mending drops chain 0", file=KK, also=[BK],
          original="    pos = counts[0]  # chain 0 started from the true state",
          replacement="    pos = 0  # chain 0 started from the true state",
          tests=[T_FILTER]),
-    dict(name="filter mending never meets the guessed run", file=KK,
+    dict(name="filter mending never meets the guessed run", file=KK, also=[BK],
          original="                met = True  # both keep i",
          replacement="                met = False  # both keep i",
          tests=[T_FILTER]),
@@ -89,11 +95,12 @@ MUTANTS: list[dict] = [
     dict(name="row rounds down", file=BK,
          original="        ri = math.floor(tv + 0.5)\n        if not (ri >= 0.0 and ri < rows):",
          replacement="        ri = math.floor(tv)\n        if not (ri >= 0.0 and ri < rows):",
-         tests=[f"{T_BAY}::test_hand_worked_cells", T_CELLS]),
-    dict(name="sector widened", file=BK,
+         tests=[f"{T_CELLS}::test_insert_cells_and_move_on_other_geometries"]),
+    # (a sector widened is an equivalent mutant: the column bound rejects what it lets in)
+    dict(name="sector narrowed", file=BK,
          original="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)",
-         replacement="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= -0.3)",
-         tests=[f"{T_BAY}::test_hand_worked_cells", T_CELLS]),
+         replacement="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.3)",
+         tests=[f"{T_BAY}::test_hand_worked_cells"]),
     dict(name="elevation sign", file=BK,
          original="    h = d - den\n",
          replacement="    h = den - d\n",
@@ -153,38 +160,38 @@ MUTANTS: list[dict] = [
     dict(name="shift turns the wrong way", file=BAY,
          original="self.flags, self.stamp, -shifted,",
          replacement="self.flags, self.stamp, shifted,",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="equation 2 dropped (no elevation correction)", file=BK,
          original="        moved = m * fa[t] + fb[t]",
          replacement="        moved = m",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="equation 2 sign: source and destination swapped", file=BAY,
          original="                k = (dist[t] * rng[s]) / (rng[t] * dist[s])",
          replacement="                k = (dist[t] * rng[t]) / (rng[s] * dist[s])",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="equation 2: factors of the other direction", file=BAY,
          original="fa, fb = self._shift_factors[0 if back else 1]",
          replacement="fa, fb = self._shift_factors[1 if back else 0]",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="equation 2: the dissertation's linear term as default", file=BAY,
          original="        self._shift_factors = self.shift_factors()",
          replacement="        self._shift_factors = self.shift_factors(\"equation2\")",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="shift: yaw steps rounded down", file=BAY,
          original="            target = math.floor(self._yaw_acc / self.step_angle + 0.5)",
          replacement="            target = math.floor(self._yaw_acc / self.step_angle)",
-         tests=[T_SHIFT]),
+         tests=T_TURN),
     dict(name="shift: translation the wrong way", file=BAY,
          original="            t = self._move_transform(dx, dy, 0.0)",
          replacement="            t = self._move_transform(-dx, -dy, 0.0)",
-         tests=[T_SHIFT]),
+         tests=T_TRANSLATE),
     dict(name="shift: translation as the former elevation offset", file=BAY,
          original="            t = self._move_transform(dx, dy, 0.0)\n"
                   "            left, merged, hosted, derived = t.left, t.merged, t.hosted, "
                   "t.derived",
          replacement="            n = self.panes[1].normal[:2] @ (dx, dy)\n"
                      "            self.elevation_layer[self.filled_mask()] -= n",
-         tests=[T_SHIFT]),
+         tests=T_TRANSLATE),
     dict(name="move: yaw not wrapped", file=BAY,
          original="    dyaw = math.remainder(dyaw, _TWO_PI)",
          replacement="    dyaw = dyaw",
@@ -239,15 +246,11 @@ MUTANTS: list[dict] = [
          tests=[T_GLOBAL_B]),
 ]
 
-#: numba caches a kernel next to its source; one compiled into another file's kernel is not
-#: re-checked when its own file changes. The caches a change of each file can reach:
-CACHES = {
-    KK: ["src/baywindow/grids/__pycache__/_kernels.*.nb*",
-         "src/baywindow/grids/__pycache__/_bay_kernels.*.nb*"],
-    BK: ["src/baywindow/grids/__pycache__/_bay_kernels.*.nb*"],
-}
-PYTEST_FLAGS = ["-x", "-q", "-p", "no:cacheprovider", "-m", "not twin", "-k",
-                "not matches_reference"]
+#: numba caches a kernel next to its source, and one compiled into another file's kernel is
+#: not re-checked when its own file changes: a mutant clears its file's caches and those of
+#: its ``also`` files, before and after it runs.
+PYTEST_FLAGS = ["-x", "-q", "-p", "no:cacheprovider", "-p", "mutation_profile",
+                "-m", "not twin", "-k", "not matches_reference"]
 
 
 @dataclass
@@ -285,17 +288,17 @@ def scratch_copy(dest: Path) -> None:
         shutil.copy2(src, out)
 
 
-def clear_caches(copy: Path, file: str) -> None:
-    for pattern in CACHES.get(file, []):
-        for p in copy.glob(pattern):
-            p.unlink()
-    for p in (copy / Path(file).parent / "__pycache__").glob(Path(file).stem + ".*.pyc"):
-        p.unlink()
+def clear_caches(copy: Path, m: dict) -> None:
+    for file in [m["file"], *m.get("also", [])]:
+        for p in (copy / Path(file).parent / "__pycache__").glob(Path(file).stem + ".*"):
+            p.unlink()  # numba's .nbi / .nbc and Python's .pyc
 
 
 def environment(copy: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
-    env["PYTHONPATH"] = str(copy / "src")  # the copy's package, before the installed one
+    # the copy's package before the installed one, and the hypothesis profile's plugin
+    env["PYTHONPATH"] = os.pathsep.join([str(copy / "src"), str(copy / "benchmarks")])
+    env["HYPOTHESIS_PROFILE"] = "mutation"
     env["NUMBA_NUM_THREADS"] = "1"
     return env
 
@@ -315,7 +318,7 @@ def try_mutant(copy: Path, m: dict, timeout: float) -> Outcome:
     t0 = time.perf_counter()
     try:
         path.write_text(text.replace(m["original"], m["replacement"], 1), encoding="utf-8")
-        clear_caches(copy, m["file"])
+        clear_caches(copy, m)
         try:
             run = subprocess.run([sys.executable, "-m", "pytest", *PYTEST_FLAGS, *m["tests"]],
                                  cwd=copy, env=environment(copy), capture_output=True,
@@ -325,7 +328,7 @@ def try_mutant(copy: Path, m: dict, timeout: float) -> Outcome:
                            time.perf_counter() - t0, f"tests still running after {timeout} s")
     finally:
         path.write_text(text, encoding="utf-8")
-        clear_caches(copy, m["file"])
+        clear_caches(copy, m)
     last = (run.stdout.strip().splitlines() or [""])[-1]
     dt = time.perf_counter() - t0
     if run.returncode == 0:

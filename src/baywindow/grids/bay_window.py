@@ -60,14 +60,16 @@ class MoveStats:
     readings : int
         Readings the window held before the move (each once, hinge copies not counted).
     left : int
-        Readings whose new position lies outside every pane.
+        Readings whose new position lies outside every pane (transform, and the translation
+        of a shift).
     merged : int
         Readings lost to a closer reading in the same cell, with no free column beside it
-        (transform), or read cells shifted off an end of the strip or a pane (shift).
+        (transform, and the translation of a shift), and read cells shifted off an end of
+        the strip (the turn of a shift).
     hosted : int
-        Readings kept in the column beside their home (transform with gap repair).
+        Readings kept in the column beside their home (gap repair).
     derived : int
-        Cells filled with interpolated values (transform with gap repair).
+        Cells filled with interpolated values (gap repair).
     columns_shifted : int
         Strip columns shifted for the rotation (shift).
     """
