@@ -97,8 +97,9 @@ CONFIGS = {
 def test_identity_motion_changes_nothing(name, seed):
     """No motion is no change; and a translation too small to move any reading out of its
     cell (a micrometre) runs the kernels and gives the same layers back, to the rounding of
-    the residuals. (A micro-radian turn is left out: at a hinge it can hand a cell from one
-    reading to another, see the report of issue 19.)"""
+    the residuals. (A micro-radian turn is left out: the random scenes hold box edges whose
+    readings sit on a column edge in every row, and such a turn tips them into the next column,
+    where a closer reading wins — correct, but not "nothing changes".)"""
     bay, _ = tagged(CONFIGS[name], seed)
     before = snapshot(bay)
     bay.move(Pose2D())
