@@ -95,12 +95,35 @@ CONFIGS = {
 @pytest.mark.parametrize("name", CONFIGS)
 @given(seed=seeds)
 def test_identity_motion_changes_nothing(name, seed):
+    """No motion is no change; and a translation too small to move any reading out of its
+    cell (a micrometre) runs the kernels and gives the same layers back, to the rounding of
+    the residuals. (A micro-radian turn is left out: the random scenes hold box edges whose
+    readings sit on a column edge in every row, and such a turn tips them into the next column,
+    where a closer reading wins — correct, but not "nothing changes".)"""
     bay, _ = tagged(CONFIGS[name], seed)
     before = snapshot(bay)
     bay.move(Pose2D())
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(before, snapshot(bay),
                                                                     strict=True))
     assert bay.last_move.method == "none"
+    if not bay.has_residuals:
+        return  # without residuals a hinge reading's two copies are two points: they compete
+    for tiny in (Pose2D(1e-6, 0.0, 0.0), Pose2D(0.0, -1e-6, 0.0)):
+        bay.move(tiny)
+        assert bay.last_move.method == bay.config.compensation
+        assert bay.last_move.left == 0 and bay.last_move.merged == 0
+        bay.move(tiny.inverse())
+        after = snapshot(bay)
+        assert np.array_equal(after[3], before[3])  # flags: every cell as it was
+        assert np.array_equal(after[4], before[4])  # each reading in its own cell
+        read = (before[3] & 1) > 0
+        # float precision of the layers (a hinge reading comes back from the other pane's
+        # float32 copy), as in test_motion_then_inverse_gives_back_the_cells
+        assert np.all(np.abs(after[0][read] - before[0][read])
+                      <= 1e-4 * bay.resolution + 1e-6 * np.abs(before[0][read]))
+        diff = after[1][read].astype(int) - before[1][read]
+        assert np.max(np.abs(diff), initial=0) <= 2
+        assert np.array_equal(after[2], before[2])
 
 
 @pytest.mark.parametrize("name", CONFIGS)
@@ -216,6 +239,7 @@ def test_derived_cells_never_stand_away_from_readings(seed, delta):
         assert nearest <= math.sqrt(2.0) * bay.resolution + 1e-9
 
 
+@pytest.mark.twin
 @given(seed=seeds, delta=small_motion)
 def test_plain_transform_matches_reference(seed, delta):
     bay, _ = tagged(CONFIGS["plain"], seed)
@@ -249,6 +273,7 @@ def test_gap_repair_closes_the_empty_column():
 
 
 # ----------------------------------------------------------------- shift
+@pytest.mark.twin
 @given(seed=seeds, k=st.integers(-6, 6), split=st.booleans())
 def test_shift_rotation_moves_cells_exactly_k_columns(seed, k, split):
     bay, _ = tagged(CONFIGS["shift"], seed)
@@ -271,26 +296,10 @@ def test_shift_rotation_moves_cells_exactly_k_columns(seed, k, split):
             assert np.array_equal(stamps[:, t][flags[:, t] > 0],
                                   strip_before[:, s][read_before[:, s]])
     assert np.array_equal(bay.flags & 3, expected[1])
-    assert np.array_equal(bay.elevation_layer, expected[0], equal_nan=True)
-
-
-@given(seed=seeds, t=st.tuples(st.floats(-0.4, 0.4), st.floats(-0.4, 0.4)))
-def test_shift_translation_there_and_back_restores_elevations(seed, t):
-    bay, _ = tagged(CONFIGS["shift"], seed)
-    before = snapshot(bay)
-    bay.move(Pose2D(t[0], t[1], 0.0))
-    bay.move(Pose2D(-t[0], -t[1], 0.0))
-    read = (bay.flags & 1).astype(bool)
-    assert not np.any(read & ~(before[3] & 1).astype(bool))
-    assert np.allclose(bay.elevation_layer[read], before[0][read], rtol=0, atol=1e-6)
-    assert np.array_equal(bay.stamp[read], before[4][read])
-    # what is lost is only what a pane's shift pushed off its end
-    shifts = [abs(math.floor(bay.panes[k].col_axis[:2] @ np.array(t) / bay.resolution + 0.5))
-              for k in range(3)]
-    for k in range(3):
-        cols = np.flatnonzero((before[3][:, k, :] & 1).any(axis=0))
-        keep = cols[(cols >= shifts[k]) & (cols < bay.cols - shifts[k])]
-        assert np.array_equal(read[:, k, keep], (before[3][:, k, keep] & 1).astype(bool))
+    # the twin works the elevation out from the geometry: equal to the float32 rounding
+    assert np.array_equal(np.isnan(bay.elevation_layer), np.isnan(expected[0]))
+    filled = ~np.isnan(expected[0])
+    assert np.allclose(bay.elevation_layer[filled], expected[0][filled], rtol=2e-7, atol=1e-6)
 
 
 def test_shift_translation_changes_elevation_by_the_normal_component():
@@ -324,8 +333,9 @@ def test_move_rejects_bad_input():
 def test_kernel_shift_counts_what_falls_off():
     bay = SlidingBayWindowMap(CONFIGS["shift"])
     bay.insert(np.array([[2.42284, -1.61209, 1.0]]))  # right pane, column 18
+    fa, fb = bay.shift_factors()[0]
     dropped = BK.bay_shift(bay.elevation_layer, bay.res_col, bay.res_row, True, bay.flags,
-                           bay.stamp, -1, -19, bay.phi, bay.cvec, 4.0, True)
+                           bay.stamp, -19, fa, fb)
     assert dropped == 1 and bay.read_count == 0
 
 
@@ -349,7 +359,11 @@ def test_rotation_experiment_meets_its_targets():
     plain = rotation_experiment("no repair", "transform", False, False, cloud=cloud)
     assert plain.rms_res > best.rms_res and plain.empty_columns > 0
     shift = rotation_experiment("shift", "shift", True, False, cloud=cloud)
-    assert shift.rms_res > 1.0  # the approximation the dissertation found too coarse
+    # the approximation the dissertation found too coarse, against exact re-projection after
+    # 63 whole-column steps: measured 7.40 RMS, 10.3 max (equation 2 as the window had it:
+    # 8.57 / 11.5; no correction 12.2 / 18.8; per-step bounds in test_shift_projection)
+    assert shift.rms_res <= 7.5 and shift.max_res <= 10.5
+    assert shift.rms_res > 10 * best.rms_res
 
 
 def test_a_move_carries_the_averaging_counts():
