@@ -53,6 +53,13 @@ T_FAIL = "tests/test_behaviour_failures.py"
 T_OMNI = "tests/test_omni.py"
 T_GLOBAL = "tests/test_global_map.py"
 T_GLOBAL_B = "tests/test_behaviour_global.py"
+GM = "src/baywindow/grids/global_map.py"
+T_CLEAR = "tests/test_clearing.py"
+T_CLEAR_HAND = [f"{T_CLEAR}::test_floor_beams_clear_their_ray_to_a_cell_before_the_hit",
+                f"{T_CLEAR}::test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pass_under",
+                f"{T_CLEAR}::test_a_ray_clears_a_cell_only_through_its_central_half"]
+T_DROPS = [f"{T_CLEAR}::test_drop_offs_in_front_of_a_driving_robot_are_never_free"]
+T_FOV = ["tests/test_fov_by_hand.py"]
 
 #: The mutants. Plain dicts, so that the list is easy to extend (see the module docstring).
 MUTANTS: list[dict] = [
@@ -218,12 +225,10 @@ MUTANTS: list[dict] = [
          replacement="        target = (math.floor((pose.x - ax) / self.resolution),",
          tests=[T_OMNI]),
     # ------------------------------------------------------------ the global map's assign
-    dict(name="global assign: smallest wins", file=KK,
-         original="            if mm > floor[row, col]:\n"
-                  "                floor[row, col] = np.int16(mm)",
-         replacement="            if mm < floor[row, col] or floor[row, col] == UNKNOWN_MM:\n"
-                     "                floor[row, col] = np.int16(mm)",
-         tests=[T_GLOBAL_B]),
+    dict(name="global assign: nearest the floor wins", file=KK,
+         original="            if (old == UNKNOWN_MM or abs(mm) > abs(old)",
+         replacement="            if (old == UNKNOWN_MM or abs(mm) < abs(old)",
+         tests=[T_GLOBAL_B, f"{T_CLEAR}::test_the_reading_farthest_from_the_floor_wins_a_cell_so_drops_stay_occupied"]),  # noqa: E501
     dict(name="global assign: column rounds down", file=KK,
          original="        col = int(math.floor((x - x0) * inv_r + 0.5))\n"
                   "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
@@ -244,6 +249,74 @@ MUTANTS: list[dict] = [
          original="        stamp[row, col] = stamp_value\n        n_assigned += 1",
          replacement="        n_assigned += 1",
          tests=[T_GLOBAL_B]),
+    dict(name="global assign: a floor reading makes an unknown cell free", file=KK,
+         original="            if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:",
+         replacement="            if False:",
+         tests=[f"{T_CLEAR}::test_floor_readings_alone_do_not_make_a_cell_free"]),
+    # ------------------------------------------------------------ free space: the fans' rays
+    dict(name="fan: a hit in the band casts no shadow", file=KK,
+         original="        if obstacle_threshold < h < ceiling_threshold:\n"
+                  "            start = R - margin",
+         replacement="        if obstacle_threshold < h < ceiling_threshold:\n"
+                     "            start = R + 100.0",
+         tests=T_CLEAR_HAND),
+    dict(name="fan: floor beams clear past the shadow", file=KK,
+         original="max(near - margin, 0.0), min(R - margin, shadow[hp]), step,",
+         replacement="max(near - margin, 0.0), R - margin, step,",
+         tests=T_CLEAR_HAND),
+    dict(name="fan: floor beams clear up to their hit", file=KK,
+         original="max(near - margin, 0.0), min(R - margin, shadow[hp]), step,",
+         replacement="max(near - margin, 0.0), min(R, shadow[hp]), step,",
+         tests=T_CLEAR_HAND),
+    dict(name="fan: a ray clears a cell off its centre", file=KK,
+         original="        if abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",
+         replacement="        if abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",
+         tests=T_CLEAR_HAND),
+    dict(name="fan: a ray clears a drop", file=KK,
+         original="        if not (v == UNKNOWN_MM or v > thr_mm):\n            continue\n"
+                  "        if abs(fc",
+         replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n            continue\n"  # noqa: E501
+                     "        if abs(fc",
+         tests=T_DROPS),
+    dict(name="fan: no check of the gap between floor hits", file=KK,
+         original="        if R - near > resolution + 2.0 * spacing:",
+         replacement="        if R - near > 1e9:",
+         tests=T_DROPS),
+    dict(name="fan: an obstacle's memory ignored", file=KK,
+         original="                                <= memory_ticks):",
+         replacement="                                <= 0):",
+         tests=[f"{T_CLEAR}::test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centre"]),
+    dict(name="fan: a hit does not refresh its obstacle", file=KK,
+         original="                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:\n"  # noqa: E501
+                  "                stamp[row, col] = stamp_value",
+         replacement="                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:\n"  # noqa: E501
+                     "                pass",
+         tests=[f"{T_CLEAR}::test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centre"]),
+    dict(name="fan: drops not marked", file=KK,
+         original="        if hp >= 0 and h <= -drop_below and oz > 0.0:",
+         replacement="        if False:",
+         tests=[f"{T_CLEAR}::test_a_drop_shadows_from_where_its_beam_went_under_the_floor"]),
+    dict(name="occupancy: drops are free", file=GM,
+         original="                       | (f <= -round(self.config.drop_threshold * 1000.0)),",
+         replacement="                       | (f < -32767),",
+         tests=[f"{T_CLEAR}::test_a_drop_shadows_from_where_its_beam_went_under_the_floor"]),
+    dict(name="occupancy: the comb is bridged beside an obstacle", file=GM,
+         original="    occ[(occ == UNKNOWN) & between & ~near] = FREE",
+         replacement="    occ[(occ == UNKNOWN) & between] = FREE",
+         tests=[f"{T_CLEAR}::test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle"]),
+    # ------------------------------------------------------------ the window's field of view
+    dict(name="field of view not pulled back a cell", file=BK,
+         original="            reach[j] = max(near - resolution, 0.0)",
+         replacement="            reach[j] = near",
+         tests=T_FOV),
+    dict(name="field of view crosses at the farther reach", file=BK,
+         original="                                  min(reach[j], reach[j - 1]))",
+         replacement="                                  max(reach[j], reach[j - 1]))",
+         tests=T_FOV),
+    dict(name="field of view bridges an empty column", file=BK,
+         original="                if n > 0 and (out[k, n - 1, 0] != 0.0 or out[k, n - 1, 1] != 0.0):",  # noqa: E501
+         replacement="                if False:",
+         tests=T_FOV),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is
