@@ -281,7 +281,7 @@ MUTANTS: list[dict] = [
     dict(name="fan: no check of the gap between floor hits", file=KK,
          original="        if R - near > resolution + 2.0 * spacing:",
          replacement="        if R - near > 1e9:",
-         tests=T_DROPS),
+         tests=[f"{T_CLEAR}::test_a_gap_between_floor_hits_is_not_cleared"]),
     dict(name="fan: an obstacle's memory ignored", file=KK,
          original="                                <= memory_ticks):",
          replacement="                                <= 0):",

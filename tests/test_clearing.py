@@ -248,3 +248,17 @@ def test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle():
     window = _gmap(clearing="window")
     window.floor_mm[r, c - 1] = window.floor_mm[r, c + 1] = 0
     assert window.occupancy()[r, c] == -1
+
+
+def test_a_gap_between_floor_hits_is_not_cleared():
+    """Floor hits out to 2 m, then none until hits just under the rim of a pit's far wall
+    (−3 cm, floor-like) at 3 m and the floor beyond: no beam of the plane went into the pit,
+    but the 1 m gap between neighbouring floor hits, far wider than a cell plus twice the beams'
+    spacing on the floor there (0.1 + 2 · 3²·0.0061/0.45 = 0.35 m), is not shown to be floor."""
+    g = _gmap()
+    far = [(r, -0.03) for r in (3.0, 3.02)] + [(r, 0.0) for r in np.arange(3.1, 4.0, 0.1)]
+    _clear(g, _fan(np.arange(0.02, 2.0, 0.05), hits=far))
+    states = _row_states(g)
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 1.8), states
+    assert all(states[x] == -1 for x in states if 2.1 <= x <= 2.8), states
+    assert all(states[x] == 0 for x in states if 3.1 <= x <= 3.8), states
