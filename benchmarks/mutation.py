@@ -277,7 +277,7 @@ MUTANTS: list[dict] = [
                   "        if abs(fc",
          replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n            continue\n"  # noqa: E501
                      "        if abs(fc",
-         tests=T_DROPS),
+         tests=[f"{T_CLEAR}::test_a_ray_above_the_floor_never_clears_a_drop"]),
     dict(name="fan: no check of the gap between floor hits", file=KK,
          original="        if R - near > resolution + 2.0 * spacing:",
          replacement="        if R - near > 1e9:",

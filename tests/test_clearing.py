@@ -262,3 +262,14 @@ def test_a_gap_between_floor_hits_is_not_cleared():
     assert all(states[x] == 0 for x in states if 0.1 <= x <= 1.8), states
     assert all(states[x] == -1 for x in states if 2.1 <= x <= 2.8), states
     assert all(states[x] == 0 for x in states if 3.1 <= x <= 3.8), states
+
+
+def test_a_ray_above_the_floor_never_clears_a_drop():
+    """A drop marked 0.4 m deep: a later plane whose floor beams pass over it (the hole was
+    seen; a beam above the floor's plane cannot show that the floor is back) leaves it."""
+    g = _gmap()
+    row, col = g.cell_of(2.0, 0.0)
+    g.floor_mm[row, col] = -400
+    _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=500)
+    assert g.occupancy()[row, col] == 100
+    assert g.occupancy()[g.cell_of(1.5, 0.0)] == 0  # the plane did clear its ray elsewhere
