@@ -230,10 +230,12 @@ MUTANTS: list[dict] = [
          replacement="            if (old == UNKNOWN_MM or abs(mm) < abs(old)",
          tests=[T_GLOBAL_B, f"{T_CLEAR}::test_the_reading_farthest_from_the_floor_wins_a_cell_so_drops_stay_occupied"]),  # noqa: E501
     dict(name="global assign: column rounds down", file=KK,
-         original="        col = int(math.floor((x - x0) * inv_r + 0.5))\n"
+         original="            continue\n"
+                  "        col = int(math.floor((x - x0) * inv_r + 0.5))\n"
                   "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
                   "        if row < 0",
-         replacement="        col = int(math.floor((x - x0) * inv_r))\n"
+         replacement="            continue\n"
+                     "        col = int(math.floor((x - x0) * inv_r))\n"
                      "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
                      "        if row < 0",
          tests=[T_GLOBAL_B]),
