@@ -1,5 +1,6 @@
 """Shared test settings: a hypothesis profile that suits CI's two cores, and helpers."""
 
+import contextlib
 import os
 
 import numpy as np
@@ -38,3 +39,19 @@ def default_config():
     from baywindow import Config
 
     return Config()
+
+
+@contextlib.contextmanager
+def virtual_can_pair(channel: str):
+    """Two canopen networks on one python-can ``virtual`` channel: ``(drive_net, host_net)``,
+    disconnected afterwards."""
+    import canopen
+
+    drive_net, host_net = canopen.Network(), canopen.Network()
+    drive_net.connect(interface="virtual", channel=channel)
+    host_net.connect(interface="virtual", channel=channel)
+    try:
+        yield drive_net, host_net
+    finally:
+        host_net.disconnect()
+        drive_net.disconnect()

@@ -11,6 +11,7 @@ from canopen.profiles.p402 import BaseNode402
 
 from baywindow.hw.epos2 import EDS_PATH
 from baywindow.hw.epos2_emulator import EmulatedClock, VirtualEpos2
+from conftest import virtual_can_pair
 
 _ids = itertools.count(1)
 CPD = 2000 * 79 / 360
@@ -18,12 +19,8 @@ CPD = 2000 * 79 / 360
 
 @pytest.fixture(scope="module")
 def nets():
-    drive_net, host_net = canopen.Network(), canopen.Network()
-    drive_net.connect(interface="virtual", channel="p402-test")
-    host_net.connect(interface="virtual", channel="p402-test")
-    yield drive_net, host_net
-    host_net.disconnect()
-    drive_net.disconnect()
+    with virtual_can_pair("p402-test") as pair:
+        yield pair
 
 
 @pytest.fixture

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from baywindow.hw.epos2_emulator import TYPICAL, EmulatedClock, VirtualEpos2
 from baywindow.hw.hokuyo import HokuyoError
+from conftest import virtual_can_pair
 from test_hw_reader import PP, ScriptedURG, index_of, ranges, reply, scan_reply
 
 TIMEOUT = 0.2
@@ -143,12 +144,8 @@ _ids = itertools.count(1)
 
 @pytest.fixture(scope="module")
 def drive_bus():
-    drive_net, host_net = canopen.Network(), canopen.Network()
-    drive_net.connect(interface="virtual", channel="fuzz-sdo")
-    host_net.connect(interface="virtual", channel="fuzz-sdo")
-    yield drive_net, host_net
-    host_net.disconnect()
-    drive_net.disconnect()
+    with virtual_can_pair("fuzz-sdo") as pair:
+        yield pair
 
 
 INDEXES = [0x1000, 0x1001, 0x1003, 0x1017, 0x1018, 0x2001, 0x2210, 0x6040, 0x6041, 0x6060,
