@@ -1,4 +1,4 @@
-"""Pose2D algebra and the pane geometry of DESIGN §3, checked by hand."""
+"""Pose2D algebra and the pane geometry of docs/design.md, checked by hand."""
 
 import math
 

@@ -3,9 +3,9 @@ from another directory after `pip install <clone>` into a fresh virtual environm
 
 The fresh environment borrows the dependencies (numpy, numba, …) of the running one through a
 ``.pth`` file, so that the install itself needs only pip and the build backend: ``pip install
---no-deps <clone>``, as a user's install does it, with pip's isolated build. It is skipped
-only when this Python has no pip for a new environment or the package index cannot be
-reached; CI has both."""
+--no-deps <clone>``, as a user's install does it, with pip's isolated build (which fetches
+setuptools from the package index: CI reaches it). It is never skipped: a machine without pip
+or without the index fails it, as a user's install would fail."""
 
 import re
 import site
@@ -38,7 +38,7 @@ def test_fresh_venv_install_runs_the_use_example_from_another_directory(tmp_path
     try:
         venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
     except (subprocess.CalledProcessError, OSError) as exc:
-        pytest.skip(f"no pip for a new virtual environment here: {exc}")
+        pytest.fail(f"could not make a virtual environment with pip: {exc}")
     py = env_dir / "bin" / "python"
     purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_path("
                               "'purelib'))"], capture_output=True, text=True,
@@ -49,10 +49,7 @@ def test_fresh_venv_install_runs_the_use_example_from_another_directory(tmp_path
     res = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--no-deps",
                           str(ROOT)], capture_output=True, text=True, check=False,
                          timeout=600, cwd=tmp_path)
-    if res.returncode != 0:
-        if re.search(r"No matching distribution|Could not find a version|Failed to establish|"
-                     r"Network is unreachable|Temporary failure in name resolution", res.stderr):
-            pytest.skip(f"the package index cannot be reached: {res.stderr.strip()[-200:]}")
+    if res.returncode != 0:  # pip's isolated build needs the package index (setuptools)
         pytest.fail(res.stderr)
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()

@@ -109,7 +109,7 @@ class Pose2D:
 
 @dataclass(frozen=True)
 class Pane:
-    """One vertical grid of the bay window, in ``base_link`` (DESIGN §3).
+    """One vertical grid of the bay window, in ``base_link`` (docs/design.md).
 
     Attributes
     ----------

@@ -84,7 +84,7 @@ class MoveStats:
 
 
 class SlidingBayWindowMap:
-    """The local map of the sliding bay window method (dissertation 4.1.1, DESIGN §3).
+    """The local map of the sliding bay window method (dissertation 4.1.1; docs/design.md).
 
     Three vertical panes — right, front, left — stand in front of the robot and move with it.
     Each cell holds the **elevation** of the closest surface that projects onto it — the mean

@@ -38,7 +38,7 @@ def _bridge_combs(occ: np.ndarray) -> None:
 
 
 class GlobalElevationMap:
-    """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1, DESIGN §5).
+    """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1; docs/design.md).
 
     The grids are ``width × length`` metres centred on the ``map`` origin, ``round(W/r) + 1``
     cells a side (dissertation table 5). Row index grows with +y, column index with +x; cell

@@ -15,7 +15,7 @@ __all__ = ["OmniMap"]
 
 
 class OmniMap:
-    """The local map of the omnidirectional method (dissertation 4.1.2, DESIGN §4).
+    """The local map of the omnidirectional method (dissertation 4.1.2; docs/design.md).
 
     Two horizontal grids — floor (at ``base_footprint``) and ceiling (at
     ``ceiling_footprint``) — of ``width × length`` at the local resolution, aligned with
