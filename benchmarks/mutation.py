@@ -289,9 +289,9 @@ MUTANTS: list[dict] = [
          replacement="                                <= 0):",
          tests=[f"{T_CLEAR}::test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centre"]),
     dict(name="fan: a hit does not refresh its obstacle", file=KK,
-         original="                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:\n"  # noqa: E501
+         original="and floor[row, col] > thr_mm:\n"
                   "                stamp[row, col] = stamp_value",
-         replacement="                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:\n"  # noqa: E501
+         replacement="and floor[row, col] > thr_mm:\n"
                      "                pass",
          tests=[f"{T_CLEAR}::test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centre"]),
     dict(name="fan: drops not marked", file=KK,

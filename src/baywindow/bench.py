@@ -293,11 +293,10 @@ def navigation_table(seed: int = 0) -> str:
     baywindow beside OctoMap's per-scan ``insertPointCloud`` on the same scans, projected as
     octomap_server does (:func:`baywindow.sim.experiments.run_office`)."""
     from .sim.experiments import run_office, scenario_settings
+    from .sim.navscore import FIGURES as keys
 
     setting = next(s for s in scenario_settings("office") if s.name == "10 cm")
     m = run_office(setting, seed=seed).metrics
-    keys = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
-            "ghost_fraction")
     lines = [f"navigation, office loop of seed {seed} at 10 cm (the same scans)",
              "| map | " + " | ".join(keys) + " |", "|" + "---|" * (len(keys) + 1)]
     lines.append("| baywindow | " + " | ".join(f"{m[k]:.4f}" for k in keys) + " |")

@@ -159,14 +159,12 @@ def _table(records: list[dict]) -> str:
     return "\n".join(lines)
 
 
-NAV_COLUMNS = ("false_free", "free_recall", "occupancy_iou", "false_occupied",
-               "unknown_fraction", "ghost_fraction")
-
-
 def _nav_table(records: list[dict]) -> str:
     """The office runs' navigation figures: per setting the mean and, over several seeds, the
     range, baywindow's beside OctoMap's on the same scans where OctoMap was installed."""
     import math
+
+    from .sim.navscore import FIGURES as NAV_COLUMNS
 
     def cell(values: list) -> str:
         vals = [v for v in values if v is not None and not (isinstance(v, float)

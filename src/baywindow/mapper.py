@@ -64,6 +64,9 @@ class Mapper:
     global_map : GlobalElevationMap
     pose : Pose2D or None
         Odometry pose of the local map's ``base_link`` (the last scan's last beam).
+    last_points : ndarray, shape (N, 3)
+        The last scan's points in ``base_link`` at ``pose``, de-skewed, in beam order: what
+        the maps were given.
     """
 
     def __init__(self, config: Config, *, integrate_every: float | None = None) -> None:
@@ -90,6 +93,7 @@ class Mapper:
                                                                      clearing="window"))
         self.integrate_every = float(integrate_every)
         self.pose: Pose2D | None = None
+        self.last_points = np.empty((0, 3))
         self.scans = 0
         self.points = 0
         self._last_integration: float | None = None
@@ -141,6 +145,7 @@ class Mapper:
                 self.local.move(Pose2D.between(self.pose, odom_last))
             written = self.local.insert(points, stamp=scan.stamp)
         self.pose = odom_last
+        self.last_points = points
         self._last_stamp = scan.stamp
         self.scans += 1
         self.points += len(points)

@@ -302,6 +302,19 @@ def fill_polygon(grid, stamp, poly, n_vertices, x0, y0, resolution, value, stamp
     return n_set
 
 
+@njit(cache=True, inline="always")
+def _grid_cell(x, y, x0, y0, inv_r, rows, cols):
+    """``(row, col, fr, fc)`` of the cell whose centre is nearest ``(x, y)``, with the
+    continuous row and column coordinates; ``row = -1`` outside the grid."""
+    fc = (x - x0) * inv_r
+    fr = (y - y0) * inv_r
+    col = int(math.floor(fc + 0.5))
+    row = int(math.floor(fr + 0.5))
+    if row < 0 or row >= rows or col < 0 or col >= cols:
+        return -1, col, fr, fc
+    return row, col, fr, fc
+
+
 @njit(cache=True)
 def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, thr_mm,
                stamp_value, memory_ticks):
@@ -310,10 +323,9 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, 
     than ``memory_ticks`` stamp ticks (a person who left; an obstacle's cell that a ray crosses
     beside it, in the part it leaves free, is hit again within a sweep) — never a drop: a beam
     above the floor's plane does not show that the floor is back. Each only from its central
-    half (off its centre a
-    ray may pass beside an obstacle that fills the rest of the cell; tried: off-centre samples
-    where no neighbour was occupied gave free recall 0.83 for false-free 2.2–3.3 % in the
-    office, against 0.71 and 1.7 %). Returns the cells changed."""
+    half: off its centre a ray may pass beside an obstacle that fills the rest of the cell
+    (tried: off-centre samples where no neighbour was occupied gave free recall 0.83 for
+    false-free 2.2–3.3 % in the office, against 0.71 and 1.7 %). Returns the cells changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
     if not (R > 0.0 and d1 > d0):
@@ -323,14 +335,9 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, 
     n_set = 0
     d = step * math.floor(d0 / step) + 0.5 * step
     while d < d1:
-        x = ox + d * ux
-        y = oy + d * uy
+        row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, x0, y0, inv_r, rows, cols)
         d += step
-        fc = (x - x0) * inv_r
-        fr = (y - y0) * inv_r
-        col = int(math.floor(fc + 0.5))
-        row = int(math.floor(fr + 0.5))
-        if row < 0 or row >= rows or col < 0 or col >= cols:
+        if row < 0:
             continue
         v = floor[row, col]
         if not (v == UNKNOWN_MM or v > thr_mm):
@@ -364,12 +371,9 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, x0, y0, inv_r, drop_below
     n_set = 0
     while d <= R:
         depth = oz + slope * d
-        x = ox + d * ux
-        y = oy + d * uy
+        row, col, _fr, _fc = _grid_cell(ox + d * ux, oy + d * uy, x0, y0, inv_r, rows, cols)
         d += step
-        col = int(math.floor((x - x0) * inv_r + 0.5))
-        row = int(math.floor((y - y0) * inv_r + 0.5))
-        if row < 0 or row >= rows or col < 0 or col >= cols:
+        if row < 0:
             continue
         mm = max(round(depth * 1000.0), -32767.0)
         v = floor[row, col]
@@ -433,10 +437,9 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         if obstacle_threshold < h < ceiling_threshold:
             start = R - margin
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
-            col = int(math.floor((points[n, 0] - x0) * inv_r + 0.5))
-            row = int(math.floor((points[n, 1] - y0) * inv_r + 0.5))
-            if 0 <= row < floor.shape[0] and 0 <= col < floor.shape[1] \
-                    and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
+            row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], x0, y0, inv_r,
+                                            floor.shape[0], floor.shape[1])
+            if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
         elif h <= -drop_below:
             start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0

@@ -423,8 +423,6 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     scans (same points, same odometry), projected as octomap_server does. Both are scored with
     :func:`~baywindow.sim.navscore.nav_score`; OctoMap's figures carry the prefix
     ``octomap_``. ``duration`` shortens the run (the tests' short runs)."""
-    from ..mapper import _deskew
-    from ..scan import scan_to_points
     from .navscore import Grid, nav_score
     from .office import office
 
@@ -450,13 +448,8 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     frame = None
     for k, frame in enumerate(sim.frames(dur)):
         mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
-        if tree is not None:
-            pts, beams = scan_to_points(frame.scan, cfg.sensor, frame.motor_angles,
-                                        return_beams=True)
-            rel = Pose2D.between(frame.odom_last, frame.odom_first)
-            if rel.x or rel.y or rel.yaw:
-                _deskew(pts, beams, len(frame.scan), rel.x, rel.y, rel.yaw)
-            pm = frame.odom_last.transform_points(pts)
+        if tree is not None:  # the very points the Mapper got, in map
+            pm = frame.odom_last.transform_points(mapper.last_points)
             pm[:, 2] += gcfg.base_height
             ox, oy = frame.odom_last.transform_points(np.array([[*mount, 0.0]]))[0, :2]
             tree.insertPointCloud(np.ascontiguousarray(pm),

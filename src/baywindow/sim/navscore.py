@@ -41,7 +41,11 @@ from scipy import ndimage
 
 from .scene import Scene
 
-__all__ = ["GRAZE", "NEAR", "Grid", "nav_score", "visibility"]
+__all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "nav_score", "visibility"]
+
+#: The figures a table of navigation results shows, in order.
+FIGURES = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
+           "ghost_fraction")
 
 #: An obstacle that enters a cell by less than this (metres) may leave it free or occupied.
 GRAZE = 0.01
