@@ -8,10 +8,12 @@ import pytest
 
 from baywindow import Config, GlobalElevationMap, Mapper, Pose2D
 from baywindow.grids import _kernels as K
+from baywindow.grids.tiles import CellBox
 from baywindow.io.mapserver import write_map_server
 from baywindow.sim.experiments import office_robot_config, run_office, scenario_settings
 from baywindow.sim.scene import Scene
 from baywindow.sim.simulator import URG04LX, Path, Simulation
+from maphelpers import layer_at, occ_at
 
 SENSOR_Z = 0.45
 
@@ -31,19 +33,34 @@ def _fan(floor_ranges, hits=(), az=0.0, jitter=0.0):
 
 
 def _clear(g, pts, az=0.0, oy=0.0, stamp=100):
-    return K.fan_clear(pts, len(pts), 0.0, oy, SENSOR_Z, math.cos(az), math.sin(az), g.floor_mm,
-                       g.stamp, g.x0, g.y0, g.resolution, g.config.obstacle_threshold,
-                       g.config.ceiling_threshold, g.config.drop_threshold,
-                       g.resolution, np.uint16(stamp), math.radians(360 / 1024),
-                       np.uint16(50))
+    """The fan kernel on the bounded map's layers (a dense copy, written back)."""
+    floor, stamps = g.layer("floor_mm"), g.layer("stamp")
+    n = K.fan_clear(pts, len(pts), 0.0, oy, SENSOR_Z, math.cos(az), math.sin(az), floor,
+                    stamps, g.x0, g.y0, g.resolution, g.config.obstacle_threshold,
+                    g.config.ceiling_threshold, g.config.drop_threshold,
+                    g.resolution, np.uint16(stamp), math.radians(360 / 1024),
+                    np.uint16(50))
+    g.write_layer("floor_mm", floor)
+    g.write_layer("stamp", stamps)
+    return n
+
+
+def _assign(g, pts, **kw):
+    """Readings of ``map`` into the bounded map, by the map's own method."""
+    return g.assign_points(np.asarray(pts, dtype=float), stamp=0.1, **kw)
+
+
+def _set(g, layer, x, y, value):
+    """Write one cell of the map (a hand-made scene)."""
+    i, j = g.cell_of(x, y)
+    g.write_layer(layer, np.array([[value]]), CellBox(i, j, 1, 1, g.resolution))
 
 
 _XS = np.arange(0.0, 5.01, 0.1)
 
 
 def _row_states(g, y=0.0, xs=_XS):
-    occ = g.occupancy()
-    return {round(float(x), 2): int(occ[g.cell_of(float(x), y)]) for x in xs}
+    return {round(float(x), 2): occ_at(g, float(x), y) for x in xs}
 
 
 def test_floor_beams_clear_their_ray_to_a_cell_before_the_hit():
@@ -55,7 +72,7 @@ def test_floor_beams_clear_their_ray_to_a_cell_before_the_hit():
     assert all(states[x] == 0 for x in states if 0.1 <= x <= 3.8), states
     assert all(states[x] == -1 for x in states if x >= 3.9), states
     # off the ray: untouched
-    assert g.occupancy()[g.cell_of(2.0, 0.3)] == -1
+    assert occ_at(g, 2.0, 0.3) == -1
 
 
 def test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pass_under():
@@ -108,39 +125,37 @@ def test_an_obstacle_unseen_for_its_memory_is_cleared_by_a_ray_through_its_centr
     ticks 60 and 90 (2 s, 5 s later: within the 5 s memory) keep it, one at tick 91 clears it.
     A fan that hits it refreshes it."""
     g = _gmap()
-    row, col = g.cell_of(2.0, 0.0)
-    g.floor_mm[row, col] = 1200
-    g.stamp[row, col] = 40
+    _set(g, "floor_mm", 2.0, 0.0, 1200)
+    _set(g, "stamp", 2.0, 0.0, 40)
     for tick in (60, 90):
         _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=tick)
-        assert g.occupancy()[row, col] == 100
+        assert occ_at(g, 2.0, 0.0) == 100
     hit = _fan(np.arange(0.02, 1.9, 0.05), hits=[(2.0, 0.5)], az=0.0)
     _clear(g, hit, stamp=95)  # the person is back: refreshed at 95
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=140)
-    assert g.occupancy()[row, col] == 100
+    assert occ_at(g, 2.0, 0.0) == 100
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=146)
-    assert g.occupancy()[row, col] == 0
+    assert occ_at(g, 2.0, 0.0) == 0
 
 
 def test_floor_readings_alone_do_not_make_a_cell_free():
     """A reading of the floor under a seat shows the floor at one spot, not an empty cell."""
     g = _gmap()
     pts = np.array([[2.0, 0.0, 0.01], [2.0, 0.0, 0.3]])
-    n = K.global_assign(pts[:1], 1, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0,
-                        2.0, False, np.uint16(0), 0.1, 0.1)
-    assert n == 0 and g.occupancy()[g.cell_of(2.0, 0.0)] == -1
-    K.global_assign(pts[1:], 1, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0,
-                    2.0, False, np.uint16(0), 0.1, 0.1)
-    assert g.occupancy()[g.cell_of(2.0, 0.0)] == 100
+    n = _assign(g, pts[:1])
+    assert n == 0 and occ_at(g, 2.0, 0.0) == -1 and g.tiles == 0
+    _assign(g, pts[1:])
+    assert occ_at(g, 2.0, 0.0) == 100
 
 
 def test_the_reading_farthest_from_the_floor_wins_a_cell_so_drops_stay_occupied():
     g = _gmap()
     pts = np.array([[2.0, 0.0, 0.3], [2.0, 0.0, -0.45], [2.0, 0.0, 0.02]])
-    K.global_assign(pts, 3, g.floor_mm, g.ceiling_mm, g.stamp, g.x0, g.y0, 0.1, 1.0, 2.0, False,
-                    np.uint16(0))
-    row, col = g.cell_of(2.0, 0.0)
-    assert g.floor_mm[row, col] == -450 and g.occupancy()[row, col] == 100
+    for order in ([0, 1, 2], [2, 1, 0], [1, 0, 2]):
+        g = _gmap()
+        _assign(g, pts[:1])  # the cell known first: the floor reading may go to it then
+        _assign(g, pts[order])
+        assert layer_at(g, "floor_mm", 2.0, 0.0) == -450 and occ_at(g, 2.0, 0.0) == 100
 
 
 def _drive(scene, config, path, duration, seed=0):
@@ -185,20 +200,21 @@ def test_drop_offs_in_front_of_a_driving_robot_are_never_free(kind, seed, tmp_pa
     path = Path([("forward", 1.0)], start=Pose2D(0.0, 0.0, 0.0), speed=0.2, wait=3.0)
     mapper = _drive(scene, cfg, path, path.duration + 1.0, seed=seed)
     g = mapper.global_map
-    occ = g.occupancy()
-    inside = _pit_cells(g, pit, g.resolution)  # centres more than a cell inside the edge
+    box = CellBox.around(-1.0, -3.0, 9.0, 3.0, g.resolution)  # the scene, known or not
+    occ = g.occupancy(box)
+    inside = _pit_cells(box, pit, box.resolution)  # centres more than a cell inside the edge
     assert inside.sum() > 20
     assert not np.any(occ[inside] == 0), f"{int((occ[inside] == 0).sum())} drop cells free"
     if kind == "pit":  # its bottom is in view: marked as a drop
         assert np.mean(occ[inside] == 100) > 0.1
     else:  # the steps and the dock's floor lie in the edge's shadow: unknown, and the far
         # wall or the edge marked as a drop
-        assert np.any(occ[_pit_cells(g, pit, -g.resolution)] == 100)
+        assert np.any(occ[_pit_cells(box, pit, -g.resolution)] == 100)
     # the floor before it is free: the map does not get there by refusing everything
-    before = _pit_cells(g, (0.6, -0.5, pit[0] - 0.3, 0.5, 0.0), 0.0)
+    before = _pit_cells(box, (0.6, -0.5, pit[0] - 0.3, 0.5, 0.0), 0.0)
     assert np.mean(occ[before] == 0) > 0.8
-    pgm, _yaml = write_map_server(occ, g.resolution, (g.x0 - 0.5 * g.resolution,
-                                                      g.y0 - 0.5 * g.resolution),
+    pgm, _yaml = write_map_server(occ, g.resolution, (box.x0 - 0.5 * g.resolution,
+                                                      box.y0 - 0.5 * g.resolution),
                                   tmp_path / "map")
     img = _read_pgm(pgm)[::-1]  # row 0 of the image is the top (largest y)
     assert not np.any(img[inside] == 254)
@@ -236,17 +252,25 @@ def test_the_office_robot_file_is_the_office_scenarios_configuration():
 
 def test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle():
     g = _gmap()
-    r, c = g.cell_of(2.0, 0.0)
-    g.floor_mm[r, c - 1] = g.floor_mm[r, c + 1] = 0          # free either side of (r, c)
-    g.floor_mm[r + 3, c - 1] = g.floor_mm[r + 3, c + 2] = 0  # a gap of two cells
-    g.floor_mm[r - 3, c - 1] = g.floor_mm[r - 3, c + 1] = 0
-    g.floor_mm[r - 4, c + 1] = 400                           # an obstacle by that gap
+    f = g.layer("floor_mm")
+    r, c = g.extent.index_of(2.0, 0.0)
+    f[r, c - 1] = f[r, c + 1] = 0          # free either side of (r, c)
+    f[r + 3, c - 1] = f[r + 3, c + 2] = 0  # a gap of two cells
+    f[r - 3, c - 1] = f[r - 3, c + 1] = 0
+    f[r - 4, c + 1] = 400                  # an obstacle by that gap
+    g.write_layer("floor_mm", f)
     occ = g.occupancy()
     assert occ[r, c] == 0
     assert occ[r + 3, c] == -1 and occ[r + 3, c + 1] == -1
     assert occ[r - 3, c] == -1
+    # the positions' reading agrees with the grid's, bridging included
+    ys, xs = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
+    xy = np.column_stack([g.x0 + xs.ravel() * g.resolution, g.y0 + ys.ravel() * g.resolution])
+    assert np.array_equal(g.occupancy_at(xy), occ.ravel())
     window = _gmap(clearing="window")
-    window.floor_mm[r, c - 1] = window.floor_mm[r, c + 1] = 0
+    f = window.layer("floor_mm")
+    f[r, c - 1] = f[r, c + 1] = 0
+    window.write_layer("floor_mm", f)
     assert window.occupancy()[r, c] == -1
 
 
@@ -268,8 +292,7 @@ def test_a_ray_above_the_floor_never_clears_a_drop():
     """A drop marked 0.4 m deep: a later plane whose floor beams pass over it (the hole was
     seen; a beam above the floor's plane cannot show that the floor is back) leaves it."""
     g = _gmap()
-    row, col = g.cell_of(2.0, 0.0)
-    g.floor_mm[row, col] = -400
+    _set(g, "floor_mm", 2.0, 0.0, -400)
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=500)
-    assert g.occupancy()[row, col] == 100
-    assert g.occupancy()[g.cell_of(1.5, 0.0)] == 0  # the plane did clear its ray elsewhere
+    assert occ_at(g, 2.0, 0.0) == 100
+    assert occ_at(g, 1.5, 0.0) == 0  # the plane did clear its ray elsewhere

@@ -18,6 +18,8 @@ from baywindow import (
     SlidingBayWindowMap,
 )
 from baywindow.grids import _kernels as K
+from baywindow.grids.tiles import TILE, TILE_SHIFT
+from maphelpers import layer_at, occ_at
 
 
 def wall_cloud(x=3.0, y_half=1.0, top=1.0, step=0.02):
@@ -54,6 +56,17 @@ def test_field_of_view_matches_reference(seed, n, res, with_floor_reach):
         assert np.allclose(out[k, :counts[k]], expected[k], rtol=0, atol=1e-9)
 
 
+class DenseGrid:
+    """Plain dense layers over a configuration's bound, for the kernels' tests."""
+
+    def __init__(self, cfg):
+        box = GlobalElevationMap(cfg).extent
+        self.shape, self.x0, self.y0 = box.shape, box.x0, box.y0
+        self.floor_mm = np.full(box.shape, K.UNKNOWN_MM, dtype=np.int16)
+        self.ceiling_mm = np.full(box.shape, K.UNKNOWN_MM, dtype=np.int16)
+        self.stamp = np.zeros(box.shape, dtype=np.uint16)
+
+
 #: The previous releases' free space: the window's field of view at each integration.
 WINDOW = Config.from_dict({"global_map": {"clearing": "window"}})
 
@@ -71,54 +84,64 @@ def test_open_floor_is_free_to_the_farthest_floor_reading():
     bay = SlidingBayWindowMap(c.local_map, floor_max_z=c.global_map.obstacle_threshold)
     bay.insert(cloud)
     g.integrate(bay, Pose2D())
-    occ = g.occupancy()
     for x, y in ((1.2, 0.2), (2.4, 0.4), (3.2, 0.4), (4.2, 0.4)):
-        assert occ[g.cell_of(x, y)] == 0
-    assert occ[g.cell_of(2.0, 0.0)] == 100
-    assert occ[g.cell_of(3.0, 0.0)] == -1   # behind the post (its column stops at it)
+        assert occ_at(g, x, y) == 0
+    assert occ_at(g, 2.0, 0.0) == 100
+    assert occ_at(g, 3.0, 0.0) == -1   # behind the post (its column stops at it)
     g2 = GlobalElevationMap(c.global_map)
     near = SlidingBayWindowMap(c.local_map)
     near.insert(cloud)
     g2.integrate(near, Pose2D())
-    assert g2.occupancy()[g2.cell_of(2.4, 0.4)] == -1
+    assert occ_at(g2, 2.4, 0.4) == -1
     # a window that calls floor something else than this map does: its reach is not used
     g3 = GlobalElevationMap(c.global_map)
     other = SlidingBayWindowMap(c.local_map, floor_max_z=0.3)
     other.insert(cloud)
     g3.integrate(other, Pose2D())
-    assert g3.occupancy()[g3.cell_of(2.4, 0.4)] == -1
+    assert occ_at(g3, 2.4, 0.4) == -1
 
 
-@pytest.mark.parametrize(("res", "cells", "dissertation_kb"),
-                         [(0.4, 51, 21.18), (0.2, 101, 81.98), (0.1, 201, 356.36),
-                          (0.05, 401, 1310.72)])
-def test_table5_sizes_and_memory(res, cells, dissertation_kb):
-    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
-    assert g.shape == (cells, cells)
-    assert g.nbytes == cells * cells * 6
-    assert g.nbytes <= 0.75 * dissertation_kb * 1000
+@pytest.mark.parametrize(("res", "cells"), [(0.4, 51), (0.2, 101), (0.1, 201), (0.05, 401)])
+def test_table5_bound_and_tiled_memory(res, cells):
+    """The dissertation's 20 m square (table 5) as a bound: its cell counts; seen whole, it
+    takes the tiles over it, 6 bytes a cell; seen not at all, nothing."""
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res, width=20.0, length=20.0))
+    assert g.shape == (cells, cells) and g.tiles == 0 and g.nbytes == 0
+    xs = (np.arange(cells) - cells // 2) * res
+    x, y = np.meshgrid(xs, xs)
+    g.assign_points(np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.5)]))
+    side = len({int(v) >> TILE_SHIFT for v in range(-(cells // 2), cells // 2 + 1)})
+    assert g.tiles == side * side
+    assert g.nbytes == g.tiles * TILE * TILE * 6
+    assert (g.occupancy() == 100).all()
+    assert g.outside == 0
 
 
 def test_cells_and_positions_by_hand():
-    g = GlobalElevationMap(GlobalMapConfig())
-    assert g.cell_of(0.0, 0.0) == (50, 50)
-    assert g.cell_of(1.0, 0.0) == (50, 55)  # x → column
-    assert g.cell_of(0.0, 1.0) == (55, 50)  # y → row
-    assert g.cell_of(10.0, -10.0) == (0, 100)
-    assert g.cell_of(10.2, 0.0) is None
-    assert g.position_of(55, 50) == pytest.approx((0.0, 1.0))
-    with pytest.raises(ValueError, match="outside"):
-        g.position_of(101, 0)
+    g = GlobalElevationMap(GlobalMapConfig())  # unbounded
+    assert g.cell_of(0.0, 0.0) == (0, 0)
+    assert g.cell_of(1.0, 0.0) == (0, 5)  # x → column
+    assert g.cell_of(0.0, 1.0) == (5, 0)  # y → row
+    assert g.cell_of(10.0, -10.0) == (-50, 50)
+    assert g.cell_of(-0.1, -0.1) == (0, 0) and g.cell_of(-0.1001, 0.0) == (0, -1)
+    assert g.cell_of(5e5, 4e6) == (20_000_000, 2_500_000)
+    assert g.position_of(5, 0) == pytest.approx((0.0, 1.0))
+    assert g.position_of(-50, 50) == pytest.approx((10.0, -10.0))
+    bounded = GlobalElevationMap(GlobalMapConfig(width=20.0, length=20.0))
+    assert bounded.cell_of(10.0, -10.0) == (-50, 50)
+    assert bounded.cell_of(10.2, 0.0) is None
+    with pytest.raises(TypeError, match="integer"):
+        g.position_of(1.5, 0)
 
 
-@given(st.floats(-10.09, 10.09), st.floats(-10.09, 10.09), st.sampled_from([0.05, 0.2, 0.4]))
+@given(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6), st.sampled_from([0.05, 0.2, 0.4]))
 def test_cell_and_position_agree(x, y, res):
     g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
     cell = g.cell_of(x, y)
-    if cell is not None:
-        cx, cy = g.position_of(*cell)
-        assert abs(cx - x) <= res / 2 + 1e-9 and abs(cy - y) <= res / 2 + 1e-9
-        assert g.cell_of(cx, cy) == cell
+    cx, cy = g.position_of(*cell)
+    tol = res / 2 + 1e-9 * max(1.0, abs(x), abs(y))
+    assert abs(cx - x) <= tol and abs(cy - y) <= tol
+    assert g.cell_of(cx, cy) == cell
 
 
 def random_polygon(rng, n):
@@ -131,7 +154,7 @@ def random_polygon(rng, n):
 
 @given(st.integers(0, 2**32 - 1), st.integers(3, 60), st.sampled_from([0.05, 0.2, 0.4]))
 def test_fill_polygon_matches_reference(seed, n, res):
-    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
+    g = DenseGrid(GlobalMapConfig(map_resolution=res, width=20.0, length=20.0))
     poly = random_polygon(np.random.default_rng(seed), n)
     n_set = K.fill_polygon(g.floor_mm, g.stamp, poly, n, g.x0, g.y0, res, np.int16(0),
                            np.uint16(7))
@@ -142,7 +165,7 @@ def test_fill_polygon_matches_reference(seed, n, res):
 
 
 def test_fill_polygon_by_hand():
-    g = GlobalElevationMap(GlobalMapConfig(map_resolution=1.0, width=10, length=10))
+    g = DenseGrid(GlobalMapConfig(map_resolution=1.0, width=10, length=10))
     # a 2 m × 2 m square from (0, 0) to (2, 2): centres x ∈ {0, 1}, y ∈ {0, 1} are inside
     # (the crossing rule includes the left/bottom edges and excludes the right/top ones)
     sq = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
@@ -153,8 +176,8 @@ def test_fill_polygon_by_hand():
 
 @given(st.integers(0, 2**32 - 1), st.integers(0, 3000), st.booleans(), st.booleans())
 def test_global_assign_matches_reference(seed, n, overwrite, rays):
-    cfg = GlobalMapConfig(map_resolution=0.2)
-    g = GlobalElevationMap(cfg)
+    cfg = GlobalMapConfig(map_resolution=0.2, width=20.0, length=20.0)
+    g = DenseGrid(cfg)
     rng = np.random.default_rng(seed)
     g.floor_mm[:] = rng.integers(-32768, 1500, g.shape, dtype=np.int16)
     g.ceiling_mm[:] = rng.integers(-32768, 1500, g.shape, dtype=np.int16)
@@ -178,14 +201,14 @@ def test_wall_in_front_clears_the_way_and_is_occupied():
     occ = g.occupancy()
     assert occ.dtype == np.int8 and set(np.unique(occ)) <= {-1, 0, 100}
     for x in (0.4, 1.0, 2.0, 2.6):        # between the robot and the wall: free
-        assert occ[g.cell_of(x, 0.0)] == 0
+        assert occ_at(g, x, 0.0) == 0
     for y in (-0.8, 0.0, 0.8):            # the wall: occupied, its height kept
-        assert occ[g.cell_of(3.0, y)] == 100
+        assert occ_at(g, 3.0, y) == 100
     # the wall's top row, z = 0.98, shares window row 15 (z 0.95–1.05) with z = 0.96 at the
     # same elevation: a tie, won by the reading nearer the cell centre (0.98)
-    assert g.floor[g.cell_of(3.0, 0.0)] == pytest.approx(0.98, abs=1e-3)
-    assert occ[g.cell_of(3.6, 0.0)] == -1  # behind the wall: never seen
-    assert occ[g.cell_of(-1.0, 0.0)] == -1  # behind the robot
+    assert layer_at(g, "floor", 3.0, 0.0) == pytest.approx(0.98, abs=1e-3)
+    assert occ_at(g, 3.6, 0.0) == -1  # behind the wall: never seen
+    assert occ_at(g, -1.0, 0.0) == -1  # behind the robot
     assert g.last_cleared > 0
 
 
@@ -195,10 +218,9 @@ def test_pose_rotates_the_local_map_into_map():
     bay.insert(wall_cloud())
     g = GlobalElevationMap(c.global_map)
     g.integrate(bay, Pose2D(1.0, 2.0, math.pi / 2))  # robot at (1, 2) looking along +y
-    occ = g.occupancy()
-    assert occ[g.cell_of(1.0, 5.0)] == 100   # the wall is 3 m ahead: at y = 5
-    assert occ[g.cell_of(1.0, 3.5)] == 0
-    assert occ[g.cell_of(4.0, 2.0)] == -1
+    assert occ_at(g, 1.0, 5.0) == 100   # the wall is 3 m ahead: at y = 5
+    assert occ_at(g, 1.0, 3.5) == 0
+    assert occ_at(g, 4.0, 2.0) == -1
 
 
 def test_ceiling_split_and_values():
@@ -211,13 +233,13 @@ def test_ceiling_split_and_values():
     bay.insert(np.concatenate([table, beam]))
     g = GlobalElevationMap(c.global_map)
     g.integrate(bay, Pose2D())
-    assert g.ceiling[g.cell_of(3.5, 0.0)] == pytest.approx(0.4, abs=1e-3)  # 2.0 − 1.6
-    assert np.isnan(g.floor[g.cell_of(3.5, 0.0)]) or g.floor[g.cell_of(3.5, 0.0)] < 0.1
+    assert layer_at(g, "ceiling", 3.5, 0.0) == pytest.approx(0.4, abs=1e-3)  # 2.0 − 1.6
+    assert np.isnan(layer_at(g, "floor", 3.5, 0.0)) or layer_at(g, "floor", 3.5, 0.0) < 0.1
     # at ceiling_threshold 0.6 the tabletop is ceiling (the floor under it navigable)
     g2 = GlobalElevationMap(GlobalMapConfig(ceiling_threshold=0.6, obstacle_threshold=0.1))
     g2.integrate(bay, Pose2D())
-    assert g2.ceiling[g2.cell_of(2.0, 0.0)] == pytest.approx(1.2, abs=1e-3)
-    assert g2.occupancy()[g2.cell_of(2.0, 0.0)] != 100
+    assert layer_at(g2, "ceiling", 2.0, 0.0) == pytest.approx(1.2, abs=1e-3)
+    assert occ_at(g2, 2.0, 0.0) != 100
 
 
 def test_bad_arguments():
@@ -239,11 +261,10 @@ def test_omni_map_feeds_the_global_map():
     omni.insert(pts, Pose2D(2.0, 1.0, math.pi / 2))
     g = GlobalElevationMap(c.global_map)
     assert g.integrate(omni, Pose2D(2.0, 1.0, math.pi / 2)) == 3
-    occ = g.occupancy()
-    assert occ[g.cell_of(2.0, 2.0)] == 100            # (1, 0) ahead, rotated 90°: (2, 2)
-    assert g.floor[g.cell_of(1.5, 2.0)] == pytest.approx(0.0)
-    assert g.ceiling[g.cell_of(3.0, 1.0)] == pytest.approx(0.5)
+    assert occ_at(g, 2.0, 2.0) == 100            # (1, 0) ahead, rotated 90°: (2, 2)
+    assert layer_at(g, "floor", 1.5, 2.0) == pytest.approx(0.0)
+    assert layer_at(g, "ceiling", 3.0, 1.0) == pytest.approx(0.5)
     # the omni grid is the newer belief: a cell it reaches again forgets its old value
     omni.insert(np.array([[1.0, 0.0, 0.02]]), Pose2D(2.0, 1.0, math.pi / 2))
     g.integrate(omni, Pose2D(2.0, 1.0, math.pi / 2))
-    assert g.occupancy()[g.cell_of(2.0, 2.0)] == 0
+    assert occ_at(g, 2.0, 2.0) == 0

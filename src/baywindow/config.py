@@ -6,8 +6,7 @@ user of the original ROS package recognises their file::
     converter:  {scan_frame: base_link}
     local_map:  {map_distance: 4.0, map_elevation: 1.0, map_angle: 0.75,
                  map_resolution: 0.10, width: 3.0, length: 3.0, error_compensation: true, ...}
-    global_map: {map_resolution: 0.2, ceiling_threshold: 1.0, ceiling_height: 2.0,
-                 width: 20.0, length: 20.0, ...}
+    global_map: {map_resolution: 0.2, ceiling_threshold: 1.0, ceiling_height: 2.0, ...}
     motor:      {mode: V_WINDOW, ang_max: 90.0, ang_min: -90.0}
     sensor:     {mount_x: 0.0, mount_y: 0.0, mount_z: 0.0, mounting: vertical}
 
@@ -102,6 +101,15 @@ def _check_types(obj: Any) -> None:
             value = float(value)
             if not math.isfinite(value):
                 _fail(section, f.name, value, "expected a finite number")
+            object.__setattr__(obj, f.name, value)
+        elif hint == float | None:
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                _fail(section, f.name, value, "expected a number or null")
+            value = float(value)
+            if not math.isfinite(value):
+                _fail(section, f.name, value, "expected a finite number or null")
             object.__setattr__(obj, f.name, value)
         elif hint is bool:
             if not isinstance(value, bool):
@@ -275,10 +283,14 @@ class GlobalMapConfig(_Section):
     ceiling_height : float
         Height of the ceiling map's base above the floor, metres [2.0]; the ceiling value of a
         point is ``ceiling_height − height``.
-    width : float
-        Extent along the ``map`` x axis, metres [20.0].
-    length : float
-        Extent along the ``map`` y axis, metres [20.0].
+    width : float or None
+        Optional bound along the ``map`` x axis, metres [None: no bound]. The map is kept in
+        tiles of 32 × 32 cells, allocated where something is seen, so it needs no extent;
+        given, it keeps only the cells whose centre lies within ``±width/2`` of the origin
+        (the dissertation's fixed 20 m square is ``width: 20, length: 20``), and a reading
+        beyond is counted (:attr:`GlobalElevationMap.outside`) and warned about once.
+    length : float or None
+        Optional bound along the ``map`` y axis, metres [None: no bound]; as ``width``.
     obstacle_threshold : float
         Floor height above which a cell is occupied in :meth:`GlobalElevationMap.occupancy`,
         metres [0.10].
@@ -314,8 +326,8 @@ class GlobalMapConfig(_Section):
     map_resolution: float = 0.2
     ceiling_threshold: float = 1.0
     ceiling_height: float = 2.0
-    width: float = 20.0
-    length: float = 20.0
+    width: float | None = None
+    length: float | None = None
     obstacle_threshold: float = 0.10
     base_height: float = 0.0
     drop_threshold: float = 0.10
@@ -325,8 +337,14 @@ class GlobalMapConfig(_Section):
 
     def __post_init__(self) -> None:
         _check_types(self)
-        _positive(self, "map_resolution", "width", "length", "ceiling_threshold",
-                  "ceiling_height", "obstacle_threshold", "drop_threshold")
+        _positive(self, "map_resolution", "ceiling_threshold", "ceiling_height",
+                  "obstacle_threshold", "drop_threshold")
+        if (self.width is None) != (self.length is None):
+            key = "length" if self.length is None else "width"
+            _fail(self.SECTION, key, None, "give both width and length (a bound), or neither")
+        for key in ("width", "length"):
+            if getattr(self, key) is not None:
+                _positive(self, key)
         if not 0.0 <= self.obstacle_memory <= 3000.0:
             _fail(self.SECTION, "obstacle_memory", self.obstacle_memory,
                   "must lie in [0, 3000] seconds (the uint16 stamps wrap after 6553.6 s)")
@@ -335,15 +353,10 @@ class GlobalMapConfig(_Section):
         if not 0.0 <= self.integrate_every <= 3600.0:
             _fail(self.SECTION, "integrate_every", self.integrate_every,
                   "must lie in [0, 3600] seconds (0: after every scan)")
-        for key in ("width", "length"):
+        for key in ("width", "length") if self.width is not None else ():
             if self.map_resolution > getattr(self, key):
                 _fail(self.SECTION, "map_resolution", self.map_resolution,
                       f"larger than {key} = {getattr(self, key)!r}")
-            cells = round(getattr(self, key) / self.map_resolution) + 1
-            if cells > 20001:
-                _fail(self.SECTION, "map_resolution", self.map_resolution,
-                      f"gives {cells} cells across {key} = {getattr(self, key)!r}; "
-                      "at most 20001 per side")
         if not self.ceiling_threshold < self.ceiling_height:
             _fail(self.SECTION, "ceiling_threshold", self.ceiling_threshold,
                   f"must be below ceiling_height = {self.ceiling_height!r}")

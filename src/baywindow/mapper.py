@@ -16,6 +16,7 @@ from numba import njit
 from .config import Config
 from .geometry import Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+from .grids.global_map import check_pose
 from .scan import LaserScan, scan_to_points
 
 __all__ = ["Mapper"]
@@ -48,6 +49,16 @@ class Mapper:
     local map is compensated for the motion since the previous scan and the points inserted;
     every ``integrate_every`` seconds the local map is folded into the global one.
 
+    **Frames and pose corrections** (ROS REP 105). The odometry (``odom``) is continuous: the
+    local map, kept in ``base_link``, is moved by its increments. The global map is in
+    ``map``: the robot's pose there is ``map_from_odom ∘ odom``. A localisation or SLAM system
+    corrects it — an ``map → odom`` jump, a loop closure — with :meth:`correct` or with the
+    ``map_pose`` of :meth:`process`; the next scans then go to the corrected place. A jump of
+    more than ``reanchor_distance`` or ``reanchor_angle`` re-anchors the local map: what it
+    holds is first folded into the global map where it was seen, then forgotten, so nothing
+    seen before the jump is drawn a second time, displaced, after it (no smear). A smaller
+    correction keeps the local map (its content moves with the robot, as the estimate does).
+
     Parameters
     ----------
     config : Config
@@ -64,6 +75,13 @@ class Mapper:
     global_map : GlobalElevationMap
     pose : Pose2D or None
         Odometry pose of the local map's ``base_link`` (the last scan's last beam).
+    map_from_odom : Pose2D
+        The ``map → odom`` transform: identity until corrected.
+    reanchor_distance, reanchor_angle : float
+        A correction that moves the robot's ``map`` pose by more than this (metres, default
+        two local-map cells) or turns it by more (radians, default 2°) re-anchors the local map.
+    reanchors : int
+        How many corrections re-anchored the local map.
     last_points : ndarray, shape (N, 3)
         The last scan's points in ``base_link`` at ``pose``, de-skewed, in beam order: what
         the maps were given.
@@ -93,14 +111,55 @@ class Mapper:
                                                                      clearing="window"))
         self.integrate_every = float(integrate_every)
         self.pose: Pose2D | None = None
+        self.map_from_odom = Pose2D()
+        self.reanchor_distance = 2.0 * config.local_map.map_resolution
+        self.reanchor_angle = math.radians(2.0)
+        self.reanchors = 0
         self.last_points = np.empty((0, 3))
         self.scans = 0
         self.points = 0
         self._last_integration: float | None = None
         self._last_stamp: float | None = None
 
+    @property
+    def map_pose(self) -> Pose2D | None:
+        """The robot's pose in ``map`` at the last scan: ``map_from_odom ∘ pose``."""
+        return None if self.pose is None else self.map_from_odom.compose(self.pose)
+
+    def correct(self, map_pose: Pose2D) -> bool:
+        """The robot is at ``map_pose`` in ``map`` now (at the last scan's odometry pose):
+        update ``map_from_odom``; return whether the local map was re-anchored (see the class).
+
+        Raises
+        ------
+        ValueError
+            Before the first scan (there is no odometry pose to correct yet), or for a pose
+            more than 10⁸ m from the origin; nothing changes then.
+        """
+        check_pose(map_pose, "map_pose")
+        if self.pose is None:
+            raise ValueError("correct() before the first scan: pass map_pose to process() "
+                             "with the first scan instead")
+        return self._set_map_from_odom(map_pose.compose(self.pose.inverse()))
+
+    def _set_map_from_odom(self, transform: Pose2D) -> bool:
+        old_t = self.map_from_odom
+        if self.pose is None:
+            self.map_from_odom = transform
+            return False
+        jump = Pose2D.between(old_t.compose(self.pose), transform.compose(self.pose))
+        if (math.hypot(jump.x, jump.y) <= self.reanchor_distance
+                and abs(jump.yaw) <= self.reanchor_angle):
+            self.map_from_odom = transform
+            return False
+        self.integrate()  # what the window holds, where it was seen (at the old transform)
+        self.map_from_odom = transform
+        self.local.clear()
+        self.reanchors += 1
+        return True
+
     def process(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
-                odom_first: Pose2D, odom_last: Pose2D) -> int:
+                odom_first: Pose2D, odom_last: Pose2D, map_pose: Pose2D | None = None) -> int:
         """Map one scan; return the cells the local map wrote.
 
         Parameters
@@ -109,13 +168,22 @@ class Mapper:
         motor_angles : ndarray, shape (beams,), or (start, end)
             Motor angle at every beam, or at the first and last beam (interpolated), radians.
         odom_first, odom_last : Pose2D
-            Odometry poses (robot in ``map``/``odom``) at the first and the last beam.
+            Odometry poses (robot in ``odom``) at the first and the last beam.
+        map_pose : Pose2D, optional
+            The robot's corrected pose in ``map`` at the last beam, from a localisation or
+            SLAM system; it sets ``map_from_odom`` before the scan is mapped (as
+            :meth:`correct` does). Without it the last correction stands.
 
         Raises
         ------
         ValueError
-            If the scan's stamp goes backwards; the maps are left as they were.
+            If the scan's stamp goes backwards, or a pose is more than 10⁸ m from the origin;
+            the maps are left as they were.
         """
+        check_pose(odom_first, "odom_first")
+        check_pose(odom_last, "odom_last")
+        if map_pose is not None:
+            check_pose(map_pose, "map_pose")
         if self._last_stamp is not None and scan.stamp < self._last_stamp:
             raise ValueError(f"scan stamp {scan.stamp!r} is before the previous one "
                              f"{self._last_stamp!r}")
@@ -128,6 +196,9 @@ class Mapper:
         rel = Pose2D.between(odom_last, odom_first)  # first beam's frame in the last one's
         if rel.x or rel.y or rel.yaw:
             _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
+        if map_pose is not None:
+            self._set_map_from_odom(map_pose.compose(odom_last.inverse()))
+        robot_in_map = self.map_from_odom.compose(odom_last)
         if self.rays:
             if isinstance(motor_angles, tuple):
                 mid = 0.5 * (motor_angles[0] + motor_angles[1])
@@ -135,11 +206,11 @@ class Mapper:
                 ma = np.asarray(motor_angles, dtype=np.float64)
                 mid = float(ma[ma.size // 2]) if ma.size else 0.0
             s = self.config.sensor
-            self.global_map.clear_scan(points, odom_last, (s.mount_x, s.mount_y, s.mount_z),
+            self.global_map.clear_scan(points, robot_in_map, (s.mount_x, s.mount_y, s.mount_z),
                                        mid, stamp=scan.stamp,
                                        angle_increment=abs(scan.angle_increment))
         if self.omni:
-            written = self.local.insert(points, odom_last)
+            written = self.local.insert(points, robot_in_map)
         else:
             if self.pose is not None:
                 self.local.move(Pose2D.between(self.pose, odom_last))
@@ -160,4 +231,4 @@ class Mapper:
             return 0
         st = self._last_stamp if stamp is None else stamp
         self._last_integration = st
-        return self.global_map.integrate(self.local, self.pose, stamp=st or 0.0)
+        return self.global_map.integrate(self.local, self.map_pose, stamp=st or 0.0)

@@ -34,8 +34,8 @@ global_map:
   map_resolution: 0.2       # metres: cell size
   ceiling_threshold: 1.0    # metres above the floor from which a point is ceiling (robot height)
   ceiling_height: 2.0       # metres: base of the ceiling map above the floor
-  width: 20.0               # metres along x
-  length: 20.0              # metres along y
+  width: null               # metres along x: an optional bound; null: the map grows with
+  length: null              #   what is seen (tiles of 32 x 32 cells); metres along y
   obstacle_threshold: 0.1   # metres: a floor higher than this is an obstacle
   base_height: 0.0          # metres: height of base_link above the floor
   integrate_every: 0.5      # seconds between two folds of the local map into the global map;

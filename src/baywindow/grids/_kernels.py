@@ -1,6 +1,9 @@
 """Numba kernels shared by the maps, and those of the global and omnidirectional maps.
 
-Plain functions on plain arrays, no validation. Each kernel has a public wrapper (a map
+Plain functions on plain arrays, no validation. The global map's kernels run on a dense box
+of its cells whose first cell is centred at ``(x0, y0)``, on multiples of the resolution; they
+bin a position ``x`` as the map's cell index does, ``floor(x·(1/r) + 0.5)``, so that a box
+anywhere gives the same cells. Each kernel has a public wrapper (a map
 method) that validates the input, converts dtypes and carries the documentation, and a slow,
 obvious numpy twin in ``tests/reference.py`` that the test suite checks it against. The bay
 window's own kernels are in :mod:`baywindow.grids._bay_kernels`.
@@ -262,6 +265,9 @@ def fill_polygon(grid, stamp, poly, n_vertices, x0, y0, resolution, value, stamp
     cols = grid.shape[1]
     if n_vertices < 3:
         return 0
+    # cell centres on multiples of the resolution, as the map's cell index has them
+    x0 = round(x0 / resolution) * resolution
+    y0 = round(y0 / resolution) * resolution
     ymin = poly[0, 1]
     ymax = poly[0, 1]
     for v in range(1, n_vertices):
@@ -303,11 +309,13 @@ def fill_polygon(grid, stamp, poly, n_vertices, x0, y0, resolution, value, stamp
 
 
 @njit(cache=True, inline="always")
-def _grid_cell(x, y, x0, y0, inv_r, rows, cols):
+def _grid_cell(x, y, c0, r0, inv_r, rows, cols):
     """``(row, col, fr, fc)`` of the cell whose centre is nearest ``(x, y)``, with the
-    continuous row and column coordinates; ``row = -1`` outside the grid."""
-    fc = (x - x0) * inv_r
-    fr = (y - y0) * inv_r
+    continuous row and column coordinates, in a grid whose first cell is the map's cell
+    ``(r0, c0)`` (floats holding integers: ``x·(1/r)`` is binned as the map's cell index
+    bins it, whatever the grid's origin); ``row = -1`` outside the grid."""
+    fc = x * inv_r - c0
+    fr = y * inv_r - r0
     col = int(math.floor(fc + 0.5))
     row = int(math.floor(fr + 0.5))
     if row < 0 or row >= rows or col < 0 or col >= cols:
@@ -316,7 +324,7 @@ def _grid_cell(x, y, x0, y0, inv_r, rows, cols):
 
 
 @njit(cache=True)
-def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, thr_mm,
+def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, thr_mm,
                stamp_value, memory_ticks):
     """Clear the cells along the ray of hit ``n`` from horizontal distance ``d0`` to ``d1``:
     unknown cells, and cells holding an obstacle that nothing has hit or asserted for more
@@ -335,7 +343,7 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, 
     n_set = 0
     d = step * math.floor(d0 / step) + 0.5 * step
     while d < d1:
-        row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, x0, y0, inv_r, rows, cols)
+        row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
         d += step
         if row < 0:
             continue
@@ -354,7 +362,7 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, x0, y0, inv_r, d0, d1, step, 
 
 
 @njit(cache=True)
-def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, x0, y0, inv_r, drop_below, step,
+def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step,
                stamp_value):
     """Along the beam of hit ``n`` (under the floor), mark every cell where the beam ran deeper
     than ``drop_below`` under the floor's plane as a drop: its floor takes the beam's depth
@@ -371,7 +379,7 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, x0, y0, inv_r, drop_below
     n_set = 0
     while d <= R:
         depth = oz + slope * d
-        row, col, _fr, _fc = _grid_cell(ox + d * ux, oy + d * uy, x0, y0, inv_r, rows, cols)
+        row, col, _fr, _fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
         d += step
         if row < 0:
             continue
@@ -418,6 +426,8 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     ``stamp_value``. Returns the cells changed.
     """
     inv_r = 1.0 / resolution
+    c0 = float(round(x0 * inv_r))  # the grid's first cell in the map's cell index
+    r0 = float(round(y0 * inv_r))
     thr_mm = round(obstacle_threshold * 1000.0)
     shadow = np.full(2, math.inf)
     rng = np.empty(n_points)
@@ -437,7 +447,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         if obstacle_threshold < h < ceiling_threshold:
             start = R - margin
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
-            row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], x0, y0, inv_r,
+            row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
                                             floor.shape[0], floor.shape[1])
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
@@ -457,7 +467,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         hp = half[n]
         h = points[n, 2]
         if hp >= 0 and h <= -drop_below and oz > 0.0:
-            n_set += _mark_drop(points, n, rng[n], ox, oy, oz, floor, stamp, x0, y0, inv_r,
+            n_set += _mark_drop(points, n, rng[n], ox, oy, oz, floor, stamp, c0, r0, inv_r,
                                 drop_below, step, stamp_value)
         if hp < 0 or not (-drop_below < h <= obstacle_threshold):
             prev = -1
@@ -475,7 +485,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
         if R - near > resolution + 2.0 * spacing:
             continue
-        n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, x0, y0, inv_r,
+        n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, c0, r0, inv_r,
                             max(near - margin, 0.0), min(R - margin, shadow[hp]), step,
                             thr_mm, stamp_value, memory_ticks)
     return n_set
@@ -501,10 +511,12 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     rows = floor.shape[0]
     cols = floor.shape[1]
     inv_r = 1.0 / resolution
+    c0 = round(x0 * inv_r)  # the grid's first cell in the map's cell index
+    r0 = round(y0 * inv_r)
     if overwrite:
         for n in range(n_points):
-            col = int(math.floor((points[n, 0] - x0) * inv_r + 0.5))
-            row = int(math.floor((points[n, 1] - y0) * inv_r + 0.5))
+            col = int(math.floor(points[n, 0] * inv_r + 0.5)) - c0
+            row = int(math.floor(points[n, 1] * inv_r + 0.5)) - r0
             if 0 <= row < rows and 0 <= col < cols:
                 if points[n, 2] < ceiling_threshold:
                     floor[row, col] = UNKNOWN_MM
@@ -517,8 +529,8 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
         z = points[n, 2]
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
-        col = int(math.floor((x - x0) * inv_r + 0.5))
-        row = int(math.floor((y - y0) * inv_r + 0.5))
+        col = int(math.floor(x * inv_r + 0.5)) - c0
+        row = int(math.floor(y * inv_r + 0.5)) - r0
         if row < 0 or row >= rows or col < 0 or col >= cols:
             continue
         if z < ceiling_threshold:

@@ -1,20 +1,25 @@
-"""The global floor and ceiling maps, fixed in the ``map`` frame, and their occupancy grid."""
+"""The global floor and ceiling maps, fixed in the ``map`` frame, unbounded (in tiles), and
+their occupancy grid."""
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 from ..config import GlobalMapConfig
-from ..geometry import Pose2D, cells_per_side
+from ..geometry import Pose2D
 from . import _bay_kernels as BK
 from . import _kernels as K
+from . import tiles as T
 from ._common import STAMP_TICK, stamp_ticks
 from .bay_window import SlidingBayWindowMap
 from .omni import OmniMap
+from .tiles import TILE, TILE_SHIFT, CellBox
 
-__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap"]
+__all__ = ["FREE", "MAX_POSITION", "OCCUPIED", "UNKNOWN", "CellBox", "GlobalElevationMap",
+           "check_pose"]
 
 UNKNOWN = np.int8(-1)
 FREE = np.int8(0)
@@ -37,33 +42,62 @@ def _bridge_combs(occ: np.ndarray) -> None:
     occ[(occ == UNKNOWN) & between & ~near] = FREE
 
 
+#: A pose farther than this from the map's origin is refused, metres.
+MAX_POSITION = 1e8
+
+
+def check_pose(pose: object, name: str = "pose") -> Pose2D:
+    """``pose`` if it is a :class:`Pose2D` within :data:`MAX_POSITION` of the origin, else a
+    ``TypeError``/``ValueError`` naming it (a NaN or infinite pose cannot be built at all)."""
+    if not isinstance(pose, Pose2D):
+        raise TypeError(f"{name} is a {type(pose).__name__}: expected a Pose2D")
+    if abs(pose.x) > MAX_POSITION or abs(pose.y) > MAX_POSITION:
+        raise ValueError(f"{name} = ({pose.x!r}, {pose.y!r}): more than {MAX_POSITION:g} m from "
+                         "the map's origin (a unit mix-up, or an uninitialised pose?)")
+    return pose
+
+
+def _classify(f: np.ndarray, obstacle_mm: int, drop_mm: int) -> np.ndarray:
+    occ = np.where((f > obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE).astype(np.int8)
+    occ[f == K.UNKNOWN_MM] = UNKNOWN
+    return occ
+
+
 class GlobalElevationMap:
-    """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1; docs/design.md).
+    """Floor and ceiling elevation maps fixed in ``map`` (dissertation 4.1.1; docs/design.md),
+    unbounded: kept in tiles allocated where something is seen.
 
-    The grids are ``width × length`` metres centred on the ``map`` origin, ``round(W/r) + 1``
-    cells a side (dissertation table 5). Row index grows with +y, column index with +x; cell
-    ``(row, col)`` has its centre at ``(x0 + col·r, y0 + row·r)`` — use :meth:`cell_of` and
-    :meth:`position_of` rather than that formula.
+    Cell ``(i, j)`` — row ``i`` along +y, column ``j`` along +x — has its centre at
+    ``(j·r, i·r)`` of ``map``, in an index that stays the same as the map grows
+    (:meth:`cell_of`, :meth:`position_of`; the tiles and boxes are in
+    :mod:`baywindow.grids.tiles`). Memory grows with the area seen: a tile of 32 × 32 cells,
+    6 KiB, is allocated the first time a cell of it becomes known. ``global_map.width`` and
+    ``length``, if configured, bound the map to the cells centred within ``±width/2``,
+    ``±length/2`` of the origin; readings beyond are counted in :attr:`outside` and warned
+    about once.
 
-    Storage (6 bytes per cell, against the dissertation's 8):
+    Layers, per cell (6 bytes, against the dissertation's 8):
 
     ============ ====== =======================================================================
     layer        dtype  meaning
     ============ ====== =======================================================================
-    floor        int16  height above the floor of the highest reading, millimetres; 0 where
-                        cleared as observed-free; −32768 never observed
+    floor        int16  height above the floor of the reading farthest from the floor,
+                        millimetres (a drop is negative); 0 where cleared as observed-free;
+                        −32768 never observed
     ceiling      int16  ``ceiling_height − height`` of the lowest reading above
                         ``ceiling_threshold``, millimetres (larger = closer to the robot);
                         −32768 never observed
     stamp        uint16 time of the last update, 0.1 s ticks modulo 6553.6 s
     ============ ====== =======================================================================
 
-    :attr:`floor` and :attr:`ceiling` give them decoded, float32 metres with NaN for unknown.
+    Read them over a box of cells (:meth:`layer`, :meth:`occupancy`; by default the
+    :attr:`extent`, the box of the known cells — or the bound, if configured), or at
+    positions (:meth:`occupancy_at`).
 
     Parameters
     ----------
     config : GlobalMapConfig
-        Size, resolution, the floor/ceiling split and the occupancy threshold.
+        Resolution, optional bound, the floor/ceiling split and the occupancy thresholds.
     """
 
     def __init__(self, config: GlobalMapConfig) -> None:
@@ -71,27 +105,227 @@ class GlobalElevationMap:
             raise TypeError(f"config is a {type(config).__name__}: expected a GlobalMapConfig")
         self.config = config
         self.resolution = config.map_resolution
-        self.cols = cells_per_side(config.width, self.resolution)
-        self.rows = cells_per_side(config.length, self.resolution)
-        self.x0 = -0.5 * (self.cols - 1) * self.resolution
-        self.y0 = -0.5 * (self.rows - 1) * self.resolution
-        self.floor_mm = np.full((self.rows, self.cols), K.UNKNOWN_MM, dtype=np.int16)
-        self.ceiling_mm = np.full((self.rows, self.cols), K.UNKNOWN_MM, dtype=np.int16)
-        self.stamp = np.zeros((self.rows, self.cols), dtype=np.uint16)
+        self.bound: CellBox | None = None
+        if config.width is not None and config.length is not None:
+            r = self.resolution
+            c = math.floor(0.5 * config.width / r + 1e-9)
+            w = math.floor(0.5 * config.length / r + 1e-9)
+            self.bound = CellBox(-w, -c, 2 * w + 1, 2 * c + 1, r)
         self._fov = np.empty((3, 0, 2))
         self._fov_counts = np.zeros(3, dtype=np.int64)
         self.last_cleared = 0
+        #: Readings beyond the configured bound, since the map was made (never any unbounded).
+        self.outside = 0
+        self._warned_outside = False
+        self._reset_tiles(0)
+
+    # ------------------------------------------------------------------ tiles
+    def _reset_tiles(self, capacity: int) -> None:
+        self._floor_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
+        self._ceiling_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
+        self._stamp_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
+        self._keys = np.zeros((capacity, 2), dtype=np.int64)
+        self._count = np.zeros(1, dtype=np.int64)
+        self._index: dict[tuple[int, int], int] = {}
+
+    def _reserve(self, more: int) -> None:
+        """Room for ``more`` tiles beyond those in use; grows by an eighth at least."""
+        n = int(self._count[0])
+        cap = self._floor_t.shape[0]
+        if n + more <= cap:
+            return
+        new_cap = max(n + more, cap + cap // 8 + 4)
+        for name, fill in (("_floor_t", K.UNKNOWN_MM), ("_ceiling_t", K.UNKNOWN_MM),
+                           ("_stamp_t", 0)):
+            old = getattr(self, name)
+            grown = np.full((new_cap, TILE, TILE), fill, dtype=old.dtype)
+            grown[:n] = old[:n]
+            setattr(self, name, grown)
+        keys = np.zeros((new_cap, 2), dtype=np.int64)
+        keys[:n] = self._keys[:n]
+        self._keys = keys
+
+    def _lut(self, box: CellBox) -> tuple[np.ndarray, int, int]:
+        """The tiles over ``box``: ``lut[a, b]`` is the pool index of tile
+        ``(ti0 + a, tj0 + b)`` or −1."""
+        ti0 = box.row0 >> TILE_SHIFT
+        tj0 = box.col0 >> TILE_SHIFT
+        ti1 = (box.row0 + box.rows - 1) >> TILE_SHIFT
+        tj1 = (box.col0 + box.cols - 1) >> TILE_SHIFT
+        lut = np.full((ti1 - ti0 + 1, tj1 - tj0 + 1), -1, dtype=np.int64)
+        get = self._index.get
+        for a in range(lut.shape[0]):
+            for b in range(lut.shape[1]):
+                lut[a, b] = get((ti0 + a, tj0 + b), -1)
+        return lut, ti0, tj0
+
+    def _clip(self, box: CellBox) -> CellBox:
+        return box if self.bound is None else box.intersect(self.bound)
+
+    def _gather(self, box: CellBox, ceiling: bool = True):
+        lut, ti0, tj0 = self._lut(box)
+        floor = np.empty(box.shape, dtype=np.int16)
+        stamp = np.empty(box.shape, dtype=np.uint16)
+        T.gather(self._floor_t, lut, ti0, tj0, box.row0, box.col0, floor, K.UNKNOWN_MM)
+        T.gather(self._stamp_t, lut, ti0, tj0, box.row0, box.col0, stamp, np.uint16(0))
+        ceil = None
+        if ceiling:
+            ceil = np.empty(box.shape, dtype=np.int16)
+            T.gather(self._ceiling_t, lut, ti0, tj0, box.row0, box.col0, ceil, K.UNKNOWN_MM)
+        return (lut, ti0, tj0), floor, ceil, stamp
+
+    def _scatter(self, where, box: CellBox, floor, ceil, stamp) -> None:
+        lut, ti0, tj0 = where
+        self._reserve(lut.size)
+        n0 = int(self._count[0])
+        T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
+                  ti0, tj0, box.row0, box.col0, floor, floor if ceil is None else ceil, stamp,
+                  K.UNKNOWN_MM, ceil is not None)
+        for t in range(n0, int(self._count[0])):
+            self._index[(int(self._keys[t, 0]), int(self._keys[t, 1]))] = t
+
+    def _box_of(self, xy: np.ndarray, pad: int = 1) -> CellBox | None:
+        """The (bound-clipped) box of the cells of the finite positions ``xy`` (N, 2), grown by
+        ``pad`` cells; None when there is none."""
+        fin = np.isfinite(xy).all(axis=1)
+        if not fin.all():
+            xy = xy[fin]
+        if xy.shape[0] == 0:
+            return None
+        lo = xy.min(axis=0)
+        hi = xy.max(axis=0)
+        box = CellBox.around(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]),
+                             self.resolution).grow(pad)
+        if box.rows * box.cols > _MAX_SCRATCH:
+            raise ValueError(f"positions span {box.rows} × {box.cols} cells at once (from "
+                             f"({lo[0]:.6g}, {lo[1]:.6g}) to ({hi[0]:.6g}, {hi[1]:.6g}) m): more "
+                             "than one scan or local map can reach")
+        box = self._clip(box)
+        return None if box.empty else box
 
     # ------------------------------------------------------------------ access
     @property
-    def shape(self) -> tuple[int, int]:
-        """Grid shape ``(rows, cols)``: rows along +y, columns along +x."""
-        return (self.rows, self.cols)
+    def tiles(self) -> int:
+        """Tiles allocated (each :data:`~baywindow.grids.tiles.TILE`² cells)."""
+        return int(self._count[0])
 
     @property
     def nbytes(self) -> int:
-        """Bytes held by the layers (as in dissertation table 5)."""
-        return self.floor_mm.nbytes + self.ceiling_mm.nbytes + self.stamp.nbytes
+        """Bytes of the layers in the allocated tiles: ``tiles × 32² × 6``."""
+        return self.tiles * TILE * TILE * 6
+
+    @property
+    def held_nbytes(self) -> int:
+        """Bytes the map's arrays hold, spare tile capacity and tile keys included."""
+        return (self._floor_t.nbytes + self._ceiling_t.nbytes + self._stamp_t.nbytes
+                + self._keys.nbytes)
+
+    @property
+    def extent(self) -> CellBox:
+        """The box of cells the layer reads cover by default: the configured bound if there
+        is one, else the smallest box holding every known cell (the one cell at the origin
+        while nothing is known)."""
+        if self.bound is not None:
+            return self.bound
+        out = np.zeros(4, dtype=np.int64)
+        if not T.known_bounds(self._floor_t, self._ceiling_t, self._keys, self.tiles,
+                              K.UNKNOWN_MM, out):
+            return CellBox(0, 0, 1, 1, self.resolution)
+        i0, i1, j0, j1 = (int(v) for v in out)
+        return CellBox(i0, j0, i1 - i0 + 1, j1 - j0 + 1, self.resolution)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(rows, cols)`` of :attr:`extent`."""
+        return self.extent.shape
+
+    @property
+    def rows(self) -> int:
+        """Rows of :attr:`extent`."""
+        return self.extent.rows
+
+    @property
+    def cols(self) -> int:
+        """Columns of :attr:`extent`."""
+        return self.extent.cols
+
+    @property
+    def x0(self) -> float:
+        """``map`` x of the centre of :attr:`extent`'s first column, metres."""
+        return self.extent.x0
+
+    @property
+    def y0(self) -> float:
+        """``map`` y of the centre of :attr:`extent`'s first row, metres."""
+        return self.extent.y0
+
+    def _box(self, box: CellBox | None) -> CellBox:
+        if box is None:
+            return self.extent
+        if not isinstance(box, CellBox):
+            raise TypeError(f"box is a {type(box).__name__}: expected a CellBox")
+        if abs(box.resolution - self.resolution) > 1e-12:
+            raise ValueError(f"box at {box.resolution} m, the map's cells are "
+                             f"{self.resolution} m")
+        if box.rows * box.cols > _MAX_READ:
+            raise ValueError(f"box of {box.rows} × {box.cols} cells: more than {_MAX_READ} at "
+                             "once; read it in parts")
+        return box
+
+    def layer(self, name: str, box: CellBox | None = None) -> np.ndarray:
+        """A layer over ``box`` (default :attr:`extent`), a new array, row ``r`` / column
+        ``c`` for cell ``(box.row0 + r, box.col0 + c)``.
+
+        ``name``: ``floor_mm``, ``ceiling_mm`` (int16 mm, −32768 unknown), ``stamp`` (uint16
+        ticks), ``floor``, ``ceiling`` (float32 metres, NaN unknown), ``occupancy`` (int8
+        −1/0/100, as :meth:`occupancy`). Cells outside the bound read as unknown.
+        """
+        if name == "occupancy":
+            return self.occupancy(box)
+        if name not in _LAYER_NAMES:
+            raise ValueError(f"layer {name!r}: expected one of {', '.join(_LAYER_NAMES)}, "
+                             "occupancy")
+        box = self._box(box)
+        _, floor, ceil, stamp = self._gather(box)
+        if self.bound is not None:
+            inside = box.intersect(self.bound)
+            mask = np.ones(box.shape, dtype=bool)
+            mask[inside.row0 - box.row0:inside.row0 - box.row0 + inside.rows,
+                 inside.col0 - box.col0:inside.col0 - box.col0 + inside.cols] = False
+            floor[mask] = K.UNKNOWN_MM
+            ceil[mask] = K.UNKNOWN_MM
+            stamp[mask] = 0
+        raw = {"floor_mm": floor, "ceiling_mm": ceil, "stamp": stamp,
+               "floor": floor, "ceiling": ceil}[name]
+        return self._decode(raw) if name in ("floor", "ceiling") else raw
+
+    def write_layer(self, name: str, values: object, box: CellBox | None = None) -> None:
+        """Write a raw layer over ``box`` (default :attr:`extent`): ``floor_mm``,
+        ``ceiling_mm`` (int16 mm, −32768 unknown) or ``stamp`` (uint16 ticks), an array of
+        ``box.shape`` (for a map loaded from an image, a test's hand-made scene). Tiles are
+        allocated where a cell becomes known or takes a stamp. The box must lie within the
+        configured bound."""
+        if name not in ("floor_mm", "ceiling_mm", "stamp"):
+            raise ValueError(f"layer {name!r}: expected floor_mm, ceiling_mm or stamp")
+        box = self._box(box)
+        dtype = np.uint16 if name == "stamp" else np.int16
+        v = np.asarray(values)
+        if v.shape != box.shape:
+            raise ValueError(f"values have shape {v.shape}: the box is {box.shape}")
+        if v.dtype != dtype:
+            info = np.iinfo(dtype)
+            if v.dtype.kind not in "iu" or (v.size and (v.min() < info.min or v.max() > info.max)):
+                raise ValueError(f"values are {v.dtype} from {v.min() if v.size else '-'} to "
+                                 f"{v.max() if v.size else '-'}: layer {name} is "
+                                 f"{np.dtype(dtype)}")
+            v = v.astype(dtype)
+        if self.bound is not None and box.intersect(self.bound) != box:
+            raise ValueError(f"box {box} reaches beyond the configured bound {self.bound}")
+        if box.empty:
+            return
+        where, floor, ceil, stamp = self._gather(box)
+        {"floor_mm": floor, "ceiling_mm": ceil, "stamp": stamp}[name][...] = v
+        self._scatter(where, box, floor, ceil, stamp)
 
     @staticmethod
     def _decode(mm: np.ndarray) -> np.ndarray:
@@ -100,58 +334,150 @@ class GlobalElevationMap:
         return out
 
     @property
+    def floor_mm(self) -> np.ndarray:
+        """The floor layer over :attr:`extent`, int16 mm (a read-only copy)."""
+        return _read_only(self.layer("floor_mm"))
+
+    @property
+    def ceiling_mm(self) -> np.ndarray:
+        """The ceiling layer over :attr:`extent`, int16 mm (a read-only copy)."""
+        return _read_only(self.layer("ceiling_mm"))
+
+    @property
+    def stamp(self) -> np.ndarray:
+        """The stamp layer over :attr:`extent`, uint16 ticks (a read-only copy)."""
+        return _read_only(self.layer("stamp"))
+
+    @property
     def floor(self) -> np.ndarray:
-        """Floor heights, float32 metres, NaN where never observed (a new array)."""
-        return self._decode(self.floor_mm)
+        """Floor heights over :attr:`extent`, float32 metres, NaN where never observed."""
+        return self.layer("floor")
 
     @property
     def ceiling(self) -> np.ndarray:
-        """Ceiling values ``ceiling_height − height``, float32 metres, NaN where unknown."""
-        return self._decode(self.ceiling_mm)
+        """Ceiling values ``ceiling_height − height`` over :attr:`extent`, float32 metres, NaN
+        where unknown."""
+        return self.layer("ceiling")
 
     def cell_of(self, x: float, y: float) -> tuple[int, int] | None:
-        """The ``(row, col)`` of the cell holding map position ``(x, y)``, or ``None``."""
+        """The global index ``(i, j)`` of the cell holding map position ``(x, y)`` — centred at
+        ``(j·r, i·r)`` —, or ``None`` outside the configured bound."""
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"position ({x!r}, {y!r}): must be finite")
-        col = math.floor((x - self.x0) / self.resolution + 0.5)
-        row = math.floor((y - self.y0) / self.resolution + 0.5)
-        if 0 <= row < self.rows and 0 <= col < self.cols:
-            return int(row), int(col)
-        return None
+        if abs(x) > MAX_POSITION or abs(y) > MAX_POSITION:
+            raise ValueError(f"position ({x!r}, {y!r}): more than {MAX_POSITION:g} m from the "
+                             "origin")
+        inv = 1.0 / self.resolution  # binned as the kernels bin: x·(1/r)
+        i = math.floor(y * inv + 0.5)
+        j = math.floor(x * inv + 0.5)
+        b = self.bound
+        if b is not None and not (b.row0 <= i < b.row0 + b.rows and b.col0 <= j < b.col0 + b.cols):
+            return None
+        return int(i), int(j)
 
-    def position_of(self, row: int, col: int) -> tuple[float, float]:
-        """Map position ``(x, y)`` of the centre of cell ``(row, col)``, metres."""
-        if not (0 <= row < self.rows and 0 <= col < self.cols):
-            raise ValueError(f"cell ({row}, {col}) outside the {self.rows} × {self.cols} grid")
-        return self.x0 + col * self.resolution, self.y0 + row * self.resolution
+    def position_of(self, i: int, j: int) -> tuple[float, float]:
+        """Map position ``(x, y)`` of the centre of cell ``(i, j)`` (global index), metres."""
+        for name, v in (("i", i), ("j", j)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer):
+                raise TypeError(f"cell index {name} = {v!r}: expected an integer")
+        return j * self.resolution, i * self.resolution
 
     def clear(self) -> None:
-        """Forget everything: every cell unknown."""
-        self.floor_mm.fill(K.UNKNOWN_MM)
-        self.ceiling_mm.fill(K.UNKNOWN_MM)
-        self.stamp.fill(0)
+        """Forget everything: every cell unknown, every tile released."""
+        self._reset_tiles(0)
+        self.outside = 0
 
-    def occupancy(self) -> np.ndarray:
-        """The floor map as a tri-state occupancy grid for 2D navigation.
+    def occupancy(self, box: CellBox | None = None) -> np.ndarray:
+        """The floor map as a tri-state occupancy grid for 2D navigation, over ``box``
+        (default :attr:`extent`; the box's :attr:`~CellBox.x0`, :attr:`~CellBox.y0` give its
+        origin for a nav2 or ROS ``OccupancyGrid``).
 
         Returns
         -------
-        ndarray, shape (rows, cols), int8
+        ndarray, shape (box.rows, box.cols), int8
             −1 unknown (never observed), 0 free, 100 occupied (floor height above
             ``obstacle_threshold``, or ``drop_threshold`` or more below the floor: a
-            drop). Row-major with rows along +y, row 0 at ``y0``. With ``clearing: rays`` an
-            unknown cell between two free ones (opposite neighbours, across or diagonally)
+            drop). Row-major with rows along +y, row 0 at ``box.y0``. With ``clearing: rays``
+            an unknown cell between two free ones (opposite neighbours, across or diagonally)
             with no obstacle or drop in its 3 × 3 block is free: the comb that a sweep's
             scan planes, 5.4° apart at the dissertation's speed, leave between them.
         """
-        f = self.floor_mm
-        occ = np.where((f > round(self.config.obstacle_threshold * 1000.0))
-                       | (f <= -round(self.config.drop_threshold * 1000.0)),
-                       OCCUPIED, FREE).astype(np.int8)
-        occ[f == K.UNKNOWN_MM] = UNKNOWN
+        box = self._box(box)
+        wide = box.grow(1)
+        f = self.layer("floor_mm", wide)
+        occ = _classify(f, self._obstacle_mm, self._drop_mm)
         if self.config.clearing == "rays":
             _bridge_combs(occ)
-        return occ
+        return occ[1:-1, 1:-1].copy()
+
+    @property
+    def _obstacle_mm(self) -> int:
+        return round(self.config.obstacle_threshold * 1000.0)
+
+    @property
+    def _drop_mm(self) -> int:
+        return round(self.config.drop_threshold * 1000.0)
+
+    def occupancy_at(self, points_xy: object) -> np.ndarray:
+        """The occupancy (−1/0/100, as :meth:`occupancy`) at map positions.
+
+        Parameters
+        ----------
+        points_xy : array_like, shape (N, 2)
+            ``map`` positions, metres; each must be finite.
+
+        Returns
+        -------
+        ndarray, shape (N,), int8
+        """
+        xy = np.asarray(points_xy, dtype=np.float64)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"points_xy has shape {xy.shape}: expected (N, 2)")
+        if not np.isfinite(xy).all():
+            bad = int(np.flatnonzero(~np.isfinite(xy).all(axis=1))[0])
+            raise ValueError(f"points_xy[{bad}] = {xy[bad].tolist()}: must be finite")
+        if xy.shape[0] and np.abs(xy).max() > MAX_POSITION:
+            raise ValueError(f"points_xy reach {np.abs(xy).max():.6g} m: more than "
+                             f"{MAX_POSITION:g} m from the origin")
+        inv = 1.0 / self.resolution
+        i = np.floor(xy[:, 1] * inv + 0.5).astype(np.int64)
+        j = np.floor(xy[:, 0] * inv + 0.5).astype(np.int64)
+        rays = self.config.clearing == "rays"
+        offs = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)] if rays else [(0, 0)]
+        f = np.stack([self._floor_at(i + di, j + dj) for di, dj in offs], axis=1)
+        occ = _classify(f, self._obstacle_mm, self._drop_mm)
+        if not rays:
+            return occ[:, 0]
+        fr = occ == FREE
+        centre = occ[:, 4]
+        between = ((fr[:, 3] & fr[:, 5]) | (fr[:, 1] & fr[:, 7]) | (fr[:, 0] & fr[:, 8])
+                   | (fr[:, 2] & fr[:, 6]))
+        near = (occ == OCCUPIED).any(axis=1)
+        out = centre.copy()
+        out[(centre == UNKNOWN) & between & ~near] = FREE
+        return out
+
+    def _floor_at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """Floor mm at global cells ``(i, j)``; unknown where no tile or outside the bound."""
+        out = np.full(i.shape, K.UNKNOWN_MM, dtype=np.int16)
+        n = self.tiles
+        if n == 0 or i.size == 0:
+            return out
+        keys = self._keys[:n]
+        code = (keys[:, 0] << 32) + keys[:, 1]
+        order = np.argsort(code)
+        sorted_code = code[order]
+        q = ((i >> TILE_SHIFT) << 32) + (j >> TILE_SHIFT)
+        pos = np.searchsorted(sorted_code, q)
+        pos_c = np.minimum(pos, n - 1)
+        hit = sorted_code[pos_c] == q
+        if self.bound is not None:
+            b = self.bound
+            hit &= ((i >= b.row0) & (i < b.row0 + b.rows) & (j >= b.col0)
+                    & (j < b.col0 + b.cols))
+        t = order[pos_c[hit]]
+        out[hit] = self._floor_t[t, i[hit] & (TILE - 1), j[hit] & (TILE - 1)]
+        return out
 
     def clear_scan(self, points_base: np.ndarray, pose: Pose2D, sensor_xyz: object,
                    plane_azimuth: float, stamp: float = 0.0,
@@ -191,8 +517,7 @@ class GlobalElevationMap:
             floor is shown only near the floor hits, each clearing back to where its
             neighbour's hit should lie.
         """
-        if not isinstance(pose, Pose2D):
-            raise TypeError(f"pose is a {type(pose).__name__}: expected a Pose2D")
+        check_pose(pose)
         pts = np.ascontiguousarray(points_base, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_base has shape {pts.shape}: expected (N, 3)")
@@ -208,12 +533,18 @@ class GlobalElevationMap:
         pm = pose.transform_points(pts)
         pm[:, 2] += cfg.base_height
         o = pose.transform_points(s[None, :])[0]
+        box = self._box_of(np.vstack([pm[:, :2], o[None, :2]]))
+        if box is None:
+            return 0
+        where, floor, _, stamp_box = self._gather(box, ceiling=False)
         a = pose.yaw + plane_azimuth
-        return K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
-                           math.sin(a), self.floor_mm, self.stamp, self.x0, self.y0,
-                           self.resolution, cfg.obstacle_threshold, cfg.ceiling_threshold,
-                           cfg.drop_threshold, self.resolution, st, angle_increment,
-                           np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
+        n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
+                        math.sin(a), floor, stamp_box, box.x0, box.y0, self.resolution,
+                        cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
+                        self.resolution, st, angle_increment,
+                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
+        self._scatter(where, box, floor, None, stamp_box)
+        return n
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
@@ -244,8 +575,7 @@ class GlobalElevationMap:
         belief for its area; with ``rays`` its readings are assigned as a window's are (the
         fans clear what moved).
         """
-        if not isinstance(pose, Pose2D):
-            raise TypeError(f"pose is a {type(pose).__name__}: expected a Pose2D")
+        check_pose(pose)
         st = stamp_ticks(stamp)
         cfg = self.config
         if isinstance(local_map, SlidingBayWindowMap):
@@ -264,12 +594,54 @@ class GlobalElevationMap:
         else:
             raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
                             "SlidingBayWindowMap or an OmniMap")
+        return self.assign_points(pts, stamp=stamp, overwrite=overwrite, _ticks=st)
+
+    def assign_points(self, points_map: np.ndarray, stamp: float = 0.0, *,
+                      overwrite: bool = False, _ticks: np.uint16 | None = None) -> int:
+        """Assign readings of ``map`` (z = height above the floor) as :meth:`integrate` does
+        with a local map's points; return the number assigned.
+
+        Readings beyond the configured bound are counted in :attr:`outside` (and warned about
+        the first time); non-finite ones are skipped.
+        """
+        pts = np.ascontiguousarray(points_map, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points_map has shape {pts.shape}: expected (N, 3)")
+        st = stamp_ticks(stamp) if _ticks is None else _ticks
+        cfg = self.config
+        if self.bound is not None and pts.shape[0]:
+            self._count_outside(pts)
+        box = self._box_of(pts[:, :2])
+        if box is None:
+            return 0
+        where, floor, ceil, stamp_box = self._gather(box)
         rays = cfg.clearing == "rays"
-        return K.global_assign(pts, pts.shape[0], self.floor_mm, self.ceiling_mm, self.stamp,
-                               self.x0, self.y0, self.resolution, cfg.ceiling_threshold,
-                               cfg.ceiling_height, overwrite, st,
-                               cfg.obstacle_threshold if rays else -math.inf,
-                               cfg.drop_threshold if rays else -math.inf)
+        n = K.global_assign(pts, pts.shape[0], floor, ceil, stamp_box, box.x0, box.y0,
+                            self.resolution, cfg.ceiling_threshold, cfg.ceiling_height,
+                            overwrite, st, cfg.obstacle_threshold if rays else -math.inf,
+                            cfg.drop_threshold if rays else -math.inf)
+        self._scatter(where, box, floor, ceil, stamp_box)
+        return n
+
+    def _count_outside(self, pts: np.ndarray) -> None:
+        b = self.bound
+        inv = 1.0 / self.resolution
+        with np.errstate(invalid="ignore"):
+            i = np.floor(pts[:, 1] * inv + 0.5)
+            j = np.floor(pts[:, 0] * inv + 0.5)
+            out = ((i < b.row0) | (i >= b.row0 + b.rows) | (j < b.col0) | (j >= b.col0 + b.cols))
+        out &= np.isfinite(pts).all(axis=1)
+        n = int(np.count_nonzero(out))
+        if n:
+            self.outside += n
+            if not self._warned_outside:
+                self._warned_outside = True
+                warnings.warn(
+                    f"global map: {n} readings beyond the configured bound (global_map.width = "
+                    f"{self.config.width}, length = {self.config.length} m around the origin) "
+                    "are not kept; GlobalElevationMap.outside counts them (warned once; "
+                    "leave width/length unset for an unbounded map)", RuntimeWarning,
+                    stacklevel=3)
 
     def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D) -> list[np.ndarray]:
         """The field-of-view polygons of :meth:`integrate`, one ``(V, 2)`` array per pane, in
@@ -296,13 +668,32 @@ class GlobalElevationMap:
         return polys
 
     def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, st) -> int:
+        polys = self.field_of_view(local_map, pose)
+        box = self._box_of(np.vstack(polys))
+        if box is None:
+            return 0
+        where, floor, _, stamp_box = self._gather(box, ceiling=False)
         n = 0
-        for poly in self.field_of_view(local_map, pose):
-            n += K.fill_polygon(self.floor_mm, self.stamp, poly, poly.shape[0], self.x0,
-                                self.y0, self.resolution, np.int16(0), st)
+        for poly in polys:
+            n += K.fill_polygon(floor, stamp_box, poly, poly.shape[0], box.x0, box.y0,
+                                self.resolution, np.int16(0), st)
+        self._scatter(where, box, floor, None, stamp_box)
         return n
 
     def __repr__(self) -> str:
-        known = int(np.count_nonzero(self.floor_mm != K.UNKNOWN_MM))
-        return (f"GlobalElevationMap({self.rows} × {self.cols} cells at {self.resolution} m, "
-                f"{known} floor cells known, {self.nbytes} B)")
+        bound = ("unbounded" if self.bound is None
+                 else f"bound {self.bound.rows} × {self.bound.cols} cells")
+        return (f"GlobalElevationMap({self.resolution} m cells, {bound}, {self.tiles} tiles, "
+                f"{self.nbytes} B)")
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
+
+
+_LAYER_NAMES = ("floor_mm", "ceiling_mm", "stamp", "floor", "ceiling")
+#: Most cells one scan or local map may span at once (a 400 m square at 10 cm).
+_MAX_SCRATCH = 4096 * 4096
+#: Most cells one read of a layer may cover (8192² cells: 400 m at 5 cm).
+_MAX_READ = 8192 * 8192

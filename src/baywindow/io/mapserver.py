@@ -13,8 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "MapServerError", "read_map_server",
-           "write_map_server"]
+__all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "MapServerError", "export_map_server",
+           "read_map_server", "write_map_server"]
+
+#: Rows of the map the export reads at a time (it holds one band and the output image).
+_BAND = 256
 
 OCCUPIED_THRESH = 0.65
 FREE_THRESH = 0.1
@@ -52,16 +55,57 @@ def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[
     if occ.ndim != 2:
         raise ValueError(f"occupancy has shape {occ.shape}: expected (rows, cols)")
     base = Path(path)
-    img = np.full(occ.shape, 205, dtype=np.uint8)
-    img[occ == 0] = 254
-    img[occ == 100] = 0
-    img = img[::-1]  # row 0 of the image is the top: the largest y
+    img = _pixels(occ)[::-1]  # row 0 of the image is the top: the largest y
     header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
     pgm = base.with_suffix(".pgm")
     yml = base.with_suffix(".yaml")
     _atomic_write(pgm, header + img.tobytes())
     meta = {"image": pgm.name, "resolution": float(resolution),
             "origin": [float(origin_xy[0]), float(origin_xy[1]), 0.0], "negate": 0,
+            "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
+    _atomic_write(yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
+    return pgm, yml
+
+
+def _pixels(occ: np.ndarray) -> np.ndarray:
+    img = np.full(occ.shape, 205, dtype=np.uint8)
+    img[occ == 0] = 254
+    img[occ == 100] = 0
+    return img
+
+
+def export_map_server(global_map, path: str | os.PathLike[str], box=None) -> tuple[Path, Path]:
+    """Write a :class:`~baywindow.GlobalElevationMap`'s occupancy as a map-server pair, over
+    ``box`` (a :class:`~baywindow.grids.tiles.CellBox`; default the map's
+    :attr:`~baywindow.GlobalElevationMap.extent`, every known cell).
+
+    The map is read a band of rows at a time, so a big map (100 m × 100 m at 5 cm: 4 MB of
+    image) needs no more than its tiles, one band and the output image. The YAML's origin is
+    the lower-left corner of the box's first cell in ``map``.
+
+    Returns
+    -------
+    (pgm_path, yaml_path)
+    """
+    import yaml
+
+    g = global_map
+    box = g.extent if box is None else box
+    if box.empty:
+        raise ValueError(f"box {box} holds no cell")
+    img = np.empty(box.shape, dtype=np.uint8)  # rows along +y; flipped when written
+    for r0 in range(0, box.rows, _BAND):
+        band = type(box)(box.row0 + r0, box.col0, min(_BAND, box.rows - r0), box.cols,
+                         box.resolution)
+        img[r0:r0 + band.rows] = _pixels(g.occupancy(band))
+    base = Path(path)
+    header = f"P5\n{box.cols} {box.rows}\n255\n".encode("ascii")
+    pgm = base.with_suffix(".pgm")
+    yml = base.with_suffix(".yaml")
+    _atomic_write(pgm, header + img[::-1].tobytes())
+    r = box.resolution
+    meta = {"image": pgm.name, "resolution": float(r),
+            "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,
             "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
     _atomic_write(yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
     return pgm, yml
@@ -76,21 +120,24 @@ def read_map_server(yaml_path: str | os.PathLike[str], config=None):
     map: occupied cells get a floor just above ``obstacle_threshold``, free cells 0, the rest
     stays unknown.
 
-    The image must cover a grid centred on the ``map`` origin (as :func:`write_map_server`
-    writes it); its size and resolution set the map's ``width``, ``length`` and
-    ``map_resolution``, the other parameters come from ``config`` (a ``GlobalMapConfig``).
+    The image's cells must lie on the map's cells: its origin (the lower-left corner of its
+    first pixel) half a cell off a multiple of the resolution, as :func:`export_map_server`
+    and :func:`write_map_server` of a map's box write it. Its resolution sets
+    ``map_resolution``; the other parameters come from ``config`` (a ``GlobalMapConfig``;
+    a configured bound is kept, and the image must lie within it).
 
     Raises
     ------
     MapServerError
-        On a missing or unparsable file, a PGM that is not 8-bit binary (P5), or an origin that
-        does not centre the grid.
+        On a missing or unparsable file, a PGM that is not 8-bit binary (P5), or an origin off
+        the map's cells.
     """
     import yaml
 
     from ..config import GlobalMapConfig
     from ..grids import GlobalElevationMap
     from ..grids._kernels import UNKNOWN_MM
+    from ..grids.tiles import CellBox
 
     yaml_path = Path(yaml_path)
     try:
@@ -106,6 +153,9 @@ def read_map_server(yaml_path: str | os.PathLike[str], config=None):
         negate = int(meta.get("negate", 0))
     except (TypeError, KeyError, ValueError, IndexError) as exc:
         raise MapServerError(f"{yaml_path}: missing or bad key: {exc}") from None
+    if not (np.isfinite([res, ox, oy]).all() and res > 0.0):
+        raise MapServerError(f"{yaml_path}: resolution {res} and origin ({ox}, {oy}) must be "
+                             "finite, the resolution > 0")
     try:
         raw = image.read_bytes()
     except OSError as exc:
@@ -121,16 +171,22 @@ def read_map_server(yaml_path: str | os.PathLike[str], config=None):
     if maxval != 255 or pixels.size != cols * rows:
         raise MapServerError(f"{image}: truncated or not 8-bit ({pixels.size} of "
                              f"{cols * rows} pixels, maxval {maxval})")
+    col0 = (ox + 0.5 * res) / res
+    row0 = (oy + 0.5 * res) / res
+    if abs(col0 - round(col0)) > 0.01 or abs(row0 - round(row0)) > 0.01:
+        raise MapServerError(f"{yaml_path}: origin ({ox}, {oy}) is not on the corner of a "
+                             f"{res} m cell of the map (cells are centred on multiples of the "
+                             "resolution)")
     img = pixels.reshape(rows, cols)[::-1].astype(np.float64)  # back to rows along +y
     p = img / 255.0 if negate else (255.0 - img) / 255.0
     base = (config or GlobalMapConfig()).to_dict()
-    base.update(map_resolution=res, width=(cols - 1) * res, length=(rows - 1) * res)
-    g = GlobalElevationMap(GlobalMapConfig.from_dict(base))
-    if g.shape != (rows, cols) or abs(g.x0 - res / 2 - ox) > res / 2 \
-            or abs(g.y0 - res / 2 - oy) > res / 2:
-        raise MapServerError(f"{yaml_path}: origin ({ox}, {oy}) does not centre a "
-                             f"{cols} × {rows} grid on the map origin")
-    g.floor_mm[:] = UNKNOWN_MM
-    g.floor_mm[p < free_t] = 0
-    g.floor_mm[p > occ_t] = round(1000 * g.config.obstacle_threshold) + 1
+    base.update(map_resolution=res)
+    try:
+        g = GlobalElevationMap(GlobalMapConfig.from_dict(base))
+        floor = np.full((rows, cols), UNKNOWN_MM, dtype=np.int16)
+        floor[p < free_t] = 0
+        floor[p > occ_t] = round(1000 * g.config.obstacle_threshold) + 1
+        g.write_layer("floor_mm", floor, CellBox(round(row0), round(col0), rows, cols, res))
+    except ValueError as exc:
+        raise MapServerError(f"{yaml_path}: {exc}") from None
     return g
