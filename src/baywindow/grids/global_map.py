@@ -4,6 +4,7 @@ their occupancy grid."""
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 
 import numpy as np
@@ -117,6 +118,7 @@ class GlobalElevationMap:
         #: Readings beyond the configured bound, since the map was made (never any unbounded).
         self.outside = 0
         self._warned_outside = False
+        self._bounds = np.zeros(4, dtype=np.int64)
         self._reset_tiles(0)
 
     # ------------------------------------------------------------------ tiles
@@ -145,13 +147,14 @@ class GlobalElevationMap:
         keys[:n] = self._keys[:n]
         self._keys = keys
 
-    def _lut(self, box: CellBox) -> tuple[np.ndarray, int, int]:
-        """The tiles over ``box``: ``lut[a, b]`` is the pool index of tile
-        ``(ti0 + a, tj0 + b)`` or −1."""
-        ti0 = box.row0 >> TILE_SHIFT
-        tj0 = box.col0 >> TILE_SHIFT
-        ti1 = (box.row0 + box.rows - 1) >> TILE_SHIFT
-        tj1 = (box.col0 + box.cols - 1) >> TILE_SHIFT
+    def _lut(self, box: tuple[int, int, int, int]) -> tuple[np.ndarray, int, int]:
+        """The tiles over ``box`` = ``(row0, col0, rows, cols)``: ``lut[a, b]`` is the pool
+        index of tile ``(ti0 + a, tj0 + b)`` or −1."""
+        i0, j0, h, w = box
+        ti0 = i0 >> TILE_SHIFT
+        tj0 = j0 >> TILE_SHIFT
+        ti1 = (i0 + h - 1) >> TILE_SHIFT
+        tj1 = (j0 + w - 1) >> TILE_SHIFT
         lut = np.full((ti1 - ti0 + 1, tj1 - tj0 + 1), -1, dtype=np.int64)
         get = self._index.get
         for a in range(lut.shape[0]):
@@ -159,49 +162,57 @@ class GlobalElevationMap:
                 lut[a, b] = get((ti0 + a, tj0 + b), -1)
         return lut, ti0, tj0
 
-    def _clip(self, box: CellBox) -> CellBox:
-        return box if self.bound is None else box.intersect(self.bound)
-
-    def _gather(self, box: CellBox, ceiling: bool = True):
+    def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True):
+        """Dense copies of the layers over ``box`` (row0, col0, rows, cols); the ceiling's is
+        None unless ``ceiling``."""
         lut, ti0, tj0 = self._lut(box)
-        floor = np.empty(box.shape, dtype=np.int16)
-        stamp = np.empty(box.shape, dtype=np.uint16)
-        T.gather(self._floor_t, lut, ti0, tj0, box.row0, box.col0, floor, K.UNKNOWN_MM)
-        T.gather(self._stamp_t, lut, ti0, tj0, box.row0, box.col0, stamp, np.uint16(0))
-        ceil = None
-        if ceiling:
-            ceil = np.empty(box.shape, dtype=np.int16)
-            T.gather(self._ceiling_t, lut, ti0, tj0, box.row0, box.col0, ceil, K.UNKNOWN_MM)
-        return (lut, ti0, tj0), floor, ceil, stamp
+        shape = (box[2], box[3])
+        floor = np.empty(shape, dtype=np.int16)
+        stamp = np.empty(shape, dtype=np.uint16)
+        ceil = np.empty(shape if ceiling else (0, 0), dtype=np.int16)
+        T.gather_layers(self._floor_t, self._ceiling_t, self._stamp_t, lut, ti0, tj0, box[0],
+                        box[1], floor, ceil, stamp, K.UNKNOWN_MM, ceiling)
+        return (lut, ti0, tj0), floor, (ceil if ceiling else None), stamp
 
-    def _scatter(self, where, box: CellBox, floor, ceil, stamp) -> None:
+    def _scatter(self, where, box: tuple[int, int, int, int], floor, ceil, stamp) -> None:
         lut, ti0, tj0 = where
         self._reserve(lut.size)
         n0 = int(self._count[0])
         T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
-                  ti0, tj0, box.row0, box.col0, floor, floor if ceil is None else ceil, stamp,
+                  ti0, tj0, box[0], box[1], floor, floor if ceil is None else ceil, stamp,
                   K.UNKNOWN_MM, ceil is not None)
         for t in range(n0, int(self._count[0])):
             self._index[(int(self._keys[t, 0]), int(self._keys[t, 1]))] = t
 
-    def _box_of(self, xy: np.ndarray, pad: int = 1) -> CellBox | None:
-        """The (bound-clipped) box of the cells of the finite positions ``xy`` (N, 2), grown by
+    def _box_of(self, xy: np.ndarray, extra: tuple[float, float] | None = None,
+                pad: int = 1) -> tuple[int, int, int, int] | None:
+        """The (bound-clipped) box ``(row0, col0, rows, cols)`` of the cells of the finite
+        positions ``xy`` (rows of x, y; more columns ignored) and of ``extra``, grown by
         ``pad`` cells; None when there is none."""
-        fin = np.isfinite(xy).all(axis=1)
-        if not fin.all():
-            xy = xy[fin]
-        if xy.shape[0] == 0:
+        out = self._bounds
+        inv = 1.0 / self.resolution
+        m = T.cell_bounds(xy, xy.shape[0], inv, out)
+        i0, i1, j0, j1 = (int(v) for v in out) if m else (0, -1, 0, -1)
+        if extra is not None:
+            ei = math.floor(extra[1] * inv + 0.5)
+            ej = math.floor(extra[0] * inv + 0.5)
+            i0, i1, j0, j1 = ((ei, ei, ej, ej) if not m
+                              else (min(i0, ei), max(i1, ei), min(j0, ej), max(j1, ej)))
+        elif not m:
             return None
-        lo = xy.min(axis=0)
-        hi = xy.max(axis=0)
-        box = CellBox.around(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]),
-                             self.resolution).grow(pad)
-        if box.rows * box.cols > _MAX_SCRATCH:
-            raise ValueError(f"positions span {box.rows} × {box.cols} cells at once (from "
-                             f"({lo[0]:.6g}, {lo[1]:.6g}) to ({hi[0]:.6g}, {hi[1]:.6g}) m): more "
-                             "than one scan or local map can reach")
-        box = self._clip(box)
-        return None if box.empty else box
+        i0, j0, i1, j1 = i0 - pad, j0 - pad, i1 + pad, j1 + pad
+        if (i1 - i0 + 1) * (j1 - j0 + 1) > _MAX_SCRATCH:
+            raise ValueError(f"positions span {i1 - i0 + 1} × {j1 - j0 + 1} cells at once "
+                             f"(at {self.resolution} m, from x = {j0 * self.resolution:.6g}, "
+                             f"y = {i0 * self.resolution:.6g} m): more than one scan or local "
+                             "map can reach")
+        b = self.bound
+        if b is not None:
+            i0, j0 = max(i0, b.row0), max(j0, b.col0)
+            i1, j1 = min(i1, b.row0 + b.rows - 1), min(j1, b.col0 + b.cols - 1)
+            if i1 < i0 or j1 < j0:
+                return None
+        return (i0, j0, i1 - i0 + 1, j1 - j0 + 1)
 
     # ------------------------------------------------------------------ access
     @property
@@ -216,9 +227,12 @@ class GlobalElevationMap:
 
     @property
     def held_nbytes(self) -> int:
-        """Bytes the map's arrays hold, spare tile capacity and tile keys included."""
+        """Bytes the map holds: its arrays with their spare tile capacity, the tile keys, and
+        the index from tile keys to tiles (a dict and its key tuples)."""
+        index = sys.getsizeof(self._index) + sum(
+            sys.getsizeof(k) + sys.getsizeof(k[0]) + sys.getsizeof(k[1]) for k in self._index)
         return (self._floor_t.nbytes + self._ceiling_t.nbytes + self._stamp_t.nbytes
-                + self._keys.nbytes)
+                + self._keys.nbytes + index)
 
     @property
     def extent(self) -> CellBox:
@@ -286,7 +300,11 @@ class GlobalElevationMap:
             raise ValueError(f"layer {name!r}: expected one of {', '.join(_LAYER_NAMES)}, "
                              "occupancy")
         box = self._box(box)
-        _, floor, ceil, stamp = self._gather(box)
+        if box.empty:
+            floor = ceil = np.zeros(box.shape, dtype=np.int16)
+            stamp = np.zeros(box.shape, dtype=np.uint16)
+        else:
+            _, floor, ceil, stamp = self._gather(_t(box))
         if self.bound is not None:
             inside = box.intersect(self.bound)
             mask = np.ones(box.shape, dtype=bool)
@@ -323,9 +341,9 @@ class GlobalElevationMap:
             raise ValueError(f"box {box} reaches beyond the configured bound {self.bound}")
         if box.empty:
             return
-        where, floor, ceil, stamp = self._gather(box)
+        where, floor, ceil, stamp = self._gather(_t(box))
         {"floor_mm": floor, "ceiling_mm": ceil, "stamp": stamp}[name][...] = v
-        self._scatter(where, box, floor, ceil, stamp)
+        self._scatter(where, _t(box), floor, ceil, stamp)
 
     @staticmethod
     def _decode(mm: np.ndarray) -> np.ndarray:
@@ -533,13 +551,14 @@ class GlobalElevationMap:
         pm = pose.transform_points(pts)
         pm[:, 2] += cfg.base_height
         o = pose.transform_points(s[None, :])[0]
-        box = self._box_of(np.vstack([pm[:, :2], o[None, :2]]))
+        box = self._box_of(pm, extra=(float(o[0]), float(o[1])))
         if box is None:
             return 0
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
         a = pose.yaw + plane_azimuth
+        r = self.resolution
         n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
-                        math.sin(a), floor, stamp_box, box.x0, box.y0, self.resolution,
+                        math.sin(a), floor, stamp_box, box[1] * r, box[0] * r, r,
                         cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
                         self.resolution, st, angle_increment,
                         np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
@@ -611,12 +630,13 @@ class GlobalElevationMap:
         cfg = self.config
         if self.bound is not None and pts.shape[0]:
             self._count_outside(pts)
-        box = self._box_of(pts[:, :2])
+        box = self._box_of(pts)
         if box is None:
             return 0
         where, floor, ceil, stamp_box = self._gather(box)
         rays = cfg.clearing == "rays"
-        n = K.global_assign(pts, pts.shape[0], floor, ceil, stamp_box, box.x0, box.y0,
+        r = self.resolution
+        n = K.global_assign(pts, pts.shape[0], floor, ceil, stamp_box, box[1] * r, box[0] * r,
                             self.resolution, cfg.ceiling_threshold, cfg.ceiling_height,
                             overwrite, st, cfg.obstacle_threshold if rays else -math.inf,
                             cfg.drop_threshold if rays else -math.inf)
@@ -674,8 +694,9 @@ class GlobalElevationMap:
             return 0
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
         n = 0
+        r = self.resolution
         for poly in polys:
-            n += K.fill_polygon(floor, stamp_box, poly, poly.shape[0], box.x0, box.y0,
+            n += K.fill_polygon(floor, stamp_box, poly, poly.shape[0], box[1] * r, box[0] * r,
                                 self.resolution, np.int16(0), st)
         self._scatter(where, box, floor, None, stamp_box)
         return n
@@ -685,6 +706,10 @@ class GlobalElevationMap:
                  else f"bound {self.bound.rows} × {self.bound.cols} cells")
         return (f"GlobalElevationMap({self.resolution} m cells, {bound}, {self.tiles} tiles, "
                 f"{self.nbytes} B)")
+
+
+def _t(box: CellBox) -> tuple[int, int, int, int]:
+    return (box.row0, box.col0, box.rows, box.cols)
 
 
 def _read_only(a: np.ndarray) -> np.ndarray:

@@ -155,6 +155,41 @@ def gather(pool, lut, ti0, tj0, i0, j0, out, fill):
 
 
 @njit(cache=True)
+def gather_layers(floor_pool, ceiling_pool, stamp_pool, lut, ti0, tj0, i0, j0, floor, ceiling,
+                  stamp, unknown, with_ceiling):
+    """:func:`gather` of the three layers at once (the ceiling only ``with_ceiling``)."""
+    gather(floor_pool, lut, ti0, tj0, i0, j0, floor, unknown)
+    gather(stamp_pool, lut, ti0, tj0, i0, j0, stamp, np.uint16(0))
+    if with_ceiling:
+        gather(ceiling_pool, lut, ti0, tj0, i0, j0, ceiling, unknown)
+
+
+@njit(cache=True)
+def cell_bounds(points, n, inv_r, out):
+    """``out[:] = (i_min, i_max, j_min, j_max)`` of the cells holding the finite rows of
+    ``points[:n, :2]`` (x, y), binned as the map bins them; returns how many are finite."""
+    xmin = ymin = math.inf
+    xmax = ymax = -math.inf
+    m = 0
+    for k in range(n):
+        x = points[k, 0]
+        y = points[k, 1]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        m += 1
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+    if m:
+        out[0] = int(math.floor(ymin * inv_r + 0.5))
+        out[1] = int(math.floor(ymax * inv_r + 0.5))
+        out[2] = int(math.floor(xmin * inv_r + 0.5))
+        out[3] = int(math.floor(xmax * inv_r + 0.5))
+    return m
+
+
+@njit(cache=True)
 def scatter(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, ti0, tj0, i0, j0, floor,
             ceiling, stamp, unknown, with_ceiling):
     """Write a dense box (first cell ``(i0, j0)``) back into the tiles.
