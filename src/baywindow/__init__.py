@@ -4,7 +4,8 @@ The public names robot code imports::
 
     from baywindow import (Config, ConfigError, LocalMapConfig, GlobalMapConfig, MotorConfig,
                            SensorConfig, Pose2D, LaserScan, scan_to_points,
-                           SlidingBayWindowMap, OmniMap, GlobalElevationMap, Mapper)
+                           SlidingBayWindowMap, OmniMap, GlobalElevationMap, Mapper,
+                           InsertStats, MoveStats, MapState, register_map, map_class)
 
 Start from ``Config.default()`` (the commented defaults that ship with the package) or your
 own file (``baywindow config --write my_robot.yaml`` writes a copy to edit).
@@ -23,8 +24,16 @@ from .config import (
     UnitWarning,
 )
 from .geometry import Pane, Pose2D
-from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
-from .grids._common import InsertStats
+from .grids import (
+    GlobalElevationMap,
+    InsertStats,
+    MapState,
+    MoveStats,
+    OmniMap,
+    SlidingBayWindowMap,
+    map_class,
+    register_map,
+)
 from .mapper import Mapper
 from .scan import LaserScan, scan_to_points
 
@@ -49,8 +58,10 @@ __all__ = [
     "InsertStats",
     "LaserScan",
     "LocalMapConfig",
+    "MapState",
     "Mapper",
     "MotorConfig",
+    "MoveStats",
     "OmniMap",
     "Pane",
     "Pose2D",
@@ -58,5 +69,7 @@ __all__ = [
     "SlidingBayWindowMap",
     "UnitWarning",
     "__version__",
+    "map_class",
+    "register_map",
     "scan_to_points",
 ]

@@ -1,7 +1,19 @@
-"""The maps: the sliding bay window, the omnidirectional local map and the global maps."""
+"""The maps: the sliding bay window, the omnidirectional local map and the global maps, and the
+map contract they implement (:mod:`baywindow.grids.contract`)."""
 
-from .bay_window import SlidingBayWindowMap
+from ._common import InsertStats
+from .bay_window import MoveStats, SlidingBayWindowMap
+from .contract import (
+    MapContract,
+    MapState,
+    UnknownMapKindError,
+    map_class,
+    map_kinds,
+    register_map,
+)
 from .global_map import FREE, OCCUPIED, UNKNOWN, GlobalElevationMap
 from .omni import OmniMap
 
-__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap", "OmniMap", "SlidingBayWindowMap"]
+__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap", "InsertStats", "MapContract",
+           "MapState", "MoveStats", "OmniMap", "SlidingBayWindowMap", "UnknownMapKindError",
+           "map_class", "map_kinds", "register_map"]

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from ..config import LocalMapConfig
+from ..config import ConfigError, LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
 from . import _bay_kernels as K
 from ._common import InsertStats, check_points, finite_time, stamp_seconds
+from .contract import MapState, register_map
 
 __all__ = ["MAX_MOVE", "MoveStats", "SlidingBayWindowMap"]
 
@@ -83,6 +85,7 @@ class MoveStats:
     columns_shifted: int = 0
 
 
+@register_map
 class SlidingBayWindowMap:
     """The local map of the sliding bay window method (dissertation 4.1.1; docs/design.md).
 
@@ -710,3 +713,157 @@ class SlidingBayWindowMap:
         return (f"SlidingBayWindowMap(3 × {self.rows} × {self.cols} cells at "
                 f"{c.map_resolution} m, d={c.map_distance} m, e={c.map_elevation} m, "
                 f"α={np.degrees(c.angle_rad):.1f}°, {self.read_count} read, {self.nbytes} B)")
+
+    # ------------------------------------------------------------------ map contract
+    #: Registry key of this map class (:mod:`baywindow.grids.contract`).
+    kind: ClassVar[str] = "bay_window"
+    #: Frame of :meth:`to_points`.
+    frame: ClassVar[str] = "base_link"
+    #: The layers :meth:`layer` gives (see the class docstring).
+    layer_names: ClassVar[tuple[str, ...]] = LAYERS
+    #: The arrays of :meth:`get_state`: the layers as stored, and the kept floor reaches.
+    STATE_ARRAYS = ("elevation_layer", "res_col", "res_row", "flags", "stamp", "floor_reach")
+
+    def get_state(self) -> MapState:
+        """Everything needed to rebuild this window bit for bit (copies).
+
+        Returns
+        -------
+        MapState
+            ``kind`` ``"bay_window"``; ``config`` ``{"local_map": ...}``; ``scalars``
+            ``yaw_acc`` (radians accumulated by the shift compensation), ``yaw_steps``
+            (columns shifted for it), ``along_acc`` / ``along_steps`` (three each: the former
+            translation shift's state, zero today, kept so old files load), ``stamp_epoch``
+            (seconds of stamp tick 0, or None) and ``floor_max_z`` (metres, or None);
+            ``arrays`` :attr:`STATE_ARRAYS` as stored. :attr:`last_insert`,
+            :attr:`last_move` and the transform's working arrays are reports and scratch,
+            not state.
+        """
+        return MapState(
+            kind=self.kind,
+            config={"local_map": self.config.to_dict()},
+            scalars={"yaw_acc": float(self._yaw_acc), "yaw_steps": int(self._yaw_steps),
+                     "along_acc": [float(v) for v in self._along_acc],
+                     "along_steps": [int(v) for v in self._along_steps],
+                     "stamp_epoch": None if self.stamp_epoch is None
+                     else float(self.stamp_epoch),
+                     "floor_max_z": self.floor_max_z},
+            arrays={name: getattr(self, name).copy() for name in self.STATE_ARRAYS})
+
+    @classmethod
+    def from_state(cls, state: MapState) -> SlidingBayWindowMap:
+        """A window rebuilt from :meth:`get_state`'s ``state``, bit for bit.
+
+        Raises
+        ------
+        ValueError
+            Naming the bad item: another kind, a missing or bad ``local_map`` section, a
+            missing, unknown or ill-typed scalar, a missing or unknown array, or an array
+            whose dtype or shape does not fit the configuration. Nothing is built then.
+        """
+        if not isinstance(state, MapState):
+            raise TypeError(f"state is a {type(state).__name__}: expected a MapState")
+        state.require_kind(cls)
+        try:
+            config = LocalMapConfig.from_dict(state.section("local_map"))
+        except ConfigError as exc:
+            raise ValueError(f"state.config['local_map']: {exc}") from None
+        extra = sorted(set(state.config) - {"local_map"})
+        if extra:
+            raise ValueError(f"state.config[{extra[0]!r}]: a bay_window takes only local_map")
+        known = ("yaw_acc", "yaw_steps", "along_acc", "along_steps", "stamp_epoch",
+                 "floor_max_z")
+        extra = sorted(set(state.scalars) - set(known))
+        if extra:
+            raise ValueError(f"state.scalars[{extra[0]!r}]: not a bay_window scalar "
+                             f"(expected {', '.join(known)})")
+        yaw_acc = state.scalar("yaw_acc", "float")
+        yaw_steps = state.scalar("yaw_steps", "int")
+        along_acc = state.scalar("along_acc", "floats", length=3)
+        along_steps = state.scalar("along_steps", "ints", length=3)
+        stamp_epoch = state.scalar("stamp_epoch", "float", optional=True)
+        floor_max_z = state.scalar("floor_max_z", "float", optional=True)
+        m = cls(config, floor_max_z=floor_max_z)
+        extra = sorted(set(state.arrays) - set(cls.STATE_ARRAYS))
+        if extra:
+            raise ValueError(f"state.arrays[{extra[0]!r}]: not a bay_window array "
+                             f"(expected {', '.join(cls.STATE_ARRAYS)})")
+        arrays = {}
+        for name in cls.STATE_ARRAYS:
+            want = getattr(m, name)
+            arrays[name] = state.array(name, want.dtype, want.shape)
+        for name, arr in arrays.items():
+            getattr(m, name)[...] = arr
+        m._yaw_acc = yaw_acc
+        m._yaw_steps = yaw_steps
+        m._along_acc[:] = along_acc
+        m._along_steps[:] = along_steps
+        m.stamp_epoch = stamp_epoch
+        return m
+
+    def column_reach_vertices(self, base_height: float, obstacle_threshold: float,
+                              ceiling_threshold: float, floor_reach: np.ndarray,
+                              out: np.ndarray, counts: np.ndarray) -> None:
+        """The field-of-view polygon of each pane, in ``base_link`` (xy), without the robot's
+        vertex: what :meth:`GlobalElevationMap.field_of_view` clears.
+
+        Per column, the reach of its nearest obstacle (a filled cell whose height above the
+        floor lies between ``obstacle_threshold`` and ``ceiling_threshold``), or else of its
+        farthest floor reading — of its cells and of ``floor_reach`` — less one cell
+        (:func:`~baywindow.grids._bay_kernels.bay_column_vertices`). Writes
+        ``out[k, :counts[k]]`` for pane ``k``.
+
+        Parameters
+        ----------
+        base_height : float
+            Height of ``base_link`` above the floor, metres.
+        obstacle_threshold, ceiling_threshold : float
+            The global map's obstacle band above the floor, metres.
+        floor_reach : ndarray, shape (3, cols), uint16
+            Farthest floor reading per column, millimetres (0: none): :attr:`floor_reach`
+            when the window's ``floor_max_z`` matches the global map's floor, else zeros.
+        out : ndarray, shape (3, V, 2), float64, V ≥ 3·cols
+            Receives the vertices, metres in ``base_link``.
+        counts : ndarray, shape (3,), int64
+            Receives the number of vertices per pane.
+
+        Raises
+        ------
+        ValueError
+            If an array has the wrong shape or dtype (nothing is written then).
+        """
+        if floor_reach.shape != (3, self.cols) or floor_reach.dtype != np.uint16:
+            raise ValueError(f"floor_reach is {floor_reach.dtype}{list(floor_reach.shape)}: "
+                             f"expected uint16[3, {self.cols}]")
+        if (out.ndim != 3 or out.shape[0] != 3 or out.shape[1] < 3 * self.cols
+                or out.shape[2] != 2 or out.dtype != np.float64):
+            raise ValueError(f"out is {out.dtype}{list(out.shape)}: expected "
+                             f"float64[3, >= {3 * self.cols}, 2]")
+        if counts.shape != (3,) or counts.dtype != np.int64:
+            raise ValueError(f"counts is {counts.dtype}{list(counts.shape)}: expected int64[3]")
+        K.bay_column_vertices(self._geom, self.config.map_elevation, self.resolution,
+                              self.elevation_layer, self.res_col, self.res_row,
+                              self.has_residuals, self.flags, floor_reach, base_height,
+                              obstacle_threshold, ceiling_threshold, out, counts)
+
+    def point_values(self, which: str = "elevation") -> tuple[np.ndarray, np.ndarray]:
+        """The read cells as points with one value each, for point-cloud export (the
+        contract's optional :meth:`point_values`).
+
+        Parameters
+        ----------
+        which : str
+            Ignored but for checking (a window has one value per cell): ``"elevation"``, or
+            ``"floor"`` (what :func:`~baywindow.io.map_points` asks by default).
+
+        Returns
+        -------
+        points_base : ndarray, shape (N, 3), float64
+            :meth:`to_points`, in ``base_link``.
+        values : ndarray, shape (N,), float64
+            Each point's cell elevation, metres towards the robot.
+        """
+        if which not in ("elevation", "floor"):
+            raise ValueError(f"which = {which!r}: a bay window's points carry their elevation")
+        i, k, j = np.nonzero(self.read_mask())
+        return self.to_points(), self.elevation_layer[i, k, j].astype(np.float64)

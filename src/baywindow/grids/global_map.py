@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
-from ..config import GlobalMapConfig
+from ..config import ConfigError, GlobalMapConfig
 from ..geometry import Pose2D, cells_per_side
 from . import _bay_kernels as BK
 from . import _kernels as K
 from ._common import STAMP_TICK, stamp_ticks
 from .bay_window import SlidingBayWindowMap
+from .contract import MapState, register_map
 from .omni import OmniMap
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap"]
@@ -37,6 +39,7 @@ def _bridge_combs(occ: np.ndarray) -> None:
     occ[(occ == UNKNOWN) & between & ~near] = FREE
 
 
+@register_map
 class GlobalElevationMap:
     """Floor and ceiling elevation grids fixed in ``map`` (dissertation 4.1.1; docs/design.md).
 
@@ -306,3 +309,89 @@ class GlobalElevationMap:
         known = int(np.count_nonzero(self.floor_mm != K.UNKNOWN_MM))
         return (f"GlobalElevationMap({self.rows} × {self.cols} cells at {self.resolution} m, "
                 f"{known} floor cells known, {self.nbytes} B)")
+
+    # ------------------------------------------------------------------ map contract
+    # (the fixed grid's; issue 13's tiled map replaces this block)
+    #: Registry key of this map class (:mod:`baywindow.grids.contract`).
+    kind: ClassVar[str] = "global"
+    #: Frame of :meth:`to_points`.
+    frame: ClassVar[str] = "map"
+    #: :meth:`layer`'s names: ``floor``, ``ceiling`` decoded (float32 metres, NaN unknown);
+    #: ``floor_mm``, ``ceiling_mm``, ``stamp`` as stored; ``occupancy`` (:meth:`occupancy`).
+    layer_names: ClassVar[tuple[str, ...]] = ("floor", "ceiling", "floor_mm", "ceiling_mm",
+                                              "stamp", "occupancy")
+    STATE_ARRAYS = ("floor_mm", "ceiling_mm", "stamp")
+
+    def layer(self, name: str) -> np.ndarray:
+        """Layer ``name`` (one of :attr:`layer_names`), ``(rows, cols)``, row 0 at ``y0``:
+        ``floor``/``ceiling`` decoded to float32 metres with NaN unknown (new arrays), the
+        stored ``floor_mm``, ``ceiling_mm`` (int16 mm) and ``stamp`` (uint16 0.1 s ticks) as
+        views, ``occupancy`` int8 −1/0/100 (:meth:`occupancy`)."""
+        if name == "floor":
+            return self.floor
+        if name == "ceiling":
+            return self.ceiling
+        if name in self.STATE_ARRAYS:
+            return getattr(self, name)
+        if name == "occupancy":
+            return self.occupancy()
+        raise ValueError(f"layer = {name!r}: expected one of {', '.join(self.layer_names)}")
+
+    def get_state(self) -> MapState:
+        """Everything needed to rebuild this map bit for bit (copies): ``config``
+        ``{"global_map": ...}``, ``scalars`` ``x0``, ``y0`` (map position of cell (0, 0),
+        metres), ``arrays`` ``floor_mm``, ``ceiling_mm``, ``stamp``."""
+        return MapState(kind=self.kind, config={"global_map": self.config.to_dict()},
+                        scalars={"x0": float(self.x0), "y0": float(self.y0)},
+                        arrays={n: getattr(self, n).copy() for n in self.STATE_ARRAYS})
+
+    @classmethod
+    def from_state(cls, state: MapState) -> GlobalElevationMap:
+        """A map rebuilt from ``state`` (:meth:`get_state`), bit for bit. ValueError naming
+        the bad item (kind, configuration, scalar, array dtype or shape); nothing is built
+        then."""
+        if not isinstance(state, MapState):
+            raise TypeError(f"state is a {type(state).__name__}: expected a MapState")
+        state.require_kind(cls)
+        try:
+            config = GlobalMapConfig.from_dict(state.section("global_map"))
+        except ConfigError as exc:
+            raise ValueError(f"state.config['global_map']: {exc}") from None
+        extra = sorted((set(state.config) - {"global_map"})
+                       | {f"scalars {k}" for k in set(state.scalars) - {"x0", "y0"}}
+                       | {f"arrays {k}" for k in set(state.arrays) - set(cls.STATE_ARRAYS)})
+        if extra:
+            raise ValueError(f"state {extra[0]!r}: not part of a global map's state")
+        x0, y0 = state.scalar("x0", "float"), state.scalar("y0", "float")
+        m = cls(config)
+        if x0 != m.x0 or y0 != m.y0:
+            raise ValueError(f"state.scalars['x0'], ['y0'] = {x0!r}, {y0!r}: the "
+                             f"configuration centres the grid at {m.x0!r}, {m.y0!r}")
+        arrays = {n: state.array(n, getattr(m, n).dtype, m.shape) for n in cls.STATE_ARRAYS}
+        for n, arr in arrays.items():
+            getattr(m, n)[...] = arr
+        return m
+
+    def to_points(self) -> np.ndarray:
+        """One point per known cell, in ``map``: the cell centre at its height above the floor.
+
+        Returns
+        -------
+        points_map : ndarray, shape (N, 3), float64
+            Floor cells first (``z`` = floor height, 0 for a cell cleared as free), then
+            ceiling cells (``z = ceiling_height − value``), each in row-major order.
+        """
+        return np.concatenate([self.point_values("floor")[0], self.point_values("ceiling")[0]])
+
+    def point_values(self, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
+        """The known cells of one layer as points in ``map`` and the layer's value at each
+        (floor height, or ``ceiling_height − height``), metres; ``which`` ``"floor"`` or
+        ``"ceiling"``."""
+        if which not in ("floor", "ceiling"):
+            raise ValueError(f"which = {which!r}: expected 'floor' or 'ceiling'")
+        grid = self.layer(which)
+        rows, cols = np.nonzero(np.isfinite(grid))
+        v = grid[rows, cols].astype(np.float64)
+        z = v if which == "floor" else self.config.ceiling_height - v
+        return np.column_stack([self.x0 + cols * self.resolution,
+                                self.y0 + rows * self.resolution, z]), v

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
-from ..config import GlobalMapConfig, LocalMapConfig
+from ..config import ConfigError, GlobalMapConfig, LocalMapConfig
 from ..geometry import Pose2D, cells_per_side
 from . import _kernels as K
 from ._common import InsertStats, check_points
+from .contract import MapState, register_map
 
 __all__ = ["OmniMap"]
 
 
+@register_map
 class OmniMap:
     """The local map of the omnidirectional method (dissertation 4.1.2; docs/design.md).
 
@@ -201,3 +204,124 @@ class OmniMap:
         filled = int(np.count_nonzero(np.isfinite(self.floor_layer)))
         return (f"OmniMap({self.rows} × {self.cols} cells at {self.resolution} m, centre "
                 f"{self.center}, {filled} floor cells filled, {self.nbytes} B)")
+
+    # ------------------------------------------------------------------ map contract
+    #: Registry key of this map class (:mod:`baywindow.grids.contract`).
+    kind: ClassVar[str] = "omni"
+    #: Frame of :meth:`to_points`.
+    frame: ClassVar[str] = "map"
+    #: The layers :meth:`layer` gives (see the class docstring).
+    layer_names: ClassVar[tuple[str, ...]] = ("floor", "ceiling")
+    #: The arrays of :meth:`get_state`: the two grids as stored (ring buffers).
+    STATE_ARRAYS = ("floor_layer", "ceiling_layer")
+    _SCALARS = ("row0", "col0", "anchor", "cell", "pose")
+
+    def layer(self, name: str) -> np.ndarray:
+        """Layer ``name`` (``"floor"`` or ``"ceiling"``): ``(rows, cols)`` float32 metres, NaN
+        where empty, row 0 the −y side (a new array, unrolled from the ring buffer)."""
+        if name == "floor":
+            return self.floor
+        if name == "ceiling":
+            return self.ceiling
+        raise ValueError(f"layer = {name!r}: expected one of {', '.join(self.layer_names)}")
+
+    def get_state(self) -> MapState:
+        """Everything needed to rebuild this map bit for bit (copies).
+
+        Returns
+        -------
+        MapState
+            ``kind`` ``"omni"``; ``config`` ``{"local_map": ..., "global_map": ...}``;
+            ``scalars`` ``row0``, ``col0`` (the ring buffer's origin), ``anchor`` (map
+            position of the first centre, metres, or None), ``cell`` (the centre's offset
+            from it, in cells) and ``pose`` (``[x, y, yaw]`` of the last pose, or None);
+            ``arrays`` :attr:`STATE_ARRAYS` as stored. :attr:`last_insert` is a report, not
+            state.
+        """
+        return MapState(
+            kind=self.kind,
+            config={"local_map": self.config.to_dict(),
+                    "global_map": self.global_config.to_dict()},
+            scalars={"row0": int(self._row0), "col0": int(self._col0),
+                     "anchor": None if self._anchor is None
+                     else [float(v) for v in self._anchor],
+                     "cell": [int(v) for v in self._cell],
+                     "pose": None if self.pose is None
+                     else [float(self.pose.x), float(self.pose.y), float(self.pose.yaw)]},
+            arrays={name: getattr(self, name).copy() for name in self.STATE_ARRAYS})
+
+    @classmethod
+    def from_state(cls, state: MapState) -> OmniMap:
+        """A map rebuilt from :meth:`get_state`'s ``state``, bit for bit.
+
+        Raises
+        ------
+        ValueError
+            Naming the bad item: another kind, a missing or bad configuration section, a
+            missing, unknown or ill-typed scalar (a ring origin outside the grid), a missing
+            or unknown array, or an array whose dtype or shape does not fit the
+            configuration. Nothing is built then.
+        """
+        if not isinstance(state, MapState):
+            raise TypeError(f"state is a {type(state).__name__}: expected a MapState")
+        state.require_kind(cls)
+        configs = []
+        for name, section_cls in (("local_map", LocalMapConfig),
+                                  ("global_map", GlobalMapConfig)):
+            try:
+                configs.append(section_cls.from_dict(state.section(name)))
+            except ConfigError as exc:
+                raise ValueError(f"state.config[{name!r}]: {exc}") from None
+        extra = sorted(set(state.config) - {"local_map", "global_map"})
+        if extra:
+            raise ValueError(f"state.config[{extra[0]!r}]: an omni map takes only local_map "
+                             "and global_map")
+        extra = sorted(set(state.scalars) - set(cls._SCALARS))
+        if extra:
+            raise ValueError(f"state.scalars[{extra[0]!r}]: not an omni scalar (expected "
+                             f"{', '.join(cls._SCALARS)})")
+        row0 = state.scalar("row0", "int")
+        col0 = state.scalar("col0", "int")
+        anchor = state.scalar("anchor", "floats", length=2, optional=True)
+        cell = state.scalar("cell", "ints", length=2)
+        pose = state.scalar("pose", "floats", length=3, optional=True)
+        m = cls(*configs)
+        if not (0 <= row0 < m.rows and 0 <= col0 < m.cols):
+            raise ValueError(f"state.scalars['row0'], ['col0'] = {row0}, {col0}: outside the "
+                             f"{m.rows} × {m.cols} grid")
+        extra = sorted(set(state.arrays) - set(cls.STATE_ARRAYS))
+        if extra:
+            raise ValueError(f"state.arrays[{extra[0]!r}]: not an omni array (expected "
+                             f"{', '.join(cls.STATE_ARRAYS)})")
+        arrays = {name: state.array(name, np.float32, (m.rows, m.cols))
+                  for name in cls.STATE_ARRAYS}
+        for name, arr in arrays.items():
+            getattr(m, name)[...] = arr
+        m._row0, m._col0 = row0, col0
+        m._anchor = None if anchor is None else (anchor[0], anchor[1])
+        m._cell = (cell[0], cell[1])
+        m.pose = None if pose is None else Pose2D(*pose)
+        return m
+
+    def point_values(self, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
+        """The cells of one grid as points with one value each, for point-cloud export (the
+        contract's optional :meth:`point_values`).
+
+        Parameters
+        ----------
+        which : str
+            ``"floor"`` or ``"ceiling"``.
+
+        Returns
+        -------
+        points_map : ndarray, shape (N, 3), float64
+            The filled cells of that grid, in ``map`` (as in :meth:`to_points`).
+        values : ndarray, shape (N,), float64
+            Each point's height above the floor (its ``z``), metres.
+        """
+        if which not in self.layer_names:
+            raise ValueError(f"which = {which!r}: expected 'floor' or 'ceiling'")
+        pts = self.to_points()
+        n_floor = int(np.count_nonzero(np.isfinite(self.floor_layer)))
+        pts = pts[:n_floor] if which == "floor" else pts[n_floor:]
+        return pts, pts[:, 2].copy()

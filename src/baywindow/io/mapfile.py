@@ -1,8 +1,16 @@
-"""Lossless map files: every map with its configuration, all its layers and its state, in one
-versioned, compressed ``.npz`` file.
+"""Lossless map files: any registered map with its configuration, all its layers and its state,
+in one versioned, compressed ``.npz`` file.
+
+A file holds a map's :class:`~baywindow.grids.MapState` (the map contract): a ``meta`` entry, a
+JSON object ``{"format": "baywindow-map", "version": 3, "kind", "config", "scalars"}``, and the
+state's arrays under their own names. Loading looks the kind up in the registry
+(:func:`~baywindow.grids.map_class`) and rebuilds the map with its ``from_state``, so a new map
+type is saved and loaded without any change here.
 
 Loading gives back an equal map, bit for bit. Saving writes a temporary file beside the target
-and renames it, so a good file is never replaced by a half-written one.
+and renames it, so a good file is never replaced by a half-written one. Version 2 files (the
+fixed kinds ``SlidingBayWindowMap``, ``OmniMap``, ``GlobalElevationMap``, their state under
+``"state"``) still load.
 """
 
 from __future__ import annotations
@@ -14,22 +22,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import ConfigError, GlobalMapConfig, LocalMapConfig
-from ..geometry import Pose2D
-from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+from ..grids import MapState, map_class, map_kinds
+from ..grids.contract import UnknownMapKindError
 
 __all__ = ["FORMAT", "VERSION", "MapFileError", "load_map", "maps_equal", "save_map"]
 
 FORMAT = "baywindow-map"
-#: 2: the bay window's res_row is int8, its stamp uint8 after an epoch, and it keeps floor_reach
-VERSION = 2
+#: 3: the map contract's state (kind, config, scalars, named arrays). 2: the three fixed kinds
+#: (still read).
+VERSION = 3
+#: The versions :func:`load_map` reads.
+READABLE_VERSIONS = (2, 3)
 
-_LAYERS = {
-    "SlidingBayWindowMap": ("elevation_layer", "res_col", "res_row", "flags", "stamp",
-                            "floor_reach"),
-    "OmniMap": ("floor_layer", "ceiling_layer"),
-    "GlobalElevationMap": ("floor_mm", "ceiling_mm", "stamp"),
-}
+#: Version 2's kind names, and the registry keys they load as.
+_V2_KINDS = {"SlidingBayWindowMap": "bay_window", "OmniMap": "omni",
+             "GlobalElevationMap": "global"}
+_META = "meta"
 
 
 class MapFileError(ValueError):
@@ -37,52 +45,99 @@ class MapFileError(ValueError):
     the message names the file and the problem."""
 
 
-def _state(m) -> dict:
-    if isinstance(m, SlidingBayWindowMap):
-        return {"yaw_acc": m._yaw_acc, "yaw_steps": int(m._yaw_steps),
-                "along_acc": m._along_acc.tolist(), "along_steps": m._along_steps.tolist(),
-                "stamp_epoch": m.stamp_epoch, "floor_max_z": m.floor_max_z}
-    if isinstance(m, OmniMap):
-        return {"row0": m._row0, "col0": m._col0, "anchor": m._anchor, "cell": list(m._cell),
-                "pose": None if m.pose is None else [m.pose.x, m.pose.y, m.pose.yaw]}
-    return {}
+def _state_of(m: object) -> MapState:
+    get_state = getattr(m, "get_state", None)
+    kind = getattr(type(m), "kind", None)
+    if not callable(get_state) or not isinstance(kind, str):
+        raise TypeError(f"cannot save a {type(m).__name__}: not a map (a map class implements "
+                        f"the map contract; registered kinds: {', '.join(map_kinds())})")
+    try:
+        map_class(kind)
+    except UnknownMapKindError as exc:
+        raise TypeError(f"cannot save a {type(m).__name__}: {exc} (decorate it with "
+                        "@register_map)") from None
+    return get_state()
 
 
-def save_map(m: SlidingBayWindowMap | OmniMap | GlobalElevationMap,
-             path: str | os.PathLike[str]) -> Path:
-    """Save a map (configuration, layers, state) to ``path`` (``.npz``), atomically."""
-    kind = type(m).__name__
-    if kind not in _LAYERS:
-        raise TypeError(f"cannot save a {kind}: expected a SlidingBayWindowMap, OmniMap or "
-                        "GlobalElevationMap")
-    config = {"local_map" if not isinstance(m, GlobalElevationMap) else "global_map":
-              m.config.to_dict()}
-    if isinstance(m, OmniMap):
-        config["global_map"] = m.global_config.to_dict()
-    meta = {"format": FORMAT, "version": VERSION, "kind": kind, "config": config,
-            "state": _state(m)}
-    arrays = {name: getattr(m, name) for name in _LAYERS[kind]}
+def save_map(m: object, path: str | os.PathLike[str]) -> Path:
+    """Save a map (configuration, layers, state) to ``path`` (``.npz``, added if missing),
+    atomically.
+
+    Parameters
+    ----------
+    m : map
+        Any map of a registered kind (:func:`~baywindow.grids.map_kinds`).
+    path : path-like
+        Target file.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    TypeError
+        If ``m`` is not a map of a registered kind.
+    ValueError
+        If one of its array names is ``"meta"`` (reserved for the metadata).
+    """
+    state = _state_of(m)
+    if _META in state.arrays:
+        raise ValueError(f"a {state.kind} state names an array {_META!r}: that name holds a "
+                         "map file's metadata")
+    meta = {"format": FORMAT, "version": VERSION, "kind": state.kind, "config": state.config,
+            "scalars": state.scalars}
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_suffix(".npz")
     tmp = path.with_name(path.name + ".tmp")
     try:
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps(meta)), **arrays)
+            np.savez_compressed(fh, **{_META: np.array(json.dumps(meta))}, **state.arrays)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
 
 
-def load_map(path: str | os.PathLike[str]) -> SlidingBayWindowMap | OmniMap | GlobalElevationMap:
-    """Load a map saved by :func:`save_map`.
+def _v2_state(meta: dict, arrays: dict[str, np.ndarray], fail) -> MapState:
+    """A version 2 file's metadata and arrays as a :class:`MapState`."""
+    old = meta.get("kind")
+    if old not in _V2_KINDS:
+        raise fail(f"unknown map kind {old!r} (a version 2 file holds "
+                   f"{', '.join(_V2_KINDS)})")
+    kind = _V2_KINDS[old]
+    config = meta.get("config")
+    scalars = meta.get("state", {})
+    if not isinstance(config, dict) or not isinstance(scalars, dict):
+        raise fail("bad configuration: config and state must be JSON objects")
+    if kind == "global":
+        # version 2 kept no origin: the fixed grid is centred on the map origin
+        try:
+            r = float(config["global_map"]["map_resolution"])
+            rows, cols = arrays["floor_mm"].shape
+        except (KeyError, TypeError, ValueError) as exc:
+            raise fail(f"bad configuration or layers: {exc!r}") from None
+        scalars = {"x0": -0.5 * (cols - 1) * r, "y0": -0.5 * (rows - 1) * r}
+    return MapState(kind, config, scalars, arrays)
+
+
+def load_map(path: str | os.PathLike[str]) -> object:
+    """Load a map saved by :func:`save_map` (format version 3, or 2).
+
+    Returns
+    -------
+    map
+        An instance of the class registered under the file's kind, equal to the map saved
+        (:func:`maps_equal`).
 
     Raises
     ------
     MapFileError
         The file is missing, truncated or not an npz archive, is not a baywindow map, is of
-        another format version, or its layers do not fit its configuration.
+        another format version or of an unknown kind, or its configuration, scalars or
+        arrays do not fit (the message names the file and the bad item).
     """
     path = Path(path)
 
@@ -96,70 +151,39 @@ def load_map(path: str | os.PathLike[str]) -> SlidingBayWindowMap | OmniMap | Gl
         raise fail("no such file") from None
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
         raise fail(f"not a readable map file (truncated or not an npz archive: {exc})") from None
-    if "meta" not in data:
+    if _META not in data:
         raise fail("not a baywindow map file (no metadata)")
     try:
-        meta = json.loads(str(data.pop("meta")))
+        meta = json.loads(str(data.pop(_META)))
     except json.JSONDecodeError:
         raise fail("not a baywindow map file (unreadable metadata)") from None
-    if meta.get("format") != FORMAT:
-        raise fail(f"not a baywindow map file (format {meta.get('format')!r})")
-    if meta.get("version") != VERSION:
-        raise fail(f"format version {meta.get('version')!r}; this baywindow reads version "
-                   f"{VERSION}")
-    kind = meta.get("kind")
-    if kind not in _LAYERS:
-        raise fail(f"unknown map kind {kind!r}")
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        got = meta.get("format") if isinstance(meta, dict) else None
+        raise fail(f"not a baywindow map file (format {got!r})")
+    version = meta.get("version")
+    if version not in READABLE_VERSIONS or isinstance(version, bool):
+        raise fail(f"format version {version!r}; this baywindow reads versions "
+                   f"{', '.join(map(str, READABLE_VERSIONS))}")
     try:
-        cfg = meta["config"]
-        if kind == "SlidingBayWindowMap":
-            m = SlidingBayWindowMap(LocalMapConfig.from_dict(cfg["local_map"]))
-        elif kind == "OmniMap":
-            m = OmniMap(LocalMapConfig.from_dict(cfg["local_map"]),
-                        GlobalMapConfig.from_dict(cfg["global_map"]))
+        if version == 2:
+            state = _v2_state(meta, data, fail)
         else:
-            m = GlobalElevationMap(GlobalMapConfig.from_dict(cfg["global_map"]))
-    except (KeyError, TypeError, ConfigError) as exc:
-        raise fail(f"bad configuration: {exc}") from None
-    for name in _LAYERS[kind]:
-        if name not in data:
-            raise fail(f"layer {name!r} is missing")
-        want = getattr(m, name)
-        got = data[name]
-        if got.shape != want.shape or got.dtype != want.dtype:
-            raise fail(f"layer {name!r} is {got.dtype}{list(got.shape)}, the configuration "
-                       f"asks for {want.dtype}{list(want.shape)}")
-    for name in _LAYERS[kind]:
-        getattr(m, name)[...] = data[name]
-    st = meta.get("state", {})
+            state = MapState(meta.get("kind"), meta.get("config"), meta.get("scalars"), data)
+    except TypeError as exc:
+        raise fail(f"bad metadata: {exc}") from None
     try:
-        if kind == "SlidingBayWindowMap":
-            m._yaw_acc = float(st["yaw_acc"])
-            m._yaw_steps = int(st["yaw_steps"])
-            m._along_acc[:] = st["along_acc"]
-            m._along_steps[:] = st["along_steps"]
-            m.stamp_epoch = None if st["stamp_epoch"] is None else float(st["stamp_epoch"])
-            m.floor_max_z = None if st["floor_max_z"] is None else float(st["floor_max_z"])
-        elif kind == "OmniMap":
-            m._row0, m._col0 = int(st["row0"]), int(st["col0"])
-            m._anchor = None if st["anchor"] is None else tuple(st["anchor"])
-            m._cell = tuple(int(v) for v in st["cell"])
-            m.pose = None if st["pose"] is None else Pose2D(*st["pose"])
-    except (KeyError, TypeError, ValueError) as exc:
+        cls = map_class(state.kind)
+    except UnknownMapKindError as exc:
+        raise fail(str(exc)) from None
+    try:
+        return cls.from_state(state)
+    except (ValueError, TypeError, KeyError) as exc:
         raise fail(f"bad map state: {exc}") from None
-    return m
 
 
-def maps_equal(a, b) -> bool:
-    """Whether two maps have the same kind, configuration, layers (bit for bit) and state."""
-    if type(a) is not type(b) or a.config != b.config:
+def maps_equal(a: object, b: object) -> bool:
+    """Whether two maps have the same kind, configuration, layers (bit for bit) and state:
+    their :class:`~baywindow.grids.MapState` compare equal."""
+    if type(a) is not type(b):
         return False
-    if isinstance(a, OmniMap) and a.global_config != b.global_config:
-        return False
-    for name in _LAYERS[type(a).__name__]:
-        x, y = getattr(a, name), getattr(b, name)
-        if x.dtype != y.dtype or x.shape != y.shape:
-            return False
-        if x.tobytes() != y.tobytes():
-            return False
-    return _state(a) == _state(b)
+    return _state_of(a) == _state_of(b)
