@@ -257,8 +257,8 @@ def test_export_and_bad_map_files_from_the_command_line(tmp_path):
     assert (tmp_path / "g.pcd").stat().st_size > 0 and (tmp_path / "g.yaml").exists()
     cut = tmp_path / "cut.npz"
     cut.write_bytes(good.read_bytes()[:100])
-    newer = with_version(good, tmp_path / "newer.npz", 3)
-    for bad, why in ((cut, "not a readable map file"), (newer, "format version 3")):
+    newer = with_version(good, tmp_path / "newer.npz", 4)
+    for bad, why in ((cut, "not a readable map file"), (newer, "format version 4")):
         res = _cli("export", str(bad), "--pcd", str(tmp_path / "x.pcd"))
         assert res.returncode == 2
         line = res.stderr.strip()

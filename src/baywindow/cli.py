@@ -339,7 +339,6 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from .grids import GlobalElevationMap
     from .io import MapFileError, load_map, map_points, write_map_server, write_pcd, write_ply
 
     targets = [Path(p) for p in (args.pcd, args.ply) if p]
@@ -353,7 +352,7 @@ def _export(args: argparse.Namespace) -> int:
     except MapFileError as exc:
         raise CliError(str(exc)) from None
     # everything is checked before anything is written
-    if args.map_server and not isinstance(m, GlobalElevationMap):
+    if args.map_server and m.kind != "global":
         raise CliError(f"{args.mapfile}: a {type(m).__name__} has no occupancy grid; "
                        "--map-server needs a global map (global_map.npz)")
     for t in targets:

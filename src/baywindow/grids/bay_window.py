@@ -853,8 +853,8 @@ class SlidingBayWindowMap:
         Parameters
         ----------
         which : str
-            Ignored but for checking (a window has one value per cell): ``"elevation"``, or
-            ``"floor"`` (what :func:`~baywindow.io.map_points` asks by default).
+            Ignored: a window has one value per cell (the argument is the contract's, where
+            a map of floor and ceiling grids picks one).
 
         Returns
         -------
@@ -863,7 +863,5 @@ class SlidingBayWindowMap:
         values : ndarray, shape (N,), float64
             Each point's cell elevation, metres towards the robot.
         """
-        if which not in ("elevation", "floor"):
-            raise ValueError(f"which = {which!r}: a bay window's points carry their elevation")
         i, k, j = np.nonzero(self.read_mask())
         return self.to_points(), self.elevation_layer[i, k, j].astype(np.float64)

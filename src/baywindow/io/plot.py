@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+if TYPE_CHECKING:  # annotations only: the pictures go through the map contract's layers
+    from ..grids import GlobalElevationMap
 
 __all__ = ["plot_global", "plot_local"]
 
@@ -36,36 +38,42 @@ def _save(plt, fig, path, title: str) -> Path:
     return out
 
 
-def plot_local(local: SlidingBayWindowMap | OmniMap, path: str | os.PathLike[str],
-               title: str = "") -> Path:
-    """The local map: the three panes' elevation (bay window) or the floor and ceiling grids
-    (omni), written as a PNG."""
+def plot_local(local, path: str | os.PathLike[str], title: str = "") -> Path:
+    """The local map, written as a PNG: the three panes' ``elevation`` layer (a map whose
+    ``elevation`` layer is ``(rows, 3, cols)``: the bay window), or the ``floor`` and
+    ``ceiling`` layers of a map of horizontal grids (the omni map), centred on the grid."""
     plt = _pyplot()
-    if isinstance(local, OmniMap):
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), constrained_layout=True)
-        r = local.resolution
-        ext = [-0.5 * local.cols * r, 0.5 * local.cols * r, -0.5 * local.rows * r,
-               0.5 * local.rows * r]
-        for ax, grid, name in ((axes[0], local.floor, "floor height"),
-                               (axes[1], local.ceiling, "ceiling value")):
-            im = ax.imshow(grid, origin="lower", extent=ext, cmap="viridis")
-            ax.set(title=f"omni {name} (m)", xlabel="x from the grid centre (m)",
-                   ylabel="y (m)")
-            fig.colorbar(im, ax=ax, label="m")
-    else:
+    names = local.layer_names
+    r = local.resolution
+    if "elevation" in names and local.layer("elevation").ndim == 3:
+        elev = local.layer("elevation")
+        rows, _, cols = elev.shape
         fig, axes = plt.subplots(1, 3, figsize=(13, 4.5), constrained_layout=True)
-        r = local.resolution
-        ext = [-0.5 * local.cols * r, 0.5 * local.cols * r,
-               local.config.map_elevation - 0.5 * local.rows * r,
-               local.config.map_elevation + 0.5 * local.rows * r]
-        vals = local.elevation_layer[local.filled_mask()]
+        ext = [-0.5 * cols * r, 0.5 * cols * r,
+               local.config.map_elevation - 0.5 * rows * r,
+               local.config.map_elevation + 0.5 * rows * r]
+        vals = elev[np.isfinite(elev)]
         vmin, vmax = (float(vals.min()), float(vals.max())) if vals.size else (-1.0, 1.0)
-        for ax, name in zip(axes, ("right", "front", "left"), strict=True):
-            im = ax.imshow(local.elevation(name), origin="lower", extent=ext, cmap="turbo",
+        for k, (ax, name) in enumerate(zip(axes, ("right", "front", "left"), strict=True)):
+            im = ax.imshow(elev[:, k, :], origin="lower", extent=ext, cmap="turbo",
                            vmin=vmin, vmax=vmax)
             ax.set(title=f"{name} pane", xlabel="along the pane (m)",
                    ylabel="z in base_link (m)")
         fig.colorbar(im, ax=axes, label="elevation towards the robot (m)")
+    elif "floor" in names and "ceiling" in names:
+        floor, ceiling = local.layer("floor"), local.layer("ceiling")
+        rows, cols = floor.shape
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), constrained_layout=True)
+        ext = [-0.5 * cols * r, 0.5 * cols * r, -0.5 * rows * r, 0.5 * rows * r]
+        for ax, grid, name in ((axes[0], floor, "floor height"),
+                               (axes[1], ceiling, "ceiling value")):
+            im = ax.imshow(grid, origin="lower", extent=ext, cmap="viridis")
+            ax.set(title=f"{local.kind} {name} (m)", xlabel="x from the grid centre (m)",
+                   ylabel="y (m)")
+            fig.colorbar(im, ax=ax, label="m")
+    else:
+        raise TypeError(f"cannot picture a {local.kind} map: plot_local draws an elevation "
+                        "layer of three panes, or floor and ceiling layers")
     return _save(plt, fig, path, title)
 
 

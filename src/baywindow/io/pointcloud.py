@@ -11,35 +11,30 @@ from pathlib import Path
 
 import numpy as np
 
-from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
-
 __all__ = ["map_points", "write_pcd", "write_ply"]
 
 
 def map_points(m, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
-    """Points and one value per point of a map.
+    """Points and one value per point of a map, in the map's :attr:`frame`.
 
-    * bay window: its readings in ``base_link``, value = elevation;
+    A map that defines the contract's optional ``point_values(which)`` gives both:
+
+    * bay window: its readings in ``base_link``, value = elevation (``which`` ignored);
     * omni map: its cells in ``map`` (``which`` = ``"floor"`` or ``"ceiling"``), value = height;
     * global map: its known ``which`` cells in ``map`` at their heights above the floor, value =
       the layer's value (floor height, or ``ceiling_height − height``).
+
+    Any other map gives its :meth:`to_points`, value = ``z``.
     """
-    if isinstance(m, SlidingBayWindowMap):
-        pts = m.to_points()
-        i, k, j = np.nonzero(m.read_mask())
-        return pts, m.elevation_layer[i, k, j].astype(np.float64)
-    if isinstance(m, OmniMap):
-        pts = m.to_points()
-        n_floor = int(np.isfinite(m.floor_layer).sum())
-        pts = pts[:n_floor] if which == "floor" else pts[n_floor:]
-        return pts, pts[:, 2].copy()
-    if isinstance(m, GlobalElevationMap):
-        grid = m.floor if which == "floor" else m.ceiling
-        rows, cols = np.nonzero(np.isfinite(grid))
-        v = grid[rows, cols].astype(np.float64)
-        z = v if which == "floor" else m.config.ceiling_height - v
-        return np.column_stack([m.x0 + cols * m.resolution, m.y0 + rows * m.resolution, z]), v
-    raise TypeError(f"no points in a {type(m).__name__}")
+    point_values = getattr(m, "point_values", None)
+    if callable(point_values):
+        pts, vals = point_values(which)
+        return np.asarray(pts, dtype=np.float64), np.asarray(vals, dtype=np.float64)
+    to_points = getattr(m, "to_points", None)
+    if not callable(to_points):
+        raise TypeError(f"no points in a {type(m).__name__}: a map has to_points()")
+    pts = np.asarray(to_points(), dtype=np.float64)
+    return pts, pts[:, 2].copy()
 
 
 def _check(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

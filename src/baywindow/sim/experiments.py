@@ -269,16 +269,17 @@ def _insert_unfiltered(local, points_base: np.ndarray, pose: Pose2D | None) -> N
     neighbour filter (made for scan order) drops next to nothing and every cell any ray reaches
     is filled."""
     pts = points_base[np.random.default_rng(0).permutation(len(points_base))]
-    if isinstance(local, OmniMap):
+    if pose is not None:  # a map in `map` axes takes the robot's pose with the cloud
         local.insert(pts, pose)
     else:
         local.insert(pts)
 
 
 def _coverage(mapper: Mapper, ideal) -> float:
-    if isinstance(ideal, OmniMap):
-        want = np.isfinite(ideal.floor) | np.isfinite(ideal.ceiling)
-        have = np.isfinite(mapper.local.floor) | np.isfinite(mapper.local.ceiling)
+    if ideal.kind == "omni":
+        want = np.isfinite(ideal.layer("floor")) | np.isfinite(ideal.layer("ceiling"))
+        have = (np.isfinite(mapper.local.layer("floor"))
+                | np.isfinite(mapper.local.layer("ceiling")))
     else:
         want = ideal.read_mask()
         have = mapper.local.filled_mask()
@@ -309,7 +310,7 @@ def score(mapper: Mapper, scene: Scene, true_pose: Pose2D) -> tuple[dict[str, An
     """The metrics of a finished run (see the module docstring)."""
     cfg = mapper.config
     local = mapper.local
-    if isinstance(local, OmniMap):
+    if local.frame == "map":
         pts_map = local.to_points()
     else:
         pts_map = mapper.pose.transform_points(local.to_points()) if mapper.pose else \
@@ -331,8 +332,9 @@ def score(mapper: Mapper, scene: Scene, true_pose: Pose2D) -> tuple[dict[str, An
         "occupancy_iou": round(_iou(mapped, must, known, truth), 4),
         "false_occupied": round(float((mapped & free_true).sum() / max(1, free_true.sum())), 4),
         "known_cells": int(known.sum()),
-        "readings": int(local.read_count) if isinstance(local, SlidingBayWindowMap)
-        else int(np.isfinite(local.floor_layer).sum() + np.isfinite(local.ceiling_layer).sum()),
+        "readings": int(local.read_count) if local.kind == "bay_window"
+        else int(np.isfinite(local.layer("floor")).sum()
+                 + np.isfinite(local.layer("ceiling")).sum()),
     }
     if scene.table_top is not None:
         # the tabletop's footprint, clear of its legs (their cells are occupied at any
