@@ -200,6 +200,13 @@ class MapContract(Protocol):
         The frame of :meth:`to_points`: ``"base_link"`` or ``"map"``.
     layer_names : tuple of str
         The named layers :meth:`layer` gives (each class documents their dtype and meaning).
+
+    Notes
+    -----
+    Optional: ``point_values(which) -> (points, values)``, one value per point, for the value
+    field of point-cloud files (:func:`baywindow.io.map_points`; without it the value is
+    ``z``). The built-in maps define it: the bay window's elevation, the omni and global
+    maps' ``"floor"`` or ``"ceiling"`` cells.
     """
 
     kind: ClassVar[str]
