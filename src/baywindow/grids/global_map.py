@@ -6,16 +6,17 @@ from __future__ import annotations
 import math
 import sys
 import warnings
+from typing import ClassVar
 
 import numpy as np
 
-from ..config import GlobalMapConfig
+from ..config import ConfigError, GlobalMapConfig
 from ..geometry import Pose2D
-from . import _bay_kernels as BK
 from . import _kernels as K
 from . import tiles as T
 from ._common import STAMP_TICK, stamp_ticks
 from .bay_window import SlidingBayWindowMap
+from .contract import MapState, register_map
 from .omni import OmniMap
 from .tiles import TILE, TILE_SHIFT, CellBox
 
@@ -64,6 +65,7 @@ def _classify(f: np.ndarray, obstacle_mm: int, drop_mm: int) -> np.ndarray:
     return occ
 
 
+@register_map
 class GlobalElevationMap:
     """Floor and ceiling elevation maps fixed in ``map`` (dissertation 4.1.1; docs/design.md),
     unbounded: kept in tiles allocated where something is seen.
@@ -674,10 +676,8 @@ class GlobalElevationMap:
         floor_z = cfg.obstacle_threshold - cfg.base_height
         same_floor = lm.floor_max_z is not None and abs(lm.floor_max_z - floor_z) < 1e-9
         reach = lm.floor_reach if same_floor else np.zeros_like(lm.floor_reach)
-        BK.bay_column_vertices(lm._geom, lm.config.map_elevation, lm.resolution,
-                               lm.elevation_layer, lm.res_col, lm.res_row, lm.has_residuals,
-                               lm.flags, reach, cfg.base_height, cfg.obstacle_threshold,
-                               cfg.ceiling_threshold, self._fov, self._fov_counts)
+        lm.column_reach_vertices(cfg.base_height, cfg.obstacle_threshold,
+                                 cfg.ceiling_threshold, reach, self._fov, self._fov_counts)
         polys = []
         for k in range(3):
             n = int(self._fov_counts[k])
@@ -700,6 +700,140 @@ class GlobalElevationMap:
                                 self.resolution, np.int16(0), st)
         self._scatter(where, box, floor, None, stamp_box)
         return n
+
+    # ------------------------------------------------------------------ map contract
+    #: Registry key of this map class (:mod:`baywindow.grids.contract`).
+    kind: ClassVar[str] = "global"
+    #: Frame of :meth:`to_points`.
+    frame: ClassVar[str] = "map"
+    #: :meth:`layer`'s names: ``floor``, ``ceiling`` decoded (float32 metres, NaN unknown);
+    #: ``floor_mm``, ``ceiling_mm``, ``stamp`` as stored; ``occupancy`` (:meth:`occupancy`).
+    layer_names: ClassVar[tuple[str, ...]] = ("floor", "ceiling", "floor_mm", "ceiling_mm",
+                                              "stamp", "occupancy")
+    #: The arrays of :meth:`get_state`: the tiles' keys ``(T, 2)`` (tile row, tile column) in
+    #: ascending order, and their layers ``(T, 32, 32)``.
+    STATE_ARRAYS = ("tile_keys", "floor_tiles", "ceiling_tiles", "stamp_tiles")
+
+    def get_state(self) -> MapState:
+        """Everything needed to rebuild this map bit for bit (copies): ``config``
+        ``{"global_map": ...}``; ``scalars`` ``tile`` (cells a side), ``outside``; ``arrays``
+        the allocated tiles, sorted by key (:attr:`STATE_ARRAYS`), so that two maps holding
+        the same cells in the same tiles have equal states whatever order they grew in."""
+        n = self.tiles
+        keys = self._keys[:n]
+        order = np.lexsort((keys[:, 1], keys[:, 0]))
+        return MapState(kind=self.kind, config={"global_map": self.config.to_dict()},
+                        scalars={"tile": TILE, "outside": int(self.outside)},
+                        arrays={"tile_keys": keys[order].copy(),
+                                "floor_tiles": self._floor_t[:n][order],
+                                "ceiling_tiles": self._ceiling_t[:n][order],
+                                "stamp_tiles": self._stamp_t[:n][order]})
+
+    @classmethod
+    def from_state(cls, state: MapState) -> GlobalElevationMap:
+        """A map rebuilt from ``state`` (:meth:`get_state`), bit for bit. Also takes the dense
+        state of a version-2 map file (``scalars`` ``x0``, ``y0``: the centre of its first
+        cell; ``arrays`` ``floor_mm``, ``ceiling_mm``, ``stamp`` of its fixed grid). Raises
+        ValueError naming the bad item (kind, configuration, scalar, array dtype or shape,
+        a tile off the configured bound or twice); nothing is built then."""
+        if not isinstance(state, MapState):
+            raise TypeError(f"state is a {type(state).__name__}: expected a MapState")
+        state.require_kind(cls)
+        try:
+            config = GlobalMapConfig.from_dict(state.section("global_map"))
+        except ConfigError as exc:
+            raise ValueError(f"state.config['global_map']: {exc}") from None
+        dense = "floor_mm" in state.arrays
+        scal = {"x0", "y0"} if dense else {"tile", "outside"}
+        arrs = {"floor_mm", "ceiling_mm", "stamp"} if dense else set(cls.STATE_ARRAYS)
+        extra = sorted((set(state.config) - {"global_map"})
+                       | {f"scalars {k}" for k in set(state.scalars) - scal}
+                       | {f"arrays {k}" for k in set(state.arrays) - arrs})
+        if extra:
+            raise ValueError(f"state {extra[0]!r}: not part of a global map's state")
+        m = cls(config)
+        if dense:
+            return m._from_dense(state)
+        tile = state.scalar("tile", "int")
+        if tile != TILE:
+            raise ValueError(f"state.scalars['tile'] = {tile!r}: this baywindow keeps tiles of "
+                             f"{TILE} cells")
+        outside = state.scalar("outside", "int")
+        if outside < 0:
+            raise ValueError(f"state.scalars['outside'] = {outside!r}: must be ≥ 0")
+        n = state.arrays["tile_keys"].shape[0] if "tile_keys" in state.arrays else 0
+        keys = state.array("tile_keys", np.int64, (n, 2))
+        layers = [state.array(name, dt, (n, TILE, TILE)) for name, dt in
+                  (("floor_tiles", np.int16), ("ceiling_tiles", np.int16),
+                   ("stamp_tiles", np.uint16))]
+        seen = set()
+        for k in keys.tolist():
+            if tuple(k) in seen:
+                raise ValueError(f"state.arrays['tile_keys'] holds tile {tuple(k)} twice")
+            seen.add(tuple(k))
+            if m.bound is not None:
+                b = m.bound
+                i0, j0 = k[0] * TILE, k[1] * TILE
+                if (i0 + TILE <= b.row0 or i0 >= b.row0 + b.rows or j0 + TILE <= b.col0
+                        or j0 >= b.col0 + b.cols):
+                    raise ValueError(f"state.arrays['tile_keys']: tile {tuple(k)} lies off the "
+                                     f"configured bound {b}")
+        m._reset_tiles(n)
+        m._keys[:] = keys
+        m._floor_t[:], m._ceiling_t[:], m._stamp_t[:] = layers
+        m._count[0] = n
+        m._index = {(int(a), int(b)): t for t, (a, b) in enumerate(keys.tolist())}
+        m.outside = outside
+        return m
+
+    def _from_dense(self, state: MapState) -> GlobalElevationMap:
+        """This (new) map filled from a version-2 file's dense grid."""
+        r = self.resolution
+        x0, y0 = state.scalar("x0", "float"), state.scalar("y0", "float")
+        fl = state.arrays.get("floor_mm")
+        shape = fl.shape if isinstance(fl, np.ndarray) and fl.ndim == 2 else (0, 0)
+        arrays = {n: state.array(n, np.uint16 if n == "stamp" else np.int16, shape)
+                  for n in ("floor_mm", "ceiling_mm", "stamp")}
+        c0, r0 = x0 / r, y0 / r
+        if abs(c0 - round(c0)) > 1e-6 or abs(r0 - round(r0)) > 1e-6:
+            raise ValueError(f"state.scalars['x0'], ['y0'] = {x0!r}, {y0!r}: the old grid's cells "
+                             f"are not centred on multiples of {r} m, as this map's are")
+        box = CellBox(round(r0), round(c0), shape[0], shape[1], r)
+        if self.bound is not None and box.intersect(self.bound) != box:
+            raise ValueError(f"the old grid {box} reaches beyond the configured bound "
+                             f"{self.bound}")
+        for n, arr in arrays.items():
+            self.write_layer(n, arr, box)
+        return self
+
+    def to_points(self) -> np.ndarray:
+        """One point per known cell, in ``map``: the cell centre at its height above the floor.
+
+        Returns
+        -------
+        points_map : ndarray, shape (N, 3), float64
+            Floor cells first (``z`` = floor height, 0 for a cell cleared as free), then
+            ceiling cells (``z = ceiling_height − value``), each in the order of
+            :meth:`get_state`'s tiles, row-major inside a tile.
+        """
+        return np.concatenate([self.point_values("floor")[0], self.point_values("ceiling")[0]])
+
+    def point_values(self, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
+        """The known cells of one layer as points in ``map`` and the layer's value at each
+        (floor height, or ``ceiling_height − height``), metres; ``which`` ``"floor"`` or
+        ``"ceiling"``."""
+        if which not in ("floor", "ceiling"):
+            raise ValueError(f"which = {which!r}: expected 'floor' or 'ceiling'")
+        st = self.get_state()
+        tiles = st.arrays["floor_tiles" if which == "floor" else "ceiling_tiles"]
+        t, r, c = np.nonzero(tiles != K.UNKNOWN_MM)
+        keys = st.arrays["tile_keys"]
+        v = tiles[t, r, c].astype(np.float64) / 1000.0
+        v = v.astype(np.float32).astype(np.float64)  # as the decoded layers hold it
+        z = v if which == "floor" else self.config.ceiling_height - v
+        res = self.resolution
+        return np.column_stack([(keys[t, 1] * TILE + c) * res, (keys[t, 0] * TILE + r) * res,
+                                z]), v
 
     def __repr__(self) -> str:
         bound = ("unbounded" if self.bound is None
