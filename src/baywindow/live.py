@@ -1,6 +1,9 @@
-"""The live loop: a Hokuyo, the sweep motor on an EPOS2, and the Mapper.
+"""The live loop: a scan source, a sweep motor, and the Mapper.
 
-The :class:`SweepController` drives the motor back and forth between the limits of the
+:func:`run_live` and :class:`SweepController` take any
+:class:`~baywindow.hw.contracts.ScanSource` and :class:`~baywindow.hw.contracts.SweepMotor`
+(the Hokuyo and EPOS2 drivers are one each; docs/hardware-contracts.md says how to add
+another). The :class:`SweepController` drives the motor back and forth between the limits of the
 configured mode (the same :func:`~baywindow.motion.sweep.sweep_limits` the simulator uses) and
 tags each scan with the motor angle at its first and last beam. :class:`EmulatedRig` puts the
 URG emulator and a virtual EPOS2 on a simulated scene, in lockstep on one emulated clock, so
@@ -21,17 +24,23 @@ import math
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
 from .config import Config
 from .geometry import Pose2D, wrap_angle
+from .hw.contracts import MotorFault, ScanSource, SweepMotor, require_members, require_module
 from .mapper import Mapper
 from .motion import pose_on_track
 from .motion.sweep import sweep_limits
+from .scan import LaserScan
+
+if TYPE_CHECKING:
+    from .sim.scene import Scene
 
 __all__ = ["EmulatedRig", "OdometryError", "StreamOdometry", "SweepController", "UdpOdometry",
            "open_odometry", "run_live"]
@@ -40,11 +49,28 @@ __all__ = ["EmulatedRig", "OdometryError", "StreamOdometry", "SweepController", 
 class SweepController:
     """Send the motor to the sweep limits of ``config``'s mode, back and forth.
 
-    ``motor`` is an :class:`~baywindow.hw.epos2.Epos2` (or anything with ``move_to(deg)``,
-    ``target_reached`` and ``position_deg``)."""
+    Parameters
+    ----------
+    motor : SweepMotor
+        Any :class:`~baywindow.hw.contracts.SweepMotor` (degrees at this edge only).
+    config : Config
+        The sweep mode, whose :func:`~baywindow.motion.sweep.sweep_limits` are the targets.
 
-    def __init__(self, motor, config: Config) -> None:
+    Raises
+    ------
+    TypeError
+        ``motor`` lacks a member of :class:`~baywindow.hw.contracts.SweepMotor`.
+    ValueError
+        The sweep limits lie outside the motor's ``limits_deg`` (nothing is sent).
+    """
+
+    def __init__(self, motor: SweepMotor, config: Config) -> None:
+        require_members(motor, SweepMotor, "motor")
         lo, hi = (math.degrees(v) for v in sweep_limits(config))
+        m_lo, m_hi = motor.limits_deg
+        if not (m_lo - 1e-9 <= lo and hi <= m_hi + 1e-9):
+            raise ValueError(f"the sweep from {lo:g}° to {hi:g}° ({config.motor.mode}) leaves "
+                             f"the motor's limits [{m_lo:g}°, {m_hi:g}°]")
         self.motor = motor
         self.low, self.high = lo, hi
         self._next = hi
@@ -54,7 +80,18 @@ class SweepController:
         self.motor.move_to(self._next)
 
     def update(self) -> bool:
-        """Send the next target when the current one is reached; return whether it did."""
+        """Send the next target when the current one is reached; return whether it did.
+
+        Raises
+        ------
+        MotorFault
+            The motor reports a fault (it has stopped: the scans would all lie in one
+            plane). A driver's own error (e.g. the EPOS2's) may come first.
+        """
+        fault = self.motor.fault
+        if fault is not None:
+            raise MotorFault(f"the sweep motor is in fault (error code 0x{fault:04X}) at "
+                             f"target {self._next:g}°: it no longer sweeps")
         if self.motor.target_reached:
             self._next = self.low if self._next == self.high else self.high
             self.motor.move_to(self._next)
@@ -87,10 +124,10 @@ class EmulatedRig:
         :meth:`~StreamOdometry.pose`, the emulated robot drives what the odometry says.
     """
 
-    def __init__(self, scene, config: Config, *, noise: float = 0.01, channel: str = "baywindow",
-                 node_id: int = 1, seed: int = 0,
+    def __init__(self, scene: Scene, config: Config, *, noise: float = 0.01,
+                 channel: str = "baywindow", node_id: int = 1, seed: int = 0,
                  trajectory: Callable[[float], Pose2D] | None = None) -> None:
-        import canopen
+        canopen = require_module("canopen", "the emulated rig's virtual EPOS2")
 
         from .hw.epos2_emulator import EmulatedClock, VirtualEpos2
         from .hw.urg_emulator import URGEmulator
@@ -142,7 +179,7 @@ class EmulatedRig:
     def __enter__(self) -> EmulatedRig:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -258,10 +295,10 @@ class StreamOdometry:
             out += f", {self.early} before the first"
         return out
 
-    def __enter__(self):
+    def __enter__(self) -> StreamOdometry:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
 
@@ -284,7 +321,7 @@ class UdpOdometry(StreamOdometry):
         If the address cannot be bound.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0, **kwargs) -> None:
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.bad = 0
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -382,11 +419,15 @@ class LiveStats:
     targets: int = 0
 
 
-def run_live(hokuyo, motor, config: Config, *, duration: float,
+def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration: float,
              odometry: Callable[[float], Pose2D] | None = None,
              after_scan: Callable[[], None] | None = None,
              progress: Callable[[int], None] | None = None) -> tuple[Mapper, LiveStats]:
     """Map live for ``duration`` seconds of sensor time.
+
+    ``scanner`` is any :class:`~baywindow.hw.contracts.ScanSource` and ``motor`` any
+    :class:`~baywindow.hw.contracts.SweepMotor` (:class:`SweepController` sweeps it); the
+    scans' stream is closed when the run ends.
 
     ``odometry(t)`` gives the robot's pose in its odometry frame at time ``t`` (host clock,
     the scans' stamps), e.g. a :class:`StreamOdometry`; it is asked at each scan's first and
@@ -395,29 +436,45 @@ def run_live(hokuyo, motor, config: Config, *, duration: float,
     (linear in between). ``progress(scans)`` is called after every scan, ``after_scan()`` too
     (the emulated rig's hook). The global map integrates every
     ``config.global_map.integrate_every`` seconds.
+
+    Raises
+    ------
+    TypeError
+        ``scanner`` or ``motor`` lacks a member of its Protocol.
+    MotorFault
+        The motor reports a fault during the run.
+    HardwareError
+        A driver's error (the sensor vanished, the drive stopped answering, …).
     """
-    mapper = Mapper(config)
+    require_members(scanner, ScanSource, "scanner")
     ctrl = SweepController(motor, config)
+    mapper = Mapper(config)
     stats = LiveStats()
     ctrl.start()
     stats.targets += 1
     prev = ctrl.angle
     t0 = None
     odom = odometry or (lambda _t: Pose2D())
-    for scan in hokuyo.scans():
-        angle = ctrl.angle
-        t0 = scan.stamp if t0 is None else t0
-        t_last = scan.stamp + (len(scan) - 1) * scan.time_increment
-        mapper.process(scan, (prev, angle), odom(scan.stamp), odom(t_last))
-        prev = angle
-        stats.scans += 1
-        if ctrl.update():
-            stats.targets += 1
-        if progress is not None:
-            progress(stats.scans)
-        if after_scan is not None:
-            after_scan()
-        if scan.stamp - t0 >= duration - 1e-9:
-            break
+    scans: Iterator[LaserScan] = scanner.scans()
+    try:
+        for scan in scans:
+            angle = ctrl.angle
+            t0 = scan.stamp if t0 is None else t0
+            t_last = scan.stamp + (len(scan) - 1) * scan.time_increment
+            mapper.process(scan, (prev, angle), odom(scan.stamp), odom(t_last))
+            prev = angle
+            stats.scans += 1
+            if ctrl.update():
+                stats.targets += 1
+            if progress is not None:
+                progress(stats.scans)
+            if after_scan is not None:
+                after_scan()
+            if scan.stamp - t0 >= duration - 1e-9:
+                break
+    finally:
+        close = getattr(scans, "close", None)
+        if close is not None:  # a generator: the driver stops its stream
+            close()
     mapper.integrate()
     return mapper, stats

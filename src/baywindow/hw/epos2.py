@@ -11,6 +11,11 @@ user-facing unit (the output shaft, after the gearhead); counts are the drive's.
 :class:`Epos2LimitError` before anything reaches the bus, and the limits are also written to
 the drive's software position limits (0x607D). A fault stops all commanding until
 :meth:`Epos2.fault_reset`.
+
+:class:`Epos2` is a :class:`~baywindow.hw.contracts.SweepMotor`; its errors are
+:class:`~baywindow.hw.contracts.HardwareError` subclasses. ``canopen`` (the ``hw`` extra) is
+imported when a bus or a drive is opened, not with this module; without it that raises
+:class:`~baywindow.hw.contracts.MissingDependencyError` with the install hint.
 """
 
 from __future__ import annotations
@@ -19,9 +24,17 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+from .contracts import HardwareError, MissingDependencyError, MotorFault, require_module
+
+if TYPE_CHECKING:
+    import canopen
 
 __all__ = ["EDS_PATH", "STATUS", "Epos2", "Epos2BusError", "Epos2Error", "Epos2Fault",
-           "Epos2LimitError", "Epos2NoResponse", "epos2_od", "open_network"]
+           "Epos2LimitError", "Epos2MissingDependency", "Epos2NoResponse", "epos2_od",
+           "open_network"]
 
 #: the EDS of the virtual EPOS2 (the entries the driver and the emulator use)
 EDS_PATH = Path(__file__).with_name("epos2_virtual.eds")
@@ -34,11 +47,11 @@ CW_NEW_SETPOINT, CW_CHANGE_NOW = 0x10, 0x20
 SW_SETPOINT_ACK = 0x1000
 
 
-class Epos2Error(Exception):
+class Epos2Error(HardwareError):
     """Talking to the drive failed: an SDO abort, a timeout, an unexpected state."""
 
 
-class Epos2Fault(Epos2Error):
+class Epos2Fault(Epos2Error, MotorFault):
     """The drive is in fault; nothing is commanded until :meth:`Epos2.fault_reset`."""
 
 
@@ -55,7 +68,20 @@ class Epos2NoResponse(Epos2Error):
     says what to check (wiring, node id, bitrate)."""
 
 
-def open_network(can: str, *, bitrate: int | None = None):
+class Epos2MissingDependency(Epos2Error, MissingDependencyError):
+    """``canopen`` (the ``hw`` extra) is not installed; the message gives the install
+    command."""
+
+
+def _canopen() -> ModuleType:
+    """The ``canopen`` module, imported on first use."""
+    try:
+        return require_module("canopen", "the EPOS2 driver")
+    except MissingDependencyError as exc:
+        raise Epos2MissingDependency(str(exc), name=exc.name) from exc.__cause__
+
+
+def open_network(can: str, *, bitrate: int | None = None) -> canopen.Network:
     """A ``canopen.Network`` connected to the CAN bus ``INTERFACE:CHANNEL``
     (``socketcan:can0``, ``pcan:PCAN_USBBUS1``, ``virtual:test``).
 
@@ -71,29 +97,35 @@ def open_network(can: str, *, bitrate: int | None = None):
     ------
     Epos2BusError
         The text is malformed or the bus cannot be opened; the message names the bus.
+    Epos2MissingDependency
+        ``canopen`` is not installed.
     """
-    import canopen
-
     interface, sep, channel = str(can).partition(":")
     if not (sep and interface and channel):
         raise Epos2BusError(f"CAN bus {can!r}: give it as INTERFACE:CHANNEL, e.g. "
                             "socketcan:can0")
-    network = canopen.Network()
-    kwargs = {} if bitrate is None else {"bitrate": int(bitrate)}
+    network = _canopen().Network()
+    kwargs: dict[str, Any] = {} if bitrate is None else {"bitrate": int(bitrate)}
     try:
         network.connect(interface=interface, channel=channel, **kwargs)
     except Exception as exc:  # python-can raises OSError, ValueError, CanError, ImportError…
         raise Epos2BusError(f"cannot open the CAN bus {interface}:{channel}: {exc}") from None
-    network.baywindow_bus = f"{interface}:{channel}"
-    network.baywindow_bitrate = bitrate
+    # recorded on the network for the drivers' error messages
+    setattr(network, "baywindow_bus", f"{interface}:{channel}")  # noqa: B010
+    setattr(network, "baywindow_bitrate", bitrate)  # noqa: B010
     return network
 
 
-def epos2_od():
-    """The object dictionary of the virtual EPOS2, from the shipped EDS (a fresh copy)."""
-    import canopen
+def epos2_od() -> canopen.ObjectDictionary:
+    """The object dictionary of the virtual EPOS2, from the shipped EDS (a fresh copy).
 
-    return canopen.import_od(str(EDS_PATH))
+    Raises
+    ------
+    Epos2MissingDependency
+        ``canopen`` is not installed.
+    """
+    od: canopen.ObjectDictionary = _canopen().import_od(str(EDS_PATH))
+    return od
 
 
 @dataclass(frozen=True)
@@ -149,9 +181,17 @@ class Epos2:
         Seconds to wait for a state change or a set-point acknowledge.
     bitrate : int, optional
         The bus's bitrate, bits/s, for error messages (:func:`open_network` records it).
+
+    Raises
+    ------
+    Epos2LimitError
+        Bad ``limits_deg``.
+    Epos2MissingDependency
+        ``canopen`` is not installed.
     """
 
-    def __init__(self, network, node_id: int, *, limits_deg: tuple[float, float] = (-90.0, 90.0),
+    def __init__(self, network: canopen.Network, node_id: int, *,
+                 limits_deg: tuple[float, float] = (-90.0, 90.0),
                  counts_per_degree: float = 2000 * 79 / 360, gear: float = 79.0,
                  turn_time: float = 6.67, acceleration_deg: float = 180.0,
                  timeout: float = 1.0, bitrate: int | None = None) -> None:
@@ -174,9 +214,7 @@ class Epos2:
 
     # ------------------------------------------------------------------ SDO access
     def _sdo_error(self, what: str, exc: Exception) -> Epos2Error:
-        import canopen
-
-        if isinstance(exc, canopen.SdoCommunicationError) and "response" in str(exc).lower():
+        if isinstance(exc, _canopen().SdoCommunicationError) and "response" in str(exc).lower():
             rate = f"{self.bitrate} bit/s" if self.bitrate else "the bus's (not given)"
             on = f" on {self.bus}" if self.bus else ""
             return Epos2NoResponse(
@@ -187,8 +225,7 @@ class Epos2:
         return Epos2Error(f"{what}: {exc}")
 
     def _read(self, index: int, sub: int = 0) -> int:
-        import canopen
-
+        canopen = _canopen()
         try:
             entry = self.node.sdo[index]
             if sub or not hasattr(entry, "raw"):  # a record or an array
@@ -198,8 +235,7 @@ class Epos2:
             raise self._sdo_error(f"reading 0x{index:04X}:{sub}", exc) from None
 
     def _write(self, index: int, value: int, sub: int = 0) -> None:
-        import canopen
-
+        canopen = _canopen()
         try:
             entry = self.node.sdo[index]
             if sub or not hasattr(entry, "raw"):  # a record or an array

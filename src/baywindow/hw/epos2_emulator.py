@@ -33,10 +33,16 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
+import numpy.typing as npt
 
+from .contracts import require_module
 from .epos2 import epos2_od
+
+if TYPE_CHECKING:
+    import canopen
 
 __all__ = ["EmulatedClock", "Trajectory", "VirtualEpos2"]
 
@@ -100,7 +106,7 @@ class Trajectory:
         dt = max(t - t0, 0.0)
         return p0 + v0 * dt + 0.5 * a * dt * dt, v0 + a * dt
 
-    def position(self, t) -> np.ndarray:
+    def position(self, t: npt.ArrayLike) -> np.ndarray:
         """Positions at the times ``t`` (array), degrees."""
         seg = np.asarray(self.segs, dtype=np.float64)
         t = np.asarray(t, dtype=np.float64)
@@ -181,7 +187,8 @@ class VirtualEpos2:
         As the real drive is configured (for the profile's rpm ↔ counts/s).
     """
 
-    def __init__(self, network, node_id: int, *, clock: Callable[[], float] | None = None,
+    def __init__(self, network: canopen.Network, node_id: int, *,
+                 clock: Callable[[], float] | None = None,
                  counts_per_degree: float = 2000 * 79 / 360, gear: float = 79.0) -> None:
         self.clock = clock or time.monotonic
         self.cpd = counts_per_degree
@@ -225,7 +232,7 @@ class VirtualEpos2:
         self.node.nmt.send_command(0x81)  # INITIALISING: sends the boot-up message
         self.node.nmt.send_command(0x80)  # PRE-OPERATIONAL
 
-    def _on_nmt(self, can_id, data, timestamp) -> None:
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if len(data) < 2 or data[1] not in (0, self.node_id) or data[0] not in (0x81, 0x82):
             return
         with self._lock:
@@ -234,15 +241,23 @@ class VirtualEpos2:
         self._boot()
 
     # ------------------------------------------------------------------ motion
-    def angle_deg(self, t=None):
-        """Output-shaft angle at time(s) ``t`` (now by default), degrees."""
+    @overload
+    def angle_deg(self, t: None = None) -> float: ...
+
+    @overload
+    def angle_deg(self, t: npt.ArrayLike) -> float | np.ndarray: ...
+
+    def angle_deg(self, t: npt.ArrayLike | None = None) -> float | np.ndarray:
+        """Output-shaft angle at time(s) ``t`` (now by default), degrees: a float for a
+        scalar ``t``, an array for an array."""
         if t is None:
             return self.traj.state(self.clock())[0]
         out = self.traj.position(t)
         return float(out) if np.ndim(out) == 0 else out
 
     def _par(self, index: int, sub: int = 0) -> int:
-        return int(self.node.sdo[index].raw if sub == 0 else self.node.sdo[index][sub].raw)
+        entry: Any = self.node.sdo[index]  # a variable, or a record/array to index by sub
+        return int(entry.raw if sub == 0 else entry[sub].raw)
 
     def _profile(self) -> tuple[float, float, float]:
         """Profile velocity, acceleration, deceleration in output degrees/s (²)."""
@@ -306,7 +321,8 @@ class VirtualEpos2:
         self._setpoint_ends = [t for t in self._setpoint_ends if t > now]
         return len(self._setpoint_ends) >= 2
 
-    def _on_read(self, index: int, subindex: int, od):
+    def _on_read(self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable
+                 ) -> int | None:
         with self._lock:
             if index == 0x6041:
                 return self._statusword()
@@ -324,10 +340,13 @@ class VirtualEpos2:
                 return self.history[subindex - 1] if subindex <= len(self.history) else 0
         return None
 
-    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
-        import canopen
+    def _on_write(self, index: int, subindex: int, od: canopen.objectdictionary.ODVariable,
+                  data: bytes) -> None:
+        canopen = require_module("canopen", "the virtual EPOS2")
 
         value = od.decode_raw(data)
+        if not isinstance(value, int):  # the entries acted on below are all integers
+            return
         with self._lock:
             if index == 0x6060:
                 if value != 0 and value not in SUPPORTED_MODES:
@@ -409,7 +428,7 @@ class VirtualEpos2:
         immediate = bool(cw & CW_CHANGE_NOW)
         if not immediate and self._buffer_full(now):
             return  # not acknowledged: the host must wait for bit 12 to clear
-        target = int(self.node.sdo[0x607A].raw)
+        target = self._par(0x607A)
         self.received_targets.append(target)
         if cw & CW_RELATIVE:
             target = self._prev_target + target

@@ -28,6 +28,11 @@ The reader's guarantees (docs/hardware.md):
   inferred from the gap between the stamps of consecutive replies).
 * **Typed errors only.** A vanished device raises :class:`HokuyoDisconnected`
   (:meth:`Hokuyo.reopen` recovers); no exception but this module's escapes.
+
+:class:`Hokuyo` is a :class:`~baywindow.hw.contracts.ScanSource`; :class:`HokuyoError` is a
+:class:`~baywindow.hw.contracts.HardwareError`. pyserial (the ``hw`` extra) is imported when
+a port is opened; without it :meth:`Hokuyo.open` raises :class:`HokuyoMissingDependency` with
+the install hint.
 """
 
 from __future__ import annotations
@@ -35,14 +40,16 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
 from ..scan import LaserScan
+from .contracts import HardwareError, MissingDependencyError, require_module
 from .scip import ScipError, checksum, decode, decode_block  # checksum, decode: public helpers
 
-__all__ = ["Hokuyo", "HokuyoDisconnected", "HokuyoError", "HokuyoProtocolError",
-           "HokuyoTimeout", "checksum", "decode"]
+__all__ = ["Hokuyo", "HokuyoDisconnected", "HokuyoError", "HokuyoMissingDependency",
+           "HokuyoProtocolError", "HokuyoTimeout", "checksum", "decode"]
 
 #: a stamp more than this beyond the host time elapsed since the previous one is a clock jump
 STAMP_SLACK_MS = 5000
@@ -51,7 +58,7 @@ MAX_REPLY_LINES = 200
 _WRAP = 1 << 24
 
 
-class HokuyoError(Exception):
+class HokuyoError(HardwareError):
     """Something went wrong talking to the sensor."""
 
 
@@ -65,6 +72,10 @@ class HokuyoDisconnected(HokuyoError):
 
 class HokuyoProtocolError(HokuyoError):
     """The sensor answered something the protocol does not allow, or an error status."""
+
+
+class HokuyoMissingDependency(HokuyoError, MissingDependencyError):
+    """pyserial (the ``hw`` extra) is not installed; the message gives the install command."""
 
 
 class Hokuyo:
@@ -103,7 +114,7 @@ class Hokuyo:
         self.url = url
         self.timeout = float(timeout)
         self.max_line = int(max_line)
-        self._port = None
+        self._port: Any = None  # a pyserial port (pyserial ships no types) while open
         self._buf = bytearray()
         self._skipping = False  # inside an overlong line: discard up to its LF
         self._pushback: bytes | None = None
@@ -126,11 +137,21 @@ class Hokuyo:
 
     # ------------------------------------------------------------------ connection
     def open(self) -> None:
-        """Open the port and run the start-up sequence (the timestamp mapping starts anew)."""
+        """Open the port and run the start-up sequence (the timestamp mapping starts anew).
+
+        Raises
+        ------
+        HokuyoMissingDependency
+            pyserial is not installed.
+        HokuyoDisconnected
+            The port cannot be opened.
+        HokuyoError
+            The start-up failed (no answer, a protocol error, implausible parameters).
+        """
         try:
-            import serial
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise HokuyoError("the Hokuyo needs pyserial: pip install 'baywindow[hw]'") from exc
+            serial = require_module("serial", "the Hokuyo driver (pyserial)")
+        except MissingDependencyError as exc:
+            raise HokuyoMissingDependency(str(exc), name=exc.name) from exc.__cause__
         self._buf = bytearray()
         self._skipping = False
         self._pushback = None
@@ -175,7 +196,7 @@ class Hokuyo:
     def __enter__(self) -> Hokuyo:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ framing
@@ -253,7 +274,7 @@ class Hokuyo:
             elif self._garbage_run:  # garbage lines ended like a reply: one whose echo died
                 self._orphans += 1
                 self._garbage_run = 0
-        echo, lines = ln, []
+        echo, lines = ln, list[bytes]()
         self._reply_open = True  # stays so if the device vanishes inside the reply
         while True:
             try:
@@ -594,7 +615,7 @@ class Hokuyo:
                 t = None
                 if ms is not None:
                     t, step, kind = self._stamp(ms)
-                    if kind == "ok" and started:
+                    if kind == "ok" and started and step is not None:
                         lost = round(step / period_ms) - 1 - pending
                         if lost > 0:
                             self._count("lost", lost)

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contracts import HardwareError
+
 __all__ = ["ScipError", "checksum", "decode", "decode_block", "encode", "encode_block", "line"]
 
 
-class ScipError(ValueError):
+class ScipError(HardwareError, ValueError):
     """A SCIP line or reply is malformed (bad checksum, bad characters, short data)."""
 
 

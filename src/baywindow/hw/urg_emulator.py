@@ -175,7 +175,7 @@ class URGEmulator:
     def __enter__(self) -> URGEmulator:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ serving
@@ -389,13 +389,15 @@ class URGEmulator:
     def _stream_wait(self) -> float:
         """Seconds until the stream's next scan is due (0: now)."""
         s = self._stream
-        if not self.realtime or s.next_slot is None:
+        if s is None or not self.realtime or s.next_slot is None:
             return 0.0
         return max((s.next_slot - self.clock_ms) / 1000.0, 0.0)
 
     def _stream_step(self, conn: socket.socket) -> bool:
         """Send the stream's next scan (with its faults); ``False``: the connection closes."""
         s = self._stream
+        if s is None:  # called only while a stream runs
+            raise RuntimeError("no stream to step")
         f = self.faults
         if f.disconnect_after is not None and self.scans_sent >= f.disconnect_after:
             return False
@@ -417,8 +419,8 @@ class URGEmulator:
             data[k] = data[k][:-1] + bytes([((data[k][-1] - 0x30 + 1) & 0x3F) + 0x30])
             bad = True
         if f.bad_line:
-            for k in np.flatnonzero(self.rng.random(len(data)) < f.bad_line):
-                data[k] = data[k][:-1] + bytes([((data[k][-1] - 0x30 + 1) & 0x3F) + 0x30])
+            for j in np.flatnonzero(self.rng.random(len(data)) < f.bad_line):
+                data[j] = data[j][:-1] + bytes([((data[j][-1] - 0x30 + 1) & 0x3F) + 0x30])
                 bad = True
         if f.drop_line and self.rng.random() < f.drop_line:
             del data[int(self.rng.integers(len(data)))]
@@ -426,8 +428,8 @@ class URGEmulator:
         lines += [*data, b""]
         if f.corrupt_line:
             hit = self.rng.random(len(lines)) < f.corrupt_line
-            for k in np.flatnonzero(hit):
-                lines[k] = _corrupt(lines[k], self.rng)
+            for j in np.flatnonzero(hit):
+                lines[j] = _corrupt(lines[j], self.rng)
             bad = bad or bool(hit.any())
         msg = b"".join(ln + b"\n" for ln in lines)
         if f.garbage and self.rng.random() < f.garbage:
