@@ -31,16 +31,23 @@ exists) ends with a one-line message that says what to do, and exit code 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
 from .config import Config, ConfigError
+from .hw.contracts import HardwareError, ScanSource, SweepMotor, require_module
+from .hw.urg04lx import SCAN_TIME
+
+if TYPE_CHECKING:
+    import canopen
 
 DEFAULT_SCENARIO = "reconstruction"
 #: the optional extra that provides each module the command may import
@@ -221,7 +228,7 @@ def _demo(args: argparse.Namespace) -> int:
                 if name == "office":
                     folder = folder / f"seed-{seed}"
                 folder.mkdir(parents=True, exist_ok=True)
-                total = int(round((setting.duration or 0.0) / 0.1))
+                total = int(round((setting.duration or 0.0) / SCAN_TIME))
                 label = f"{name}: {setting.name}" + (f", seed {seed}" if name == "office"
                                                       else "")
                 bar = _Progress(total, label, args.no_progress)
@@ -382,26 +389,61 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(quick=not args.full)
 
 
+#: the device libraries whose exceptions a driver may let through, by the device they serve
+_DEVICE_LIBRARIES = {"serial": "scan source", "canopen": "sweep motor", "can": "sweep motor"}
+
+
 def _hardware_error(exc: BaseException) -> bool:
-    """Whether ``exc`` comes from a device: baywindow's hardware adapters, canopen,
-    python-can or pyserial."""
-    mod = type(exc).__module__ or ""
-    return mod.startswith("baywindow.hw") or mod.split(".")[0] in ("canopen", "can", "serial")
+    """Whether ``exc`` comes from a device: a :class:`~baywindow.hw.HardwareError`, or an
+    exception of canopen, python-can or pyserial that a driver let through."""
+    return isinstance(exc, HardwareError) or _library_role(exc) is not None
+
+
+def _library_role(exc: BaseException) -> str | None:
+    """The device (``"scan source"``, ``"sweep motor"``) whose library raised ``exc``."""
+    return _DEVICE_LIBRARIES.get((type(exc).__module__ or "").split(".")[0])
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc)
+    return text.splitlines()[0] if text.strip() else type(exc).__name__
+
+
+@contextlib.contextmanager
+def _sweep_motor(network: canopen.Network, node_id: int, config: Config) -> Iterator[SweepMotor]:
+    """The EPOS2 at ``node_id`` on ``network``, enabled for the sweep of ``config``; disabled
+    again on leaving (after a failure too, as far as the drive still answers)."""
+    import math
+
+    from .hw.epos2 import Epos2
+    from .motion.sweep import sweep_limits
+
+    lo, hi = (math.degrees(v) for v in sweep_limits(config))
+    motor = Epos2(network, node_id, limits_deg=(lo, hi), turn_time=config.motor.turn_time,
+                  acceleration_deg=config.motor.acceleration)
+    motor.enable()
+    try:
+        yield motor
+    except BaseException:
+        with contextlib.suppress(HardwareError):
+            motor.disable()
+        raise
+    motor.disable()
+
+
+def _scan_source(url: str) -> contextlib.AbstractContextManager[ScanSource]:
+    """The Hokuyo at the pyserial URL ``url``, started (closed on leaving)."""
+    from .hw.hokuyo import Hokuyo
+
+    return Hokuyo(url)
 
 
 def _run(args: argparse.Namespace) -> int:
-    import importlib.util
-    import math
+    canopen = require_module("canopen", "baywindow run")
+    for mod in ("can", "serial"):
+        require_module(mod, "baywindow run")
 
-    for mod in ("canopen", "can", "serial"):
-        if importlib.util.find_spec(mod) is None:
-            raise ModuleNotFoundError(f"No module named {mod!r}", name=mod)
-    import canopen
-
-    from .hw.epos2 import Epos2
-    from .hw.hokuyo import Hokuyo
     from .live import EmulatedRig, OdometryError, open_odometry, run_live
-    from .motion.sweep import sweep_limits
 
     config = _load_config(args.config)
     if args.emulate and not args.config:  # the rig's sensor sits 40 cm up, as in the demo
@@ -434,7 +476,7 @@ def _run(args: argparse.Namespace) -> int:
     rig = network = None
     url, node_id = args.hokuyo, args.node_id
     interface, _, channel = (args.can or "virtual:").partition(":")
-    bar = _Progress(int(args.duration / 0.1) + 1, "run", args.no_progress)
+    bar = _Progress(int(args.duration / SCAN_TIME) + 1, "run", args.no_progress)
     try:
         if args.emulate:
             from .sim.scene import closed_room
@@ -449,23 +491,21 @@ def _run(args: argparse.Namespace) -> int:
             raise CliError(f"CAN bus {interface}:{channel}: cannot open it: {exc}",
                            "is the adapter plugged in and the interface up? e.g. ip link set "
                            "can0 up type can bitrate 1000000") from None
-        lo, hi = (math.degrees(v) for v in sweep_limits(config))
-        motor = Epos2(network, node_id, limits_deg=(lo, hi), turn_time=config.motor.turn_time,
-                      acceleration_deg=config.motor.acceleration)
-        motor.enable()
-        _compile_note()
-        with Hokuyo(url) as urg:
-            mapper, stats = run_live(urg, motor, config, duration=args.duration,
-                                     odometry=odometry, progress=bar,
-                                     after_scan=rig.scan_done if rig else None)
-        motor.disable()
+        with _sweep_motor(network, node_id, config) as motor:
+            _compile_note()
+            with _scan_source(url) as scanner:
+                mapper, stats = run_live(scanner, motor, config, duration=args.duration,
+                                         odometry=odometry, progress=bar,
+                                         after_scan=rig.scan_done if rig else None)
     except Exception as exc:
-        if not _hardware_error(exc):
-            raise
-        where = f"Hokuyo {url}" if "hokuyo" in type(exc).__module__ else (
-            f"EPOS2 node {node_id} on {interface}:{channel}")
-        raise CliError(f"{where}: {exc}", "check the device's cable, power and settings; "
-                       "--emulate tries the same run without devices") from None
+        if isinstance(exc, ModuleNotFoundError) or not _hardware_error(exc):
+            raise  # a missing extra is main's to say
+        role = getattr(exc, "role", None) or _library_role(exc)
+        where = {"scan source": f"Hokuyo {url}",
+                 "sweep motor": f"EPOS2 node {node_id} on {interface}:{channel}"}.get(
+                     role or "", "hardware")
+        raise CliError(f"{where}: {_one_line(exc)}", "check the device's cable, power and "
+                       "settings; --emulate tries the same run without devices") from None
     finally:
         bar.close()
         if network is not None:
@@ -666,6 +706,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:
         print(f"baywindow {args.verb}: {exc}", file=sys.stderr)
         return 2
+    except HardwareError as exc:  # every driver's errors: one line, as the everyday failures
+        print(f"baywindow: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return 2
     except (ConfigError, OSError, ValueError) as exc:
         print(f"baywindow: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
               file=sys.stderr)
@@ -673,8 +716,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if os.environ.get("BAYWINDOW_TRACEBACK"):
             raise
-        if _hardware_error(exc):
-            print(f"baywindow: {type(exc).__name__}: {exc}", file=sys.stderr)
+        if _hardware_error(exc):  # a device library's exception a driver let through
+            print(f"baywindow: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
             return 2
         print(f"baywindow: unexpected {type(exc).__name__}: {exc} (BAYWINDOW_TRACEBACK=1 "
               "shows where; please report it)", file=sys.stderr)

@@ -22,7 +22,7 @@ import importlib
 import inspect
 from collections.abc import Iterator
 from types import ModuleType
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 from ..scan import LaserScan
 
@@ -35,7 +35,16 @@ HINT = 'pip install "baywindow[hw]"'
 
 class HardwareError(Exception):
     """A device failed: it vanished, did not answer, answered something wrong, is in fault,
-    or the library to talk to it is missing. The base class of every driver's errors."""
+    or the library to talk to it is missing. The base class of every driver's errors.
+
+    Attributes
+    ----------
+    role : str
+        Which device failed, as the live loop sees it: ``"scan source"``, ``"sweep motor"``,
+        or ``""`` when not known. A driver's error class sets it.
+    """
+
+    role: ClassVar[str] = ""
 
 
 class MissingDependencyError(HardwareError, ModuleNotFoundError):
@@ -45,6 +54,8 @@ class MissingDependencyError(HardwareError, ModuleNotFoundError):
 
 class MotorFault(HardwareError):
     """The sweep motor reports a fault (:attr:`SweepMotor.fault`); it no longer sweeps."""
+
+    role = "sweep motor"
 
 
 def require_module(module: str, needed_by: str) -> ModuleType:

@@ -50,6 +50,8 @@ SW_SETPOINT_ACK = 0x1000
 class Epos2Error(HardwareError):
     """Talking to the drive failed: an SDO abort, a timeout, an unexpected state."""
 
+    role = "sweep motor"
+
 
 class Epos2Fault(Epos2Error, MotorFault):
     """The drive is in fault; nothing is commanded until :meth:`Epos2.fault_reset`."""
@@ -208,7 +210,8 @@ class Epos2:
         self.bus = getattr(network, "baywindow_bus", None)
         self.bitrate = bitrate if bitrate is not None else getattr(network, "baywindow_bitrate",
                                                                    None)
-        self.node = network.add_node(node_id, epos2_od())
+        od = epos2_od()  # needs canopen: says how to install it before the network is used
+        self.node = network.add_node(node_id, od)
         self._faulted = False
         self.sent_targets: list[int] = []  # every target written to 0x607A, in counts
 

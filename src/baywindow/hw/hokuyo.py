@@ -61,6 +61,8 @@ _WRAP = 1 << 24
 class HokuyoError(HardwareError):
     """Something went wrong talking to the sensor."""
 
+    role = "scan source"
+
 
 class HokuyoTimeout(HokuyoError):
     """The sensor did not answer in time."""

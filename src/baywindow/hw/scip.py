@@ -17,6 +17,8 @@ __all__ = ["ScipError", "checksum", "decode", "decode_block", "encode", "encode_
 class ScipError(HardwareError, ValueError):
     """A SCIP line or reply is malformed (bad checksum, bad characters, short data)."""
 
+    role = "scan source"
+
 
 def checksum(data: bytes) -> bytes:
     """The checksum character of a line: ``(sum of its bytes & 0x3F) + 0x30``."""
