@@ -1,5 +1,6 @@
-"""The Hokuyo URG-04LX's published parameters, in one place (the emulator uses them; the
-simulator may).
+"""The Hokuyo URG-04LX's published parameters, in one place: the URG emulator serves them and
+the simulator's sensor model (:class:`baywindow.sim.URG04LX`) takes its defaults from them. The
+Hokuyo driver reads the geometry from the device's ``PP`` reply instead.
 
 ``PP`` and ``VV`` are what the sensor reports to the commands of those names (SCIP 2.0, as
 strings); the constants below are the same values as numbers. Ranges below ``DMIN`` are error
