@@ -281,11 +281,23 @@ def test_a_live_run_names_the_device_whose_error_it_was(monkeypatch, capsys, tmp
             raise Failing("it broke\nand more")
             yield
 
+    import baywindow.live
+
+    rigs = []
+
+    class Rig(baywindow.live.EmulatedRig):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            rigs.append(self)
+
+    monkeypatch.setattr(baywindow.live, "EmulatedRig", Rig)
     monkeypatch.setattr(cli, "_scan_source", lambda url: BrokenScanner())
     assert cli.main(["run", "--emulate", "--no-progress", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith(f"baywindow: {where}")
     assert "it broke (check the device's cable" in err and "and more" not in err
+    # the drive was enabled for the run, and disabled again after the failure
+    assert rigs[0].drive.received_targets and rigs[0].drive.state == "switch_on_disabled"
 
 
 # ---------------------------------------------------------------- optional dependencies, lazily
