@@ -10,6 +10,7 @@ import yaml
 from baywindow import Config, GlobalElevationMap, Pose2D, SlidingBayWindowMap
 from baywindow.cli import main
 from baywindow.synthetic import default_room, sequential_cloud
+from maphelpers import layer_at, occ_at
 
 
 def test_demo_writes_pictures_maps_and_metrics(capsys, tmp_path):
@@ -29,9 +30,13 @@ def test_demo_writes_pictures_maps_and_metrics(capsys, tmp_path):
     meta = yaml.safe_load((folder / "occupancy.yaml").read_text())
     assert meta["image"] == "occupancy.pgm" and meta["free_thresh"] < 50 / 255
     pgm = (folder / "occupancy.pgm").read_bytes()
-    assert pgm.startswith(b"P5\n101 101\n255\n")
-    pixels = np.frombuffer(pgm[len(b"P5\n101 101\n255\n"):], dtype=np.uint8)
-    assert set(np.unique(pixels)) <= {0, 205, 254} and len(pixels) == 101 * 101
+    _, w, h, _, _ = pgm.split(maxsplit=4)
+    header = b"P5\n%d %d\n255\n" % (int(w), int(h))
+    assert pgm.startswith(header)
+    pixels = np.frombuffer(pgm[len(header):], dtype=np.uint8)
+    assert set(np.unique(pixels)) <= {0, 205, 254} and len(pixels) == int(w) * int(h)
+    # the image covers what the run mapped: the open place's table and people, a few metres
+    assert int(w) >= 20 and int(h) >= 20
 
 
 def test_demo_rejects_an_unknown_scenario(capsys, tmp_path):
@@ -48,10 +53,9 @@ def test_sequential_cloud_maps_the_room():
     bay.insert(sequential_cloud(100_000, cfg, noise=0.0))
     g = GlobalElevationMap(cfg.global_map)
     g.integrate(bay, Pose2D())
-    occ = g.occupancy()
-    assert occ[g.cell_of(3.0, 0.6)] == 100
-    assert 0.7 < g.floor[g.cell_of(3.0, 0.6)] <= 0.8 + 1e-3
-    assert occ[g.cell_of(1.0, 0.0)] == 0
+    assert occ_at(g, 3.0, 0.6) == 100
+    assert 0.7 < layer_at(g, "floor", 3.0, 0.6) <= 0.8 + 1e-3
+    assert occ_at(g, 1.0, 0.0) == 0
     # every mapped point lies on a surface of the room (walls, floor, ceiling or a box face);
     # the layers keep positions to about 1e-5 r (1 + range) across the pane, 0.1 mm is ample,
     # and heights to one step of the int8 row residual, r/254 (0.39 mm at 10 cm)

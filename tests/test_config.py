@@ -17,7 +17,10 @@ def test_defaults_are_the_dissertations():
     assert (lm.width, lm.length, lm.error_compensation, lm.compensation) == (3, 3, True,
                                                                             "transform")
     assert (gm.map_resolution, gm.ceiling_threshold, gm.ceiling_height) == (0.2, 1.0, 2.0)
-    assert (gm.width, gm.length) == (20, 20)
+    # the dissertation's 20 m square is an optional bound now: the global map is unbounded
+    assert (gm.width, gm.length) == (None, None)
+    bounded = Config.from_dict({"global_map": {"width": 20, "length": 20}}).global_map
+    assert (bounded.width, bounded.length) == (20.0, 20.0)
     assert (mo.mode, mo.ang_max, mo.ang_min) == ("V_WINDOW", 90, -90)
     assert c.converter.scan_frame == "base_link"
 
@@ -70,7 +73,7 @@ BAD = [
     ("global_map", "ceiling_threshold", 2.0, "below ceiling_height"),
     ("global_map", "ceiling_threshold", 3.0, "below ceiling_height"),
     ("global_map", "map_resolution", 0.0, "greater than zero"),
-    ("global_map", "map_resolution", 30.0, "larger than width"),
+    ("global_map", "width", "20", "expected a number or null"),
     ("global_map", "width", -1.0, "greater than zero"),
     ("global_map", "obstacle_threshold", 1.5, "below ceiling_threshold"),
     ("motor", "mode", "V-WINDOW", "V_WINDOW, H_WINDOW, OMNI, SET"),
@@ -90,6 +93,11 @@ def test_bad_values_name_key_and_value(section, key, value, why):
     assert f"{section}.{key}" in msg
     assert repr(value) in msg or str(value) in msg
     assert why in msg
+
+
+def test_a_global_bound_finer_than_its_cells_is_refused():
+    with pytest.raises(ConfigError, match=r"global_map\.map_resolution = 30\.0: larger than width"):
+        Config.from_dict({"global_map": {"map_resolution": 30.0, "width": 20, "length": 20}})
 
 
 def test_unknown_key_and_section():

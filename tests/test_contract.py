@@ -10,6 +10,7 @@ import pytest
 from baywindow import (
     Config,
     GlobalElevationMap,
+    GlobalMapConfig,
     LocalMapConfig,
     Mapper,
     MapState,
@@ -47,16 +48,20 @@ def _step(m, rng, t, bay):
         bay.clear()
 
 
-def _built(kind, seed, steps):
+def _built(kind, seed, steps, bounded=False):
     """A map of ``kind`` after ``steps`` random insert/move steps; and the function that
-    continues the same random sequence on any map of that kind."""
+    continues the same random sequence on any map of that kind. ``bounded``: a global map
+    with the 20 m square bound that version-2 files had."""
     if kind == "bay_window":
         cfg = LocalMapConfig(compensation=("shift", "transform")[seed % 2])
         m = SlidingBayWindowMap(cfg, floor_max_z=0.1 if seed % 3 else None)
     elif kind == "omni":
         m = OmniMap(CFG.local_map, CFG.global_map)
     else:
-        m = GlobalElevationMap(CFG.global_map)
+        gcfg = CFG.global_map
+        if bounded:
+            gcfg = GlobalMapConfig.from_dict({**gcfg.to_dict(), "width": 20.0, "length": 20.0})
+        m = GlobalElevationMap(gcfg)
     bay = SlidingBayWindowMap(CFG.local_map, floor_max_z=0.1)
     rng = np.random.default_rng(seed)
     for t in range(steps):
@@ -345,7 +350,9 @@ def _bad_states():
         ("omni", arr("ceiling_layer", lambda a: a.astype(np.float64)), r"ceiling_layer.*float64"),
         ("omni", lambda s: MapState(s.kind, {"local_map": s.config["local_map"]}, s.scalars,
                                     s.arrays), r"config\['global_map'\] is missing"),
-        ("global", arr("stamp", lambda a: a.T[:-1]), r"arrays\['stamp'\]"),
+        ("global", arr("stamp_tiles", lambda a: a[..., :-1]), r"arrays\['stamp_tiles'\]"),
+        ("global", arr("tile_keys", lambda a: np.zeros_like(a)), r"tile_keys.*twice"),
+        ("global", scal("tile", 64), r"tile"),
         ("global", scal("x0", 3.0), r"x0"),
         ("global", cfg("global_map", "clearing", "never"), r"global_map.*clearing"),
     ]
@@ -431,7 +438,7 @@ def _write_v2(m, path):
 
 @pytest.mark.parametrize("kind", BUILT_IN)
 def test_a_version_2_file_still_loads(tmp_path, kind):
-    m, _ = _built(kind, 2, steps=3)
+    m, _ = _built(kind, 2, steps=3, bounded=True)
     back = load_map(_write_v2(m, tmp_path / "v2.npz"))
     assert type(back) is type(m) and maps_equal(m, back)
     assert np.array_equal(back.to_points(), m.to_points())

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from baywindow import Config, GlobalElevationMap, Pose2D, SlidingBayWindowMap
+from maphelpers import occ_at
 
 CFG = Config.from_dict({"global_map": {"clearing": "window", "map_resolution": 0.1,
                                        "width": 10.0, "length": 10.0}})
@@ -50,11 +51,10 @@ def test_a_wall_is_reached_less_one_cell_and_the_cell_before_it_stays_unknown():
     centre = np.argmin(np.where(ranges > 0.01, np.abs(az), np.inf))  # not the robot's vertex
     assert ranges[centre] * math.cos(az[centre]) == pytest.approx(2.96, abs=2e-3)
     g.integrate(bay, Pose2D())
-    occ = g.occupancy()
     for x in (0.5, 1.5, 2.5, 2.9):
-        assert occ[g.cell_of(x, 0.0)] == 0, x
-    assert occ[g.cell_of(3.0, 0.0)] == -1
-    assert occ[g.cell_of(3.1, 0.0)] == 100
+        assert occ_at(g, x, 0.0) == 0, x
+    assert occ_at(g, 3.0, 0.0) == -1
+    assert occ_at(g, 3.1, 0.0) == 100
 
 
 def test_between_a_near_column_and_a_far_one_the_polygon_crosses_at_the_nearer_reach():
@@ -97,5 +97,5 @@ def test_the_polygon_returns_to_the_robot_across_an_empty_column():
     assert az[k - 1] < lo + 1e-9 and az[k + 1] > hi - 1e-9
     g.integrate(bay, Pose2D())
     # a cell 2.5 m out on the empty column's ray: not cleared
-    assert g.occupancy()[g.cell_of(2.5, 0.0)] == -1
-    assert g.occupancy()[g.cell_of(2.5, 0.2)] == 0
+    assert occ_at(g, 2.5, 0.0) == -1
+    assert occ_at(g, 2.5, 0.2) == 0

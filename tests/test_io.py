@@ -20,6 +20,7 @@ from baywindow import (
 from baywindow.io import (
     MapFileError,
     MapServerError,
+    export_map_server,
     load_map,
     map_points,
     maps_equal,
@@ -106,21 +107,26 @@ def test_saving_never_leaves_a_half_written_file(tmp_path, monkeypatch):
 def test_map_server_pair_round_trip(tmp_path):
     g = filled_maps()[2]
     occ = g.occupancy()
+    box = g.extent
     pgm, yml = write_map_server(occ, g.resolution, (g.x0 - 0.1, g.y0 - 0.1), tmp_path / "map")
     meta = yaml.safe_load(yml.read_text())  # a plain YAML parser reads the thresholds
     assert meta["occupied_thresh"] == 0.65 and meta["free_thresh"] == 0.1
     assert meta["free_thresh"] < (255 - 205) / 255 < meta["occupied_thresh"]  # 205 unknown
     assert meta["negate"] == 0 and meta["mode"] == "trinary" and meta["image"] == "map.pgm"
-    assert meta["origin"] == pytest.approx([-10.1, -10.1, 0.0])
+    assert meta["origin"] == pytest.approx([box.x0 - 0.1, box.y0 - 0.1, 0.0])
     # the image: row 0 is the top, free 254, occupied 0, unknown 205
     raw = pgm.read_bytes()
-    header = b"P5\n101 101\n255\n"
-    img = np.frombuffer(raw[len(header):], np.uint8).reshape(101, 101)
+    header = f"P5\n{box.cols} {box.rows}\n255\n".encode()
+    img = np.frombuffer(raw[len(header):], np.uint8).reshape(box.rows, box.cols)
     assert raw.startswith(header)
     expect = np.where(occ == 0, 254, np.where(occ == 100, 0, 205))[::-1]
     assert np.array_equal(img, expect)
     back = read_map_server(yml, CFG.global_map)
-    assert np.array_equal(back.occupancy(), occ)
+    assert np.array_equal(back.occupancy(box), occ)  # (a ceiling-only cell is unknown there)
+    # the map's own export (band by band) writes the same pair
+    pgm2, yml2 = export_map_server(g, tmp_path / "own")
+    assert pgm2.read_bytes() == raw
+    assert yaml.safe_load(yml2.read_text())["origin"] == pytest.approx(meta["origin"])
 
 
 def test_bad_map_server_files(tmp_path):
@@ -131,7 +137,7 @@ def test_bad_map_server_files(tmp_path):
     with pytest.raises(MapServerError, match="not a binary PGM"):
         read_map_server(tmp_path / "m.yaml")
     (tmp_path / "m.pgm").write_bytes(b"P5\n3 3\n255\n" + bytes(9))
-    with pytest.raises(MapServerError, match="does not centre"):
+    with pytest.raises(MapServerError, match=r"not on the corner of a 0\.2 m cell"):
         read_map_server(tmp_path / "m.yaml")
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from baywindow import Config, Mapper, Pose2D
+from baywindow.grids.tiles import CellBox
 from baywindow.io import load_map
 from baywindow.live import StreamOdometry, UdpOdometry, open_odometry
 from baywindow.sim import URG04LX, Path, Simulation, closed_room
@@ -71,13 +72,15 @@ def test_run_emulate_with_udp_odometry_maps_a_5_m_drive_like_the_simulator(tmp_p
     assert f"odometry: {sent} samples" in out  # every line arrived and was used
     assert f"{int(DURATION * 10) + 1} scans" in out
 
-    live = load_map(tmp_path / "global_map.npz").occupancy()
+    live_map = load_map(tmp_path / "global_map.npz")
+    box = CellBox.around(-4.0, -5.0, 6.0, 5.0, live_map.resolution)  # the room, and around
+    live = live_map.occupancy(box)
     sim = Simulation(closed_room(), MOVING, DRIVE, sensor=URG04LX(noise=0.01))
     m = Mapper(MOVING)
     for f in sim.frames(DURATION + 0.1):
         m.process(f.scan, (f.motor_angles[0], f.motor_angles[-1]), f.odom_first, f.odom_last)
     m.integrate()
-    own = m.global_map.occupancy()
+    own = m.global_map.occupancy(box)
     both = (own >= 0) & (live >= 0)
     assert both.sum() > 300
     assert (own[both] == live[both]).mean() >= 0.9
@@ -85,16 +88,15 @@ def test_run_emulate_with_udp_odometry_maps_a_5_m_drive_like_the_simulator(tmp_p
     assert (a & b).sum() / (a | b).sum() >= 0.7
     # the east wall (x 5.0–5.1) is 7 m from the start, out of the URG's 5.6 m: only a robot
     # that really drove sees it
-    g = m.global_map
-    east = [g.cell_of(5.05, y) for y in np.arange(-2.5, 0.6, 0.2)]
-    assert sum(live[c] == 100 for c in east) >= 6
+    east = np.array([(5.05, y) for y in np.arange(-2.5, 0.6, 0.2)])
+    assert (live_map.occupancy_at(east) == 100).sum() >= 6
     standing = Simulation(closed_room(), CFG, Path(start=DRIVE.start),
                           sensor=URG04LX(noise=0.01))
     ms = Mapper(CFG)
     for f in standing.frames(3.0):
         ms.process(f.scan, (f.motor_angles[0], f.motor_angles[-1]), f.odom_first, f.odom_last)
     ms.integrate()
-    assert sum(ms.global_map.occupancy()[c] == 100 for c in east) == 0
+    assert (ms.global_map.occupancy_at(east) == 100).sum() == 0
 
 
 def test_stream_odometry_interpolates_at_the_beams_and_holds_the_ends():

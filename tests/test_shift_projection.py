@@ -95,7 +95,9 @@ def test_an_obstacle_is_integrated_at_its_own_map_cell_all_the_way():
         bay.move(Pose2D(0.05, 0.0, 0.0))
         g = GlobalElevationMap(gcfg)
         g.integrate(bay, Pose2D(0.05 * k, 0.0, 0.0), stamp=1.0)
-        obstacle = np.argwhere(g.floor_mm > 1000 * gcfg.obstacle_threshold)
+        ext = g.extent  # the map's known cells; their global index is ext's origin + (r, c)
+        obstacle = (np.argwhere(g.layer("floor_mm", ext) > 1000 * gcfg.obstacle_threshold)
+                    + np.array([ext.row0, ext.col0]))
         if bay.read_count:
             held += 1
             assert obstacle.tolist() == [list(g.cell_of(3.0, 1.0))], k

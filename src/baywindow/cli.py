@@ -256,12 +256,10 @@ def _demo(args: argparse.Namespace) -> int:
 def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     """The outputs of a run: pictures (with matplotlib), the occupancy map as a map-server
     pair, the maps as map files, the local map and the global floor as point clouds."""
-    from .io import map_points, save_map, write_map_server, write_pcd, write_ply
+    from .io import export_map_server, map_points, save_map, write_pcd, write_ply
 
     g = mapper.global_map
-    out = list(write_map_server(g.occupancy(), g.resolution,
-                                (g.x0 - g.resolution / 2, g.y0 - g.resolution / 2),
-                                folder / "occupancy"))
+    out = list(export_map_server(g, folder / "occupancy"))
     out.append(save_map(g, folder / "global_map.npz"))
     out.append(save_map(mapper.local, folder / "local_map.npz"))
     pts, vals = map_points(mapper.local)
@@ -346,7 +344,8 @@ def _replay(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from .io import MapFileError, load_map, map_points, write_map_server, write_pcd, write_ply
+    from .grids.tiles import CellBox
+    from .io import MapFileError, export_map_server, load_map, map_points, write_pcd, write_ply
 
     targets = [Path(p) for p in (args.pcd, args.ply) if p]
     if args.map_server:
@@ -362,6 +361,15 @@ def _export(args: argparse.Namespace) -> int:
     if args.map_server and m.kind != "global":
         raise CliError(f"{args.mapfile}: a {type(m).__name__} has no occupancy grid; "
                        "--map-server needs a global map (global_map.npz)")
+    box = None
+    if args.box is not None:
+        if not args.map_server:
+            raise CliError("--box is the map-server export's box", "give --map-server too")
+        x0, y0, x1, y1 = args.box
+        try:
+            box = CellBox.around(x0, y0, x1, y1, m.resolution)
+        except ValueError as exc:
+            raise CliError(f"--box {x0} {y0} {x1} {y1}: {exc}") from None
     for t in targets:
         if not t.parent.is_dir():
             raise CliError(f"{t}: folder {t.parent} does not exist", "create it first")
@@ -374,9 +382,7 @@ def _export(args: argparse.Namespace) -> int:
     if args.ply:
         done.append(write_ply(args.ply, pts, vals))
     if args.map_server:
-        done.extend(write_map_server(m.occupancy(), m.resolution,
-                                     (m.x0 - m.resolution / 2, m.y0 - m.resolution / 2),
-                                     args.map_server))
+        done.extend(export_map_server(m, args.map_server, box))
     print(f"{args.mapfile}: {type(m).__name__}, {len(pts)} points"
           + "".join(f"\n  wrote {p}" for p in done))
     return 0
@@ -647,7 +653,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--pcd", help="write a binary PCD file")
     p.add_argument("--ply", help="write a binary PLY file")
     p.add_argument("--map-server", metavar="STEM",
-                   help="write STEM.pgm + STEM.yaml (global maps only)")
+                   help="write STEM.pgm + STEM.yaml (global maps only): the known extent, or "
+                        "--box")
+    p.add_argument("--box", nargs=4, type=float, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
+                   help="the map-server export's box in map metres (default: every known "
+                        "cell)")
     p.set_defaults(func=_export)
     p = verb("bench", "measure speed and memory (a few seconds; --full for longer)",
              "Measure speed and memory of the main operations in one table: a few seconds "

@@ -339,12 +339,12 @@ class GlobalMapConfig(_Section):
         _check_types(self)
         _positive(self, "map_resolution", "ceiling_threshold", "ceiling_height",
                   "obstacle_threshold", "drop_threshold")
-        if (self.width is None) != (self.length is None):
-            key = "length" if self.length is None else "width"
-            _fail(self.SECTION, key, None, "give both width and length (a bound), or neither")
         for key in ("width", "length"):
             if getattr(self, key) is not None:
                 _positive(self, key)
+        if (self.width is None) != (self.length is None):
+            key = "length" if self.length is None else "width"
+            _fail(self.SECTION, key, None, "give both width and length (a bound), or neither")
         if not 0.0 <= self.obstacle_memory <= 3000.0:
             _fail(self.SECTION, "obstacle_memory", self.obstacle_memory,
                   "must lie in [0, 3000] seconds (the uint16 stamps wrap after 6553.6 s)")
