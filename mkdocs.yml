@@ -3,6 +3,8 @@ site_description: Sliding bay window 3D mapping for rotating 2D LIDARs
 repo_name: baywindow
 docs_dir: docs
 strict: true
+exclude_docs: |
+  figures.py
 
 theme:
   name: material
