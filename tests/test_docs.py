@@ -198,3 +198,34 @@ def test_api_page_covers_every_public_module_of_io_hw_and_sim():
     for name in baywindow.__all__:
         if name != "__version__":
             assert f"::: baywindow.{name}\n" in api, name
+
+
+rst = _load("griffe_rst")
+
+
+def test_rst_simple_table_and_warning_become_markdown():
+    text = ("Layers:\n\n"
+            "===== ===== =========\n"
+            "layer dtype meaning\n"
+            "===== ===== =========\n"
+            "``a`` int8  first, and\n"
+            "            more of it\n"
+            "b     uint8 x | y\n"
+            "===== ===== =========\n\n"
+            ".. warning::\n"
+            "   Set the :attr:`~baywindow.Config.sensor` mount::\n\n"
+            "       mount_z: 0.4\n")
+    assert rst.rst_to_markdown(text) == (
+        "Layers:\n\n"
+        "| layer | dtype | meaning |\n"
+        "|---|---|---|\n"
+        "| `a` | int8 | first, and more of it |\n"
+        "| b | uint8 | x \\| y |\n\n"
+        "!!! warning\n"
+        "    Set the `sensor` mount:\n\n"
+        "        mount_z: 0.4\n")
+
+
+def test_rst_text_without_a_table_is_left_alone():
+    text = "A line of === signs\n\n===\nnot a table: one column\n===\n"
+    assert rst.rst_to_markdown(text) == text
