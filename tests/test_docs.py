@@ -229,3 +229,10 @@ def test_rst_simple_table_and_warning_become_markdown():
 def test_rst_text_without_a_table_is_left_alone():
     text = "A line of === signs\n\n===\nnot a table: one column\n===\n"
     assert rst.rst_to_markdown(text) == text
+
+
+def test_unit_is_the_unit_word_nearest_the_start():
+    assert ref.unit("Seconds between two folds; a robot drives 2 metres meanwhile", float) == "s"
+    assert ref.unit("Profile acceleration, **degrees/s²** [180]", float) == "°/s²"
+    assert ref.unit("Height, metres; of a sensor 40 seconds old", float) == "m"
+    assert ref.unit("mentions metres but is a flag", bool) == "—"

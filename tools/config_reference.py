@@ -24,11 +24,14 @@ from griffe_rst import rst_to_markdown  # a sibling script, not a package
 
 PAGE = "config-reference.md"
 
-#: unit words in a key's description (first match wins, so longer phrases come first)
+#: unit words in a key's description and their symbols; the word nearest the description's
+#: start names the unit (at one position the longer word wins: degrees/s² over degrees)
 UNITS: tuple[tuple[str, str], ...] = (
     (r"degrees/s²", "°/s²"),
     (r"\bdegrees\b", "°"),
+    (r"\bradians\b", "rad"),
     (r"\bmetres\b", "m"),
+    (r"\bmillimetres\b", "mm"),
     (r"\bseconds\b", "s"),
     (r"\bresolutions\b", "× map_resolution"),
     (r"\bfraction\b", "× π/2"),
@@ -113,9 +116,13 @@ def unit(description: str, hint: Any) -> str:
     """
     if hint is not float:
         return "—"
+    found = []
     for pattern, symbol in UNITS:
-        if re.search(pattern, description, flags=re.IGNORECASE):
-            return symbol
+        m = re.search(pattern, description, flags=re.IGNORECASE)
+        if m:
+            found.append((m.start(), -len(m.group()), symbol))
+    if found:
+        return min(found)[2]
     raise ReferenceError(f"no unit found in the description {description!r}")
 
 
