@@ -1,8 +1,8 @@
 site_name: baywindow
 site_description: Sliding bay window 3D mapping for rotating 2D LIDARs
-repo_name: baywindow
 docs_dir: docs
 strict: true
+watch: [src, tools]
 exclude_docs: |
   figures.py
 
