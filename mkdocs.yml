@@ -30,6 +30,8 @@ markdown_extensions:
 hooks:
   # writes docs/config-reference.md from the config classes before every build (see the file)
   - tools/config_reference.py
+  # fills in docs/api.md's module lists (<!-- modules: … -->) from the source tree
+  - tools/api_modules.py
 
 plugins:
   - search

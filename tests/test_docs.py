@@ -27,6 +27,7 @@ def _load(name: str):
 
 
 ref = _load("config_reference")
+api_modules = _load("api_modules")
 
 
 def _tables(page: str) -> dict[str, dict[str, list[str]]]:
@@ -68,7 +69,9 @@ def test_config_reference_lists_every_field_of_every_section_with_its_default():
         for key, value in values.items():
             typ, default, unit, meaning = tables[section][key]
             shown = default.strip("`")
-            if isinstance(value, bool):
+            if value is None:
+                assert shown == "null" and "null" in typ, (section, key)
+            elif isinstance(value, bool):
                 assert shown == str(value).lower(), (section, key)
             elif isinstance(value, float):
                 assert float(shown) == value, (section, key)
@@ -182,22 +185,34 @@ def _public_modules(package) -> set[str]:
             if not m.name.startswith("_")}
 
 
-def test_api_page_covers_every_public_module_of_io_hw_and_sim():
+def test_api_page_covers_every_public_module_of_io_hw_and_sim_and_every_export():
     import baywindow.hw
     import baywindow.io
     import baywindow.sim
 
-    api = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
-    blocks = set(re.findall(r"^::: ([\w.]+)", api, flags=re.MULTILINE))
-    for package in (baywindow.io, baywindow.sim):
-        missing = _public_modules(package) - blocks
-        assert not missing, f"docs/api.md has no '::: name' block for {sorted(missing)}"
-    # hw is rendered whole (show_submodules), so a new adapter module appears by itself
-    assert re.search(r"^::: baywindow\.hw\n    options:\n(?:      .*\n)*?      show_submodules: "
-                     r"true", api, flags=re.MULTILINE)
+    api = api_modules.expand((ROOT / "docs" / "api.md").read_text(encoding="utf-8"))
+    blocks = re.findall(r"^::: ([\w.]+)", api, flags=re.MULTILINE)
+    assert len(blocks) == len(set(blocks))  # nothing documented twice
+    for package in (baywindow.io, baywindow.hw, baywindow.sim):
+        missing = _public_modules(package) - set(blocks)
+        assert not missing, f"docs/api.md documents no {sorted(missing)}"
     for name in baywindow.__all__:
         if name != "__version__":
-            assert f"::: baywindow.{name}\n" in api, name
+            assert f"baywindow.{name}" in blocks, name
+
+
+def test_api_module_list_puts_the_named_first_and_refuses_an_unknown_name(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    for name in ("__init__", "b", "a", "_private", "c"):
+        (pkg / f"{name}.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    out = api_modules.expand("x\n<!-- modules: pkg c -->\ny", src=tmp_path)
+    assert re.findall(r"^::: ([\w.]+)", out, flags=re.MULTILINE) == [
+        "pkg.c", "pkg.a", "pkg.b", "pkg.sub"]
+    assert out.startswith("x\n::: pkg.c\n    options:\n      heading_level: 3\n\n")
+    with pytest.raises(ValueError, match="no module nope"):
+        api_modules.expand("<!-- modules: pkg nope -->", src=tmp_path)
 
 
 rst = _load("griffe_rst")

@@ -15,6 +15,7 @@ import dataclasses
 import inspect
 import re
 import sys
+import types
 import typing
 from pathlib import Path
 from typing import Any, Literal
@@ -106,15 +107,25 @@ def to_markdown(text: str) -> str:
     return out.replace("|", "\\|")
 
 
+def _members(hint: Any) -> tuple[Any, ...]:
+    """The types of a union annotation (``float | None``), or the annotation alone."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return typing.get_args(hint)
+    return (hint,)
+
+
 def unit(description: str, hint: Any) -> str:
     """The unit of a key, from its description; ``—`` for a key that is not a number.
+
+    A ``float`` (or ``float | None``) key must name its unit; an ``int`` key may.
 
     Raises
     ------
     ReferenceError
-        If a number's description names no unit this module recognises.
+        If a float's description names no unit this module recognises.
     """
-    if hint is not float:
+    kinds = _members(hint)
+    if float not in kinds and int not in kinds:
         return "—"
     found = []
     for pattern, symbol in UNITS:
@@ -123,18 +134,25 @@ def unit(description: str, hint: Any) -> str:
             found.append((m.start(), -len(m.group()), symbol))
     if found:
         return min(found)[2]
+    if float not in kinds:
+        return "—"
     raise ReferenceError(f"no unit found in the description {description!r}")
 
 
 def type_name(hint: Any) -> str:
-    """A field's annotation as the reference shows it."""
+    """A field's annotation as the reference shows it (``None`` is YAML's ``null``)."""
     if typing.get_origin(hint) is Literal:
         return " \\| ".join(f"`{a}`" for a in typing.get_args(hint))
-    return hint.__name__
+    kinds = _members(hint)
+    if len(kinds) > 1:
+        return " or ".join("null" if k is type(None) else type_name(k) for k in kinds)
+    return getattr(hint, "__name__", str(hint))
 
 
 def yaml_value(value: Any) -> str:
     """A default as it is written in the YAML file."""
+    if value is None:
+        return "`null`"
     if isinstance(value, bool):
         return "`true`" if value else "`false`"
     return f"`{value}`"
