@@ -215,6 +215,19 @@ def test_api_module_list_puts_the_named_first_and_refuses_an_unknown_name(tmp_pa
         api_modules.expand("<!-- modules: pkg nope -->", src=tmp_path)
 
 
+def test_api_export_list_adds_only_the_exports_the_page_lacks(tmp_path):
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "__init__.py").write_text(
+        "from .a import A, B, C\n__all__ = ['A', 'B', 'C', '__version__']\n")
+    page = "::: pkg.B\n\n<!-- exports: pkg More names -->\n"
+    out = api_modules.expand(page, src=tmp_path)
+    assert out == ("::: pkg.B\n\n## More names\n\n"
+                   "::: pkg.A\n    options:\n      heading_level: 3\n\n"
+                   "::: pkg.C\n    options:\n      heading_level: 3\n")
+    complete = "::: pkg.A\n::: pkg.B\n::: pkg.C\n<!-- exports: pkg More names -->\n"
+    assert api_modules.expand(complete, src=tmp_path) == "::: pkg.A\n::: pkg.B\n::: pkg.C\n\n"
+
+
 rst = _load("griffe_rst")
 
 
