@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 from baywindow import Config, Mapper
+from baywindow.grids.tiles import CellBox
 from baywindow.io import load_map
 from baywindow.sim import URG04LX, Simulation, closed_room
 
@@ -15,14 +16,16 @@ def test_run_emulate_maps_the_scene_like_the_simulator(tmp_path):
                          capture_output=True, text=True, check=False, timeout=300)
     assert res.returncode == 0, res.stderr
     assert "301 scans" in res.stdout
-    live = load_map(tmp_path / "global_map.npz").occupancy()
+    live_map = load_map(tmp_path / "global_map.npz")
+    box = CellBox.around(-4.0, -5.0, 6.0, 5.0, live_map.resolution)  # the room, and around
+    live = live_map.occupancy(box)
     cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
     sim = Simulation(closed_room(), cfg, sensor=URG04LX(noise=0.01))
     m = Mapper(cfg)
     for f in sim.frames(30.0):
         m.process(f.scan, (f.motor_angles[0], f.motor_angles[-1]), f.odom_first, f.odom_last)
     m.integrate()
-    own = m.global_map.occupancy()
+    own = m.global_map.occupancy(box)
     both = (own >= 0) & (live >= 0)
     assert both.sum() > 150  # the field of view only clears between samples the window holds
     assert (own[both] == live[both]).mean() >= 0.9

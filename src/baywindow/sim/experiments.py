@@ -35,6 +35,7 @@ import numpy as np
 from ..config import Config
 from ..geometry import Pose2D
 from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+from ..grids.tiles import CellBox
 from ..mapper import Mapper
 from ..motion.sweep import ProfileMotion, sweep_limits
 from .office import office
@@ -287,6 +288,11 @@ def _coverage(mapper: Mapper, ideal) -> float:
     return float((want & have).sum() / n) if n else float("nan")
 
 
+def _scene_box(resolution: float) -> CellBox:
+    """A box holding every chapter-5 scene (they lie within 10 m of the origin)."""
+    return CellBox.around(-12.0, -12.0, 12.0, 12.0, resolution)
+
+
 def _truth_occupancy(g: GlobalElevationMap, scene: Scene, centre_only: bool = False
                      ) -> np.ndarray:
     xs = g.x0 + np.arange(g.cols) * g.resolution
@@ -369,7 +375,7 @@ def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = 
     for k, frame in enumerate(sim.frames(setting.duration)):
         if setting.turn_at is not None and before is None and frame.scan.stamp >= setting.turn_at:
             mapper.integrate()
-            before = mapper.global_map.occupancy()
+            before = mapper.global_map.occupancy(_scene_box(mapper.global_map.resolution))
         mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
         if progress is not None:
             progress(k + 1, total)
@@ -378,7 +384,7 @@ def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = 
     true_pose = frame.true_last if frame is not None else setting.path.start
     metrics, ideal, truth = score(mapper, setting.scene, true_pose)
     if before is not None:
-        after = mapper.global_map.occupancy()
+        after = mapper.global_map.occupancy(_scene_box(mapper.global_map.resolution))
         both = (before >= 0) & (after >= 0)
         metrics["rotation_iou"] = round(_iou(before == 100, after == 100, both), 4)
     return Result(setting, metrics, mapper, true_pose, truth, ideal, seconds,
