@@ -57,14 +57,18 @@ def test_fresh_venv_install_runs_the_use_example_from_another_directory(tmp_path
         "\nimport baywindow\n"
         "print('FROM', baywindow.__file__)\n"
         "print('CELL', bay.cell_of([3.0, 0.0, 1.0]))\n"
-        "print('OCC', occ.shape, occ.dtype)\n")
+        "print('OCC', occ.shape, occ.dtype)\n"
+        "print('EXT', (gmap.extent.rows, gmap.extent.cols))\n"
+        "print('AT', gmap.occupancy_at([[3.0, 0.2]]).tolist())\n")
     run = subprocess.run([str(py), "-c", code], capture_output=True, text=True, check=False,
                          timeout=300, cwd=elsewhere)
     assert run.returncode == 0, run.stderr
     out = dict(line.split(" ", 1) for line in run.stdout.splitlines())
     assert Path(out["FROM"]).is_relative_to(env_dir)  # the installed copy, not the clone
     assert out["CELL"] == "('front', 15, 15)"
-    assert out["OCC"] == "(101, 101) int8"
+    ext = out["EXT"]  # the known extent: the map is unbounded
+    assert out["OCC"] == f"{ext} int8"
+    assert out["AT"] == "[100]"
     cli = subprocess.run([str(env_dir / "bin" / "baywindow"), "config", "--write", "mine.yaml"],
                          capture_output=True, text=True, check=False, cwd=elsewhere,
                          timeout=120)

@@ -264,18 +264,24 @@ def run(quick: bool = True) -> list[Row]:
     local = SlidingBayWindowMap(LocalMapConfig(map_resolution=0.1))
     local.insert(big)
     for gres in (0.2, 0.05):
-        g = GlobalElevationMap(GlobalMapConfig(map_resolution=gres))
+        # the dissertation's 20 m square, as a bound (table 5), in tiles
+        g = GlobalElevationMap(GlobalMapConfig(map_resolution=gres, width=20.0, length=20.0))
         t = median_time(lambda g=g: g.integrate(local, Pose2D(0.3, 0.2, 0.1)), rep, 20)
-        nb = g.nbytes
-        mem = f"{nb / 1e3:.0f} KB = {nb / (TABLE5[gres] * 1e3):.1%} of table 5"
+        b = g.bound  # the whole square, once seen, in tiles of 32 × 32 cells, 6 bytes a cell
+        span = [((b.row0 + b.rows - 1) >> 5) - (b.row0 >> 5) + 1,
+                ((b.col0 + b.cols - 1) >> 5) - (b.col0 >> 5) + 1]
+        nb = span[0] * span[1] * 32 * 32 * 6
+        mem = (f"{g.nbytes / 1e3:.0f} KB touched; the square seen whole {nb / 1e3:.0f} KB = "
+               f"{nb / (TABLE5[gres] * 1e3):.1%} of table 5")
         speed = None
         if ref is not None:
             polys = g.field_of_view(local, Pose2D(0.3, 0.2, 0.1))
             t_ref = median_time(lambda g=g, polys=polys, gres=gres: [ref.fill_polygon(
                 g.shape, p, g.x0, g.y0, gres) for p in polys], 1)
             from .grids import _kernels as K
+            floor, stamp = g.layer("floor_mm"), g.layer("stamp")  # a dense copy
             t_fill = median_time(lambda g=g, polys=polys, gres=gres: [K.fill_polygon(
-                g.floor_mm, g.stamp, p, p.shape[0], g.x0, g.y0, gres, np.int16(0),
+                floor, stamp, p, p.shape[0], g.x0, g.y0, gres, np.int16(0),
                 np.uint16(0)) for p in polys], rep, 20)
             speed = t_ref / t_fill
         rows.append(Row("integrate a 10 cm window into the 20 m global map", gres, t,

@@ -131,6 +131,8 @@ class GlobalElevationMap:
         self._keys = np.zeros((capacity, 2), dtype=np.int64)
         self._count = np.zeros(1, dtype=np.int64)
         self._index: dict[tuple[int, int], int] = {}
+        #: (tile range, tiles when built, lut) of the last lookup table built
+        self._lut_cache: tuple[tuple[int, int, int, int], int, np.ndarray] | None = None
 
     def _reserve(self, more: int) -> None:
         """Room for ``more`` tiles beyond those in use; grows by an eighth at least."""
@@ -157,11 +159,18 @@ class GlobalElevationMap:
         tj0 = j0 >> TILE_SHIFT
         ti1 = (i0 + h - 1) >> TILE_SHIFT
         tj1 = (j0 + w - 1) >> TILE_SHIFT
+        key = (ti0, tj0, ti1, tj1)
+        cached = self._lut_cache
+        if cached is not None and cached[0] == key and cached[1] == self.tiles:
+            # the same tiles, none allocated since: a kernel that allocates writes to the
+            # lut it was given, so this one is still right (see _index_new)
+            return cached[2], ti0, tj0
         lut = np.full((ti1 - ti0 + 1, tj1 - tj0 + 1), -1, dtype=np.int64)
         get = self._index.get
         for a in range(lut.shape[0]):
             for b in range(lut.shape[1]):
                 lut[a, b] = get((ti0 + a, tj0 + b), -1)
+        self._lut_cache = (key, self.tiles, lut)
         return lut, ti0, tj0
 
     def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True):
@@ -183,8 +192,7 @@ class GlobalElevationMap:
         T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
                   ti0, tj0, box[0], box[1], floor, floor if ceil is None else ceil, stamp,
                   K.UNKNOWN_MM, ceil is not None)
-        for t in range(n0, int(self._count[0])):
-            self._index[(int(self._keys[t, 0]), int(self._keys[t, 1]))] = t
+        self._index_new(n0, lut)
 
     def _box_of(self, xy: np.ndarray, extra: tuple[float, float] | None = None,
                 pad: int = 1) -> tuple[int, int, int, int] | None:
@@ -632,18 +640,29 @@ class GlobalElevationMap:
         cfg = self.config
         if self.bound is not None and pts.shape[0]:
             self._count_outside(pts)
-        box = self._box_of(pts)
+        box = self._box_of(pts, pad=0)
         if box is None:
             return 0
-        where, floor, ceil, stamp_box = self._gather(box)
         rays = cfg.clearing == "rays"
-        r = self.resolution
-        n = K.global_assign(pts, pts.shape[0], floor, ceil, stamp_box, box[1] * r, box[0] * r,
-                            self.resolution, cfg.ceiling_threshold, cfg.ceiling_height,
-                            overwrite, st, cfg.obstacle_threshold if rays else -math.inf,
-                            cfg.drop_threshold if rays else -math.inf)
-        self._scatter(where, box, floor, ceil, stamp_box)
+        lut, ti0, tj0 = self._lut(box)
+        self._reserve(lut.size)  # room for every tile of the box's range
+        n0 = self.tiles
+        n = K.tiles_assign(pts, pts.shape[0], self._floor_t, self._ceiling_t, self._stamp_t,
+                           self._keys, self._count, lut, ti0, tj0, *box, self.resolution,
+                           cfg.ceiling_threshold, cfg.ceiling_height, overwrite, st,
+                           cfg.obstacle_threshold if rays else -math.inf,
+                           cfg.drop_threshold if rays else -math.inf)
+        self._index_new(n0, lut)
         return n
+
+    def _index_new(self, n0: int, lut: np.ndarray | None = None) -> None:
+        """Index the tiles a kernel allocated since there were ``n0``; the kernel's ``lut``
+        (which it updated) stays the cached one."""
+        for t in range(n0, self.tiles):
+            self._index[(int(self._keys[t, 0]), int(self._keys[t, 1]))] = t
+        cached = self._lut_cache
+        if cached is not None and lut is not None and cached[2] is lut:
+            self._lut_cache = (cached[0], self.tiles, lut)
 
     def _count_outside(self, pts: np.ndarray) -> None:
         b = self.bound

@@ -1,4 +1,4 @@
-"""The long drive (issue 13): the building of :mod:`.building` mapped at the URG-04LX's real rate
+"""The long drive (issue 13): the building of :mod:`.large_building` mapped at the URG-04LX's real rate
 by the real :class:`~baywindow.Mapper`, with the per-scan time at the start and at the end, the
 memory against the area seen, and the navigation figures."""
 
@@ -21,7 +21,7 @@ __all__ = ["run_long_drive"]
 def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: float | None = None,
                    score: bool = True, progress: Callable[[int, int], None] | None = None
                    ) -> dict[str, Any]:
-    """Drive the building of ``seed`` (:func:`~baywindow.sim.building.long_drive`) and report.
+    """Drive the building of ``seed`` (:func:`~baywindow.sim.large_building.long_drive`) and report.
 
     Parameters
     ----------
@@ -46,8 +46,8 @@ def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: flo
         capacity, plus the tile index), ``known_cells`` and ``area_seen_m2``; ``memory_ratio``
         = held / tile bytes; the navigation figures when ``score``.
     """
-    from .building import long_drive
     from .experiments import office_robot_config, sweep_limits
+    from .large_building import long_drive
 
     cfg = office_robot_config() if config is None else config
     world = long_drive(seed)
