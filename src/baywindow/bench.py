@@ -280,8 +280,8 @@ def run(quick: bool = True) -> list[Row]:
                 g.shape, p, g.x0, g.y0, gres) for p in polys], 1)
             from .grids import _kernels as K
             floor, stamp = g.layer("floor_mm"), g.layer("stamp")  # a dense copy
-            t_fill = median_time(lambda g=g, polys=polys, gres=gres: [K.fill_polygon(
-                floor, stamp, p, p.shape[0], g.x0, g.y0, gres, np.int16(0),
+            t_fill = median_time(lambda g=g, polys=polys, gres=gres, floor=floor, stamp=stamp: [
+                K.fill_polygon(floor, stamp, p, p.shape[0], g.x0, g.y0, gres, np.int16(0),
                 np.uint16(0)) for p in polys], rep, 20)
             speed = t_ref / t_fill
         rows.append(Row("integrate a 10 cm window into the 20 m global map", gres, t,

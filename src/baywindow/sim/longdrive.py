@@ -1,6 +1,6 @@
-"""The long drive (issue 13): the building of :mod:`.large_building` mapped at the URG-04LX's real rate
-by the real :class:`~baywindow.Mapper`, with the per-scan time at the start and at the end, the
-memory against the area seen, and the navigation figures."""
+"""The long drive (issue 13): the building of :mod:`.large_building` mapped at the URG-04LX's
+real rate by the real :class:`~baywindow.Mapper`, with the per-scan time at the start and at
+the end, the memory against the area seen, and the navigation figures."""
 
 from __future__ import annotations
 
