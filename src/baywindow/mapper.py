@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import cast
 
 import numpy as np
 from numba import njit
@@ -210,11 +211,12 @@ class Mapper:
                                        mid, stamp=scan.stamp,
                                        angle_increment=abs(scan.angle_increment))
         if self.omni:
-            written = self.local.insert(points, robot_in_map)
+            written = cast(OmniMap, self.local).insert(points, robot_in_map)
         else:
+            bay = cast(SlidingBayWindowMap, self.local)
             if self.pose is not None:
-                self.local.move(Pose2D.between(self.pose, odom_last))
-            written = self.local.insert(points, stamp=scan.stamp)
+                bay.move(Pose2D.between(self.pose, odom_last))
+            written = bay.insert(points, stamp=scan.stamp)
         self.pose = odom_last
         self.last_points = points
         self._last_stamp = scan.stamp
@@ -227,8 +229,9 @@ class Mapper:
 
     def integrate(self, stamp: float | None = None) -> int:
         """Fold the local map into the global map now (at the current pose)."""
-        if self.pose is None:
+        pose = self.map_pose
+        if pose is None:
             return 0
         st = self._last_stamp if stamp is None else stamp
         self._last_integration = st
-        return self.global_map.integrate(self.local, self.map_pose, stamp=st or 0.0)
+        return self.global_map.integrate(self.local, pose, stamp=st or 0.0)

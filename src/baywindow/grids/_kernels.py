@@ -508,8 +508,8 @@ def _cell_slot(st, i, j, alloc):
     b = tb - st.tile0[1]
     t = st.lut[a, b]
     if t < 0 and alloc:
-        t = st.count[0]
-        st.count[0] += 1
+        t = st.n_tiles[0]
+        st.n_tiles[0] += 1
         st.lut[a, b] = t
         st.keys[t, 0] = ta
         st.keys[t, 1] = tb

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import sys
 import warnings
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 
@@ -173,7 +173,8 @@ class GlobalElevationMap:
         self._lut_cache = (key, self.tiles, lut)
         return lut, ti0, tj0
 
-    def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True):
+    def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True
+                ) -> tuple[tuple[np.ndarray, int, int], np.ndarray, np.ndarray | None, np.ndarray]:
         """Dense copies of the layers over ``box`` (row0, col0, rows, cols); the ceiling's is
         None unless ``ceiling``."""
         lut, ti0, tj0 = self._lut(box)
@@ -185,7 +186,8 @@ class GlobalElevationMap:
                         box[1], floor, ceil, stamp, K.UNKNOWN_MM, ceiling)
         return (lut, ti0, tj0), floor, (ceil if ceiling else None), stamp
 
-    def _scatter(self, where, box: tuple[int, int, int, int], floor, ceil, stamp) -> None:
+    def _scatter(self, where: tuple[np.ndarray, int, int], box: tuple[int, int, int, int],
+                 floor: np.ndarray, ceil: np.ndarray | None, stamp: np.ndarray) -> None:
         lut, ti0, tj0 = where
         self._reserve(lut.size)
         n0 = int(self._count[0])
@@ -310,11 +312,7 @@ class GlobalElevationMap:
             raise ValueError(f"layer {name!r}: expected one of {', '.join(_LAYER_NAMES)}, "
                              "occupancy")
         box = self._box(box)
-        if box.empty:
-            floor = ceil = np.zeros(box.shape, dtype=np.int16)
-            stamp = np.zeros(box.shape, dtype=np.uint16)
-        else:
-            _, floor, ceil, stamp = self._gather(_t(box))
+        floor, ceil, stamp = self._dense(box)
         if self.bound is not None:
             inside = box.intersect(self.bound)
             mask = np.ones(box.shape, dtype=bool)
@@ -352,8 +350,18 @@ class GlobalElevationMap:
         if box.empty:
             return
         where, floor, ceil, stamp = self._gather(_t(box))
+        assert ceil is not None
         {"floor_mm": floor, "ceiling_mm": ceil, "stamp": stamp}[name][...] = v
         self._scatter(where, _t(box), floor, ceil, stamp)
+
+    def _dense(self, box: CellBox) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Dense copies of the floor, ceiling and stamp layers over ``box``."""
+        if box.empty:
+            return (np.zeros(box.shape, dtype=np.int16), np.zeros(box.shape, dtype=np.int16),
+                    np.zeros(box.shape, dtype=np.uint16))
+        _, floor, ceil, stamp = self._gather(_t(box))
+        assert ceil is not None
+        return floor, ceil, stamp
 
     @staticmethod
     def _decode(mm: np.ndarray) -> np.ndarray:
@@ -610,8 +618,8 @@ class GlobalElevationMap:
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
-            pts = local_map.to_points(include_derived=True)
-            pts = pose.transform_points(pts)
+            pts = pose.transform_points(cast(np.ndarray,
+                                             local_map.to_points(include_derived=True)))
             pts[:, 2] += cfg.base_height
             overwrite = False
         elif isinstance(local_map, OmniMap):
@@ -666,6 +674,7 @@ class GlobalElevationMap:
 
     def _count_outside(self, pts: np.ndarray) -> None:
         b = self.bound
+        assert b is not None
         inv = 1.0 / self.resolution
         with np.errstate(invalid="ignore"):
             i = np.floor(pts[:, 1] * inv + 0.5)
@@ -706,7 +715,8 @@ class GlobalElevationMap:
             polys.append(poly)
         return polys
 
-    def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D, st) -> int:
+    def _clear_field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D,
+                             st: np.uint16) -> int:
         polys = self.field_of_view(local_map, pose)
         box = self._box_of(np.vstack(polys))
         if box is None:

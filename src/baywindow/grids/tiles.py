@@ -141,7 +141,7 @@ class TileStore(NamedTuple):
     Map cell ``(i, j)`` lies in tile ``(ta, tb) = ((i − origin[0]) >> shift[0],
     (j − origin[1]) >> shift[1])`` (floor division by a power of two), which is
     ``floor[lut[ta − tile0[0], tb − tile0[1]]]`` (−1: absent; a kernel may allocate it at
-    ``count[0]`` from the reserved pool, writing its key to ``keys``). Only the cells of
+    ``n_tiles[0]`` from the reserved pool, writing its key to ``keys``). Only the cells of
     ``box`` = ``(row0, col0, rows, cols)`` may be touched. The global map's store has
     ``shift`` 5 (tiles of 32 × 32) and ``origin`` (0, 0); a dense grid is a store of one tile,
     its ``origin`` the grid's first cell and ``shift`` 62 (every cell of the box in tile 0)."""
@@ -150,7 +150,7 @@ class TileStore(NamedTuple):
     ceiling: np.ndarray    #: int16 (T, th, tw), millimetres
     stamp: np.ndarray      #: uint16 (T, th, tw), ticks
     keys: np.ndarray       #: int64 (T, 2): each tile's (ta, tb)
-    count: np.ndarray      #: int64 (1,): tiles in use
+    n_tiles: np.ndarray    #: int64 (1,): tiles in use
     lut: np.ndarray        #: int64 (A, B): tile index or −1
     tile0: tuple[int, int]             #: (ta, tb) of ``lut[0, 0]``
     shift: tuple[int, int]             #: log2 of the cells a tile holds, (rows, cols)

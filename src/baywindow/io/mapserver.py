@@ -10,8 +10,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..config import GlobalMapConfig
+    from ..grids import GlobalElevationMap
+    from ..grids.tiles import CellBox
 
 __all__ = ["FREE_THRESH", "OCCUPIED_THRESH", "MapServerError", "export_map_server",
            "read_map_server", "write_map_server"]
@@ -74,7 +80,8 @@ def _pixels(occ: np.ndarray) -> np.ndarray:
     return img
 
 
-def export_map_server(global_map, path: str | os.PathLike[str], box=None) -> tuple[Path, Path]:
+def export_map_server(global_map: GlobalElevationMap, path: str | os.PathLike[str],
+                      box: CellBox | None = None) -> tuple[Path, Path]:
     """Write a :class:`~baywindow.GlobalElevationMap`'s occupancy as a map-server pair, over
     ``box`` (a :class:`~baywindow.grids.tiles.CellBox`; default the map's
     :attr:`~baywindow.GlobalElevationMap.extent`, every known cell).
@@ -89,13 +96,15 @@ def export_map_server(global_map, path: str | os.PathLike[str], box=None) -> tup
     """
     import yaml
 
+    from ..grids.tiles import CellBox as CellBoxT
+
     g = global_map
     box = g.extent if box is None else box
     if box.empty:
         raise ValueError(f"box {box} holds no cell")
     img = np.empty(box.shape, dtype=np.uint8)  # rows along +y; flipped when written
     for r0 in range(0, box.rows, _BAND):
-        band = type(box)(box.row0 + r0, box.col0, min(_BAND, box.rows - r0), box.cols,
+        band = CellBoxT(box.row0 + r0, box.col0, min(_BAND, box.rows - r0), box.cols,
                          box.resolution)
         img[r0:r0 + band.rows] = _pixels(g.occupancy(band))
     base = Path(path)
@@ -115,7 +124,8 @@ class MapServerError(ValueError):
     """A map-server pair cannot be read; the message names the file and the problem."""
 
 
-def read_map_server(yaml_path: str | os.PathLike[str], config=None):
+def read_map_server(yaml_path: str | os.PathLike[str],
+                    config: GlobalMapConfig | None = None) -> GlobalElevationMap:
     """Read a map-server pair back into a :class:`~baywindow.GlobalElevationMap`, as a starting
     map: occupied cells get a floor just above ``obstacle_threshold``, free cells 0, the rest
     stays unknown.
