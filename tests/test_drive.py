@@ -120,3 +120,34 @@ def test_utm_sized_coordinates_map_as_the_origin_does_shifted(shift):
     assert (a == 100).sum() > 200 and (a == 0).sum() > 2000
     assert np.array_equal(a, b), f"{int((a != b).sum())} of {a.size} cells differ"
     assert there.extent == moved
+
+
+def test_a_100_m_map_at_5_cm_exports_within_its_tiles_and_one_image(tmp_path):
+    """A 100 m × 100 m map at 5 cm (2 000 × 2 000 cells, 4 096 tiles, 25 MB of layers): the
+    map-server export holds one band of rows and the 4 MB image at a time — far less than a
+    dense copy of the map's layers (24 MB) or its occupancy (4 MB per layer) would need."""
+    import tracemalloc
+
+    from baywindow import GlobalElevationMap, GlobalMapConfig
+
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=0.05))
+    rng = np.random.default_rng(0)
+    for r0 in range(-1000, 1000, 250):  # write the map in bands, floor free with obstacles
+        band = np.zeros((250, 2000), dtype=np.int16)
+        band[rng.random(band.shape) < 0.05] = 500
+        band[rng.random(band.shape) < 0.2] = -32768
+        g.write_layer("floor_mm", band, CellBox(r0, -1000, 250, 2000, 0.05))
+    assert g.tiles == 64 * 64 and g.extent.shape == (2000, 2000)
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    pgm, yml = export_map_server(g, tmp_path / "big")
+    peak = tracemalloc.get_traced_memory()[1] - base
+    tracemalloc.stop()
+    image = 2000 * 2000
+    assert pgm.stat().st_size > image
+    # the image, its flipped bytes for the file, and one band's working arrays (256 rows)
+    assert peak < 2 * image + 256 * 2000 * 40, peak
+    head = pgm.read_bytes().split(maxsplit=4)
+    img = np.frombuffer(head[4][-image:], dtype=np.uint8).reshape(2000, 2000)[::-1]
+    occ = g.occupancy(CellBox(-1000, -1000, 2000, 2000, 0.05))
+    assert np.array_equal(img == 0, occ == 100) and np.array_equal(img == 254, occ == 0)
