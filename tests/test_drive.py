@@ -140,7 +140,7 @@ def test_a_100_m_map_at_5_cm_exports_within_its_tiles_and_one_image(tmp_path):
     assert g.tiles == 64 * 64 and g.extent.shape == (2000, 2000)
     tracemalloc.start()
     base = tracemalloc.get_traced_memory()[0]
-    pgm, yml = export_map_server(g, tmp_path / "big")
+    pgm, _yml = export_map_server(g, tmp_path / "big")
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
     image = 2000 * 2000
