@@ -25,6 +25,7 @@ from .config import (
 )
 from .geometry import Pane, Pose2D
 from .grids import (
+    CellBox,
     GlobalElevationMap,
     InsertStats,
     MapState,
@@ -50,6 +51,7 @@ def _version() -> str:
 __version__ = _version()
 
 __all__ = [
+    "CellBox",
     "Config",
     "ConfigError",
     "ConverterConfig",

@@ -11,9 +11,11 @@ from .contract import (
     map_kinds,
     register_map,
 )
-from .global_map import FREE, OCCUPIED, UNKNOWN, GlobalElevationMap
+from .global_map import FREE, OCCUPIED, UNKNOWN, UNKNOWN_MM, GlobalElevationMap
+from .tiles import TILE, CellBox
 from .omni import OmniMap
 
-__all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GlobalElevationMap", "InsertStats", "MapContract",
+__all__ = ["FREE", "OCCUPIED", "TILE", "UNKNOWN", "UNKNOWN_MM", "CellBox", "GlobalElevationMap",
+           "InsertStats", "MapContract",
            "MapState", "MoveStats", "OmniMap", "SlidingBayWindowMap", "UnknownMapKindError",
            "map_class", "map_kinds", "register_map"]

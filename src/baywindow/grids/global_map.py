@@ -20,9 +20,11 @@ from .contract import MapState, register_map
 from .omni import OmniMap
 from .tiles import TILE, TILE_SHIFT, CellBox
 
-__all__ = ["FREE", "MAX_POSITION", "OCCUPIED", "UNKNOWN", "CellBox", "GlobalElevationMap",
-           "check_pose"]
+__all__ = ["FREE", "MAX_POSITION", "OCCUPIED", "UNKNOWN", "UNKNOWN_MM", "CellBox",
+           "GlobalElevationMap", "check_pose"]
 
+#: The floor and ceiling layers' value of a cell never observed (int16 millimetres).
+UNKNOWN_MM = K.UNKNOWN_MM
 UNKNOWN = np.int8(-1)
 FREE = np.int8(0)
 OCCUPIED = np.int8(100)

@@ -146,7 +146,7 @@ def read_map_server(yaml_path: str | os.PathLike[str],
 
     from ..config import GlobalMapConfig
     from ..grids import GlobalElevationMap
-    from ..grids._kernels import UNKNOWN_MM
+    from ..grids import UNKNOWN_MM
     from ..grids.tiles import CellBox
 
     yaml_path = Path(yaml_path)
