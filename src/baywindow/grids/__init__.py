@@ -12,8 +12,8 @@ from .contract import (
     register_map,
 )
 from .global_map import FREE, OCCUPIED, UNKNOWN, UNKNOWN_MM, GlobalElevationMap
-from .tiles import TILE, CellBox
 from .omni import OmniMap
+from .tiles import TILE, CellBox
 
 __all__ = ["FREE", "OCCUPIED", "TILE", "UNKNOWN", "UNKNOWN_MM", "CellBox", "GlobalElevationMap",
            "InsertStats", "MapContract",

@@ -145,8 +145,7 @@ def read_map_server(yaml_path: str | os.PathLike[str],
     import yaml
 
     from ..config import GlobalMapConfig
-    from ..grids import GlobalElevationMap
-    from ..grids import UNKNOWN_MM
+    from ..grids import UNKNOWN_MM, GlobalElevationMap
     from ..grids.tiles import CellBox
 
     yaml_path = Path(yaml_path)
