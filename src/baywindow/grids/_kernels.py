@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .tiles import TILE_SHIFT, TileStore
+from .tiles import TILE_SHIFT
 
 #: Clouds shorter than four times this run the plain sequential loop.
 _CHAIN_MIN = 2048
@@ -493,48 +493,51 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     return n_set
 
 
-@njit(cache=True)
-def _cell_slot(st, i, j, alloc):
-    """``(t, li, lj)``: tile ``t`` of store ``st`` (a :class:`~.tiles.TileStore`) holding map cell
-    ``(i, j)`` and the cell's place in it; ``t`` −1 if the tile is absent (allocated first,
-    from the reserved pool, when ``alloc``) or −2 if the cell lies outside the store's box."""
-    if i < st.box[0] or i >= st.box[0] + st.box[2] or j < st.box[1] or j >= st.box[1] + st.box[3]:
-        return -2, 0, 0
-    ii = i - st.origin[0]
-    jj = j - st.origin[1]
-    ta = ii >> st.shift[0]
-    tb = jj >> st.shift[1]
-    a = ta - st.tile0[0]
-    b = tb - st.tile0[1]
-    t = st.lut[a, b]
+@njit(cache=True, inline="always")
+def _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j, alloc):
+    """``(t, li, lj)``: the tile holding map cell ``(i, j)`` (32 × 32 tiles, ``lut`` over the
+    tiles from ``(ti0, tj0)``) and the cell's place in it; ``t`` −1 if the tile is absent —
+    allocated first, from the reserved pool at ``count[0]``, when ``alloc``."""
+    ta = i >> TILE_SHIFT
+    tb = j >> TILE_SHIFT
+    a = ta - ti0
+    b = tb - tj0
+    t = lut[a, b]
     if t < 0 and alloc:
-        t = st.n_tiles[0]
-        st.n_tiles[0] += 1
-        st.lut[a, b] = t
-        st.keys[t, 0] = ta
-        st.keys[t, 1] = tb
-        st.floor[t] = UNKNOWN_MM
-        st.ceiling[t] = UNKNOWN_MM
-        st.stamp[t] = 0
-    return t, ii - (ta << st.shift[0]), jj - (tb << st.shift[1])
+        t = count[0]
+        count[0] += 1
+        lut[a, b] = t
+        keys[t, 0] = ta
+        keys[t, 1] = tb
+        floor[t] = UNKNOWN_MM
+        ceiling[t] = UNKNOWN_MM
+        stamp[t] = 0
+    return t, i - (ta << TILE_SHIFT), j - (tb << TILE_SHIFT)
 
 
 @njit(cache=True)
-def store_assign(points, n_points, st, resolution, ceiling_threshold, ceiling_height, overwrite,
+def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0, tj0, i0, j0,
+                 rows, cols, resolution, ceiling_threshold, ceiling_height, overwrite,
                  stamp_value, obstacle_threshold, drop_below):
-    """:func:`global_assign` on a tile store (:class:`~.tiles.TileStore`): the map's tiles,
-    touched only where a point lands, a tile allocated where a point is written into it."""
+    """:func:`global_assign` on the global map's tiles (``floor``, ``ceiling``, ``stamp`` of
+    shape ``(T, 32, 32)``; ``lut`` the tile index over the tiles from ``(ti0, tj0)``, −1
+    absent; ``keys``/``count`` where a new tile is recorded): the same rule, cell for cell, a
+    tile touched only where a point lands and allocated where a point is written into it. Only
+    the cells of the box ``(i0, j0, rows, cols)`` are touched. Returns the points assigned."""
     inv_r = 1.0 / resolution
     if overwrite:
         for n in range(n_points):
             j = int(math.floor(points[n, 0] * inv_r + 0.5))
             i = int(math.floor(points[n, 1] * inv_r + 0.5))
-            t, li, lj = _cell_slot(st, i, j, False)
+            if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
+                continue
+            t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
+                                   False)
             if t >= 0:
                 if points[n, 2] < ceiling_threshold:
-                    st.floor[t, li, lj] = UNKNOWN_MM
+                    floor[t, li, lj] = UNKNOWN_MM
                 else:
-                    st.ceiling[t, li, lj] = UNKNOWN_MM
+                    ceiling[t, li, lj] = UNKNOWN_MM
     n_assigned = 0
     for n in range(n_points):
         x = points[n, 0]
@@ -544,42 +547,30 @@ def store_assign(points, n_points, st, resolution, ceiling_threshold, ceiling_he
             continue
         j = int(math.floor(x * inv_r + 0.5))
         i = int(math.floor(y * inv_r + 0.5))
-        t, li, lj = _cell_slot(st, i, j, False)
-        if t == -2:
+        if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
             continue
+        t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j, False)
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
-            old = UNKNOWN_MM if t < 0 else st.floor[t, li, lj]
+            old = UNKNOWN_MM if t < 0 else floor[t, li, lj]
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
             if t < 0:
-                t, li, lj = _cell_slot(st, i, j, True)
+                t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
+                                       True)
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
-                st.floor[t, li, lj] = np.int16(mm)
+                floor[t, li, lj] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
             if t < 0:
-                t, li, lj = _cell_slot(st, i, j, True)
-            if mm > st.ceiling[t, li, lj]:
-                st.ceiling[t, li, lj] = np.int16(mm)
-        st.stamp[t, li, lj] = stamp_value
+                t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
+                                       True)
+            if mm > ceiling[t, li, lj]:
+                ceiling[t, li, lj] = np.int16(mm)
+        stamp[t, li, lj] = stamp_value
         n_assigned += 1
     return n_assigned
-
-
-@njit(cache=True)
-def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0, tj0, i0, j0,
-                 rows, cols, resolution, ceiling_threshold, ceiling_height, overwrite,
-                 stamp_value, obstacle_threshold, drop_below):
-    """:func:`store_assign` on the global map's 32 × 32 tiles: the entry with a flat signature
-    (a named tuple built in Python costs the dispatcher ~20 µs a call to type; built here, it
-    costs nothing). ``lut`` covers tiles from ``(ti0, tj0)``; ``(i0, j0, rows, cols)`` is the
-    box of cells that may be touched."""
-    st = TileStore(floor, ceiling, stamp, keys, count, lut, (ti0, tj0), (TILE_SHIFT, TILE_SHIFT),
-                   (0, 0), (i0, j0, rows, cols))
-    return store_assign(points, n_points, st, resolution, ceiling_threshold, ceiling_height,
-                        overwrite, stamp_value, obstacle_threshold, drop_below)
 
 
 @njit(cache=True)
@@ -597,22 +588,50 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     reading (a height from ``−drop_below`` to ``obstacle_threshold``) shows the floor at one
     spot, not that the cell is free (a seat may stand over it): it goes only to a cell already
     known (cleared, or holding a reading); with the defaults (−inf: no reading is a floor
-    reading) any reading goes to any cell. Returns the points assigned.
-
-    This is :func:`store_assign` on one dense grid: a store of a single tile the size of the
-    grid, whose first cell is the map's cell ``(round(y0/r), round(x0/r))``.
+    reading) any reading goes to any cell. Returns the points assigned. The grid's first cell
+    is the map's cell ``(round(y0/r), round(x0/r))``. :func:`tiles_assign` is the same rule on
+    the global map's tiles; both are checked against one numpy twin.
     """
     rows = floor.shape[0]
     cols = floor.shape[1]
     inv_r = 1.0 / resolution
     c0 = round(x0 * inv_r)  # the grid's first cell in the map's cell index
     r0 = round(y0 * inv_r)
-    st = TileStore(floor.reshape(1, rows, cols), ceiling.reshape(1, rows, cols),
-                   stamp.reshape(1, rows, cols), np.zeros((1, 2), dtype=np.int64),
-                   np.ones(1, dtype=np.int64), np.zeros((1, 1), dtype=np.int64),
-                   (0, 0), (62, 62), (r0, c0), (r0, c0, rows, cols))
-    return store_assign(points, n_points, st, resolution, ceiling_threshold, ceiling_height,
-                        overwrite, stamp_value, obstacle_threshold, drop_below)
+    if overwrite:
+        for n in range(n_points):
+            col = int(math.floor(points[n, 0] * inv_r + 0.5)) - c0
+            row = int(math.floor(points[n, 1] * inv_r + 0.5)) - r0
+            if 0 <= row < rows and 0 <= col < cols:
+                if points[n, 2] < ceiling_threshold:
+                    floor[row, col] = UNKNOWN_MM
+                else:
+                    ceiling[row, col] = UNKNOWN_MM
+    n_assigned = 0
+    for n in range(n_points):
+        x = points[n, 0]
+        y = points[n, 1]
+        z = points[n, 2]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            continue
+        col = int(math.floor(x * inv_r + 0.5)) - c0
+        row = int(math.floor(y * inv_r + 0.5)) - r0
+        if row < 0 or row >= rows or col < 0 or col >= cols:
+            continue
+        if z < ceiling_threshold:
+            mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
+            old = floor[row, col]
+            if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
+                continue
+            if (old == UNKNOWN_MM or abs(mm) > abs(old)
+                    or (abs(mm) == abs(old) and mm > old)):
+                floor[row, col] = np.int16(mm)
+        else:
+            mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
+            if mm > ceiling[row, col]:
+                ceiling[row, col] = np.int16(mm)
+        stamp[row, col] = stamp_value
+        n_assigned += 1
+    return n_assigned
 
 
 # ---------------------------------------------------------------------------------- omni map

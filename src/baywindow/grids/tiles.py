@@ -23,12 +23,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-__all__ = ["TILE", "TILE_SHIFT", "CellBox", "TileStore"]
+__all__ = ["TILE", "TILE_SHIFT", "CellBox"]
 
 #: Cells along a tile's side.
 TILE = 32
@@ -133,29 +132,6 @@ class CellBox:
         """The box with ``cells`` more on every side."""
         return CellBox(self.row0 - cells, self.col0 - cells, self.rows + 2 * cells,
                        self.cols + 2 * cells, self.resolution)
-
-
-class TileStore(NamedTuple):
-    """The tiles a kernel reads and writes, bundled (one argument of the jitted code).
-
-    Map cell ``(i, j)`` lies in tile ``(ta, tb) = ((i − origin[0]) >> shift[0],
-    (j − origin[1]) >> shift[1])`` (floor division by a power of two), which is
-    ``floor[lut[ta − tile0[0], tb − tile0[1]]]`` (−1: absent; a kernel may allocate it at
-    ``n_tiles[0]`` from the reserved pool, writing its key to ``keys``). Only the cells of
-    ``box`` = ``(row0, col0, rows, cols)`` may be touched. The global map's store has
-    ``shift`` 5 (tiles of 32 × 32) and ``origin`` (0, 0); a dense grid is a store of one tile,
-    its ``origin`` the grid's first cell and ``shift`` 62 (every cell of the box in tile 0)."""
-
-    floor: np.ndarray      #: int16 (T, th, tw), millimetres
-    ceiling: np.ndarray    #: int16 (T, th, tw), millimetres
-    stamp: np.ndarray      #: uint16 (T, th, tw), ticks
-    keys: np.ndarray       #: int64 (T, 2): each tile's (ta, tb)
-    n_tiles: np.ndarray    #: int64 (1,): tiles in use
-    lut: np.ndarray        #: int64 (A, B): tile index or −1
-    tile0: tuple[int, int]             #: (ta, tb) of ``lut[0, 0]``
-    shift: tuple[int, int]             #: log2 of the cells a tile holds, (rows, cols)
-    origin: tuple[int, int]            #: the cell at a tile grid's corner
-    box: tuple[int, int, int, int]     #: the cells that may be touched
 
 
 # ---------------------------------------------------------------------------------- kernels
