@@ -69,8 +69,11 @@ nav:
   - Reference:
       - Configuration: config-reference.md
       - API: api.md
+      - Map contract: map-contract.md
       - Files: files.md
-  - Hardware: hardware.md
+  - Hardware:
+      - Adapters and emulators: hardware.md
+      - Hardware contracts: hardware-contracts.md
   - Experiments: experiments.md
   - Performance: performance.md
   - Troubleshooting: troubleshooting.md
