@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import SupportsFloat, cast
 
 import numpy as np
+import numpy.typing as npt
 
 #: Per-cell time stamps are uint16 ticks of this many seconds, wrapping every 6553.6 s.
 STAMP_TICK = 0.1
@@ -20,7 +22,7 @@ def _bad_time(stamp: object) -> ValueError:
                       f"[0, {MAX_STAMP:g}]")
 
 
-def finite_time(stamp: object) -> float:
+def finite_time(stamp: SupportsFloat) -> float:
     """A time stamp in seconds as a float; ValueError naming it unless it is finite and within
     ``[0, MAX_STAMP]``."""
     value = float(stamp)
@@ -32,8 +34,9 @@ def finite_time(stamp: object) -> float:
 def stamp_seconds(stamp: object, n: int) -> np.ndarray:
     """Validate a time in seconds for ``n`` points: a scalar (→ shape (1,)) or one per point
     (shape (n,)); float64. ValueError on a wrong shape or a non-finite time."""
-    if np.ndim(stamp) == 0:
-        return np.array([finite_time(stamp)])
+    # any input is checked here, so the casts only tell mypy what numpy and float() accept
+    if np.ndim(cast(npt.ArrayLike, stamp)) == 0:
+        return np.array([finite_time(cast(SupportsFloat, stamp))])
     arr = np.asarray(stamp, dtype=np.float64)
     if arr.shape != (n,):
         raise ValueError(f"stamp has shape {arr.shape}: expected a scalar or ({n},)")
