@@ -32,9 +32,10 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, Self, runtime_checkable
+from typing import Any, ClassVar, Protocol, Self, TypeVar, cast, runtime_checkable
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["MapContract", "MapState", "UnknownMapKindError", "map_class", "map_kinds",
            "register_map"]
@@ -43,6 +44,12 @@ __all__ = ["MapContract", "MapState", "UnknownMapKindError", "map_class", "map_k
 def _json_bytes(value: object) -> str:
     """``value`` as canonical JSON (floats by ``repr``, so ``-0.0`` and ``0.0`` differ)."""
     return json.dumps(value, sort_keys=True, allow_nan=True)
+
+
+class _Kinded(Protocol):
+    """A class with a registry key (what :meth:`MapState.require_kind` reads)."""
+
+    kind: ClassVar[str]
 
 
 @dataclass(frozen=True)
@@ -125,7 +132,7 @@ class MapState:
         return True
 
     # ------------------------------------------------------------------ checking helpers
-    def require_kind(self, cls: type) -> None:
+    def require_kind(self, cls: type[_Kinded]) -> None:
         """ValueError unless :attr:`kind` is ``cls.kind``."""
         if self.kind != cls.kind:
             raise ValueError(f"state.kind = {self.kind!r}: {cls.__name__}.from_state takes "
@@ -138,7 +145,7 @@ class MapState:
                              f"{sorted(self.config) or 'nothing'})")
         return self.config[name]
 
-    def array(self, name: str, dtype: object, shape: tuple[int, ...]) -> np.ndarray:
+    def array(self, name: str, dtype: npt.DTypeLike, shape: tuple[int, ...]) -> np.ndarray:
         """Array ``name``, checked to be of ``dtype`` and ``shape``; ValueError naming it
         otherwise (missing, or its dtype and shape against the expected ones)."""
         if name not in self.arrays:
@@ -234,8 +241,11 @@ class MapContract(Protocol):
         ...
 
 
-_REGISTRY: dict[str, type] = {}
+_REGISTRY: dict[str, type[MapContract]] = {}
 _REQUIRED = ("layer", "get_state", "from_state", "to_points")
+
+
+_C = TypeVar("_C", bound=type)
 
 
 class UnknownMapKindError(KeyError):
@@ -245,7 +255,7 @@ class UnknownMapKindError(KeyError):
         return str(self.args[0]) if self.args else ""
 
 
-def register_map(cls: type) -> type:
+def register_map(cls: _C) -> _C:
     """Class decorator: register a map class under its :attr:`~MapContract.kind`.
 
     Raises
@@ -278,11 +288,12 @@ def register_map(cls: type) -> type:
         raise ValueError(f"map kind {kind!r} is already registered to "
                          f"{known.__module__}.{known.__qualname__}; pick another kind for "
                          f"{cls.__module__}.{cls.__qualname__}")
-    _REGISTRY[kind] = cls
+    # checked above: the class has the contract's attributes and methods
+    _REGISTRY[kind] = cast(type[MapContract], cls)
     return cls
 
 
-def map_class(kind: str) -> type:
+def map_class(kind: str) -> type[MapContract]:
     """The map class registered under ``kind``.
 
     Raises
