@@ -18,7 +18,9 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -93,15 +95,19 @@ def save_map(m: object, path: str | os.PathLike[str]) -> Path:
         path = path.with_suffix(".npz")
     tmp = path.with_name(path.name + ".tmp")
     try:
+        # Any: savez_compressed's stub would match a ``**dict`` of arrays to its bool
+        # ``allow_pickle`` too; every value here is an ndarray
+        entries: dict[str, Any] = {_META: np.array(json.dumps(meta)), **state.arrays}
         with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **{_META: np.array(json.dumps(meta))}, **state.arrays)
+            np.savez_compressed(fh, **entries)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
 
 
-def _v2_state(meta: dict, arrays: dict[str, np.ndarray], fail) -> MapState:
+def _v2_state(meta: dict[str, Any], arrays: dict[str, np.ndarray],
+              fail: Callable[[str], MapFileError]) -> MapState:
     """A version 2 file's metadata and arrays as a :class:`MapState`."""
     old = meta.get("kind")
     if old not in _V2_KINDS:
@@ -168,7 +174,11 @@ def load_map(path: str | os.PathLike[str]) -> object:
         if version == 2:
             state = _v2_state(meta, data, fail)
         else:
-            state = MapState(meta.get("kind"), meta.get("config"), meta.get("scalars"), data)
+            # JSON values of any type (or missing): MapState checks them (TypeError)
+            kind: Any = meta.get("kind")
+            config: Any = meta.get("config")
+            scalars: Any = meta.get("scalars")
+            state = MapState(kind, config, scalars, data)
     except TypeError as exc:
         raise fail(f"bad metadata: {exc}") from None
     try:
