@@ -8,17 +8,21 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:  # annotations only: the pictures go through the map contract's layers
-    from ..grids import GlobalElevationMap
+    from matplotlib.figure import Figure
+
+    from ..geometry import Pose2D
+    from ..grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 
 __all__ = ["plot_global", "plot_local"]
 
 
-def _pyplot():
+def _pyplot() -> ModuleType:
     try:
         import matplotlib
     except ImportError as exc:  # pragma: no cover - depends on the environment
@@ -29,7 +33,7 @@ def _pyplot():
     return plt
 
 
-def _save(plt, fig, path, title: str) -> Path:
+def _save(plt: ModuleType, fig: Figure, path: str | os.PathLike[str], title: str) -> Path:
     if title:
         fig.suptitle(title)
     out = Path(path)
@@ -38,7 +42,8 @@ def _save(plt, fig, path, title: str) -> Path:
     return out
 
 
-def plot_local(local, path: str | os.PathLike[str], title: str = "") -> Path:
+def plot_local(local: SlidingBayWindowMap | OmniMap, path: str | os.PathLike[str],
+               title: str = "") -> Path:
     """The local map, written as a PNG: the three panes' ``elevation`` layer (a map whose
     ``elevation`` layer is ``(rows, 3, cols)``: the bay window), or the ``floor`` and
     ``ceiling`` layers of a map of horizontal grids (the omni map), centred on the grid."""
@@ -78,7 +83,7 @@ def plot_local(local, path: str | os.PathLike[str], title: str = "") -> Path:
 
 
 def plot_global(gmap: GlobalElevationMap, path: str | os.PathLike[str], *,
-                truth: np.ndarray | None = None, pose=None, title: str = "",
+                truth: np.ndarray | None = None, pose: Pose2D | None = None, title: str = "",
                 window: float | None = None) -> Path:
     """The global floor and ceiling maps and the occupancy grid (beside the true occupancy,
     when given), as a PNG. ``window`` (metres) crops to a square around the origin."""

@@ -14,7 +14,7 @@ import numpy as np
 __all__ = ["map_points", "write_pcd", "write_ply"]
 
 
-def map_points(m, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
+def map_points(m: object, which: str = "floor") -> tuple[np.ndarray, np.ndarray]:
     """Points and one value per point of a map, in the map's :attr:`frame`.
 
     A map that defines the contract's optional ``point_values(which)`` gives both:
