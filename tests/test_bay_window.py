@@ -304,10 +304,8 @@ def test_blocked_insert_of_a_long_cloud_matches_reference(residuals):
     one = SlidingBayWindowMap(bay.config)
     idx = np.empty(len(pts), dtype=np.int64)
     n = K.neighbour_filter(pts, 0.05, bay.config.max_range, idx)[0]
-    BK.bay_assign(pts, idx, n, one._geom, 1.0, one.resolution, one.elevation_layer,
-                  one.res_col, one.res_row, residuals, one.flags, one.stamp,
-                  one._stamp_ticks(stamps, len(pts)), one.config.merge_within * one.resolution,
-                  -math.inf, one.floor_reach)
+    BK.bay_assign(one._arrays(), pts, idx, n, one._stamp_ticks(stamps, len(pts)),
+                  one.config.merge_within * one.resolution, -math.inf)
     assert np.array_equal(bay.stamp, one.stamp)
 
 

@@ -8,35 +8,16 @@ and last beam feeds :meth:`Mapper.process`.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
-from numba import njit
 
 from .config import Config
 from .geometry import Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
+from .motion.planar import deskew as _deskew
 from .scan import LaserScan, scan_to_points
 
 __all__ = ["Mapper"]
-
-
-@njit(cache=True)
-def _deskew(points, beams, n_beams, dx0, dy0, dyaw0):
-    """In place: move each beam's point from the ``base_link`` of its own time into the one of
-    the last beam. Beam ``b`` of ``n_beams`` sits at the fraction ``1 − b/(n_beams − 1)`` of the
-    relative pose ``(dx0, dy0, dyaw0)`` of the first beam in the last beam's frame (linear over
-    one scan)."""
-    last = max(n_beams - 1, 1)
-    for m in range(points.shape[0]):
-        f = 1.0 - beams[m] / last
-        yaw = f * dyaw0
-        c = math.cos(yaw)
-        s = math.sin(yaw)
-        x = points[m, 0]
-        y = points[m, 1]
-        points[m, 0] = c * x - s * y + f * dx0
-        points[m, 1] = s * x + c * y + f * dy0
 
 
 class Mapper:

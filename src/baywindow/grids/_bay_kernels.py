@@ -8,11 +8,9 @@ Storage conventions:
 * layers have shape ``(rows, 3, cols)``: row ``i`` (growing with z), pane ``k`` (0 right,
   1 front, 2 left), column ``j`` (growing counter-clockwise). Row-major, so
   ``layer.reshape(rows, 3 * cols)`` is the dissertation's concatenated ``s × 3s`` strip;
-* pane geometry is one ``(3, 13)`` float64 array ``geom``: per pane the centre
-  ``o = geom[k, 0:3]``, the column axis ``u = (geom[k, 3], geom[k, 4], 0)``, the inward normal
-  ``n = (geom[k, 5], geom[k, 6], 0)``, the sector's edge points ``lo = geom[k, 7:9]``,
-  ``hi = geom[k, 9:11]``, the distance ``D = −n·o`` from the robot to the pane's plane
-  (``geom[k, 11]``) and ``u·o`` (``geom[k, 12]``);
+* pane geometry is one ``(3, G_FIELDS)`` float64 array ``geom`` (:func:`pane_geometry`), one
+  row per pane, its columns named by the ``G_*`` offsets (table below); the kernels that index
+  it flat, ``g = geom.reshape(-1)``, read pane ``k``'s field ``F`` at ``k·G_FIELDS + F``;
 * a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
@@ -35,10 +33,12 @@ Storage conventions:
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
+from ..motion.planar import rigid_inverse_2d
 from ._kernels import _FAR, filter_block
 
 RESIDUAL_SCALE = 65534.0
@@ -63,8 +63,105 @@ PLAIN = np.uint8(15)  # READ | DERIVED | HOME_PREV | HOME_NEXT, to be compared w
 FILLED = np.uint8(3)  # READ | DERIVED
 
 
-#: Numbers per pane in ``geom``; the kernels index it flat, ``g = geom.reshape(-1)``.
-_PANE_FIELDS = np.uint64(13)
+# ------------------------------------------------------------------------------ pane geometry
+# The fields of one pane's row of ``geom``, all in base_link (x forward, y left, z up), metres
+# or unit vectors. Unsigned, so that a flat index ``k·G_FIELDS + F`` with an unsigned ``k``
+# stays unsigned (numba adds negative-index handling to every signed index, and mixing signed
+# and unsigned integers gives a float).
+#
+# ================ ===== =====================================================================
+# offsets          field meaning
+# ================ ===== =====================================================================
+# G_OX, G_OY, G_OZ o     the pane's centre (x, y, z), metres; z is the window's elevation e
+# G_UX, G_UY       u     the column axis, a horizontal unit vector (z = 0): columns grow along
+#                        it, counter-clockwise seen from above
+# G_NX, G_NY       n     the inward normal, a horizontal unit vector (z = 0), towards the robot
+# G_LOX, G_LOY     lo    the sector's clockwise edge point (x, y), metres: the outer side of
+#                        column 0 on the pane's plane
+# G_HIX, G_HIY     hi    the sector's counter-clockwise edge point (x, y), metres: the outer
+#                        side of the last column
+# G_D              D     −n·o, metres: the distance from the robot (base_link's origin) to the
+#                        pane's plane
+# G_UO             u·o   metres: the centre's coordinate along u
+# ================ ===== =====================================================================
+G_OX = np.uint64(0)
+G_OY = np.uint64(1)
+G_OZ = np.uint64(2)
+G_UX = np.uint64(3)
+G_UY = np.uint64(4)
+G_NX = np.uint64(5)
+G_NY = np.uint64(6)
+G_LOX = np.uint64(7)
+G_LOY = np.uint64(8)
+G_HIX = np.uint64(9)
+G_HIY = np.uint64(10)
+G_D = np.uint64(11)
+G_UO = np.uint64(12)
+#: Numbers per pane in ``geom``.
+G_FIELDS = np.uint64(13)
+
+
+def pane_geometry(panes) -> np.ndarray:
+    """The kernels' ``(3, G_FIELDS)`` float64 geometry of three
+    :class:`~baywindow.geometry.Pane` (right, front, left), laid out as the ``G_*`` offsets
+    name it."""
+    geom = np.empty((len(panes), int(G_FIELDS)), dtype=np.float64)
+    for k, p in enumerate(panes):
+        g = geom[k]
+        g[G_OX], g[G_OY], g[G_OZ] = p.origin
+        g[G_UX], g[G_UY] = p.col_axis[:2]
+        g[G_NX], g[G_NY] = p.normal[:2]
+        g[G_LOX], g[G_LOY] = p.edge_lo
+        g[G_HIX], g[G_HIY] = p.edge_hi
+        g[G_D] = -(p.normal @ p.origin)
+        g[G_UO] = p.col_axis @ p.origin
+    return geom
+
+
+class BayArrays(NamedTuple):
+    """The bay window as the kernels take it: its pane geometry, its frame and its layers
+    (:class:`~baywindow.SlidingBayWindowMap` holds them; the arrays are its own, written in
+    place)."""
+
+    geom: np.ndarray         #: (3, G_FIELDS) float64, :func:`pane_geometry`
+    elevation_m: float       #: the panes' centre height ``e`` in base_link, metres
+    resolution: float        #: cell side ``r``, metres
+    elevation: np.ndarray    #: (rows, 3, cols) float32, metres, NaN where empty
+    res_col: np.ndarray      #: int16 column residuals (or a (1, 1, 1) zero)
+    res_row: np.ndarray      #: int8 row residuals (or a (1, 1, 1) zero)
+    has_residuals: bool      #: whether the residual layers are kept
+    flags: np.ndarray        #: (rows, 3, cols) uint8, the bits above
+    stamp: np.ndarray        #: (rows, 3, cols) integer stamp ticks
+    floor_reach: np.ndarray  #: (3, cols) uint16, millimetres
+
+
+class MoveWork(NamedTuple):
+    """The transform compensation's working arrays (:func:`bay_transform`), kept by the
+    window from move to move: the gathered readings (one row per cell at most) and
+    :func:`bay_place`'s candidates (three per reading at most), owners, hosts and marks."""
+
+    points: np.ndarray  #: (n, 3) float64 gathered readings, base_link, metres
+    stamps: np.ndarray  #: (n,) their stamp ticks (the stamp layer's dtype)
+    counts: np.ndarray  #: (n,) uint8 their averaging counts (flags bits 4–6)
+    runs: np.ndarray    #: (n,) int32 the run each sits in
+    seqs: np.ndarray    #: (n,) int32 its place in the run
+    c_m: np.ndarray     #: (c,) int32 candidate → reading
+    c_i: np.ndarray     #: (c,) int32 candidate's row
+    c_k: np.ndarray     #: (c,) int32 candidate's pane
+    c_j: np.ndarray     #: (c,) int32 candidate's column
+    c_tc: np.ndarray    #: (c,) float64 continuous column coordinate, cells
+    c_tv: np.ndarray    #: (c,) float64 continuous row coordinate, cells
+    c_h: np.ndarray     #: (c,) float64 elevation, metres
+    occ: np.ndarray     #: (rows, 3, cols) int32 the candidate holding each cell, −1: none
+    host: np.ndarray    #: (rows, 3, cols) int8 storage column − home column
+    placed: np.ndarray  #: (n,) bool whether the reading found a cell
+
+
+class Scratch(NamedTuple):
+    """One insert call's bookkeeping (:func:`_call_scratch`)."""
+
+    written: np.ndarray  #: (cap,) int64 flat index of each cell the call reached, in order
+    held: np.ndarray     #: (cap, 3) float64 per such cell: elevation, column, row residual
 
 
 @njit(cache=True, inline="always")
@@ -72,9 +169,9 @@ def _in_sector(g, k, x, y):
     """Whether ``(x, y)`` lies in pane ``k``'s sector. ``g`` is the flat pane geometry and
     ``k`` an unsigned pane index: numba adds negative-index handling to every signed index,
     and these run in the hot loops."""
-    b = k * _PANE_FIELDS
-    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)
-            and (x * g[b + np.uint64(10)] - y * g[b + np.uint64(9)] >= 0.0))
+    b = k * G_FIELDS
+    return ((g[b + G_LOX] * y - g[b + G_LOY] * x >= 0.0)
+            and (x * g[b + G_HIY] - y * g[b + G_HIX] >= 0.0))
 
 
 @njit(cache=True, inline="always")
@@ -82,13 +179,13 @@ def _project(g, k, x, y):
     """Central projection of (x, y) on pane k (flat geometry, unsigned index): ``(ok, c, h)``
     with ``c`` in metres from the pane centre along ``u`` and ``h`` the elevation; ``ok`` is
     False at or behind the robot."""
-    b = k * _PANE_FIELDS
-    d = g[b + np.uint64(11)]
-    den = -(x * g[b + np.uint64(5)] + y * g[b + np.uint64(6)])  # = D − h
+    b = k * G_FIELDS
+    d = g[b + G_D]
+    den = -(x * g[b + G_NX] + y * g[b + G_NY])  # = D − h
     if not den > 1e-12 * d:
         return False, 0.0, 0.0
     h = d - den
-    c = (x * g[b + np.uint64(3)] + y * g[b + np.uint64(4)]) * (d / den) - g[b + np.uint64(12)]
+    c = (x * g[b + G_UX] + y * g[b + G_UY]) * (d / den) - g[b + G_UO]
     return True, c, h
 
 
@@ -150,16 +247,21 @@ def _tie_wins(dh, tie, fc_new, fr_new, fc_old, fr_old):
 
 
 @njit(cache=True, inline="always")
-def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-               flags, i, k, j):
-    """The point a filled cell stands for, in base_link: ``o + c·u + h·n + (e + v)·ẑ``.
+def cell_point(bay, i, k, j):
+    """The point cell ``(i, k, j)`` of the window ``bay`` (:class:`BayArrays`) stands for, in
+    base_link: ``o + c·u + h·n + (e + v)·ẑ``.
 
     ``c`` and ``v`` are the home cell's centre plus the stored residuals (the centre alone
     without residuals); a hosted reading's home is the neighbouring column its flag names.
     """
+    geom = bay.geom
+    elevation = bay.elevation
+    res_col = bay.res_col
+    res_row = bay.res_row
+    resolution = bay.resolution
     rows = elevation.shape[0]
     cols = elevation.shape[2]
-    f = flags[i, k, j]
+    f = bay.flags[i, k, j]
     home = j
     if f & HOME_PREV:
         home = j - 1
@@ -167,22 +269,21 @@ def cell_point(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
         home = j + 1
     # without residuals the layers are a single zero cell: index it rather than branch (a
     # branch here stops LLVM from optimising the callers' loops, ten times slower)
-    m = 1 if has_residuals else 0
+    m = 1 if bay.has_residuals else 0
     c = home - 0.5 * (cols - 1) + res_col[i * m, k * m, j * m] / RESIDUAL_SCALE
     v = i - 0.5 * (rows - 1) + res_row[i * m, k * m, j * m] / ROW_RESIDUAL_SCALE
     c *= resolution
     v *= resolution
     h = np.float64(elevation[i, k, j])
-    scale = (geom[k, 11] - h) / geom[k, 11]
-    x = (geom[k, 0] + c * geom[k, 3]) * scale
-    y = (geom[k, 1] + c * geom[k, 4]) * scale
-    return x, y, elevation_m + v
+    scale = (geom[k, G_D] - h) / geom[k, G_D]
+    x = (geom[k, G_OX] + c * geom[k, G_UX]) * scale
+    y = (geom[k, G_OY] + c * geom[k, G_UY]) * scale
+    return x, y, bay.elevation_m + v
 
 
 @njit(cache=True)
-def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-               has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach):
-    """Assign points to the panes of the bay window.
+def bay_assign(bay, points, idx, n_idx, stamps, gate, floor_z):
+    """Assign points to the panes of the bay window ``bay`` (:class:`BayArrays`).
 
     ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
     sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
@@ -210,12 +311,10 @@ def bay_assign(points, idx, n_idx, geom, elevation_m, resolution, elevation, res
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
-    written, held = _call_scratch(n_idx, flags.size)
-    n_assigned, n_written = _assign_run(points, idx, n_idx, geom, elevation_m, resolution,
-                                        elevation, res_col, res_row, has_residuals, flags,
-                                        stamp, stamps, gate, floor_z, floor_reach, written,
-                                        held, 0)
-    _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written)
+    scratch = _call_scratch(n_idx, bay.flags.size)
+    n_assigned, n_written = _assign_run(bay, points, idx, n_idx, stamps, gate, floor_z,
+                                        scratch, 0)
+    _finish(bay, scratch, n_written)
     return n_assigned, n_written
 
 
@@ -232,29 +331,35 @@ def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevati
     bookkeeping (which cells it has reached, and what they hold) spans the blocks, so the
     result is the same.
 
+    The window comes as its arrays, not as a :class:`BayArrays`: this runs once per scan, and
+    numba unboxes a named tuple of arrays in Python, at about 0.2 µs per field against a few
+    nanoseconds per plain argument (a tenth of a 682-point scan's insert). The tuple is made
+    here instead, where it costs nothing.
+
     Returns ``(n_kept, n_nonfinite, n_far, n_assigned, n_written)``.
     """
+    bay = BayArrays(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+                    flags, stamp, floor_reach)
     n = points.shape[0]
     r2 = radius * radius
     m2 = max_range * max_range
     keep = np.empty(max(min(n, INSERT_BLOCK), 1), dtype=np.int64)
     replay = np.empty(max(min(n, INSERT_BLOCK) // 4, 1), dtype=np.int64)
     counts = np.zeros(4, dtype=np.int64)
-    written, held = _call_scratch(n, flags.size)
+    scratch = _call_scratch(n, flags.size)
     lx = ly = lz = _FAR
     n_kept = n_nonfinite = n_far = n_assigned = n_written = 0
     for b in range(0, n, INSERT_BLOCK):
         stop = min(b + INSERT_BLOCK, n)
         nk, lx, ly, lz, nf, nr = filter_block(points, b, stop, r2, m2, lx, ly, lz, keep, replay,
                                               counts)
-        na, n_written = _assign_run(points, keep, nk, geom, elevation_m, resolution, elevation,
-                                    res_col, res_row, has_residuals, flags, stamp, stamps,
-                                    gate, floor_z, floor_reach, written, held, n_written)
+        na, n_written = _assign_run(bay, points, keep, nk, stamps, gate, floor_z, scratch,
+                                    n_written)
         n_kept += nk
         n_nonfinite += nf
         n_far += nr
         n_assigned += na
-    _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written)
+    _finish(bay, scratch, n_written)
     return n_kept, n_nonfinite, n_far, n_assigned, n_written
 
 
@@ -264,21 +369,24 @@ MERGE_WEIGHT = 1.0 / (np.arange(COUNT_MAX + 1) + 2.0)
 
 @njit(cache=True)
 def _call_scratch(n_points, n_cells):
-    """One call's bookkeeping: ``written`` (flat index of each cell it reached, in order) and
-    ``held`` (per such cell: elevation, column and row residual, float64). A cell is reached
-    at most once per pane a point reaches, and never twice."""
+    """One call's bookkeeping (:class:`Scratch`): ``written`` (flat index of each cell it
+    reached, in order) and ``held`` (per such cell: elevation, column and row residual,
+    float64). A cell is reached at most once per pane a point reaches, and never twice."""
     cap = min(3 * n_points, n_cells) + 1
-    return np.empty(cap, dtype=np.int64), np.empty((cap, 3), dtype=np.float64)
+    return Scratch(np.empty(cap, dtype=np.int64), np.empty((cap, 3), dtype=np.float64))
 
 
 @njit(cache=True)
-def _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_written):
+def _finish(bay, scratch, n_written):
     """End a call: store what each cell it reached holds (elevation as float32, residuals
     quantised) and clear their scratch bit (they stay READ, with their count)."""
-    fl = flags.reshape(-1)
-    el = elevation.reshape(-1)
-    rc = res_col.reshape(-1)
-    rr = res_row.reshape(-1)
+    has_residuals = bay.has_residuals
+    written = scratch.written
+    held = scratch.held
+    fl = bay.flags.reshape(-1)
+    el = bay.elevation.reshape(-1)
+    rc = bay.res_col.reshape(-1)
+    rr = bay.res_row.reshape(-1)
     for s in range(n_written):
         f = written[s]
         el[f] = held[s, 0]
@@ -289,18 +397,22 @@ def _finish(elevation, res_col, res_row, has_residuals, flags, written, held, n_
 
 
 @njit(cache=True)
-def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, res_col, res_row,
-                has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach, written, held,
-                n_written):
-    """The loop of :func:`bay_assign`, appending the cells it reaches first to ``written``
-    (and what they hold to ``held``) from ``n_written``; returns ``(n_points_assigned,
-    n_written)``.
+def _assign_run(bay, points, idx, n_idx, stamps, gate, floor_z, scratch, n_written):
+    """The loop of :func:`bay_assign`, appending the cells it reaches first to
+    ``scratch.written`` (and what they hold to ``scratch.held``) from ``n_written``; returns
+    ``(n_points_assigned, n_written)``.
 
     A cell this call has reached carries the TOUCHED bit, and its float32 elevation slot holds
     (as int32) its index in ``written`` and ``held`` until :func:`_finish`. Indices are
     unsigned and the layers flat: numba adds negative-index handling to every signed index,
     which here cost a tenth of the time.
     """
+    elevation_m = bay.elevation_m
+    resolution = bay.resolution
+    has_residuals = bay.has_residuals
+    written = scratch.written
+    held = scratch.held
+    elevation = bay.elevation
     rows = elevation.shape[0]
     cols = elevation.shape[2]
     half_c = 0.5 * (cols - 1)
@@ -309,14 +421,14 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
     single_stamp = stamps.shape[0] == 1
     ucols = np.uint64(cols)
     pts = points.reshape(-1)
-    g = geom.reshape(-1)
+    g = bay.geom.reshape(-1)
     el = elevation.reshape(-1)
     slot_of = el.view(np.int32)  # while TOUCHED: the cell's index in written / held
-    fl_ = flags.reshape(-1)
-    st_ = stamp.reshape(-1)
-    rc = res_col.reshape(-1)
-    rr = res_row.reshape(-1)
-    reach = floor_reach.reshape(-1)
+    fl_ = bay.flags.reshape(-1)
+    st_ = bay.stamp.reshape(-1)
+    rc = bay.res_col.reshape(-1)
+    rr = bay.res_row.reshape(-1)
+    reach = bay.floor_reach.reshape(-1)
     # a band of heights a little wider than the rows' (by a millionth of a cell, far more than
     # the rounding of the row coordinate), tested before the exact row
     z_lo = elevation_m - (half_r + 0.5 + 1e-6) * resolution
@@ -400,13 +512,14 @@ def _assign_run(points, idx, n_idx, geom, elevation_m, resolution, elevation, re
 
 
 @njit(cache=True)
-def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-                  flags, which, pane_mask, out, stamp, stamp_out):
-    """Turn every cell whose flags meet ``which`` (READ, DERIVED or both) in the selected panes
-    back into a point in base_link; writes ``out`` and ``stamp_out`` in storage order and
-    returns the count."""
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
+def bay_to_points(bay, which, pane_mask, out, stamp_out):
+    """Turn every cell of ``bay`` (:class:`BayArrays`) whose flags meet ``which`` (READ,
+    DERIVED or both) in the selected panes back into a point in base_link; writes ``out`` and
+    ``stamp_out`` in storage order and returns the count."""
+    flags = bay.flags
+    stamp = bay.stamp
+    rows = flags.shape[0]
+    cols = flags.shape[2]
     n = 0
     for i in range(rows):
         for k in range(3):
@@ -415,8 +528,7 @@ def bay_to_points(geom, elevation_m, resolution, elevation, res_col, res_row, ha
             for j in range(cols):
                 if not (flags[i, k, j] & which):
                     continue
-                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
-                                     res_row, has_residuals, flags, i, k, j)
+                x, y, z = cell_point(bay, i, k, j)
                 out[n, 0] = x
                 out[n, 1] = y
                 out[n, 2] = z
@@ -451,7 +563,12 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
     A run of columns starts and ends on its first and last samples' own rays (what lies
     beyond a run's last sample, towards an empty column or the window's edge, was not seen).
     Writes ``out[k, :counts[k]]``.
+
+    The window comes as its arrays (the global map calls this with them); the
+    :class:`BayArrays` is made here, without a stamp layer (none is read: ``flags`` stands in).
     """
+    bay = BayArrays(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+                    flags, flags, floor_reach)
     rows = elevation.shape[0]
     cols = elevation.shape[2]
     reach = np.empty(cols)
@@ -465,8 +582,7 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
             for i in range(rows):
                 if not (flags[i, k, j] & FILLED):
                     continue
-                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
-                                     res_row, has_residuals, flags, i, k, j)
+                x, y, z = cell_point(bay, i, k, j)
                 height = z + base_height
                 if height >= ceiling_threshold:
                     continue
@@ -517,17 +633,18 @@ def bay_column_vertices(geom, elevation_m, resolution, elevation, res_col, res_r
 def _ray_point(geom, k, c, reach):
     """The point at horizontal range ``reach`` on the ray from the robot through the pane
     position ``c`` (metres from pane ``k``'s centre along ``u``)."""
-    ex = geom[k, 0] + c * geom[k, 3]
-    ey = geom[k, 1] + c * geom[k, 4]
+    ex = geom[k, G_OX] + c * geom[k, G_UX]
+    ey = geom[k, G_OY] + c * geom[k, G_UY]
     scale = reach / math.sqrt(ex * ex + ey * ey)
     return ex * scale, ey * scale
 
 
 # ----------------------------------------------------------------------- transform compensation
 @njit(cache=True)
-def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-               flags, stamp, out, out_stamp, out_count, out_run, out_seq):
-    """Collect every reading of the window once, with the run structure it sits in.
+def bay_gather(bay, work):
+    """Collect every reading of the window ``bay`` (:class:`BayArrays`) once, with the run
+    structure it sits in, into ``work`` (:class:`MoveWork`): ``points``, ``stamps``,
+    ``counts``, ``runs``, ``seqs``.
 
     Readings come out row by row in strip order. A *run* is a stretch of consecutive filled
     cells (read or derived) of one row of one pane; ``out_run`` numbers the runs and
@@ -535,15 +652,23 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
     surface when they share a run and their ``seq`` differ by one. Derived cells are not
     gathered (they are re-derived after every move) but do not break a run. A reading near a
     hinge stored in both panes is gathered once (from the earlier pane in strip order).
-    ``out_count`` takes each reading's averaging count (flags bits 4–6). Returns the number
+    ``counts`` takes each reading's averaging count (flags bits 4–6). Returns the number
     of readings.
     """
-    rows = elevation.shape[0]
-    cols = elevation.shape[2]
+    flags = bay.flags
+    stamp = bay.stamp
+    elevation_m = bay.elevation_m
+    out = work.points
+    out_stamp = work.stamps
+    out_count = work.counts
+    out_run = work.runs
+    out_seq = work.seqs
+    rows = flags.shape[0]
+    cols = flags.shape[2]
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
-    inv_r = 1.0 / resolution
-    g = geom.reshape(-1)
+    inv_r = 1.0 / bay.resolution
+    g = bay.geom.reshape(-1)
     n = 0
     run = 0
     for i in range(rows):
@@ -558,8 +683,7 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
                     continue
                 if not (f & READ):
                     continue
-                x, y, z = cell_point(geom, elevation_m, resolution, elevation, res_col,
-                                     res_row, has_residuals, flags, i, k, j)
+                x, y, z = cell_point(bay, i, k, j)
                 if k > 0 and _in_sector(g, np.uint64(k - 1), x, y):
                     # the same reading may also sit in the previous pane: look it up there
                     ok, c2, _h2 = _project(g, np.uint64(k - 1), x, y)
@@ -568,11 +692,9 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
                     dup = False
                     for jj in range(j2 - 1, j2 + 2):
                         if 0 <= jj < cols and 0 <= i2 < rows and flags[i2, k - 1, jj] & READ:
-                            x2, y2, z2 = cell_point(geom, elevation_m, resolution, elevation,
-                                                    res_col, res_row, has_residuals, flags,
-                                                    i2, k - 1, jj)
+                            x2, y2, z2 = cell_point(bay, i2, k - 1, jj)
                             # equal up to float32 rounding of the two panes' elevations
-                            tol = 1e-5 * resolution * (1.0 + abs(x) + abs(y))
+                            tol = 1e-5 * bay.resolution * (1.0 + abs(x) + abs(y))
                             if abs(x2 - x) + abs(y2 - y) + abs(z2 - z) < tol:
                                 dup = True
                     if dup:
@@ -590,23 +712,20 @@ def bay_gather(geom, elevation_m, resolution, elevation, res_col, res_row, has_r
 
 
 @njit(cache=True)
-def rigid_inverse_2d(points, n, dx, dy, dyaw):
-    """In place on the first ``n`` rows: ``p ← R(−dyaw)·(p − (dx, dy))`` (xy only)."""
-    c = math.cos(dyaw)
-    s = math.sin(dyaw)
-    for m in range(n):
-        x = points[m, 0] - dx
-        y = points[m, 1] - dy
-        points[m, 0] = c * x + s * y
-        points[m, 1] = -s * x + c * y
-
-
-@njit(cache=True)
-def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c_tc, c_tv, c_h,
-                 occ):
+def _place_homes(bay, work, n):
     """Phase 1 of :func:`bay_place`: every reading's candidate cells (written to the ``c_*``
     arrays, room for ``3·n`` at least), and per cell the one that wins it (``occ``, reset to
     −1 here). Returns the candidates' count and the readings that reached no cell."""
+    elevation_m = bay.elevation_m
+    resolution = bay.resolution
+    c_m = work.c_m
+    c_i = work.c_i
+    c_k = work.c_k
+    c_j = work.c_j
+    c_tc = work.c_tc
+    c_tv = work.c_tv
+    c_h = work.c_h
+    occ = work.occ
     rows = occ.shape[0]
     cols = occ.shape[2]
     half_c = 0.5 * (cols - 1)
@@ -615,8 +734,8 @@ def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c
     occ_flat = occ.reshape(-1)
     for q in range(occ_flat.size):
         occ_flat[q] = -1
-    pts = points.reshape(-1)
-    g = geom.reshape(-1)
+    pts = work.points.reshape(-1)
+    g = bay.geom.reshape(-1)
     ucols = np.uint64(cols)
     # elevations equal to within the float32 storage are a tie, decided as in insert
     tie_r = 1e-5 * resolution
@@ -662,10 +781,18 @@ def _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k, c_j, c
 
 
 @njit(cache=True)
-def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, placed, gap_repair):
+def _place_hosts(work, n, n_cand, gap_repair):
     """Phase 2 of :func:`bay_place`: mark the readings that won a cell and host the others
     beside their home (``host`` and ``placed`` are reset here). Returns ``(n_hosted,
     n_unplaced)``."""
+    c_m = work.c_m
+    c_i = work.c_i
+    c_k = work.c_k
+    c_j = work.c_j
+    c_tc = work.c_tc
+    occ = work.occ
+    host = work.host
+    placed = work.placed
     cols = occ.shape[2]
     host_flat = host.reshape(-1)
     for q in range(host_flat.size):
@@ -699,19 +826,26 @@ def _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host, placed, gap_rep
 
 
 @njit(cache=True)
-def _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
-                 res_row, has_residuals, flags, stamp):
+def _place_write(bay, work):
     """Phase 3 of :func:`bay_place`: write the winning and hosted readings to the layers
     (flat, with unsigned indices)."""
-    rows = elevation.shape[0]
-    per_row = np.uint64(3 * elevation.shape[2])
-    occ_ = occ.reshape(-1)
-    host_ = host.reshape(-1)
-    el = elevation.reshape(-1)
-    st_ = stamp.reshape(-1)
-    fl_ = flags.reshape(-1)
-    rc = res_col.reshape(-1)
-    rr = res_row.reshape(-1)
+    has_residuals = bay.has_residuals
+    stamps = work.stamps
+    counts = work.counts
+    c_m = work.c_m
+    c_j = work.c_j
+    c_tc = work.c_tc
+    c_tv = work.c_tv
+    c_h = work.c_h
+    rows = bay.elevation.shape[0]
+    per_row = np.uint64(3 * bay.elevation.shape[2])
+    occ_ = work.occ.reshape(-1)
+    host_ = work.host.reshape(-1)
+    el = bay.elevation.reshape(-1)
+    st_ = bay.stamp.reshape(-1)
+    fl_ = bay.flags.reshape(-1)
+    rc = bay.res_col.reshape(-1)
+    rr = bay.res_row.reshape(-1)
     for i in range(rows):
         q0 = np.uint64(i) * per_row
         for q in range(q0, q0 + per_row):
@@ -734,17 +868,31 @@ def _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation
 
 
 @njit(cache=True)
-def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m, resolution,
-                   elevation, res_col, res_row, has_residuals, flags, stamp):
+def _place_derived(bay, work):
     """Phase 4 of :func:`bay_place`: derived values in the one-column gaps a move opened
     between neighbours of one run. Returns the cells written."""
+    elevation_m = bay.elevation_m
+    resolution = bay.resolution
+    has_residuals = bay.has_residuals
+    elevation = bay.elevation
+    res_col = bay.res_col
+    res_row = bay.res_row
+    flags = bay.flags
+    stamp = bay.stamp
+    points = work.points
+    stamps = work.stamps
+    runs = work.runs
+    seqs = work.seqs
+    c_m = work.c_m
+    c_tc = work.c_tc
+    occ = work.occ
     rows = elevation.shape[0]
     cols = elevation.shape[2]
     half_c = 0.5 * (cols - 1)
     half_r = 0.5 * (rows - 1)
     inv_r = 1.0 / resolution
     max_gap = 2.0 * math.sqrt(2.0) * resolution
-    g = geom.reshape(-1)
+    g = bay.geom.reshape(-1)
     n_derived = 0
     for i in range(rows):
         for k in range(3):
@@ -783,10 +931,9 @@ def _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom, elevation_m
 
 
 @njit(cache=True)
-def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resolution, elevation,
-              res_col, res_row, has_residuals, flags, stamp, gap_repair, c_m, c_i, c_k, c_j,
-              c_tc, c_tv, c_h, occ, host, placed):
-    """Re-assign gathered (and moved) readings to the cleared window.
+def bay_place(bay, work, n, gap_repair):
+    """Re-assign the first ``n`` gathered (and moved) readings of ``work`` (:class:`MoveWork`)
+    to the cleared window ``bay`` (:class:`BayArrays`).
 
     1. Every reading goes to each pane whose sector holds it, to the cell of its nearest
        centre (its *home*); per cell the reading closest to the robot wins, as in insert
@@ -802,7 +949,7 @@ def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resoluti
        from the pane; a jump in depth is an edge, not a gap, and is left empty). A derived
        point is thus never farther than ``√2·r`` from a reading.
 
-    A placed reading keeps its averaging count ``counts[m]``.
+    A placed reading keeps its averaging count ``work.counts[m]``.
 
     The working arrays come from the caller, who keeps them from move to move (a move would
     otherwise fault in megabytes of fresh pages each time): the candidates ``c_m`` (reading),
@@ -816,18 +963,34 @@ def bay_place(points, stamps, counts, runs, seqs, n, geom, elevation_m, resoluti
     cells written. (Split in four kernels: as one function numba compiled the first loop
     three times slower.)
     """
-    n_cand, n_left = _place_homes(points, n, geom, elevation_m, resolution, c_m, c_i, c_k,
-                                  c_j, c_tc, c_tv, c_h, occ)
-    n_hosted, n_unplaced = _place_hosts(n, c_m, c_i, c_k, c_j, c_tc, n_cand, occ, host,
-                                        placed, gap_repair)
-    _place_write(stamps, counts, c_m, c_j, c_tc, c_tv, c_h, occ, host, elevation, res_col,
-                 res_row, has_residuals, flags, stamp)
+    n_cand, n_left = _place_homes(bay, work, n)
+    n_hosted, n_unplaced = _place_hosts(work, n, n_cand, gap_repair)
+    _place_write(bay, work)
     n_derived = 0
     if gap_repair:
-        n_derived = _place_derived(points, stamps, runs, seqs, c_m, c_tc, occ, geom,
-                                   elevation_m, resolution, elevation, res_col, res_row,
-                                   has_residuals, flags, stamp)
+        n_derived = _place_derived(bay, work)
     return n_left, n_unplaced - n_left, n_hosted, n_derived
+
+
+@njit(cache=True)
+def bay_transform(bay, work, dx, dy, dyaw, gap_repair):
+    """The transform compensation of the robot's motion ``(dx, dy, dyaw)`` (metres, radians,
+    in the old base_link): :func:`bay_gather` the readings into ``work``, move them by
+    :func:`~baywindow.motion.planar.rigid_inverse_2d`, clear the layers and
+    :func:`bay_place` them again. One call from Python for the whole move, so that the two
+    named tuples are unboxed once.
+
+    Returns ``(n_readings, n_left, n_merged, n_hosted, n_derived)`` (see :func:`bay_place`).
+    """
+    n = bay_gather(bay, work)
+    rigid_inverse_2d(work.points, n, dx, dy, dyaw)
+    bay.elevation.fill(np.nan)
+    bay.res_col.fill(0)
+    bay.res_row.fill(0)
+    bay.flags.fill(0)
+    bay.stamp.fill(0)
+    left, merged, hosted, derived = bay_place(bay, work, n, gap_repair)
+    return n, left, merged, hosted, derived
 
 
 # --------------------------------------------------------------------------- shift compensation

@@ -161,9 +161,7 @@ class SlidingBayWindowMap:
         self.cols = cells_per_side(config.width, self.resolution)
         self.panes: tuple[Pane, Pane, Pane] = bay_window_panes(config)
         self.has_residuals = bool(config.error_compensation)
-        self._geom = np.array([np.concatenate([
-            p.origin, p.col_axis[:2], p.normal[:2], p.edge_lo, p.edge_hi,
-            [-(p.normal @ p.origin), p.col_axis @ p.origin]]) for p in self.panes])
+        self._geom = K.pane_geometry(self.panes)
         self.phi, self.cvec = self._shift_vectors()
         self.step_angle = float(self.phi[(3 * self.cols) // 2])
         self._shift_factors = self.shift_factors()
@@ -188,8 +186,15 @@ class SlidingBayWindowMap:
         self._yaw_steps = 0
         self._along_acc = np.zeros(3)
         self._along_steps = np.zeros(3, dtype=np.int64)
-        self._work: tuple[np.ndarray, ...] | None = None  # the transform's working arrays
+        self._work: K.MoveWork | None = None  # the transform's working arrays
         self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
+
+    def _arrays(self) -> K.BayArrays:
+        """The window as the kernels take it (made per call: a layer may be replaced, as the
+        tests do with an int64 stamp layer)."""
+        return K.BayArrays(self._geom, self.config.map_elevation, self.resolution,
+                           self.elevation_layer, self.res_col, self.res_row,
+                           self.has_residuals, self.flags, self.stamp, self.floor_reach)
 
     def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """φ (angle each strip column subtends at the robot, radians) and C (distance from each
@@ -249,7 +254,7 @@ class SlidingBayWindowMap:
         phi, cv = self.phi, self.cvec
         phi_c = phi[n // 2]
         c = (np.arange(self.cols) - 0.5 * (self.cols - 1)) * self.resolution
-        dist = np.repeat(self._geom[:, 11], self.cols)  # D of each strip column's pane
+        dist = np.repeat(self._geom[:, K.G_D], self.cols)  # D of each strip column's pane
         rng = np.concatenate([np.hypot(p.origin[0] + c * p.col_axis[0],
                                        p.origin[1] + c * p.col_axis[1]) for p in self.panes])
         out = []
@@ -490,10 +495,7 @@ class SlidingBayWindowMap:
         n_max = int(np.count_nonzero(self.flags & which))
         out = np.empty((n_max, 3), dtype=np.float64)
         stamps = np.empty(n_max, dtype=self.stamp.dtype)
-        n = K.bay_to_points(self._geom, self.config.map_elevation, self.resolution,
-                            self.elevation_layer, self.res_col, self.res_row,
-                            self.has_residuals, self.flags, which, mask, out, self.stamp,
-                            stamps)
+        n = K.bay_to_points(self._arrays(), which, mask, out, stamps)
         if return_stamps:
             return out[:n], self._stamp_seconds(stamps[:n])
         return out[:n]
@@ -579,16 +581,16 @@ class SlidingBayWindowMap:
         never touched take no memory: a move uses about 80 bytes per reading."""
         return 0 if self._work is None else sum(a.nbytes for a in self._work)
 
-    def _move_workspace(self) -> tuple[np.ndarray, ...]:
+    def _move_workspace(self) -> K.MoveWork:
         """The transform's working arrays, made on first use: the gathered readings (points,
         stamps, counts, runs, seqs; one per cell, the most readings a window holds) and
         :func:`~baywindow.grids._bay_kernels.bay_place`'s candidates (three per reading),
         owners, hosts and placed marks. Kept, because a move allocating them afresh faults
         in megabytes of new pages each time (a millisecond at 2.5 cm here)."""
-        if self._work is None or self._work[1].dtype != self.stamp.dtype:
+        if self._work is None or self._work.stamps.dtype != self.stamp.dtype:
             n = self.rows * 3 * self.cols
             c = 3 * n + 1
-            self._work = (
+            self._work = K.MoveWork(
                 np.empty((n, 3)), np.empty(n, dtype=self.stamp.dtype),
                 np.empty(n, dtype=np.uint8), np.empty(n, dtype=np.int32),
                 np.empty(n, dtype=np.int32),
@@ -600,17 +602,8 @@ class SlidingBayWindowMap:
         return self._work
 
     def _move_transform(self, dx: float, dy: float, dyaw: float) -> MoveStats:
-        pts, stamps, counts, runs, seqs, *place = self._move_workspace()
-        n = K.bay_gather(self._geom, self.config.map_elevation, self.resolution,
-                         self.elevation_layer, self.res_col, self.res_row, self.has_residuals,
-                         self.flags, self.stamp, pts, stamps, counts, runs, seqs)
-        K.rigid_inverse_2d(pts, n, dx, dy, dyaw)
-        self._clear_layers()
-        left, merged, hosted, derived = K.bay_place(
-            pts, stamps, counts, runs, seqs, n, self._geom, self.config.map_elevation,
-            self.resolution,
-            self.elevation_layer, self.res_col, self.res_row, self.has_residuals, self.flags,
-            self.stamp, self.config.gap_repair, *place)
+        n, left, merged, hosted, derived = K.bay_transform(
+            self._arrays(), self._move_workspace(), dx, dy, dyaw, self.config.gap_repair)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
 
     def _move_shift(self, dx: float, dy: float, dyaw: float) -> MoveStats:

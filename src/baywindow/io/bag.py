@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import Pose2D
-from ..motion import pose_on_track
+from ..motion import pose_on_track, value_on_track
 from ..scan import LaserScan
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
@@ -230,15 +230,6 @@ class BagReport:
         return out
 
 
-def _interp(t: float, ts: np.ndarray, vs: np.ndarray) -> float:
-    """Linear interpolation that returns a sample exactly when ``t`` is its time (±1 µs)."""
-    i = int(np.searchsorted(ts, t))
-    for k in (i - 1, i):
-        if 0 <= k < len(ts) and abs(ts[k] - t) < 1e-6:
-            return float(vs[k])
-    return float(np.interp(t, ts, vs))
-
-
 def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
              joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
              odom_topic: str = "/odom", standing: bool = False,
@@ -247,7 +238,9 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
     odometry interpolated at the first and the last beam
-    (:func:`baywindow.motion.pose_on_track`). ``report`` collects what was found.
+    (:func:`baywindow.motion.value_on_track`, :func:`baywindow.motion.pose_on_track`: a sample
+    within 1 µs is taken as it is, the ends are held, the yaw goes along the shorter arc).
+    ``report`` collects what was found.
 
     The motor angle is the position of the joint ``joint_name`` in the ``JointState``
     messages on ``joint_topic`` that list it (other messages, a wheel publisher's, are skipped).
@@ -354,7 +347,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
             rep.gaps.append((last, stamp - last))
         last = stamp
         t1 = _t(stamp + (len(scan) - 1) * scan.time_increment)
-        motor = ((_interp(stamp, jt, jv), _interp(t1, jt, jv)) if len(jt) else (0.0, 0.0))
+        motor = ((value_on_track(stamp, jt, jv), value_on_track(t1, jt, jv)) if len(jt)
+                 else (0.0, 0.0))
         if track:
             poses = [pose_on_track(t, track_t, track) for t in (stamp, t1)]
         else:
