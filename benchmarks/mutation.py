@@ -39,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BK = "src/baywindow/grids/_bay_kernels.py"
 KK = "src/baywindow/grids/_kernels.py"
 BAY = "src/baywindow/grids/bay_window.py"
+PLANAR = "src/baywindow/motion/planar.py"
 OMNI = "src/baywindow/grids/omni.py"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
@@ -105,8 +106,8 @@ MUTANTS: list[dict] = [
          tests=[f"{T_CELLS}::test_insert_cells_and_move_on_other_geometries"]),
     # (a sector widened is an equivalent mutant: the column bound rejects what it lets in)
     dict(name="sector narrowed", file=BK,
-         original="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.0)",
-         replacement="    return ((g[b + np.uint64(7)] * y - g[b + np.uint64(8)] * x >= 0.3)",
+         original="    return ((g[b + G_LOX] * y - g[b + G_LOY] * x >= 0.0)",
+         replacement="    return ((g[b + G_LOX] * y - g[b + G_LOY] * x >= 0.3)",
          tests=[f"{T_BAY}::test_hand_worked_cells"]),
     dict(name="elevation sign", file=BK,
          original="    h = d - den\n",
@@ -137,10 +138,18 @@ MUTANTS: list[dict] = [
          replacement="                if rng < reach[k * ucols + j]:",
          tests=[f"{T_BAY}::test_floor_reach_is_the_farthest_floor_reading_while_the_robot_stands"]),
     # ------------------------------------------------------------ transform compensation
-    dict(name="rigid motion: rotation sign", file=BK,
+    dict(name="rigid motion: rotation sign", file=PLANAR, also=[BK],
          original="        points[m, 0] = c * x + s * y",
          replacement="        points[m, 0] = c * x - s * y",
          tests=[f"{T_MOTION}::test_every_kept_reading_is_where_the_motion_says"]),
+    dict(name="de-skew: the beam's share of the motion reversed", file=PLANAR,
+         original="        f = 1.0 - beams[m] / last",
+         replacement="        f = beams[m] / last",
+         tests=["tests/test_sim.py::test_mapper_deskews_a_moving_robot"]),
+    dict(name="pane geometry: distance D of the wrong sign", file=BK,
+         original="        g[G_D] = -(p.normal @ p.origin)",
+         replacement="        g[G_D] = p.normal @ p.origin",
+         tests=[f"{T_BAY}::test_hand_worked_cells"]),
     dict(name="move: farther reading wins", file=BK,
          original="                    if _tie_wins(h - c_h[uo], tie,",
          replacement="                    if _tie_wins(c_h[uo] - h, tie,",

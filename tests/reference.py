@@ -493,3 +493,28 @@ def bay_insert_vectorised(bay, points):
         win = srt[first]
         elev[i[win], k[win], j[win]] = cand[win, 4]
     return elev
+
+
+# ------------------------------------------------------------------ planar motion
+def rigid_inverse_2d(points, dx, dy, dyaw):
+    """``R(−dyaw)·(p − (dx, dy))`` for every row (xy; z kept), as a new array: the twin of
+    :func:`baywindow.motion.planar.rigid_inverse_2d`."""
+    c, s = np.cos(dyaw), np.sin(dyaw)
+    out = np.array(points, dtype=np.float64, copy=True)
+    x, y = out[:, 0] - dx, out[:, 1] - dy
+    out[:, 0] = c * x + s * y
+    out[:, 1] = -s * x + c * y
+    return out
+
+
+def deskew(points, beams, n_beams, dx0, dy0, dyaw0):
+    """Each point carried by its beam's share ``f = 1 − b/(n_beams − 1)`` of the first beam's
+    pose in the last beam's frame: ``R(f·dyaw0)·p + f·(dx0, dy0)``, as a new array: the twin
+    of :func:`baywindow.motion.planar.deskew`."""
+    f = 1.0 - np.asarray(beams, dtype=np.float64) / max(n_beams - 1, 1)
+    c, s = np.cos(f * dyaw0), np.sin(f * dyaw0)
+    out = np.array(points, dtype=np.float64, copy=True)
+    x, y = out[:, 0].copy(), out[:, 1].copy()
+    out[:, 0] = c * x - s * y + f * dx0
+    out[:, 1] = s * x + c * y + f * dy0
+    return out

@@ -402,3 +402,120 @@ def test_a_move_depends_on_the_window_not_on_its_last_move(seed, a, b):
     assert used.last_move == fresh.last_move
     for x, y in zip(snapshot(used), snapshot(fresh), strict=True):
         assert np.array_equal(x, y, equal_nan=True)
+
+
+# ----------------------------------------------------------------- planar motion kernels
+@settings(max_examples=40, deadline=None)
+@given(seeds, small_motion, st.integers(0, 60))
+def test_rigid_inverse_puts_static_points_where_the_moved_robot_sees_them(seed, delta, n):
+    """Ground truth: the new base_link is the old one moved by ``delta``, so mapping a moved
+    point back through ``delta`` gives the old point; rows past ``n`` and z are untouched."""
+    from baywindow.motion.planar import rigid_inverse_2d
+
+    pts = np.random.default_rng(seed).uniform(-6.0, 6.0, (60, 3))
+    got = pts.copy()
+    rigid_inverse_2d(got, n, delta.x, delta.y, delta.yaw)
+    assert np.allclose(delta.transform_points(got[:n]), pts[:n], rtol=0, atol=1e-12)
+    assert np.array_equal(got[n:], pts[n:]) and np.array_equal(got[:, 2], pts[:, 2])
+    twin = ref.rigid_inverse_2d(pts[:n], delta.x, delta.y, delta.yaw)
+    assert np.allclose(got[:n], twin, rtol=0, atol=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, small_motion, st.integers(2, 700))
+def test_deskew_carries_each_beam_by_its_share_of_the_scan_motion(seed, rel, n_beams):
+    """Each beam's point goes from the base_link of its own time to the last beam's: beam
+    ``b`` stood at the fraction ``1 − b/(n − 1)`` of the first beam's pose ``rel`` in the last
+    beam's frame (a Pose2D, the library's independent transform); the last beam stays."""
+    from baywindow import mapper
+    from baywindow.motion import planar
+
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-6.0, 6.0, (80, 3))
+    beams = np.sort(rng.integers(0, n_beams, 80))
+    beams[-1] = n_beams - 1
+    got = pts.copy()
+    planar.deskew(got, beams, n_beams, rel.x, rel.y, rel.yaw)
+    for m in range(len(pts)):
+        f = 1.0 - beams[m] / (n_beams - 1)
+        at_beam = Pose2D(f * rel.x, f * rel.y, f * rel.yaw)
+        assert np.allclose(got[m], at_beam.transform_points(pts[m:m + 1])[0], rtol=0,
+                           atol=1e-12)
+    assert np.array_equal(got[-1], pts[-1])
+    assert np.allclose(got, ref.deskew(pts, beams, n_beams, rel.x, rel.y, rel.yaw), rtol=0,
+                       atol=1e-12)
+    assert mapper._deskew is planar.deskew  # the Mapper de-skews with this one kernel
+
+
+# ----------------------------------------------------------------- poses and values on a track
+def test_a_turn_through_pi_is_interpolated_through_pi_not_back_through_zero():
+    from baywindow.motion import interpolate_pose, pose_on_track
+
+    a, b = Pose2D(0.0, 0.0, 3.0), Pose2D(1.0, 0.0, -3.0)  # 0.283 rad apart across ±π
+    gap = 2.0 * math.pi - 6.0
+    assert abs(interpolate_pose(0.5, 0.0, a, 1.0, b).yaw) == pytest.approx(math.pi)
+    assert interpolate_pose(0.25, 0.0, a, 1.0, b).yaw == pytest.approx(3.0 + 0.25 * gap)
+    assert interpolate_pose(0.75, 0.0, a, 1.0, b).yaw == pytest.approx(-3.0 - 0.25 * gap)
+    track_t, track = [0.0, 1.0, 2.0], [a, b, Pose2D(2.0, 0.0, -2.9)]
+    p = pose_on_track(0.25, track_t, track)
+    assert (p.x, p.yaw) == pytest.approx((0.25, 3.0 + 0.25 * gap))
+    assert pose_on_track(1.5, track_t, track).yaw == pytest.approx(-2.95)
+    assert pose_on_track(1.0 + 4e-7, track_t, track) is b  # a sample within 1 µs as it is
+
+
+sample_times = st.lists(st.integers(0, 10_000), min_size=1, max_size=12, unique=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(sample_times, st.floats(-1.0, 101.0), st.floats(-9.0, 9.0))
+def test_a_value_on_a_track_is_numpys_interpolation_with_exact_samples(ts, t, v0):
+    """The motor angle a bag replay takes (``value_on_track``): what ``np.interp`` gives
+    (ends held, linear between, not wrapped: a joint turns past ±π), a sample within 1 µs
+    of ``t`` bit for bit."""
+    from baywindow.motion import value_on_track
+
+    times = np.sort(np.asarray(ts)) * 0.01  # seconds, samples at least 10 ms apart
+    vals = v0 + np.cumsum(np.linspace(0.7, 1.3, len(times)))  # a joint turning past ±π
+    got = value_on_track(t, times, vals)
+    assert got == pytest.approx(float(np.interp(t, times, vals)), rel=1e-12, abs=1e-12)
+    k = len(times) // 2
+    assert value_on_track(float(times[k]) + 5e-7, times, vals) == vals[k]
+    with pytest.raises(ValueError, match="must be finite"):
+        value_on_track(math.nan, times, vals)
+    with pytest.raises(ValueError, match="times and"):
+        value_on_track(t, times, vals[:-1])
+
+
+def test_a_bag_replay_of_a_turn_through_pi_gives_back_the_messages_poses(tmp_path):
+    """A robot turning through yaw ±π, recorded and replayed: every frame's motor angles and
+    odometry come back as the messages carry them (``ros_roundtrip``), bit for bit, and the
+    poses between two samples of the replayed track follow the turn through ±π."""
+    pytest.importorskip("rosbags")
+    from baywindow import Config
+    from baywindow.io.bag import read_bag, ros_roundtrip, write_bag
+    from baywindow.motion import pose_on_track
+    from baywindow.sim import URG04LX, Path, Simulation, closed_room
+
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}})
+    path = Path([("turn", 3.6)], turn_rate=1.5, start=Pose2D(0.0, 0.0, 0.5))
+    sim = Simulation(closed_room(), cfg, path, sensor=URG04LX(), seed=2)
+    frames = [(f.scan, f.motor_angles, f.odom_first, f.odom_last) for f in sim.frames(2.4)]
+    bag = write_bag(tmp_path / "turn", frames)
+    replayed = list(read_bag(bag))
+    assert len(replayed) == len(frames)
+    times, track = [], []
+    for (scan, motor, o0, o1), (s2, m2, p0, p1) in zip(frames, replayed, strict=True):
+        s, t0, t1, q0, q1 = ros_roundtrip(scan, o0, o1)
+        assert np.array_equal(s2.ranges, s.ranges)
+        assert m2 == (float(motor[0]), float(motor[-1]))
+        assert (p0, p1) == (q0, q1)
+        times += [t0, t1]
+        track += [p0, p1]
+    yaws = np.array([math.remainder(p.yaw, 2.0 * math.pi) for p in track])
+    cross = np.flatnonzero(np.diff(np.sign(yaws)) < 0)  # from +π to −π
+    assert len(cross) == 1
+    k = int(cross[0])
+    mid = pose_on_track(0.5 * (times[k] + times[k + 1]), times, track)
+    step = (yaws[k + 1] - yaws[k]) % (2.0 * math.pi)  # the short way round, turning left
+    assert step < 0.5
+    assert abs(math.remainder(mid.yaw - (yaws[k] + 0.5 * step), 2.0 * math.pi)) < 1e-9

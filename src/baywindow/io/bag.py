@@ -171,7 +171,9 @@ def write_bag(path: str | os.PathLike[str],
             return last_ns
 
         for scan, motor, odom_first, odom_last in frames:
-            s, t0, t1, o0, o1 = ros_roundtrip(scan, odom_first, odom_last)
+            # the poses go into the messages as given: their yaw makes one trip through a
+            # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
+            s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
             m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
             n = len(s)
             msg = T["sensor_msgs/msg/LaserScan"](
@@ -181,7 +183,7 @@ def write_bag(path: str | os.PathLike[str],
                 scan_time=s.scan_time, range_min=s.range_min, range_max=s.range_max,
                 ranges=s.ranges.astype(np.float32), intensities=np.zeros(0, np.float32))
             writer.write(c_scan, log_time(t0), serialize(msg, "sensor_msgs/msg/LaserScan"))
-            for t, ang, o in ((t0, m0, o0), (t1, m1, o1)):
+            for t, ang, o in ((t0, m0, odom_first), (t1, m1, odom_last)):
                 js = T["sensor_msgs/msg/JointState"](
                     header=header(t, "base_link"), name=[*other_joints, joint_name],
                     position=np.array([0.0] * len(other_joints) + [float(ang)]),
