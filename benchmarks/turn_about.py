@@ -12,7 +12,7 @@ disturbed by the machine's other load).
 Run::
 
     python benchmarks/turn_about.py --tree before=/path/to/old/src --tree after=src \\
-        --bench Insert Move MapperPerScan --rounds 5
+        --bench Insert Scan Move MapperPerScan --rounds 5 [--only "Insert.time_insert(682"]
 
 Each sample is one call for a class with ``number = 1`` (``setup`` before each, as asv does),
 else enough calls for about 5 ms. The first round's numba caches are written by a warm-up
@@ -35,7 +35,7 @@ HERE = Path(__file__).resolve().parent
 SUITE = HERE / "asv_bench"
 
 
-def _worker(names: list[str], samples: int) -> None:
+def _worker(names: list[str], samples: int, only: list[str]) -> None:
     """Time the named classes' ``time_*`` methods over their params; print JSON."""
     sys.path.insert(0, str(SUITE))
     import benchmarks as suite  # the asv suite module
@@ -49,6 +49,9 @@ def _worker(names: list[str], samples: int) -> None:
         number = getattr(cls, "number", 0)
         for meth in (m for m in dir(cls) if m.startswith("time_")):
             for combo in itertools.product(*params) if params else [()]:
+                key = f"{name}.{meth}({', '.join(map(str, combo))})"
+                if only and not any(o in key for o in only):
+                    continue
                 bench = cls()
                 times = []
                 if number == 1:
@@ -69,16 +72,16 @@ def _worker(names: list[str], samples: int) -> None:
                         for _ in range(k):
                             fn(*combo)
                         times.append((time.perf_counter() - t0) / k)
-                key = f"{name}.{meth}({', '.join(map(str, combo))})"
                 out[key] = [statistics.median(times), min(times)]
     print(json.dumps(out))
 
 
-def _run(src: str, names: list[str], samples: int) -> dict[str, list[float]]:
+def _run(src: str, names: list[str], samples: int, only: list[str]
+         ) -> dict[str, list[float]]:
     env = dict(os.environ, PYTHONPATH=os.path.abspath(src))
     res = subprocess.run([sys.executable, __file__, "--worker", "--samples", str(samples),
-                          "--bench", *names], env=env, capture_output=True, text=True,
-                         check=True)
+                          "--bench", *names, "--only", *only], env=env, capture_output=True,
+                         text=True, check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -86,24 +89,26 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tree", action="append", default=[],
                     help="label=path to a tree's src directory (two or more)")
-    ap.add_argument("--bench", nargs="+", default=["Insert", "Move", "MapperPerScan"])
+    ap.add_argument("--bench", nargs="+", default=["Insert", "Scan", "Move", "MapperPerScan"])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--samples", type=int, default=15)
+    ap.add_argument("--only", nargs="*", default=[],
+                    help="only the benchmarks whose name (with params) contains one of these")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        _worker(args.bench, args.samples)
+        _worker(args.bench, args.samples, args.only)
         return 0
     trees = [t.split("=", 1) for t in args.tree]
     if len(trees) < 2 or any(len(t) != 2 for t in trees):
         ap.error("give at least two --tree label=path")
     for _label, src in trees:  # compile into each tree's numba cache, untimed
-        _run(src, args.bench, 1)
+        _run(src, args.bench, 1, args.only)
     results: dict[str, dict[str, list[list[float]]]] = {label: {} for label, _ in trees}
     for r in range(args.rounds):
         order = trees if r % 2 == 0 else trees[::-1]
         for label, src in order:
-            for key, t in _run(src, args.bench, args.samples).items():
+            for key, t in _run(src, args.bench, args.samples, args.only).items():
                 results[label].setdefault(key, []).append(t)
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
     labels = [label for label, _ in trees]

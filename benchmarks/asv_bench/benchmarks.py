@@ -51,6 +51,29 @@ class Insert:
         self.bay.insert(self.pts)
 
 
+class Scan:
+    """One URG-04LX scan (682 beams) to points in base_link, de-skewed for a robot driving and
+    turning during the scan: what the Mapper does with every scan before the maps see it."""
+
+    def setup(self):
+        from baywindow import LaserScan
+        from baywindow.mapper import _deskew  # the Mapper's own de-skew, under its name there
+        from baywindow.scan import scan_to_points
+
+        n = 682
+        rng = np.random.default_rng(0)
+        self.scan = LaserScan(ranges=rng.uniform(0.5, 5.0, n), angle_min=-2.0862,
+                              angle_increment=0.00613592, time_increment=1e-4,
+                              stamp=1.0, scan_time=0.1)
+        self.sensor = Config().sensor
+        self.convert, self.deskew = scan_to_points, _deskew
+        self.time_convert_and_deskew()  # compile
+
+    def time_convert_and_deskew(self):
+        pts, beams = self.convert(self.scan, self.sensor, 0.1, 0.3, return_beams=True)
+        self.deskew(pts, beams, len(self.scan), 0.03, 0.01, 0.02)
+
+
 class Move:
     """Motion compensation of a full window, each method."""
 
