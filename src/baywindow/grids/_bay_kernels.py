@@ -9,8 +9,13 @@ Storage conventions:
   1 front, 2 left), column ``j`` (growing counter-clockwise). Row-major, so
   ``layer.reshape(rows, 3 * cols)`` is the dissertation's concatenated ``s × 3s`` strip;
 * pane geometry is one ``(3, G_FIELDS)`` float64 array ``geom`` (:func:`pane_geometry`), one
-  row per pane, its columns named by the ``G_*`` offsets (table below); the kernels that index
-  it flat, ``g = geom.reshape(-1)``, read pane ``k``'s field ``F`` at ``k·G_FIELDS + F``;
+  row per pane, its columns named by the ``G_*`` offsets (the table at their definition); the
+  kernels that index it flat, ``g = geom.reshape(-1)``, read pane ``k``'s field ``F`` at
+  ``k·G_FIELDS + F``;
+* the window's geometry, frame and layers travel together as one :class:`BayArrays` named
+  tuple, the transform's working arrays as one :class:`MoveWork` (numba passes a tuple of
+  arrays to a jitted callee for nothing; from Python it unboxes it field by field, so the
+  per-scan entry :func:`bay_insert` keeps plain arguments and makes the tuple itself);
 * a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
