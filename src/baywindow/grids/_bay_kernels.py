@@ -13,9 +13,12 @@ Storage conventions:
   kernels that index it flat, ``g = geom.reshape(-1)``, read pane ``k``'s field ``F`` at
   ``k·G_FIELDS + F``;
 * the window's geometry, frame and layers travel together as one :class:`BayArrays` named
-  tuple, the transform's working arrays as one :class:`MoveWork` (numba passes a tuple of
-  arrays to a jitted callee for nothing; from Python it unboxes it field by field, so the
-  per-scan entry :func:`bay_insert` keeps plain arguments and makes the tuple itself);
+  tuple, the transform's working arrays as one :class:`MoveWork`. Inside the jitted code a
+  tuple of arrays costs nothing. From Python, numba types a named tuple field by field in
+  Python (about 0.2 µs a field, a tenth of a 682-point scan's insert) but a plain tuple at C
+  speed, as fast as plain arguments: so the entry kernels take the fields as a plain tuple
+  (``tuple(BayArrays(...))``, what :meth:`~baywindow.SlidingBayWindowMap._arrays` gives) and
+  name it first thing, ``bay = BayArrays(*arrays)`` (a named tuple works too, slower);
 * a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
@@ -287,8 +290,8 @@ def cell_point(bay, i, k, j):
 
 
 @njit(cache=True)
-def bay_assign(bay, points, idx, n_idx, stamps, gate, floor_z):
-    """Assign points to the panes of the bay window ``bay`` (:class:`BayArrays`).
+def bay_assign(arrays, points, idx, n_idx, stamps, gate, floor_z):
+    """Assign points to the panes of the bay window ``arrays`` (:class:`BayArrays`' fields).
 
     ``points[idx[:n_idx]]`` are assigned in order. A point goes to every pane whose azimuth
     sector contains it (``cross(lo, p) ≥ 0`` and ``cross(p, hi) ≥ 0``); the cell is the nearest
@@ -316,6 +319,7 @@ def bay_assign(bay, points, idx, n_idx, stamps, gate, floor_z):
 
     Returns ``(n_points_assigned, n_cells_written)``.
     """
+    bay = BayArrays(*arrays)
     scratch = _call_scratch(n_idx, bay.flags.size)
     n_assigned, n_written = _assign_run(bay, points, idx, n_idx, stamps, gate, floor_z,
                                         scratch, 0)
@@ -328,30 +332,27 @@ INSERT_BLOCK = 32768
 
 
 @njit(cache=True)
-def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevation, res_col,
-               res_row, has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach):
+def bay_insert(arrays, points, radius, max_range, stamps, gate, floor_z):
     """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
     whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
     are still in cache, the filter's state carries from block to block, and one call's
     bookkeeping (which cells it has reached, and what they hold) spans the blocks, so the
     result is the same.
 
-    The window comes as its arrays, not as a :class:`BayArrays`: this runs once per scan, and
-    numba unboxes a named tuple of arrays in Python, at about 0.2 µs per field against a few
-    nanoseconds per plain argument (a tenth of a 682-point scan's insert). The tuple is made
-    here instead, where it costs nothing.
+    ``arrays`` are the window's :class:`BayArrays` fields (a plain tuple, see the module
+    docstring); the other arguments are the filter's (``radius``, ``max_range``, metres) and
+    :func:`bay_assign`'s.
 
     Returns ``(n_kept, n_nonfinite, n_far, n_assigned, n_written)``.
     """
-    bay = BayArrays(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
-                    flags, stamp, floor_reach)
+    bay = BayArrays(*arrays)
     n = points.shape[0]
     r2 = radius * radius
     m2 = max_range * max_range
     keep = np.empty(max(min(n, INSERT_BLOCK), 1), dtype=np.int64)
     replay = np.empty(max(min(n, INSERT_BLOCK) // 4, 1), dtype=np.int64)
     counts = np.zeros(4, dtype=np.int64)
-    scratch = _call_scratch(n, flags.size)
+    scratch = _call_scratch(n, bay.flags.size)
     lx = ly = lz = _FAR
     n_kept = n_nonfinite = n_far = n_assigned = n_written = 0
     for b in range(0, n, INSERT_BLOCK):
@@ -517,10 +518,11 @@ def _assign_run(bay, points, idx, n_idx, stamps, gate, floor_z, scratch, n_writt
 
 
 @njit(cache=True)
-def bay_to_points(bay, which, pane_mask, out, stamp_out):
-    """Turn every cell of ``bay`` (:class:`BayArrays`) whose flags meet ``which`` (READ,
-    DERIVED or both) in the selected panes back into a point in base_link; writes ``out`` and
-    ``stamp_out`` in storage order and returns the count."""
+def bay_to_points(arrays, which, pane_mask, out, stamp_out):
+    """Turn every cell of the window ``arrays`` (:class:`BayArrays`' fields) whose flags meet
+    ``which`` (READ, DERIVED or both) in the selected panes back into a point in base_link;
+    writes ``out`` and ``stamp_out`` in storage order and returns the count."""
+    bay = BayArrays(*arrays)
     flags = bay.flags
     stamp = bay.stamp
     rows = flags.shape[0]
@@ -978,15 +980,18 @@ def bay_place(bay, work, n, gap_repair):
 
 
 @njit(cache=True)
-def bay_transform(bay, work, dx, dy, dyaw, gap_repair):
+def bay_transform(arrays, work_arrays, dx, dy, dyaw, gap_repair):
     """The transform compensation of the robot's motion ``(dx, dy, dyaw)`` (metres, radians,
     in the old base_link): :func:`bay_gather` the readings into ``work``, move them by
     :func:`~baywindow.motion.planar.rigid_inverse_2d`, clear the layers and
-    :func:`bay_place` them again. One call from Python for the whole move, so that the two
-    named tuples are unboxed once.
+    :func:`bay_place` them again, in one call from Python. ``arrays`` and ``work_arrays`` are
+    the fields of the window's :class:`BayArrays` and of its :class:`MoveWork` (plain tuples,
+    see the module docstring).
 
     Returns ``(n_readings, n_left, n_merged, n_hosted, n_derived)`` (see :func:`bay_place`).
     """
+    bay = BayArrays(*arrays)
+    work = MoveWork(*work_arrays)
     n = bay_gather(bay, work)
     rigid_inverse_2d(work.points, n, dx, dy, dyaw)
     bay.elevation.fill(np.nan)
@@ -1000,9 +1005,9 @@ def bay_transform(bay, work, dx, dy, dyaw, gap_repair):
 
 # --------------------------------------------------------------------------- shift compensation
 @njit(cache=True)
-def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, count, fa, fb):
-    """Shift the whole ``rows × 3·cols`` strip by ``count`` columns (negative: towards column
-    0), for a rotation of the robot.
+def bay_shift(arrays, count, fa, fb):
+    """Shift the window's (``arrays``, :class:`BayArrays`' fields) whole ``rows × 3·cols``
+    strip by ``count`` columns (negative: towards column 0), for a rotation of the robot.
 
     Columns that leave an end are dropped, those that enter are empty; a hosted reading loses
     its home offset (the shift is an approximation anyway). Each one-column step from source
@@ -1015,6 +1020,13 @@ def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, count, f
     Each layer moves in its own loop of fixed direction, which LLVM vectorises: one loop over
     all five, its direction a variable, ran at a fifth of the speed.
     """
+    bay = BayArrays(*arrays)
+    elevation = bay.elevation
+    res_col = bay.res_col
+    res_row = bay.res_row
+    has_residuals = bay.has_residuals
+    flags = bay.flags
+    stamp = bay.stamp
     rows = elevation.shape[0]
     width = 3 * elevation.shape[2]
     e2 = elevation.reshape(rows, width)

@@ -189,12 +189,15 @@ class SlidingBayWindowMap:
         self._work: K.MoveWork | None = None  # the transform's working arrays
         self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
 
-    def _arrays(self) -> K.BayArrays:
-        """The window as the kernels take it (made per call: a layer may be replaced, as the
-        tests do with an int64 stamp layer)."""
-        return K.BayArrays(self._geom, self.config.map_elevation, self.resolution,
-                           self.elevation_layer, self.res_col, self.res_row,
-                           self.has_residuals, self.flags, self.stamp, self.floor_reach)
+    def _arrays(self) -> tuple:
+        """The window as the kernels take it: the fields of a
+        :class:`~baywindow.grids._bay_kernels.BayArrays`, as a plain tuple (numba types that
+        at C speed, a named tuple field by field in Python). Made per call: a layer may be
+        replaced, as the tests do with an int64 stamp layer."""
+        return tuple(K.BayArrays(self._geom, self.config.map_elevation, self.resolution,
+                                 self.elevation_layer, self.res_col, self.res_row,
+                                 self.has_residuals, self.flags, self.stamp,
+                                 self.floor_reach))
 
     def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """φ (angle each strip column subtends at the robot, radians) and C (distance from each
@@ -442,11 +445,9 @@ class SlidingBayWindowMap:
         st = self._stamp_ticks(stamp, pts.shape[0])
         n = pts.shape[0]
         n_kept, n_nonfinite, n_far, n_assigned, n_written = K.bay_insert(
-            pts, 0.5 * self.resolution, self.config.max_range, self._geom,
-            self.config.map_elevation, self.resolution, self.elevation_layer, self.res_col,
-            self.res_row, self.has_residuals, self.flags, self.stamp, st,
+            self._arrays(), pts, 0.5 * self.resolution, self.config.max_range, st,
             self.config.merge_within * self.resolution,
-            -math.inf if self.floor_max_z is None else self.floor_max_z, self.floor_reach)
+            -math.inf if self.floor_max_z is None else self.floor_max_z)
         # the counts, made into InsertStats when asked for (making it here cost a microsecond
         # of a scan's eight)
         self._last_insert = (n, n_nonfinite, n_far, n - n_nonfinite - n_far - n_kept,
@@ -603,7 +604,7 @@ class SlidingBayWindowMap:
 
     def _move_transform(self, dx: float, dy: float, dyaw: float) -> MoveStats:
         n, left, merged, hosted, derived = K.bay_transform(
-            self._arrays(), self._move_workspace(), dx, dy, dyaw, self.config.gap_repair)
+            self._arrays(), tuple(self._move_workspace()), dx, dy, dyaw, self.config.gap_repair)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
 
     def _move_shift(self, dx: float, dy: float, dyaw: float) -> MoveStats:
@@ -622,9 +623,7 @@ class SlidingBayWindowMap:
                 # turning left moves static content clockwise: towards strip column 0
                 back = shifted > 0
                 fa, fb = self._shift_factors[0 if back else 1]
-                merged += K.bay_shift(self.elevation_layer, self.res_col, self.res_row,
-                                      self.has_residuals, self.flags, self.stamp, -shifted,
-                                      fa, fb)
+                merged += K.bay_shift(self._arrays(), -shifted, fa, fb)
                 self._yaw_steps = target
         return MoveStats("shift", readings, left, merged, hosted, derived, shifted)
 
