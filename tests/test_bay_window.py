@@ -479,3 +479,23 @@ def test_move_transform_keeps_world_positions():
     snap = snapshot(bay)
     bay.move(Pose2D())
     assert unchanged(bay, snap)
+
+
+def test_the_kernels_see_the_windows_own_arrays_under_their_names():
+    """``_arrays()`` lists the window's state in the order of the kernels' BayArrays fields:
+    each field is the window's own array or value (a wrong order would hand the kernels the
+    wrong layer), and a kernel writes through it into the window."""
+    from baywindow.grids import _bay_kernels as BK
+
+    bay = SlidingBayWindowMap(LocalMapConfig(map_elevation=0.7))
+    named = BK.BayArrays(*bay._arrays())
+    assert named.geom is bay._geom and named.elevation is bay.elevation_layer
+    assert named.res_col is bay.res_col and named.res_row is bay.res_row
+    assert named.flags is bay.flags and named.stamp is bay.stamp
+    assert named.floor_reach is bay.floor_reach
+    assert (named.elevation_m, named.resolution, named.has_residuals) == (0.7, bay.resolution,
+                                                                         True)
+    out, st = np.empty((1, 3)), np.empty(1, dtype=np.uint8)
+    bay.insert(np.array([[3.0, 0.0, 0.7]]))
+    assert BK.bay_to_points(bay._arrays(), BK.READ, np.ones(3, dtype=np.bool_), out, st) == 1
+    assert np.allclose(out[0], [3.0, 0.0, 0.7], atol=1e-6)

@@ -194,10 +194,11 @@ class SlidingBayWindowMap:
         :class:`~baywindow.grids._bay_kernels.BayArrays`, as a plain tuple (numba types that
         at C speed, a named tuple field by field in Python). Made per call: a layer may be
         replaced, as the tests do with an int64 stamp layer."""
-        return tuple(K.BayArrays(self._geom, self.config.map_elevation, self.resolution,
-                                 self.elevation_layer, self.res_col, self.res_row,
-                                 self.has_residuals, self.flags, self.stamp,
-                                 self.floor_reach))
+        # BayArrays' field order, written out: making the named tuple first costs half a
+        # microsecond of a small scan's insert (tests/test_bay_window.py checks the order)
+        return (self._geom, self.config.map_elevation, self.resolution, self.elevation_layer,
+                self.res_col, self.res_row, self.has_residuals, self.flags, self.stamp,
+                self.floor_reach)
 
     def _shift_vectors(self) -> tuple[np.ndarray, np.ndarray]:
         """φ (angle each strip column subtends at the robot, radians) and C (distance from each
