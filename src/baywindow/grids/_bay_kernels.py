@@ -16,9 +16,11 @@ Storage conventions:
   tuple, the transform's working arrays as one :class:`MoveWork`. Inside the jitted code a
   tuple of arrays costs nothing. From Python, numba types a named tuple field by field in
   Python (about 0.2 µs a field, a tenth of a 682-point scan's insert) but a plain tuple at C
-  speed, as fast as plain arguments: so the entry kernels take the fields as a plain tuple
-  (``tuple(BayArrays(...))``, what :meth:`~baywindow.SlidingBayWindowMap._arrays` gives) and
-  name it first thing, ``bay = BayArrays(*arrays)`` (a named tuple works too, slower);
+  speed, nearly as fast as plain arguments: so the entry kernels take the fields as a plain
+  tuple (what :meth:`~baywindow.SlidingBayWindowMap._arrays` gives) and name it first thing,
+  ``bay = BayArrays(*arrays)`` (a named tuple works too, slower). :func:`bay_insert`, once
+  per scan, keeps plain arguments, and :func:`bay_column_vertices`, which the global map
+  calls;
 * a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
@@ -332,20 +334,24 @@ INSERT_BLOCK = 32768
 
 
 @njit(cache=True)
-def bay_insert(arrays, points, radius, max_range, stamps, gate, floor_z):
+def bay_insert(points, radius, max_range, geom, elevation_m, resolution, elevation, res_col,
+               res_row, has_residuals, flags, stamp, stamps, gate, floor_z, floor_reach):
     """:func:`~baywindow.grids._kernels.neighbour_filter` then :func:`bay_assign` over the
     whole cloud, in blocks of ``INSERT_BLOCK`` points: each block is assigned while its points
     are still in cache, the filter's state carries from block to block, and one call's
     bookkeeping (which cells it has reached, and what they hold) spans the blocks, so the
     result is the same.
 
-    ``arrays`` are the window's :class:`BayArrays` fields (a plain tuple, see the module
-    docstring); the other arguments are the filter's (``radius``, ``max_range``, metres) and
-    :func:`bay_assign`'s.
+    The one entry that keeps the window's arrays as plain arguments (the filter's ``radius``
+    and ``max_range``, metres, then :class:`BayArrays`' fields interleaved with
+    :func:`bay_assign`'s): it runs once per scan, and even a plain tuple of them cost about a
+    microsecond more, 2–5 % of a 682-point scan, in the paired asv runs (docs/performance.md).
+    The tuple is made here instead, where it costs nothing.
 
     Returns ``(n_kept, n_nonfinite, n_far, n_assigned, n_written)``.
     """
-    bay = BayArrays(*arrays)
+    bay = BayArrays(geom, elevation_m, resolution, elevation, res_col, res_row, has_residuals,
+                    flags, stamp, floor_reach)
     n = points.shape[0]
     r2 = radius * radius
     m2 = max_range * max_range

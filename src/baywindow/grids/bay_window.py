@@ -446,9 +446,11 @@ class SlidingBayWindowMap:
         st = self._stamp_ticks(stamp, pts.shape[0])
         n = pts.shape[0]
         n_kept, n_nonfinite, n_far, n_assigned, n_written = K.bay_insert(
-            self._arrays(), pts, 0.5 * self.resolution, self.config.max_range, st,
+            pts, 0.5 * self.resolution, self.config.max_range, self._geom,
+            self.config.map_elevation, self.resolution, self.elevation_layer, self.res_col,
+            self.res_row, self.has_residuals, self.flags, self.stamp, st,
             self.config.merge_within * self.resolution,
-            -math.inf if self.floor_max_z is None else self.floor_max_z)
+            -math.inf if self.floor_max_z is None else self.floor_max_z, self.floor_reach)
         # the counts, made into InsertStats when asked for (making it here cost a microsecond
         # of a scan's eight)
         self._last_insert = (n, n_nonfinite, n_far, n - n_nonfinite - n_far - n_kept,
