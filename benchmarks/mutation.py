@@ -174,8 +174,8 @@ MUTANTS: list[dict] = [
          tests=[f"{T_CELLS}::test_a_gap_the_sensor_saw_is_never_bridged"]),
     # ------------------------------------------------------------ shift compensation
     dict(name="shift turns the wrong way", file=BAY,
-         original="K.bay_shift(self._arrays(), -shifted, fa, fb)",
-         replacement="K.bay_shift(self._arrays(), shifted, fa, fb)",
+         original="self.flags, self.stamp, -shifted,",
+         replacement="self.flags, self.stamp, shifted,",
          tests=T_TURN),
     dict(name="equation 2 dropped (no elevation correction)", file=BK,
          original="        moved = m * fa[t] + fb[t]",

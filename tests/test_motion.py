@@ -334,7 +334,8 @@ def test_kernel_shift_counts_what_falls_off():
     bay = SlidingBayWindowMap(CONFIGS["shift"])
     bay.insert(np.array([[2.42284, -1.61209, 1.0]]))  # right pane, column 18
     fa, fb = bay.shift_factors()[0]
-    dropped = BK.bay_shift(bay._arrays(), -19, fa, fb)
+    dropped = BK.bay_shift(bay.elevation_layer, bay.res_col, bay.res_row, True, bay.flags,
+                           bay.stamp, -19, fa, fb)
     assert dropped == 1 and bay.read_count == 0
 
 

@@ -19,8 +19,8 @@ Storage conventions:
   speed, nearly as fast as plain arguments: so the entry kernels take the fields as a plain
   tuple (what :meth:`~baywindow.SlidingBayWindowMap._arrays` gives) and name it first thing,
   ``bay = BayArrays(*arrays)`` (a named tuple works too, slower). :func:`bay_insert`, once
-  per scan, keeps plain arguments, and :func:`bay_column_vertices`, which the global map
-  calls;
+  per scan, and :func:`bay_shift` keep plain arguments (the paired asv runs showed a cost:
+  docs/performance.md), and :func:`bay_column_vertices`, which the global map calls;
 * a point ``p`` is put on a pane by **central projection** in the horizontal plane: its column
   coordinate is where the ray from the robot through ``p`` meets the pane,
   ``c = u·(s·p − o)`` with ``s = D / (D − h)``, its row is ``v = z − e`` and its value the
@@ -1011,9 +1011,9 @@ def bay_transform(arrays, work_arrays, dx, dy, dyaw, gap_repair):
 
 # --------------------------------------------------------------------------- shift compensation
 @njit(cache=True)
-def bay_shift(arrays, count, fa, fb):
-    """Shift the window's (``arrays``, :class:`BayArrays`' fields) whole ``rows × 3·cols``
-    strip by ``count`` columns (negative: towards column 0), for a rotation of the robot.
+def bay_shift(elevation, res_col, res_row, has_residuals, flags, stamp, count, fa, fb):
+    """Shift the whole ``rows × 3·cols`` strip by ``count`` columns (negative: towards column
+    0), for a rotation of the robot.
 
     Columns that leave an end are dropped, those that enter are empty; a hosted reading loses
     its home offset (the shift is an approximation anyway). Each one-column step from source
@@ -1026,13 +1026,6 @@ def bay_shift(arrays, count, fa, fb):
     Each layer moves in its own loop of fixed direction, which LLVM vectorises: one loop over
     all five, its direction a variable, ran at a fifth of the speed.
     """
-    bay = BayArrays(*arrays)
-    elevation = bay.elevation
-    res_col = bay.res_col
-    res_row = bay.res_row
-    has_residuals = bay.has_residuals
-    flags = bay.flags
-    stamp = bay.stamp
     rows = elevation.shape[0]
     width = 3 * elevation.shape[2]
     e2 = elevation.reshape(rows, width)

@@ -626,7 +626,9 @@ class SlidingBayWindowMap:
                 # turning left moves static content clockwise: towards strip column 0
                 back = shifted > 0
                 fa, fb = self._shift_factors[0 if back else 1]
-                merged += K.bay_shift(self._arrays(), -shifted, fa, fb)
+                merged += K.bay_shift(self.elevation_layer, self.res_col, self.res_row,
+                                      self.has_residuals, self.flags, self.stamp, -shifted,
+                                      fa, fb)
                 self._yaw_steps = target
         return MoveStats("shift", readings, left, merged, hosted, derived, shifted)
 
