@@ -477,7 +477,9 @@ def test_a_value_on_a_track_is_numpys_interpolation_with_exact_samples(ts, t, v0
     times = np.sort(np.asarray(ts)) * 0.01  # seconds, samples at least 10 ms apart
     vals = v0 + np.cumsum(np.linspace(0.7, 1.3, len(times)))  # a joint turning past ±π
     got = value_on_track(t, times, vals)
-    assert got == pytest.approx(float(np.interp(t, times, vals)), rel=1e-12, abs=1e-12)
+    near = np.flatnonzero(np.abs(times - t) < 1e-6)  # a sample that close is taken as it is
+    want = vals[near[0]] if near.size else np.interp(t, times, vals)
+    assert got == pytest.approx(float(want), rel=1e-12, abs=1e-12)
     k = len(times) // 2
     assert value_on_track(float(times[k]) + 5e-7, times, vals) == vals[k]
     with pytest.raises(ValueError, match="must be finite"):
