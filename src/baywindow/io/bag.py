@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ..geometry import Pose2D
-from ..motion import pose_on_track
+from ..motion import pose_on_track, value_on_track
 from ..scan import LaserScan
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
@@ -171,7 +171,9 @@ def write_bag(path: str | os.PathLike[str],
             return last_ns
 
         for scan, motor, odom_first, odom_last in frames:
-            s, t0, t1, o0, o1 = ros_roundtrip(scan, odom_first, odom_last)
+            # the poses go into the messages as given: their yaw makes one trip through a
+            # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
+            s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
             m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
             n = len(s)
             msg = T["sensor_msgs/msg/LaserScan"](
@@ -181,7 +183,7 @@ def write_bag(path: str | os.PathLike[str],
                 scan_time=s.scan_time, range_min=s.range_min, range_max=s.range_max,
                 ranges=s.ranges.astype(np.float32), intensities=np.zeros(0, np.float32))
             writer.write(c_scan, log_time(t0), serialize(msg, "sensor_msgs/msg/LaserScan"))
-            for t, ang, o in ((t0, m0, o0), (t1, m1, o1)):
+            for t, ang, o in ((t0, m0, odom_first), (t1, m1, odom_last)):
                 js = T["sensor_msgs/msg/JointState"](
                     header=header(t, "base_link"), name=[*other_joints, joint_name],
                     position=np.array([0.0] * len(other_joints) + [float(ang)]),
@@ -230,15 +232,6 @@ class BagReport:
         return out
 
 
-def _interp(t: float, ts: np.ndarray, vs: np.ndarray) -> float:
-    """Linear interpolation that returns a sample exactly when ``t`` is its time (±1 µs)."""
-    i = int(np.searchsorted(ts, t))
-    for k in (i - 1, i):
-        if 0 <= k < len(ts) and abs(ts[k] - t) < 1e-6:
-            return float(vs[k])
-    return float(np.interp(t, ts, vs))
-
-
 def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
              joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
              odom_topic: str = "/odom", standing: bool = False,
@@ -247,7 +240,9 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
     odometry interpolated at the first and the last beam
-    (:func:`baywindow.motion.pose_on_track`). ``report`` collects what was found.
+    (:func:`baywindow.motion.value_on_track`, :func:`baywindow.motion.pose_on_track`: a sample
+    within 1 µs is taken as it is, the ends are held, the yaw goes along the shorter arc).
+    ``report`` collects what was found.
 
     The motor angle is the position of the joint ``joint_name`` in the ``JointState``
     messages on ``joint_topic`` that list it (other messages, a wheel publisher's, are skipped).
@@ -354,7 +349,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
             rep.gaps.append((last, stamp - last))
         last = stamp
         t1 = _t(stamp + (len(scan) - 1) * scan.time_increment)
-        motor = ((_interp(stamp, jt, jv), _interp(t1, jt, jv)) if len(jt) else (0.0, 0.0))
+        motor = ((value_on_track(stamp, jt, jv), value_on_track(t1, jt, jv)) if len(jt)
+                 else (0.0, 0.0))
         if track:
             poses = [pose_on_track(t, track_t, track) for t in (stamp, t1)]
         else:
