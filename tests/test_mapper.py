@@ -131,3 +131,51 @@ def test_small_corrections_keep_the_window_and_big_ones_reanchor_it():
     assert mapper.local.read_count == 0 and mapper.reanchors == 1
     with pytest.raises(ValueError, match="before the first scan"):
         Mapper(cfg).correct(Pose2D())
+
+
+def test_a_bags_map_to_odom_on_tf_corrects_the_replay(tmp_path):
+    """The same slip recorded into a ROS 2 bag, the localiser's correction as ``map → odom``
+    on ``/tf``: the replay re-anchors once and maps the rest of the run as the direct run
+    without the slip does (the cells after the jump within 0.02 IoU); the same bag without the
+    transform maps the rest displaced."""
+    pytest.importorskip("rosbags")
+    from baywindow.io.bag import BagReport, read_bag, write_bag
+
+    scene, _ = _room(0)
+    cfg = office_robot_config()
+    path = Path([("forward", 4.0), ("turn", math.pi / 2), ("forward", 1.5)], speed=0.3,
+                wait=2.0)
+    sim = Simulation(scene, cfg, path, sensor=URG04LX(noise=0.01), seed=0)
+    frames, slip, t_fix = [], None, None
+    for f in sim.frames(path.duration + 1.0):
+        o0, o1 = f.odom_first, f.odom_last
+        if f.scan.stamp >= T_JUMP:
+            if slip is None:
+                p = f.true_last
+                slip, t_fix = p.compose(JUMP).compose(p.inverse()), f.scan.stamp
+            o0, o1 = slip.compose(o0), slip.compose(o1)
+        frames.append((f.scan, f.motor_angles, o0, o1))
+    box = CellBox.around(-2.0, -3.5, 9.5, 3.5, cfg.global_map.map_resolution)
+
+    def replay(bag):
+        report = BagReport(str(bag))
+        m = Mapper(cfg)
+        for scan, motor, o0, o1, map_pose in read_bag(bag, report=report, map_poses=True):
+            m.process(scan, motor, o0, o1, map_pose=map_pose)
+        m.integrate()
+        return m, report
+
+    fixed, rep = replay(write_bag(tmp_path / "fixed", frames,
+                                  map_from_odom=[(t_fix, slip.inverse())]))
+    assert rep.corrections == 1 and fixed.reanchors == 1
+    assert any("map → odom" in line for line in rep.lines())
+    plain, rep0 = replay(write_bag(tmp_path / "plain", frames))
+    assert rep0.corrections == 0 and plain.reanchors == 0
+    _, _, _, _, _, ref, later = _run(0, "no jump")
+    iou_ref = _iou(ref, box, scene, cfg, later)
+    g_fixed = fixed.global_map.occupancy(box)
+    later_fixed = fixed.global_map.layer("stamp", box) >= stamp_ticks(T_JUMP + 0.5)
+    assert abs(_iou(g_fixed, box, scene, cfg, later_fixed) - iou_ref) <= 0.02
+    g_plain = plain.global_map.occupancy(box)
+    later_plain = plain.global_map.layer("stamp", box) >= stamp_ticks(T_JUMP + 0.5)
+    assert _iou(g_plain, box, scene, cfg, later_plain) < iou_ref - 0.1

@@ -324,13 +324,13 @@ def _replay(args: argparse.Namespace) -> int:
     try:
         frames = read_bag(args.bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
                           joint_name=args.joint_name, odom_topic=args.odom_topic,
-                          standing=args.standing, report=report)
+                          standing=args.standing, report=report, map_poses=True)
         first = True
-        for scan, motor, o0, o1 in frames:
+        for scan, motor, o0, o1, map_pose in frames:
             if first:
                 _compile_note()
                 first = False
-            mapper.process(scan, motor, o0, o1)
+            mapper.process(scan, motor, o0, o1, map_pose=map_pose)
             bar(mapper.scans)
     except BagError as exc:
         raise CliError(str(exc)) from None

@@ -13,15 +13,17 @@ is declared standing. Stamps that go backwards and gaps are reported, not fatal.
 
 from __future__ import annotations
 
+import bisect
 import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ..geometry import Pose2D
+from ..geometry import Pose2D, wrap_angle
 from ..motion import pose_on_track, value_on_track
 from ..scan import LaserScan
 
@@ -93,7 +95,8 @@ def write_bag(path: str | os.PathLike[str],
               *, ros1: bool = False, scan_topic: str = "/scan",
               joint_topic: str = "/joint_states", odom_topic: str = "/odom",
               odometry_on_tf: bool = False, joint_name: str = MOTOR_JOINT,
-              other_joints: tuple[str, ...] = (), odometry: bool = True) -> Path:
+              other_joints: tuple[str, ...] = (), odometry: bool = True,
+              map_from_odom: Sequence[tuple[float, Pose2D]] = ()) -> Path:
     """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
     or, with ``ros1``, a ROS 1 ``.bag`` file. ``motor_angles`` is per beam or ``(first, last)``;
     the motor angle and the odometry are recorded at the first and the last beam, the odometry
@@ -101,6 +104,8 @@ def write_bag(path: str | os.PathLike[str],
 
     ``joint_name`` names the motor's joint; ``other_joints`` are listed before it in every
     ``JointState`` (at position 0), as a robot's wheels are. ``odometry`` False records none.
+    ``map_from_odom`` — ``(time, transform)`` pairs, a localiser's corrections — goes to
+    ``/tf`` as ``map → odom``, each before the first scan at or after its time.
 
     Raises
     ------
@@ -155,13 +160,25 @@ def write_bag(path: str | os.PathLike[str],
         c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
         c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
                                         typestore=store)
+        c_tf = None
+        if odometry_on_tf or map_from_odom:
+            c_tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
         if not odometry:
             c_odom = None
         elif odometry_on_tf:
-            c_odom = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
+            c_odom = c_tf
         else:
             c_odom = writer.add_connection(odom_topic, "nav_msgs/msg/Odometry",
                                            typestore=store)
+        corrections = sorted(map_from_odom, key=lambda c: c[0])
+
+        def transform(t: float, parent: str, child: str, o: Pose2D):
+            z, w = _quat_yaw(o.yaw)
+            return T["geometry_msgs/msg/TransformStamped"](
+                header=header(t, parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
+                    rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w)))
         last_ns = -1
 
         def log_time(t: float) -> int:
@@ -174,6 +191,12 @@ def write_bag(path: str | os.PathLike[str],
             # the poses go into the messages as given: their yaw makes one trip through a
             # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
             s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
+            while corrections and corrections[0][0] <= t1:
+                tc, corr = corrections.pop(0)
+                writer.write(c_tf, log_time(tc), serialize(
+                    T["tf2_msgs/msg/TFMessage"](transforms=[transform(tc, "map", "odom",
+                                                                       corr)]),
+                    "tf2_msgs/msg/TFMessage"))
             m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
             n = len(s)
             msg = T["sensor_msgs/msg/LaserScan"](
@@ -192,15 +215,9 @@ def write_bag(path: str | os.PathLike[str],
                 if c_odom is None:
                     pass
                 elif odometry_on_tf:
-                    z, w = _quat_yaw(o.yaw)
-                    tf = T["geometry_msgs/msg/TransformStamped"](
-                        header=header(t, "odom"), child_frame_id="base_link",
-                        transform=T["geometry_msgs/msg/Transform"](
-                            translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
-                            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z,
-                                                                       w=w)))
                     writer.write(c_odom, log_time(t), serialize(
-                        T["tf2_msgs/msg/TFMessage"](transforms=[tf]),
+                        T["tf2_msgs/msg/TFMessage"](transforms=[transform(t, "odom",
+                                                                          "base_link", o)]),
                         "tf2_msgs/msg/TFMessage"))
                 else:
                     writer.write(c_odom, log_time(t),
@@ -218,9 +235,13 @@ class BagReport:
     gaps: list[tuple[float, float]] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
     odometry_from: str = ""
+    #: how many ``map → odom`` transforms were found on ``/tf`` (localiser corrections)
+    corrections: int = 0
 
     def lines(self) -> list[str]:
         out = [f"{self.path}: {self.scans} scans, odometry from {self.odometry_from}"]
+        if self.corrections:
+            out.append(f"  {self.corrections} map → odom transforms on /tf: the maps are in map")
         if self.backwards:
             out.append(f"  {self.backwards} scans whose stamps went backwards were skipped")
         for t, dt in self.gaps[:5]:
@@ -235,8 +256,8 @@ class BagReport:
 def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
              joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
              odom_topic: str = "/odom", standing: bool = False,
-             report: BagReport | None = None
-             ) -> Iterator[tuple[LaserScan, tuple[float, float], Pose2D, Pose2D]]:
+             report: BagReport | None = None, map_poses: bool = False
+             ) -> Iterator[tuple[Any, ...]]:
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
     odometry interpolated at the first and the last beam
@@ -247,7 +268,11 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     The motor angle is the position of the joint ``joint_name`` in the ``JointState``
     messages on ``joint_topic`` that list it (other messages, a wheel publisher's, are skipped).
     The odometry comes from ``odom_topic``, or ``odom → base_link`` on ``/tf`` without it; with
-    ``standing`` a bag without odometry is mapped as a robot standing still.
+    ``standing`` a bag without odometry is mapped as a robot standing still. With
+    ``map_poses`` every frame has a fifth item, the robot's pose in ``map`` at the last beam
+    for :meth:`~baywindow.Mapper.process`'s ``map_pose``: the latest ``map → odom`` on ``/tf``
+    at or before it composed with the odometry (a localiser's correction holds until the
+    next), or None before the first one or in a bag without any.
 
     Raises
     ------
@@ -285,6 +310,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                            f"(topics: {', '.join(sorted(conns)) or 'none'}); give "
                            "--joint-topic")
         joints_t, joints_v, odom_t, odom_v, scans = [], [], [], [], []
+        corr_t: list[float] = []
+        corr_v: list[Pose2D] = []
         joints_seen: dict[str, None] = {}
         want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf") if t in conns]
         for conn, _ns, raw in reader.messages(connections=want):
@@ -308,9 +335,17 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                 odom_t.append(stamp)
                 odom_v.append((msg.pose.pose.position.x, msg.pose.pose.position.y,
                                _yaw(q.z, q.w)))
-            elif conn.topic == "/tf" and odom_topic not in conns:
+            elif conn.topic == "/tf":
                 for tf in msg.transforms:
-                    if tf.child_frame_id.lstrip("/") == "base_link":
+                    parent = tf.header.frame_id.lstrip("/")
+                    child = tf.child_frame_id.lstrip("/")
+                    if parent == "map" and child == "odom":
+                        q = tf.transform.rotation
+                        corr_t.append(_join(tf.header.stamp.sec, tf.header.stamp.nanosec))
+                        corr_v.append(Pose2D(float(tf.transform.translation.x),
+                                             float(tf.transform.translation.y),
+                                             wrap_angle(_yaw(q.z, q.w))))
+                    elif child == "base_link" and odom_topic not in conns:
                         q = tf.transform.rotation
                         odom_t.append(_join(tf.header.stamp.sec, tf.header.stamp.nanosec))
                         odom_v.append((tf.transform.translation.x, tf.transform.translation.y,
@@ -333,6 +368,10 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                        "--standing if the robot stood still")
     jt, jv = _sorted(joints_t, joints_v)
     ot, ov = _sorted(odom_t, odom_v)
+    order = sorted(range(len(corr_t)), key=lambda k: corr_t[k])
+    corr_t = [corr_t[k] for k in order]
+    corr_v = [corr_v[k] for k in order]
+    rep.corrections = len(corr_t)
     track_t = [float(t) for t in ot]
     track = [Pose2D(float(x), float(y), float(yaw)) for x, y, yaw in ov]
     last = None
@@ -356,7 +395,12 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         else:
             poses = [Pose2D(), Pose2D()]
         rep.scans += 1
-        yield scan, motor, poses[0], poses[1]
+        if not map_poses:
+            yield scan, motor, poses[0], poses[1]
+            continue
+        k = bisect.bisect_right(corr_t, t1 + 1e-9) - 1  # the latest correction at or before
+        yield (scan, motor, poses[0], poses[1],
+               corr_v[k].compose(poses[1]) if k >= 0 else None)
 
 
 def _sorted(ts, vs):
