@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from ..geometry import Pose2D
-from .office import Office
+from .office import Layout, Office
 from .scene import Scene
 from .simulator import Path
 
@@ -42,17 +42,8 @@ def long_drive(seed: int = 0) -> Office:
     path, offset, the named obstacles' footprints)."""
     rng = np.random.default_rng(2000 + seed)
     ox, oy = (float(v) for v in rng.uniform(0.0, 0.2, 2))
-    boxes: list[tuple[float, ...]] = []
-    cyls: list[tuple[float, ...]] = []
-    named: dict[str, list[tuple[float, float, float, float]]] = {}
-
-    def add(kind: str, b: tuple[float, ...]) -> None:
-        boxes.append(b)
-        named.setdefault(kind, []).append((b[0], b[1], b[3], b[4]))
-
-    def add_cyl(kind: str, c: tuple[float, ...]) -> None:
-        cyls.append(c)
-        named.setdefault(kind, []).append((c[0] - c[2], c[1] - c[2], c[0] + c[2], c[1] + c[2]))
+    lay = Layout()
+    boxes, cyls, add, add_cyl = lay.boxes, lay.cyls, lay.add, lay.add_cyl
 
     x0, y0, x1, y1 = SIZE
     # outer shell; the hall's west wall is open onto the corridor
@@ -122,7 +113,7 @@ def long_drive(seed: int = 0) -> Office:
                   np.array([(c[0] + ox, c[1] + oy, *c[2:]) for c in cyls]),
                   ceiling=_H, name="building")
     named = {k: [(a + ox, b + oy, c + ox, d + oy) for a, b, c, d in v]
-             for k, v in named.items()}
+             for k, v in lay.named.items()}
     quarter = math.pi / 2
     path = Path([("forward", 100.0), ("turn", quarter), ("forward", 20.0),
                  ("turn", -quarter), ("forward", 12.0), ("turn", -quarter),

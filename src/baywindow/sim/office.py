@@ -51,6 +51,27 @@ class Office:
     named: dict[str, list[tuple[float, float, float, float]]]
 
 
+class Layout:
+    """A scene being laid out: its boxes and cylinders, and the footprints ``(x0, y0, x1, y1)``
+    of the named ones by kind (for the per-kind false-free check)."""
+
+    def __init__(self) -> None:
+        self.boxes: list[tuple[float, ...]] = []
+        self.cyls: list[tuple[float, ...]] = []
+        self.named: dict[str, list[tuple[float, float, float, float]]] = {}
+
+    def add(self, kind: str, box: tuple[float, ...]) -> None:
+        """A named box ``(x0, y0, z0, x1, y1, z1)``."""
+        self.boxes.append(box)
+        self.named.setdefault(kind, []).append((box[0], box[1], box[3], box[4]))
+
+    def add_cyl(self, kind: str, c: tuple[float, ...]) -> None:
+        """A named cylinder ``(x, y, radius, z0, z1)``."""
+        self.cyls.append(c)
+        self.named.setdefault(kind, []).append((c[0] - c[2], c[1] - c[2], c[0] + c[2],
+                                                c[1] + c[2]))
+
+
 def _chair(x: float, y: float) -> tuple[list, list]:
     """A chair at ``(x, y)``: four thin legs, a seat 45 cm high, a backrest on its −x side."""
     s = 0.21
@@ -66,17 +87,8 @@ def office(seed: int = 0) -> Office:
     rng = np.random.default_rng(1000 + seed)
     ox, oy = (float(v) for v in rng.uniform(0.0, 0.2, 2))
     h = 2.6
-    boxes: list[tuple[float, ...]] = []
-    cyls: list[tuple[float, ...]] = []
-    named: dict[str, list[tuple[float, float, float, float]]] = {}
-
-    def add(kind: str, box: tuple[float, ...]) -> None:
-        boxes.append(box)
-        named.setdefault(kind, []).append((box[0], box[1], box[3], box[4]))
-
-    def add_cyl(kind: str, c: tuple[float, ...]) -> None:
-        cyls.append(c)
-        named.setdefault(kind, []).append((c[0] - c[2], c[1] - c[2], c[0] + c[2], c[1] + c[2]))
+    lay = Layout()
+    boxes, cyls, named, add, add_cyl = lay.boxes, lay.cyls, lay.named, lay.add, lay.add_cyl
 
     # the shell: room A (y < 1.0), the corridor (1.1 < y < 3.0), room B beyond (y > 3.1)
     boxes += _walls(-2.5, -3.5, 6.5, 6.0, h)
