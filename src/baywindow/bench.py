@@ -213,7 +213,7 @@ def octomap_rows(quick: bool) -> list[Row]:
         rows.append(Row("Mapper on the building stream (de-skew, move, insert, integrate)",
                         res, t_map, n_points / t_map,
                         octomap=f"{t_oct / t_map:.0f}× faster"))
-        rows.append(Row("memory, local + 20 m × 20 m global vs OctoMap of the building", res,
+        rows.append(Row("memory, local + global (the tiles seen) vs OctoMap of the building", res,
                         octomap=f"{mem_o / mem_b:.1f}× smaller",
                         memory=f"{mem_b / 1e3:.0f} KB vs {mem_o / 1e3:.0f} KB"))
     return rows
