@@ -493,26 +493,19 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     return n_set
 
 
-@njit(cache=True, inline="always")
-def _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j, alloc):
-    """``(t, li, lj)``: the tile holding map cell ``(i, j)`` (32 × 32 tiles, ``lut`` over the
-    tiles from ``(ti0, tj0)``) and the cell's place in it; ``t`` −1 if the tile is absent —
-    allocated first, from the reserved pool at ``count[0]``, when ``alloc``."""
-    ta = i >> TILE_SHIFT
-    tb = j >> TILE_SHIFT
-    a = ta - ti0
-    b = tb - tj0
-    t = lut[a, b]
-    if t < 0 and alloc:
-        t = count[0]
-        count[0] += 1
-        lut[a, b] = t
-        keys[t, 0] = ta
-        keys[t, 1] = tb
-        floor[t] = UNKNOWN_MM
-        ceiling[t] = UNKNOWN_MM
-        stamp[t] = 0
-    return t, i - (ta << TILE_SHIFT), j - (tb << TILE_SHIFT)
+@njit(cache=True)
+def _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0):
+    """Allocate tile ``(ti0 + a, tj0 + b)`` from the reserved pool at ``count[0]``: all cells
+    unknown, stamps 0; record its key and its index in ``lut``. Returns the index."""
+    t = count[0]
+    count[0] += 1
+    lut[a, b] = t
+    keys[t, 0] = ti0 + a
+    keys[t, 1] = tj0 + b
+    floor[t] = UNKNOWN_MM
+    ceiling[t] = UNKNOWN_MM
+    stamp[t] = 0
+    return t
 
 
 @njit(cache=True)
@@ -521,23 +514,24 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
                  stamp_value, obstacle_threshold, drop_below):
     """:func:`global_assign` on the global map's tiles (``floor``, ``ceiling``, ``stamp`` of
     shape ``(T, 32, 32)``; ``lut`` the tile index over the tiles from ``(ti0, tj0)``, −1
-    absent; ``keys``/``count`` where a new tile is recorded): the same rule, cell for cell, a
-    tile touched only where a point lands and allocated where a point is written into it. Only
-    the cells of the box ``(i0, j0, rows, cols)`` are touched. Returns the points assigned."""
+    absent; ``keys``/``count`` where a new tile is recorded, from a pool with room for every
+    tile of ``lut``): the same rule, cell for cell, a tile touched only where a point lands and
+    allocated (:func:`_new_tile`) where a point is written into it. Only the cells of the box
+    ``(i0, j0, rows, cols)`` are touched. Returns the points assigned."""
     inv_r = 1.0 / resolution
+    mask = (1 << TILE_SHIFT) - 1
     if overwrite:
         for n in range(n_points):
             j = int(math.floor(points[n, 0] * inv_r + 0.5))
             i = int(math.floor(points[n, 1] * inv_r + 0.5))
             if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
                 continue
-            t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
-                                   False)
+            t = lut[(i >> TILE_SHIFT) - ti0, (j >> TILE_SHIFT) - tj0]
             if t >= 0:
                 if points[n, 2] < ceiling_threshold:
-                    floor[t, li, lj] = UNKNOWN_MM
+                    floor[t, i & mask, j & mask] = UNKNOWN_MM
                 else:
-                    ceiling[t, li, lj] = UNKNOWN_MM
+                    ceiling[t, i & mask, j & mask] = UNKNOWN_MM
     n_assigned = 0
     for n in range(n_points):
         x = points[n, 0]
@@ -549,23 +543,25 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
         i = int(math.floor(y * inv_r + 0.5))
         if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
             continue
-        t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j, False)
+        a = (i >> TILE_SHIFT) - ti0
+        b = (j >> TILE_SHIFT) - tj0
+        li = i & mask
+        lj = j & mask
+        t = lut[a, b]
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
             old = UNKNOWN_MM if t < 0 else floor[t, li, lj]
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
             if t < 0:
-                t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
-                                       True)
+                t = _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0)
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
                 floor[t, li, lj] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
             if t < 0:
-                t, li, lj = _tile_slot(floor, ceiling, stamp, keys, count, lut, ti0, tj0, i, j,
-                                       True)
+                t = _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0)
             if mm > ceiling[t, li, lj]:
                 ceiling[t, li, lj] = np.int16(mm)
         stamp[t, li, lj] = stamp_value
