@@ -432,7 +432,8 @@ class SlidingBayWindowMap:
             coordinate, or farther than ``max_range``, are dropped and counted in
             :attr:`last_insert`.
         stamp : float or ndarray, shape (N,)
-            Time of the readings, seconds (stored in 0.1 s ticks): one for all, or one per
+            Time of the readings, seconds (stored in 0.25 s ticks after ``stamp_epoch``,
+            ``LOCAL_STAMP_TICK``): one for all, or one per
             point.
 
         Returns
