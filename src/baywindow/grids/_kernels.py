@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .tiles import TILE_SHIFT
+from .tiles import TILE_SHIFT, new_tile
 
 #: Clouds shorter than four times this run the plain sequential loop.
 _CHAIN_MIN = 2048
@@ -494,21 +494,6 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
 
 
 @njit(cache=True)
-def _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0):
-    """Allocate tile ``(ti0 + a, tj0 + b)`` from the reserved pool at ``count[0]``: all cells
-    unknown, stamps 0; record its key and its index in ``lut``. Returns the index."""
-    t = count[0]
-    count[0] += 1
-    lut[a, b] = t
-    keys[t, 0] = ti0 + a
-    keys[t, 1] = tj0 + b
-    floor[t] = UNKNOWN_MM
-    ceiling[t] = UNKNOWN_MM
-    stamp[t] = 0
-    return t
-
-
-@njit(cache=True)
 def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0, tj0, i0, j0,
                  rows, cols, resolution, ceiling_threshold, ceiling_height, overwrite,
                  stamp_value, obstacle_threshold, drop_below):
@@ -516,7 +501,7 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
     shape ``(T, 32, 32)``; ``lut`` the tile index over the tiles from ``(ti0, tj0)``, −1
     absent; ``keys``/``count`` where a new tile is recorded, from a pool with room for every
     tile of ``lut``): the same rule, cell for cell, a tile touched only where a point lands and
-    allocated (:func:`_new_tile`) where a point is written into it. Only the cells of the box
+    allocated (:func:`~.tiles.new_tile`) where a point is written into it. Only the cells of the box
     ``(i0, j0, rows, cols)`` are touched. Returns the points assigned."""
     inv_r = 1.0 / resolution
     mask = (1 << TILE_SHIFT) - 1
@@ -554,14 +539,14 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
             if t < 0:
-                t = _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0)
+                t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
                 floor[t, li, lj] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
             if t < 0:
-                t = _new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0)
+                t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
             if mm > ceiling[t, li, lj]:
                 ceiling[t, li, lj] = np.int16(mm)
         stamp[t, li, lj] = stamp_value

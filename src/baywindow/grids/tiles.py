@@ -135,19 +135,38 @@ class CellBox:
 
 
 # ---------------------------------------------------------------------------------- kernels
+@njit(cache=True, inline="always")
+def _span(t0, k, lo, n):
+    """Of tile ``t0 + k``'s cells along one axis, the ones in ``[lo, lo + n)``: ``(first cell
+    of the tile, start, stop)``."""
+    first = (t0 + k) * TILE
+    return first, max(first, lo), min(first + TILE, lo + n)
+
+
+@njit(cache=True)
+def new_tile(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, a, b, ti0, tj0, unknown):
+    """Allocate tile ``(ti0 + a, tj0 + b)`` from the reserved pool at ``count[0]``: every cell
+    ``unknown``, stamps 0; record its key and its index in ``lut``. Returns the index."""
+    t = count[0]
+    count[0] += 1
+    lut[a, b] = t
+    keys[t, 0] = ti0 + a
+    keys[t, 1] = tj0 + b
+    floor_pool[t] = unknown
+    ceiling_pool[t] = unknown
+    stamp_pool[t] = 0
+    return t
+
+
 @njit(cache=True)
 def gather(pool, lut, ti0, tj0, i0, j0, out, fill):
     """Fill ``out`` (a dense box whose first cell is ``(i0, j0)``) from the tiles: tile
     ``(ti0 + a, tj0 + b)`` is ``pool[lut[a, b]]``, or absent (``lut`` −1: ``fill``)."""
     h, w = out.shape
     for a in range(lut.shape[0]):
-        ti = (ti0 + a) * TILE
-        r0 = max(ti, i0)
-        r1 = min(ti + TILE, i0 + h)
+        ti, r0, r1 = _span(ti0, a, i0, h)
         for b in range(lut.shape[1]):
-            tj = (tj0 + b) * TILE
-            c0 = max(tj, j0)
-            c1 = min(tj + TILE, j0 + w)
+            tj, c0, c1 = _span(tj0, b, j0, w)
             t = lut[a, b]
             for i in range(r0, r1):
                 for j in range(c0, c1):
@@ -202,13 +221,9 @@ def scatter(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, ti0, tj0, i0
     h, w = floor.shape
     new = 0
     for a in range(lut.shape[0]):
-        ti = (ti0 + a) * TILE
-        r0 = max(ti, i0)
-        r1 = min(ti + TILE, i0 + h)
+        ti, r0, r1 = _span(ti0, a, i0, h)
         for b in range(lut.shape[1]):
-            tj = (tj0 + b) * TILE
-            c0 = max(tj, j0)
-            c1 = min(tj + TILE, j0 + w)
+            tj, c0, c1 = _span(tj0, b, j0, w)
             if r1 <= r0 or c1 <= c0:
                 continue
             t = lut[a, b]
@@ -224,15 +239,9 @@ def scatter(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, ti0, tj0, i0
                         break
                 if not known:
                     continue
-                t = count[0]
-                count[0] += 1
+                t = new_tile(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, a, b,
+                             ti0, tj0, unknown)
                 new += 1
-                lut[a, b] = t
-                keys[t, 0] = ti0 + a
-                keys[t, 1] = tj0 + b
-                floor_pool[t] = unknown
-                ceiling_pool[t] = unknown
-                stamp_pool[t] = 0
             for i in range(r0, r1):
                 for j in range(c0, c1):
                     floor_pool[t, i - ti, j - tj] = floor[i - i0, j - j0]
