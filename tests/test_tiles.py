@@ -105,6 +105,45 @@ def test_assigning_readings_anywhere_matches_the_dense_twin(seed, n, overwrite, 
     assert g.tiles == len(_tiles_touched(box.row0 + rr, box.col0 + cc))
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_readings_at_places_far_apart_are_all_kept_and_the_directory_stays_small(seed):
+    """One map, readings in turn at five places kilometres apart (the tile directory cannot
+    span them all, so some are found through the map's index) and again near the first: each
+    place holds, cell for cell, what the twin gives for its readings alone; the directory never
+    holds more than its fixed slots or sixteen per tile (and per tile of a
+    call's box)."""
+    from baywindow.grids import global_map as gm
+
+    rng = np.random.default_rng(seed)
+    res = 0.1
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
+    places = [(rng.uniform(-50, 50), rng.uniform(-50, 50))]
+    places += [(rng.uniform(-3e4, 3e4), rng.uniform(-3e4, 3e4)) for _ in range(4)]
+    readings = {k: [] for k in range(len(places))}
+    for step in range(3 * len(places)):
+        k = step % len(places) if step < 2 * len(places) else 0
+        cx, cy = places[k]
+        n = int(rng.integers(50, 800))
+        pts = np.column_stack([cx + rng.uniform(-6, 6, n), cy + rng.uniform(-6, 6, n),
+                               rng.uniform(-0.5, 2.5, n)])
+        g.assign_points(pts)
+        readings[k].append(pts)
+        # a 12 m box at 10 cm reaches 5 × 5 tiles at most
+        assert g._dir.size <= max(gm._DIR_MIN_SLOTS, gm._DIR_PER_TILE * (g.tiles + 25))
+    touched = set()
+    for k, (cx, cy) in enumerate(places):
+        box = CellBox.around(cx - 6.5, cy - 6.5, cx + 6.5, cy + 6.5, res)
+        exp_f = exp_c = None
+        for pts in readings[k]:
+            exp_f, exp_c = ref.global_assign(pts, box.shape, box.x0, box.y0, res, 1.0, 2.0,
+                                             exp_f, exp_c, False, 0.1, 0.1)
+        assert np.array_equal(g.layer("floor_mm", box), exp_f), k
+        assert np.array_equal(g.layer("ceiling_mm", box), exp_c), k
+        rr, cc = np.nonzero((exp_f != UNK) | (exp_c != UNK))
+        touched |= _tiles_touched(box.row0 + rr, box.col0 + cc)
+    assert g.tiles == len(touched)
+
+
 def _random_map(rng, clearing):
     g = GlobalElevationMap(GlobalMapConfig(map_resolution=0.1, clearing=clearing))
     box = CellBox(int(rng.integers(-200, 200)), int(rng.integers(-200, 200)), 70, 90, 0.1)

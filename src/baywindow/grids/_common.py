@@ -48,10 +48,14 @@ def stamp_seconds(stamp: object, n: int) -> np.ndarray:
     return arr
 
 
+#: Every tick as a numpy scalar, looked up: making one costs about a microsecond (numpy 2).
+_TICKS = np.arange(STAMP_WRAP, dtype=np.uint16)
+
+
 def stamp_ticks(stamp: float) -> np.uint16:
     """Seconds → the uint16 tick stored in a stamp layer (modulo 65536 ticks). ValueError
     unless ``stamp`` is a finite time within ``[0, MAX_STAMP]`` (:func:`finite_time`)."""
-    return np.uint16(int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP)
+    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]
 
 
 def check_points(points: object, name: str = "points") -> np.ndarray:

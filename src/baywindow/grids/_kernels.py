@@ -494,22 +494,86 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
 
 
 @njit(cache=True)
-def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0, tj0, i0, j0,
-                 rows, cols, resolution, ceiling_threshold, ceiling_height, overwrite,
-                 stamp_value, obstacle_threshold, drop_below):
-    """:func:`global_assign` on the global map's tiles (``floor``, ``ceiling``, ``stamp`` of
-    shape ``(T, 32, 32)``; ``lut`` the tile index over the tiles from ``(ti0, tj0)``, −1
-    absent; ``keys``/``count`` where a new tile is recorded, from a pool with room for every
-    tile of ``lut``): the same rule, cell for cell, a tile touched only where a point lands and
-    allocated (:func:`~.tiles.new_tile`) where a point is written into it. Only the cells of the box
-    ``(i0, j0, rows, cols)`` are touched. Returns the points assigned."""
+def tiles_assign(points, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
+                 overwrite, stamp_value, out):
+    """:func:`global_assign` on the global map's tiles: the same rule, cell for cell, with the
+    box of the points found here.
+
+    ``floor``, ``ceiling``, ``stamp`` are the tile pools, shape ``(T, 32, 32)``; ``keys`` and
+    ``count`` record a new tile (:func:`~.tiles.new_tile`). ``lut[a, b]`` is the pool index of
+    tile ``(lut0[0] + a, lut0[1] + b)``, −1 absent: the map's tile directory, or a table over
+    the points' box. Only cells ``(i, j)`` with ``limits[0] <= i <= limits[1]`` and
+    ``limits[2] <= j <= limits[3]`` (the map's bound) are touched. ``params`` is
+    ``(resolution, ceiling_threshold, ceiling_height, obstacle_threshold, drop_below,
+    max_cells)``.
+
+    First the cell box of the finite points is found, cut to the limits, and written to
+    ``out`` ``(i0, i1, j0, j1)``. Nothing is written, and the return is negative, when the
+    box is wider than ``max_cells`` cells (``params[5]``, before the cut; −2) or when ``lut``
+    does not cover its tiles, or the pool lacks room for all of them (−1): the caller makes
+    room and calls again. Otherwise returns the points assigned."""
+    resolution = params[0]
+    ceiling_threshold = params[1]
+    ceiling_height = params[2]
+    obstacle_threshold = params[3]
+    drop_below = params[4]
     inv_r = 1.0 / resolution
+    n_points = points.shape[0]
+    # the box: the extremes of the finite points (binned once, binning is monotonic), cut to
+    # the limits; plain comparisons, not min/max, which test for NaN (a third of the call)
+    x0 = y0 = math.inf
+    x1 = y1 = -math.inf
+    for n in range(n_points):
+        x = points[n, 0]
+        y = points[n, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[n, 2])):
+            continue
+        if x < x0:
+            x0 = x
+        if x > x1:
+            x1 = x
+        if y < y0:
+            y0 = y
+        if y > y1:
+            y1 = y
+    if x1 < x0:
+        return 0
+    fi0 = math.floor(y0 * inv_r + 0.5)
+    fi1 = math.floor(y1 * inv_r + 0.5)
+    fj0 = math.floor(x0 * inv_r + 0.5)
+    fj1 = math.floor(x1 * inv_r + 0.5)
+    if (fi1 - fi0 + 1.0) * (fj1 - fj0 + 1.0) > params[5]:
+        out[0], out[1], out[2], out[3] = int(fi0), int(fi1), int(fj0), int(fj1)
+        return -2
+    fi0 = max(fi0, float(limits[0]))
+    fi1 = min(fi1, float(limits[1]))
+    fj0 = max(fj0, float(limits[2]))
+    fj1 = min(fj1, float(limits[3]))
+    if fi1 < fi0 or fj1 < fj0:
+        return 0
+    i0 = int(fi0)
+    i1 = int(fi1)
+    j0 = int(fj0)
+    j1 = int(fj1)
+    out[0], out[1], out[2], out[3] = i0, i1, j0, j1
+    ti0 = lut0[0]
+    tj0 = lut0[1]
+    a0 = (i0 >> TILE_SHIFT) - ti0
+    a1 = (i1 >> TILE_SHIFT) - ti0
+    b0 = (j0 >> TILE_SHIFT) - tj0
+    b1 = (j1 >> TILE_SHIFT) - tj0
+    if (a0 < 0 or b0 < 0 or a1 >= lut.shape[0] or b1 >= lut.shape[1]
+            or keys.shape[0] - count[0] < (a1 - a0 + 1) * (b1 - b0 + 1)):
+        return -1
     mask = (1 << TILE_SHIFT) - 1
     if overwrite:
         for n in range(n_points):
+            if not (math.isfinite(points[n, 0]) and math.isfinite(points[n, 1])
+                    and math.isfinite(points[n, 2])):
+                continue
             j = int(math.floor(points[n, 0] * inv_r + 0.5))
             i = int(math.floor(points[n, 1] * inv_r + 0.5))
-            if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
+            if not (i0 <= i <= i1 and j0 <= j <= j1):
                 continue
             t = lut[(i >> TILE_SHIFT) - ti0, (j >> TILE_SHIFT) - tj0]
             if t >= 0:
@@ -517,6 +581,13 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
                     floor[t, i & mask, j & mask] = UNKNOWN_MM
                 else:
                     ceiling[t, i & mask, j & mask] = UNKNOWN_MM
+    # flat layers and unsigned indices from here: numba checks every signed index for a
+    # negative one, which cost a third of this loop
+    fl = floor.reshape(-1)
+    ce = ceiling.reshape(-1)
+    sp = stamp.reshape(-1)
+    lt = lut.reshape(-1)
+    lw = lut.shape[1]
     n_assigned = 0
     for n in range(n_points):
         x = points[n, 0]
@@ -526,30 +597,31 @@ def tiles_assign(points, n_points, floor, ceiling, stamp, keys, count, lut, ti0,
             continue
         j = int(math.floor(x * inv_r + 0.5))
         i = int(math.floor(y * inv_r + 0.5))
-        if not (i0 <= i < i0 + rows and j0 <= j < j0 + cols):
+        if not (i0 <= i <= i1 and j0 <= j <= j1):
             continue
         a = (i >> TILE_SHIFT) - ti0
         b = (j >> TILE_SHIFT) - tj0
-        li = i & mask
-        lj = j & mask
-        t = lut[a, b]
+        t = lt[np.uint64(a * lw + b)]
+        cell = ((i & mask) << TILE_SHIFT) + (j & mask)
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
-            old = UNKNOWN_MM if t < 0 else floor[t, li, lj]
+            old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
             if t < 0:
                 t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
+            f = np.uint64((t << (2 * TILE_SHIFT)) + cell)
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
-                floor[t, li, lj] = np.int16(mm)
+                fl[f] = np.int16(mm)
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
             if t < 0:
                 t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
-            if mm > ceiling[t, li, lj]:
-                ceiling[t, li, lj] = np.int16(mm)
-        stamp[t, li, lj] = stamp_value
+            f = np.uint64((t << (2 * TILE_SHIFT)) + cell)
+            if mm > ce[f]:
+                ce[f] = np.int16(mm)
+        sp[f] = stamp_value
         n_assigned += 1
     return n_assigned
 

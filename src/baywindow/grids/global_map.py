@@ -123,6 +123,19 @@ class GlobalElevationMap:
         self.outside = 0
         self._warned_outside = False
         self._bounds = np.zeros(4, dtype=np.int64)
+        b = self.bound
+        #: the cells the kernels may touch, (i0, i1, j0, j1) inclusive: the bound, or any
+        self._limits = (np.array([b.row0, b.row0 + b.rows - 1, b.col0, b.col0 + b.cols - 1],
+                                 dtype=np.int64) if b is not None
+                        else np.array([-_NO_LIMIT, _NO_LIMIT, -_NO_LIMIT, _NO_LIMIT],
+                                      dtype=np.int64))
+        c = config
+        #: tiles_assign's params, with rays (True) and with the window's clearing (False)
+        self._assign_params = {
+            rays: np.array([c.map_resolution, c.ceiling_threshold, c.ceiling_height,
+                            c.obstacle_threshold if rays else -math.inf,
+                            c.drop_threshold if rays else -math.inf, float(_MAX_SCRATCH)])
+            for rays in (True, False)}
         self._reset_tiles(0)
 
     # ------------------------------------------------------------------ tiles
@@ -133,8 +146,12 @@ class GlobalElevationMap:
         self._keys = np.zeros((capacity, 2), dtype=np.int64)
         self._count = np.zeros(1, dtype=np.int64)
         self._index: dict[tuple[int, int], int] = {}
-        #: (tile range, tiles when built, lut) of the last lookup table built
-        self._lut_cache: tuple[tuple[int, int, int, int], int, np.ndarray] | None = None
+        # the tile directory: _dir[a, b] is the pool index of tile (_dir0[0] + a, _dir0[1] + b)
+        # or -1; every allocated tile inside its rectangle is in it. It grows over the tiles
+        # the map writes to (_grow_dir) while it stays small against them; tiles beyond it
+        # are found through _index
+        self._dir = np.full((0, 0), -1, dtype=np.int64)
+        self._dir0 = np.zeros(2, dtype=np.int64)
 
     def _reserve(self, more: int) -> None:
         """Room for ``more`` tiles beyond those in use; grows by an eighth at least."""
@@ -153,33 +170,67 @@ class GlobalElevationMap:
         keys[:n] = self._keys[:n]
         self._keys = keys
 
-    def _lut(self, box: tuple[int, int, int, int]) -> tuple[np.ndarray, int, int]:
+    def _lut(self, box: tuple[int, int, int, int], grow: bool = True
+             ) -> tuple[np.ndarray, int, int]:
         """The tiles over ``box`` = ``(row0, col0, rows, cols)``: ``lut[a, b]`` is the pool
-        index of tile ``(ti0 + a, tj0 + b)`` or −1."""
+        index of tile ``(ti0 + a, tj0 + b)`` or −1. A view of the directory where it covers
+        the box (after growing it, with ``grow``, if it may), so that a kernel allocating a
+        tile records it there; else a table of its own (:meth:`_index_new` records the
+        kernel's new tiles)."""
         i0, j0, h, w = box
         ti0 = i0 >> TILE_SHIFT
         tj0 = j0 >> TILE_SHIFT
         ti1 = (i0 + h - 1) >> TILE_SHIFT
         tj1 = (j0 + w - 1) >> TILE_SHIFT
-        key = (ti0, tj0, ti1, tj1)
-        cached = self._lut_cache
-        if cached is not None and cached[0] == key and cached[1] == self.tiles:
-            # the same tiles, none allocated since: a kernel that allocates writes to the
-            # lut it was given, so this one is still right (see _index_new)
-            return cached[2], ti0, tj0
+        if self._covers(ti0, tj0, ti1, tj1) or (grow and self._grow_dir(ti0, tj0, ti1, tj1)):
+            a, b = ti0 - int(self._dir0[0]), tj0 - int(self._dir0[1])
+            return self._dir[a:a + ti1 - ti0 + 1, b:b + tj1 - tj0 + 1], ti0, tj0
         lut = np.full((ti1 - ti0 + 1, tj1 - tj0 + 1), -1, dtype=np.int64)
         get = self._index.get
         for a in range(lut.shape[0]):
             for b in range(lut.shape[1]):
                 lut[a, b] = get((ti0 + a, tj0 + b), -1)
-        self._lut_cache = (key, self.tiles, lut)
         return lut, ti0, tj0
 
-    def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True
+    def _covers(self, ti0: int, tj0: int, ti1: int, tj1: int) -> bool:
+        """Whether the directory covers tiles ``ti0..ti1`` × ``tj0..tj1``."""
+        d0, d1 = int(self._dir0[0]), int(self._dir0[1])
+        h, w = self._dir.shape
+        return d0 <= ti0 and ti1 < d0 + h and d1 <= tj0 and tj1 < d1 + w
+
+    def _grow_dir(self, ti0: int, tj0: int, ti1: int, tj1: int) -> bool:
+        """Grow the directory over tiles ``ti0..ti1`` × ``tj0..tj1`` too, with a margin, unless
+        it would then hold more than ``max(_DIR_MIN_SLOTS, _DIR_PER_TILE × (tiles + the box's
+        tiles))`` slots (the map's tiles lie far apart); returns whether it covers them."""
+        # the cap counts the tiles the box may add; the slots count the union's rectangle
+        cap = max(_DIR_MIN_SLOTS,
+                  _DIR_PER_TILE * (self.tiles + (ti1 - ti0 + 1) * (tj1 - tj0 + 1)))
+        h, w = self._dir.shape
+        if h and w:
+            d0, d1 = int(self._dir0[0]), int(self._dir0[1])
+            ti0, tj0 = min(ti0, d0), min(tj0, d1)
+            ti1, tj1 = max(ti1, d0 + h - 1), max(tj1, d1 + w - 1)
+        mi, mj = 2 + (ti1 - ti0 + 1) // 4, 2 + (tj1 - tj0 + 1) // 4
+        for m_i, m_j in ((mi, mj), (0, 0)):
+            rows, cols = ti1 - ti0 + 1 + 2 * m_i, tj1 - tj0 + 1 + 2 * m_j
+            if rows * cols <= cap:
+                break
+        else:
+            return False
+        lut = np.full((rows, cols), -1, dtype=np.int64)
+        org = np.array([ti0 - m_i, tj0 - m_j], dtype=np.int64)
+        keys = self._keys[:self.tiles]
+        a, b = keys[:, 0] - org[0], keys[:, 1] - org[1]
+        inside = (a >= 0) & (a < rows) & (b >= 0) & (b < cols)
+        lut[a[inside], b[inside]] = np.flatnonzero(inside)
+        self._dir, self._dir0 = lut, org
+        return True
+
+    def _gather(self, box: tuple[int, int, int, int], ceiling: bool = True, grow: bool = True
                 ) -> tuple[tuple[np.ndarray, int, int], np.ndarray, np.ndarray | None, np.ndarray]:
         """Dense copies of the layers over ``box`` (row0, col0, rows, cols); the ceiling's is
-        None unless ``ceiling``."""
-        lut, ti0, tj0 = self._lut(box)
+        None unless ``ceiling``. ``grow``: the box will be scattered back (see :meth:`_lut`)."""
+        lut, ti0, tj0 = self._lut(box, grow)
         shape = (box[2], box[3])
         floor = np.empty(shape, dtype=np.int16)
         stamp = np.empty(shape, dtype=np.uint16)
@@ -196,7 +247,7 @@ class GlobalElevationMap:
         T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
                   ti0, tj0, box[0], box[1], floor, floor if ceil is None else ceil, stamp,
                   K.UNKNOWN_MM, ceil is not None)
-        self._index_new(n0, lut)
+        self._index_new(n0)
 
     def _box_of(self, xy: np.ndarray, extra: tuple[float, float] | None = None,
                 pad: int = 1) -> tuple[int, int, int, int] | None:
@@ -216,10 +267,7 @@ class GlobalElevationMap:
             return None
         i0, j0, i1, j1 = i0 - pad, j0 - pad, i1 + pad, j1 + pad
         if (i1 - i0 + 1) * (j1 - j0 + 1) > _MAX_SCRATCH:
-            raise ValueError(f"positions span {i1 - i0 + 1} × {j1 - j0 + 1} cells at once "
-                             f"(at {self.resolution} m, from x = {j0 * self.resolution:.6g}, "
-                             f"y = {i0 * self.resolution:.6g} m): more than one scan or local "
-                             "map can reach")
+            self._too_wide(i0, j0, i1, j1)
         b = self.bound
         if b is not None:
             i0, j0 = max(i0, b.row0), max(j0, b.col0)
@@ -227,6 +275,12 @@ class GlobalElevationMap:
             if i1 < i0 or j1 < j0:
                 return None
         return (i0, j0, i1 - i0 + 1, j1 - j0 + 1)
+
+    def _too_wide(self, i0: int, j0: int, i1: int, j1: int) -> None:
+        raise ValueError(f"positions span {i1 - i0 + 1} × {j1 - j0 + 1} cells at once "
+                         f"(at {self.resolution} m, from x = {j0 * self.resolution:.6g}, "
+                         f"y = {i0 * self.resolution:.6g} m): more than one scan or local "
+                         "map can reach")
 
     # ------------------------------------------------------------------ access
     @property
@@ -241,12 +295,12 @@ class GlobalElevationMap:
 
     @property
     def held_nbytes(self) -> int:
-        """Bytes the map holds: its arrays with their spare tile capacity, the tile keys, and
-        the index from tile keys to tiles (a dict and its key tuples)."""
+        """Bytes the map holds: its arrays with their spare tile capacity, the tile keys, the
+        tile directory, and the index from tile keys to tiles (a dict and its key tuples)."""
         index = sys.getsizeof(self._index) + sum(
             sys.getsizeof(k) + sys.getsizeof(k[0]) + sys.getsizeof(k[1]) for k in self._index)
         return (self._floor_t.nbytes + self._ceiling_t.nbytes + self._stamp_t.nbytes
-                + self._keys.nbytes + index)
+                + self._keys.nbytes + self._dir.nbytes + index)
 
     @property
     def extent(self) -> CellBox:
@@ -361,7 +415,7 @@ class GlobalElevationMap:
         if box.empty:
             return (np.zeros(box.shape, dtype=np.int16), np.zeros(box.shape, dtype=np.int16),
                     np.zeros(box.shape, dtype=np.uint16))
-        _, floor, ceil, stamp = self._gather(_t(box))
+        _, floor, ceil, stamp = self._gather(_t(box), grow=False)
         assert ceil is not None
         return floor, ceil, stamp
 
@@ -647,32 +701,40 @@ class GlobalElevationMap:
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_map has shape {pts.shape}: expected (N, 3)")
         st = stamp_ticks(stamp) if _ticks is None else _ticks
-        cfg = self.config
         if self.bound is not None and pts.shape[0]:
             self._count_outside(pts)
-        box = self._box_of(pts, pad=0)
-        if box is None:
-            return 0
-        rays = cfg.clearing == "rays"
-        lut, ti0, tj0 = self._lut(box)
-        self._reserve(lut.size)  # room for every tile of the box's range
-        n0 = self.tiles
-        n = K.tiles_assign(pts, pts.shape[0], self._floor_t, self._ceiling_t, self._stamp_t,
-                           self._keys, self._count, lut, ti0, tj0, *box, self.resolution,
-                           cfg.ceiling_threshold, cfg.ceiling_height, overwrite, st,
-                           cfg.obstacle_threshold if rays else -math.inf,
-                           cfg.drop_threshold if rays else -math.inf)
-        self._index_new(n0, lut)
+        params = self._assign_params[self.config.clearing == "rays"]
+        n0 = int(self._count[0])
+        out = self._bounds
+        n = K.tiles_assign(pts, self._floor_t, self._ceiling_t, self._stamp_t, self._keys,
+                           self._count, self._dir, self._dir0, self._limits, params, overwrite,
+                           st, out)
+        if n < 0:  # beyond the directory, or the pool is short: make room, then again
+            i0, i1, j0, j1 = (int(v) for v in out)
+            if n == -2:
+                self._too_wide(i0, j0, i1, j1)
+            lut, ti0, tj0 = self._lut((i0, j0, i1 - i0 + 1, j1 - j0 + 1))
+            self._reserve(lut.size)
+            org = np.array([ti0, tj0], dtype=np.int64)
+            if lut.base is self._dir:  # the whole directory: one array layout for the kernel
+                lut, org = self._dir, self._dir0
+            n = K.tiles_assign(pts, self._floor_t, self._ceiling_t, self._stamp_t, self._keys,
+                               self._count, lut, org, self._limits, params, overwrite, st, out)
+            assert n >= 0
+        if self._count[0] != n0:
+            self._index_new(n0)
         return n
 
-    def _index_new(self, n0: int, lut: np.ndarray | None = None) -> None:
-        """Index the tiles a kernel allocated since there were ``n0``; the kernel's ``lut``
-        (which it updated) stays the cached one."""
+    def _index_new(self, n0: int) -> None:
+        """Index the tiles a kernel allocated since there were ``n0``, in the dict and, where
+        they lie inside it, in the directory."""
+        d0, d1 = int(self._dir0[0]), int(self._dir0[1])
+        h, w = self._dir.shape
         for t in range(n0, self.tiles):
-            self._index[(int(self._keys[t, 0]), int(self._keys[t, 1]))] = t
-        cached = self._lut_cache
-        if cached is not None and lut is not None and cached[2] is lut:
-            self._lut_cache = (cached[0], self.tiles, lut)
+            ki, kj = int(self._keys[t, 0]), int(self._keys[t, 1])
+            self._index[(ki, kj)] = t
+            if 0 <= ki - d0 < h and 0 <= kj - d1 < w:
+                self._dir[ki - d0, kj - d1] = t
 
     def _count_outside(self, pts: np.ndarray) -> None:
         b = self.bound
@@ -885,5 +947,12 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 _LAYER_NAMES = ("floor_mm", "ceiling_mm", "stamp", "floor", "ceiling")
 #: Most cells one scan or local map may span at once (a 400 m square at 10 cm).
 _MAX_SCRATCH = 4096 * 4096
+#: The kernels' cell limits of an unbounded map (any cell index a finite position can have
+#: within MAX_POSITION is far inside).
+_NO_LIMIT = 1 << 62
+#: The tile directory's slots: at most this many, or this many per allocated tile (8 bytes
+#: each, against a tile's 6 KiB), whichever is more.
+_DIR_MIN_SLOTS = 1 << 14
+_DIR_PER_TILE = 16
 #: Most cells one read of a layer may cover (8192² cells: 400 m at 5 cm).
 _MAX_READ = 8192 * 8192
