@@ -129,12 +129,12 @@ class GlobalElevationMap:
                                  dtype=np.int64) if b is not None
                         else np.array([-_NO_LIMIT, _NO_LIMIT, -_NO_LIMIT, _NO_LIMIT],
                                       dtype=np.int64))
-        c = config
         #: tiles_assign's params, with rays (True) and with the window's clearing (False)
         self._assign_params = {
-            rays: np.array([c.map_resolution, c.ceiling_threshold, c.ceiling_height,
-                            c.obstacle_threshold if rays else -math.inf,
-                            c.drop_threshold if rays else -math.inf, float(_MAX_SCRATCH)])
+            rays: np.array([config.map_resolution, config.ceiling_threshold,
+                            config.ceiling_height,
+                            config.obstacle_threshold if rays else -math.inf,
+                            config.drop_threshold if rays else -math.inf, float(_MAX_SCRATCH)])
             for rays in (True, False)}
         self._reset_tiles(0)
 
