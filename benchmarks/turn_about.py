@@ -41,6 +41,17 @@ HERE = Path(__file__).resolve().parent
 SUITE = HERE / "asv_bench"
 
 
+def _suite_class(suite, name: str) -> type:
+    """A class of the suite: ``Insert`` from ``benchmarks.py``, ``tiles:IntegrateTiledVsFixed``
+    from another module of ``asv_bench/``."""
+    if ":" in name:
+        import importlib
+
+        module, _, name = name.partition(":")
+        return getattr(importlib.import_module(module), name)
+    return getattr(suite, name)
+
+
 def _worker(names: list[str], samples: int, only: list[str]) -> None:
     """Time the named classes' ``time_*`` methods over their params; print JSON."""
     sys.path.insert(0, str(SUITE))
@@ -48,7 +59,7 @@ def _worker(names: list[str], samples: int, only: list[str]) -> None:
 
     out = {}
     for name in names:
-        cls = getattr(suite, name)
+        cls = _suite_class(suite, name)
         params = getattr(cls, "params", [])
         if params and not isinstance(params[0], list):
             params = [params]
@@ -97,7 +108,7 @@ def _serve() -> None:
             return
         if cmd == "setup":
             name, meth, combo = json.loads(arg)
-            cls = getattr(suite, name)
+            cls = _suite_class(suite, name)
             bench = cls()
             once_setup = getattr(cls, "number", 0) == 1
             bench.setup(*combo)
@@ -122,7 +133,7 @@ def _keys(names: list[str], only: list[str]) -> list[tuple[str, str, list]]:
 
     out = []
     for name in names:
-        cls = getattr(suite, name)
+        cls = _suite_class(suite, name)
         params = getattr(cls, "params", [])
         if params and not isinstance(params[0], list):
             params = [params]
@@ -190,7 +201,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tree", action="append", default=[],
                     help="label=path to a tree's src directory (two or more)")
-    ap.add_argument("--bench", nargs="+", default=["Insert", "Scan", "Move", "MapperPerScan"])
+    ap.add_argument("--bench", nargs="+", default=["Insert", "Scan", "Move", "MapperPerScan"],
+                    help="classes of benchmarks.py, or module:Class of another asv_bench module")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--samples", type=int, default=15)
     ap.add_argument("--only", nargs="*", default=[],
