@@ -163,7 +163,8 @@ def bay_window_panes(config: LocalMapConfig) -> tuple[Pane, Pane, Pane]:
     cols = cells_per_side(w, r)
     half_extent = cols * r / 2.0  # centre to the outer side of the edge column
 
-    def pane(name: str, index: int, origin, col_axis, normal) -> Pane:
+    def pane(name: str, index: int, origin: tuple[float, float, float],
+             col_axis: tuple[float, float, float], normal: tuple[float, float, float]) -> Pane:
         o = np.array(origin, dtype=np.float64)
         u = np.array(col_axis, dtype=np.float64)
         n = np.array(normal, dtype=np.float64)

@@ -138,8 +138,8 @@ class SweepPattern:
             self._pos = self._next
             self._next = lo if self._next == hi else hi
 
-    def angle(self, t: np.ndarray | float) -> np.ndarray:
-        """Motor angle at time(s) ``t`` ≥ 0, seconds → radians."""
+    def angle(self, t: np.ndarray | float) -> np.ndarray | float:
+        """Motor angle at time(s) ``t`` ≥ 0, seconds → radians (a float for a scalar ``t``)."""
         t = np.asarray(t, dtype=np.float64)
         if np.any(t < 0):
             raise ValueError("sweep time must be ≥ 0")
