@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .config import LocalMapConfig, unit_warning
 
@@ -70,14 +71,15 @@ class Pose2D:
     def compose(self, other: Pose2D) -> Pose2D:
         """``self ∘ other``: apply ``other`` first, then ``self``."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return Pose2D(self.x + c * other.x - s * other.y,
-                      self.y + s * other.x + c * other.y,
-                      wrap_angle(self.yaw + other.yaw))
+        return _derived(self.x + c * other.x - s * other.y,
+                        self.y + s * other.x + c * other.y,
+                        wrap_angle(self.yaw + other.yaw))
 
     def inverse(self) -> Pose2D:
         """The inverse transform, so that ``p.compose(p.inverse())`` is the identity."""
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return Pose2D(-(c * self.x + s * self.y), s * self.x - c * self.y, wrap_angle(-self.yaw))
+        return _derived(-(c * self.x + s * self.y), s * self.x - c * self.y,
+                        wrap_angle(-self.yaw))
 
     @staticmethod
     def between(pose_prev: Pose2D, pose_curr: Pose2D) -> Pose2D:
@@ -90,13 +92,14 @@ class Pose2D:
         return np.array([[c, -s, self.x], [s, c, self.y], [0.0, 0.0, 1.0]])
 
     def transform_points(self, points: np.ndarray) -> np.ndarray:
-        """Map ``(N, 2)`` or ``(N, 3)`` points through the transform (``z`` unchanged)."""
-        pts = np.array(points, dtype=np.float64, copy=True)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        x, y = pts[:, 0].copy(), pts[:, 1].copy()
-        pts[:, 0] = c * x - s * y + self.x
-        pts[:, 1] = s * x + c * y + self.y
-        return pts
+        """Map ``(N, 2)`` or ``(N, 3)`` points through the transform (``z`` unchanged); a new
+        float64 array."""
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] < 2:
+            raise ValueError(f"points have shape {pts.shape}: expected (N, 2) or (N, 3)")
+        out = np.empty(pts.shape)
+        _transform(pts, math.cos(self.yaw), math.sin(self.yaw), self.x, self.y, out)
+        return out
 
     def inverse_transform_points(self, points: np.ndarray) -> np.ndarray:
         """Map points through the inverse transform: ``R(−yaw)·(p − t)`` (``z`` unchanged).
@@ -105,6 +108,33 @@ class Pose2D:
         ``base_link`` is in the new one.
         """
         return self.inverse().transform_points(points)
+
+
+def _derived(x: float, y: float, yaw: float) -> Pose2D:
+    """``Pose2D(x, y, yaw)`` for floats computed from poses, with ``yaw`` wrapped: only the
+    finiteness check (a microsecond less; a non-finite value gets the full constructor's
+    error)."""
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(yaw)):
+        return Pose2D(x, y, yaw)
+    p = object.__new__(Pose2D)
+    d = p.__dict__
+    d["x"] = x
+    d["y"] = y
+    d["yaw"] = yaw
+    return p
+
+
+@njit(cache=True)
+def _transform(points, c, s, x, y, out):
+    """``out`` = ``points`` rotated by (``c``, ``s``) = (cos, sin) of the yaw and moved by
+    ``(x, y)``; the columns after the second copied."""
+    for k in range(points.shape[0]):
+        px = points[k, 0]
+        py = points[k, 1]
+        out[k, 0] = c * px - s * py + x
+        out[k, 1] = s * px + c * py + y
+        for d in range(2, points.shape[1]):
+            out[k, d] = points[k, d]
 
 
 @dataclass(frozen=True)

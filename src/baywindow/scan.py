@@ -100,20 +100,42 @@ class LaserScan:
             return np.isfinite(r) & (r >= self.range_min) & (r <= self.range_max)
 
 
+#: Beams between exact sines and cosines in :func:`_scan_to_points` (between them, the angles
+#: advance by rotation: the error stays below 10⁻¹⁴).
+_RESYNC = 32
+
+
 @njit(cache=True)
 def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, motor,
-                    mount, horizontal, out, beam_out):
-    """Kernel: valid beams → points in base_link. Returns the number of points written."""
+                    motor0, motor_step, mount, horizontal, out, beam_out):
+    """Kernel: valid beams → points in base_link. Returns the number of points written.
+
+    The motor angle of beam ``i`` is ``motor[i]``, or with an empty ``motor`` it is
+    ``motor0 + i·motor_step``. Linear angles advance by a rotation from beam to beam (four
+    products instead of a sine and a cosine), exact again every ``_RESYNC`` beams."""
     n = ranges.shape[0]
+    linear = motor.shape[0] == 0
+    cdb, sdb = math.cos(angle_increment), math.sin(angle_increment)
+    cdt, sdt = math.cos(motor_step), math.sin(motor_step)
+    cb = sb = ct = st = 0.0
     k = 0
     for i in range(n):
+        if i % _RESYNC == 0:
+            beta = angle_min + angle_increment * i
+            cb, sb = math.cos(beta), math.sin(beta)
+            if linear:
+                theta = motor0 + motor_step * i
+                ct, st = math.cos(theta), math.sin(theta)
+        else:
+            cb, sb = cb * cdb - sb * sdb, sb * cdb + cb * sdb
+            if linear:
+                ct, st = ct * cdt - st * sdt, st * cdt + ct * sdt
         rho = ranges[i]
         if not (rho >= range_min and rho <= range_max):  # False for NaN; inf > range_max
             continue
-        beta = angle_min + angle_increment * i
-        theta = motor[i]
-        cb, sb = math.cos(beta), math.sin(beta)
-        ct, st = math.cos(theta), math.sin(theta)
+        if not linear:
+            theta = motor[i]
+            ct, st = math.cos(theta), math.sin(theta)
         if horizontal:
             out[k, 0] = rho * cb * ct + mount[0]
             out[k, 1] = rho * sb + mount[1]
@@ -125,6 +147,9 @@ def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, mo
         beam_out[k] = i
         k += 1
     return k
+
+
+_LINEAR = np.empty(0, dtype=np.float64)
 
 
 def scan_to_points(
@@ -173,7 +198,8 @@ def scan_to_points(
         end = start if motor_angle_end is None else float(motor_angle_end)
         if not (math.isfinite(start) and math.isfinite(end)):
             raise ValueError(f"motor angle ({start!r}, {end!r}): must be finite")
-        motor = np.linspace(start, end, n) if n > 1 else np.full(n, start)
+        motor = _LINEAR  # the kernel steps from start to end
+        step = (end - start) / (n - 1) if n > 1 else 0.0
     else:
         if motor_angle_end is not None:
             raise ValueError("motor_angle_end goes with a scalar motor_angle, not a per-beam array")
@@ -182,6 +208,7 @@ def scan_to_points(
             raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
         if not np.all(np.isfinite(motor)):
             raise ValueError("per-beam motor angles must be finite")
+        start = step = 0.0
     if np.ndim(motor_angle) == 0:
         widest = max(abs(start), abs(end))
     else:
@@ -194,7 +221,8 @@ def scan_to_points(
     out = np.empty((n, 3), dtype=np.float64)
     beams = np.empty(n, dtype=np.int64)
     k = _scan_to_points(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
-                        scan.range_max, motor, mount, sensor.mounting == "horizontal", out, beams)
+                        scan.range_max, motor, start, step, mount,
+                        sensor.mounting == "horizontal", out, beams)
     if k == 0 and n:
         with np.errstate(invalid="ignore"):
             beyond = np.isfinite(ranges) & (ranges > scan.range_max)
