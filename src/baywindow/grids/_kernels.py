@@ -494,113 +494,109 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
 
 
 @njit(cache=True)
-def tiles_assign(points, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
-                 overwrite, stamp_value, out):
-    """:func:`global_assign` on the global map's tiles: the same rule, cell for cell, with the
-    box of the points found here.
+def tiles_forget(points, floor, ceiling, lut, lut0, limits, params):
+    """:func:`global_assign`'s ``overwrite`` pass on the tiles (arguments as
+    :func:`tiles_assign`'s; ``lut`` must cover every point's tile): every known cell a finite
+    point reaches, within the limits, forgets its floor (a point below the ceiling threshold)
+    or its ceiling."""
+    inv_r = 1.0 / params[0]
+    ceiling_threshold = params[1]
+    mask = (1 << TILE_SHIFT) - 1
+    for n in range(points.shape[0]):
+        x = points[n, 0]
+        y = points[n, 1]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[n, 2])):
+            continue
+        fj = math.floor(x * inv_r + 0.5)
+        fi = math.floor(y * inv_r + 0.5)
+        if not (limits[0] <= fi <= limits[1] and limits[2] <= fj <= limits[3]):
+            continue
+        i = int(fi)
+        j = int(fj)
+        t = lut[(i >> TILE_SHIFT) - lut0[0], (j >> TILE_SHIFT) - lut0[1]]
+        if t >= 0:
+            if points[n, 2] < ceiling_threshold:
+                floor[t, i & mask, j & mask] = UNKNOWN_MM
+            else:
+                ceiling[t, i & mask, j & mask] = UNKNOWN_MM
+
+
+@njit(cache=True)
+def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
+                 stamp_value, state, out):
+    """:func:`global_assign` (without ``overwrite``: :func:`tiles_forget` first) on the global
+    map's tiles, the same rule cell for cell, resumable.
+
+    ``points`` are moved into ``map`` on the way: ``frame`` = ``(cos yaw, sin yaw, x, y, dz)``
+    of a pose, each point taken at ``(c·px − s·py + x, s·px + c·py + y, pz + dz)``, bit for bit
+    :meth:`~baywindow.Pose2D.transform_points` (``(1, 0, 0, 0, 0)`` leaves them as they are).
 
     ``floor``, ``ceiling``, ``stamp`` are the tile pools, shape ``(T, 32, 32)``; ``keys`` and
     ``count`` record a new tile (:func:`~.tiles.new_tile`). ``lut[a, b]`` is the pool index of
     tile ``(lut0[0] + a, lut0[1] + b)``, −1 absent: the map's tile directory, or a table over
     the points' box. Only cells ``(i, j)`` with ``limits[0] <= i <= limits[1]`` and
-    ``limits[2] <= j <= limits[3]`` (the map's bound) are touched. ``params`` is
-    ``(resolution, ceiling_threshold, ceiling_height, obstacle_threshold, drop_below,
-    max_cells)``.
+    ``limits[2] <= j <= limits[3]`` (float64: the map's bound, or ±2⁶²) are touched; the
+    finite points beyond them are counted in ``state[2]``. ``params`` is ``(resolution,
+    ceiling_threshold, ceiling_height, obstacle_threshold, drop_below)``.
 
-    First the cell box of the finite points is found, cut to the limits, and written to
-    ``out`` ``(i0, i1, j0, j1)``. Nothing is written, and the return is negative, when the
-    box is wider than ``max_cells`` cells (``params[5]``, before the cut; −2) or when ``lut``
-    does not cover its tiles, or the pool lacks room for all of them (−1): the caller makes
-    room and calls again. Otherwise returns the points assigned."""
-    resolution = params[0]
+    Starts at point ``state[0]``, with ``state[1]`` points assigned so far. Returns 0 with
+    ``state[0]`` = the number of points when all are done (``state[1]`` the points assigned),
+    or −1 when point ``state[0]`` needs a tile beyond ``lut``, or a new tile and the pool is
+    full: ``out[:2]`` is then its cell ``(i, j)``; the caller makes room and calls again."""
+    inv_r = 1.0 / params[0]
     ceiling_threshold = params[1]
     ceiling_height = params[2]
     obstacle_threshold = params[3]
     drop_below = params[4]
-    inv_r = 1.0 / resolution
-    n_points = points.shape[0]
-    # the box: the extremes of the finite points (binned once, binning is monotonic), cut to
-    # the limits; plain comparisons, not min/max, which test for NaN (a third of the call)
-    x0 = y0 = math.inf
-    x1 = y1 = -math.inf
-    for n in range(n_points):
-        x = points[n, 0]
-        y = points[n, 1]
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(points[n, 2])):
-            continue
-        if x < x0:
-            x0 = x
-        if x > x1:
-            x1 = x
-        if y < y0:
-            y0 = y
-        if y > y1:
-            y1 = y
-    if x1 < x0:
-        return 0
-    fi0 = math.floor(y0 * inv_r + 0.5)
-    fi1 = math.floor(y1 * inv_r + 0.5)
-    fj0 = math.floor(x0 * inv_r + 0.5)
-    fj1 = math.floor(x1 * inv_r + 0.5)
-    if (fi1 - fi0 + 1.0) * (fj1 - fj0 + 1.0) > params[5]:
-        out[0], out[1], out[2], out[3] = int(fi0), int(fi1), int(fj0), int(fj1)
-        return -2
-    fi0 = max(fi0, float(limits[0]))
-    fi1 = min(fi1, float(limits[1]))
-    fj0 = max(fj0, float(limits[2]))
-    fj1 = min(fj1, float(limits[3]))
-    if fi1 < fi0 or fj1 < fj0:
-        return 0
-    i0 = int(fi0)
-    i1 = int(fi1)
-    j0 = int(fj0)
-    j1 = int(fj1)
-    out[0], out[1], out[2], out[3] = i0, i1, j0, j1
+    lo_i = limits[0]
+    hi_i = limits[1]
+    lo_j = limits[2]
+    hi_j = limits[3]
+    # the test costs a fifth of the loop: an unbounded map's limits (±2⁶²) test only for
+    # positions no map could be asked to hold, and those would overflow the cell index
+    bounded = lo_i > -4.6e18 or hi_i < 4.6e18 or lo_j > -4.6e18 or hi_j < 4.6e18
     ti0 = lut0[0]
     tj0 = lut0[1]
-    a0 = (i0 >> TILE_SHIFT) - ti0
-    a1 = (i1 >> TILE_SHIFT) - ti0
-    b0 = (j0 >> TILE_SHIFT) - tj0
-    b1 = (j1 >> TILE_SHIFT) - tj0
-    if (a0 < 0 or b0 < 0 or a1 >= lut.shape[0] or b1 >= lut.shape[1]
-            or keys.shape[0] - count[0] < (a1 - a0 + 1) * (b1 - b0 + 1)):
-        return -1
-    mask = (1 << TILE_SHIFT) - 1
-    if overwrite:
-        for n in range(n_points):
-            if not (math.isfinite(points[n, 0]) and math.isfinite(points[n, 1])
-                    and math.isfinite(points[n, 2])):
-                continue
-            j = int(math.floor(points[n, 0] * inv_r + 0.5))
-            i = int(math.floor(points[n, 1] * inv_r + 0.5))
-            if not (i0 <= i <= i1 and j0 <= j <= j1):
-                continue
-            t = lut[(i >> TILE_SHIFT) - ti0, (j >> TILE_SHIFT) - tj0]
-            if t >= 0:
-                if points[n, 2] < ceiling_threshold:
-                    floor[t, i & mask, j & mask] = UNKNOWN_MM
-                else:
-                    ceiling[t, i & mask, j & mask] = UNKNOWN_MM
-    # flat layers and unsigned indices from here: numba checks every signed index for a
-    # negative one, which cost a third of this loop
+    lw = lut.shape[1]
+    ulh = np.uint64(lut.shape[0])
+    ulw = np.uint64(lw)
+    cap = keys.shape[0]
+    # flat layers and unsigned indices: numba checks every signed index for a negative one,
+    # which cost a third of this loop
     fl = floor.reshape(-1)
     ce = ceiling.reshape(-1)
     sp = stamp.reshape(-1)
     lt = lut.reshape(-1)
-    lw = lut.shape[1]
-    n_assigned = 0
-    for n in range(n_points):
-        x = points[n, 0]
-        y = points[n, 1]
-        z = points[n, 2]
+    mask = (1 << TILE_SHIFT) - 1
+    fc = frame[0]
+    fs = frame[1]
+    fx = frame[2]
+    fy = frame[3]
+    fz = frame[4]
+    n_assigned = state[1]
+    for n in range(state[0], points.shape[0]):
+        px = points[n, 0]
+        py = points[n, 1]
+        x = fc * px - fs * py + fx
+        y = fs * px + fc * py + fy
+        z = points[n, 2] + fz
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             continue
-        j = int(math.floor(x * inv_r + 0.5))
-        i = int(math.floor(y * inv_r + 0.5))
-        if not (i0 <= i <= i1 and j0 <= j <= j1):
+        fj = math.floor(x * inv_r + 0.5)
+        fi = math.floor(y * inv_r + 0.5)
+        if bounded and not (lo_i <= fi <= hi_i and lo_j <= fj <= hi_j):
+            state[2] += 1
             continue
+        i = int(fi)
+        j = int(fj)
         a = (i >> TILE_SHIFT) - ti0
         b = (j >> TILE_SHIFT) - tj0
+        if np.uint64(a) >= ulh or np.uint64(b) >= ulw:  # one test each: negative wraps
+            state[0] = n
+            state[1] = n_assigned
+            out[0] = i
+            out[1] = j
+            return -1
         t = lt[np.uint64(a * lw + b)]
         cell = ((i & mask) << TILE_SHIFT) + (j & mask)
         if z < ceiling_threshold:
@@ -608,22 +604,32 @@ def tiles_assign(points, floor, ceiling, stamp, keys, count, lut, lut0, limits, 
             old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]
             if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:
                 continue
-            if t < 0:
-                t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
-            f = np.uint64((t << (2 * TILE_SHIFT)) + cell)
+        elif t >= 0:
+            mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
+            old = ce[np.uint64((t << (2 * TILE_SHIFT)) + cell)]
+        else:
+            mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
+            old = UNKNOWN_MM
+        if t < 0:
+            if count[0] >= cap:
+                state[0] = n
+                state[1] = n_assigned
+                out[0] = i
+                out[1] = j
+                return -1
+            t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
+        f = np.uint64((t << (2 * TILE_SHIFT)) + cell)
+        if z < ceiling_threshold:
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
                 fl[f] = np.int16(mm)
-        else:
-            mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
-            if t < 0:
-                t = new_tile(floor, ceiling, stamp, keys, count, lut, a, b, ti0, tj0, UNKNOWN_MM)
-            f = np.uint64((t << (2 * TILE_SHIFT)) + cell)
-            if mm > ce[f]:
-                ce[f] = np.int16(mm)
+        elif mm > old:
+            ce[f] = np.int16(mm)
         sp[f] = stamp_value
         n_assigned += 1
-    return n_assigned
+    state[0] = points.shape[0]
+    state[1] = n_assigned
+    return 0
 
 
 @njit(cache=True)

@@ -119,22 +119,25 @@ class GlobalElevationMap:
         self._fov = np.empty((3, 0, 2))
         self._fov_counts = np.zeros(3, dtype=np.int64)
         self.last_cleared = 0
-        #: Readings beyond the configured bound, since the map was made (never any unbounded).
+        #: Readings beyond the configured bound since the map was made (unbounded: only any
+        #: more than 2⁶² cells from the origin).
         self.outside = 0
         self._warned_outside = False
         self._bounds = np.zeros(4, dtype=np.int64)
         b = self.bound
         #: the cells the kernels may touch, (i0, i1, j0, j1) inclusive: the bound, or any
         self._limits = (np.array([b.row0, b.row0 + b.rows - 1, b.col0, b.col0 + b.cols - 1],
-                                 dtype=np.int64) if b is not None
+                                 dtype=np.float64) if b is not None
                         else np.array([-_NO_LIMIT, _NO_LIMIT, -_NO_LIMIT, _NO_LIMIT],
-                                      dtype=np.int64))
+                                      dtype=np.float64))
+        self._state = np.zeros(3, dtype=np.int64)  # tiles_assign's resumable state
+        self._frame = np.zeros(5)  # and the pose it moves the points by
         #: tiles_assign's params, with rays (True) and with the window's clearing (False)
         self._assign_params = {
             rays: np.array([config.map_resolution, config.ceiling_threshold,
                             config.ceiling_height,
                             config.obstacle_threshold if rays else -math.inf,
-                            config.drop_threshold if rays else -math.inf, float(_MAX_SCRATCH)])
+                            config.drop_threshold if rays else -math.inf])
             for rays in (True, False)}
         self._reset_tiles(0)
 
@@ -674,10 +677,10 @@ class GlobalElevationMap:
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
-            pts = pose.transform_points(cast(np.ndarray,
-                                             local_map.to_points(include_derived=True)))
-            pts[:, 2] += cfg.base_height
-            overwrite = False
+            # base_link points: the kernel moves them into map (by pose, and up by base_height)
+            pts = cast(np.ndarray, local_map.to_points(include_derived=True))
+            return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False, pose,
+                                cfg.base_height)
         elif isinstance(local_map, OmniMap):
             self.last_cleared = 0
             pts = local_map.to_points()
@@ -687,10 +690,10 @@ class GlobalElevationMap:
         else:
             raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
                             "SlidingBayWindowMap or an OmniMap")
-        return self.assign_points(pts, stamp=stamp, overwrite=overwrite, _ticks=st)
+        return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, overwrite)
 
     def assign_points(self, points_map: np.ndarray, stamp: float = 0.0, *,
-                      overwrite: bool = False, _ticks: np.uint16 | None = None) -> int:
+                      overwrite: bool = False) -> int:
         """Assign readings of ``map`` (z = height above the floor) as :meth:`integrate` does
         with a local map's points; return the number assigned.
 
@@ -700,30 +703,60 @@ class GlobalElevationMap:
         pts = np.ascontiguousarray(points_map, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_map has shape {pts.shape}: expected (N, 3)")
-        st = stamp_ticks(stamp) if _ticks is None else _ticks
-        if self.bound is not None and pts.shape[0]:
-            self._count_outside(pts)
+        return self._assign(pts, stamp_ticks(stamp), overwrite)
+
+    def _assign(self, pts: np.ndarray, st: np.uint16, overwrite: bool,
+                pose: Pose2D | None = None, dz: float = 0.0) -> int:
+        """:meth:`assign_points` on checked points (C-contiguous float64, ``(N, 3)``): in
+        ``map``, or with ``pose`` in the frame it maps to ``map``; ``dz`` is added to their
+        heights (base_link's height above the floor)."""
         params = self._assign_params[self.config.clearing == "rays"]
+        frame = self._frame
+        if pose is None:
+            frame[0], frame[1], frame[2], frame[3] = 1.0, 0.0, 0.0, 0.0
+        else:
+            frame[0], frame[1] = math.cos(pose.yaw), math.sin(pose.yaw)
+            frame[2], frame[3] = pose.x, pose.y
+        frame[4] = dz
+        if overwrite:
+            assert pose is None and dz == 0.0
+            box = self._box_of(pts, pad=0)
+            if box is None:
+                return 0
+            lut, ti0, tj0 = self._lut(box)
+            K.tiles_forget(pts, self._floor_t, self._ceiling_t, lut,
+                           np.array([ti0, tj0], dtype=np.int64), self._limits, params)
         n0 = int(self._count[0])
+        state = self._state
+        state[:] = 0
         out = self._bounds
-        n = K.tiles_assign(pts, self._floor_t, self._ceiling_t, self._stamp_t, self._keys,
-                           self._count, self._dir, self._dir0, self._limits, params, overwrite,
-                           st, out)
-        if n < 0:  # beyond the directory, or the pool is short: make room, then again
-            i0, i1, j0, j1 = (int(v) for v in out)
-            if n == -2:
-                self._too_wide(i0, j0, i1, j1)
-            lut, ti0, tj0 = self._lut((i0, j0, i1 - i0 + 1, j1 - j0 + 1))
-            self._reserve(lut.size)
-            org = np.array([ti0, tj0], dtype=np.int64)
-            if lut.base is self._dir:  # the whole directory: one array layout for the kernel
+        lut, org = self._dir, self._dir0
+        while K.tiles_assign(pts, frame, self._floor_t, self._ceiling_t, self._stamp_t,
+                             self._keys, self._count, lut, org, self._limits, params, st, state,
+                             out) < 0:
+            # point state[0] needs a tile beyond lut, or a new tile and the pool is full
+            ti, tj = int(out[0]) >> TILE_SHIFT, int(out[1]) >> TILE_SHIFT
+            if self._count[0] >= self._keys.shape[0] and self._covers_lut(lut, org, ti, tj):
+                self._reserve(1)
+            elif self._grow_dir(ti - 1, tj - 1, ti + 1, tj + 1):
                 lut, org = self._dir, self._dir0
-            n = K.tiles_assign(pts, self._floor_t, self._ceiling_t, self._stamp_t, self._keys,
-                               self._count, lut, org, self._limits, params, overwrite, st, out)
-            assert n >= 0
+            else:  # tiles far apart: a table over the rest's box, with room for all of it
+                rest = pts[int(state[0]):]
+                box = self._box_of(rest if pose is None else pose.transform_points(rest), pad=0)
+                assert box is not None
+                lut, ti0, tj0 = self._lut(box, grow=False)
+                org = np.array([ti0, tj0], dtype=np.int64)
+                self._reserve(lut.size)
+        if state[2]:
+            self._beyond(int(state[2]))
         if self._count[0] != n0:
             self._index_new(n0)
-        return n
+        return int(state[1])
+
+    @staticmethod
+    def _covers_lut(lut: np.ndarray, org: np.ndarray, ti: int, tj: int) -> bool:
+        a, b = ti - int(org[0]), tj - int(org[1])
+        return 0 <= a < lut.shape[0] and 0 <= b < lut.shape[1]
 
     def _index_new(self, n0: int) -> None:
         """Index the tiles a kernel allocated since there were ``n0``, in the dict and, where
@@ -736,26 +769,19 @@ class GlobalElevationMap:
             if 0 <= ki - d0 < h and 0 <= kj - d1 < w:
                 self._dir[ki - d0, kj - d1] = t
 
-    def _count_outside(self, pts: np.ndarray) -> None:
-        b = self.bound
-        assert b is not None
-        inv = 1.0 / self.resolution
-        with np.errstate(invalid="ignore"):
-            i = np.floor(pts[:, 1] * inv + 0.5)
-            j = np.floor(pts[:, 0] * inv + 0.5)
-            out = ((i < b.row0) | (i >= b.row0 + b.rows) | (j < b.col0) | (j >= b.col0 + b.cols))
-        out &= np.isfinite(pts).all(axis=1)
-        n = int(np.count_nonzero(out))
-        if n:
-            self.outside += n
-            if not self._warned_outside:
-                self._warned_outside = True
-                warnings.warn(
-                    f"global map: {n} readings beyond the configured bound (global_map.width = "
-                    f"{self.config.width}, length = {self.config.length} m around the origin) "
-                    "are not kept; GlobalElevationMap.outside counts them (warned once; "
-                    "leave width/length unset for an unbounded map)", RuntimeWarning,
-                    stacklevel=3)
+    def _beyond(self, n: int) -> None:
+        """Count ``n`` readings the kernel found beyond the map's cells; warn the first time."""
+        self.outside += n
+        if self._warned_outside:
+            return
+        self._warned_outside = True
+        where = (f"beyond the configured bound (global_map.width = {self.config.width}, "
+                 f"length = {self.config.length} m around the origin)" if self.bound is not None
+                 else "beyond any cell (more than 2⁶² cells from the origin)")
+        warnings.warn(f"global map: {n} readings {where} are not kept; "
+                      "GlobalElevationMap.outside counts them (warned once"
+                      + ("; leave width/length unset for an unbounded map)"
+                         if self.bound is not None else ")"), RuntimeWarning, stacklevel=4)
 
     def field_of_view(self, local_map: SlidingBayWindowMap, pose: Pose2D) -> list[np.ndarray]:
         """The field-of-view polygons of :meth:`integrate`, one ``(V, 2)`` array per pane, in
