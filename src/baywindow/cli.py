@@ -17,6 +17,10 @@ Verbs:
   EPOS2 sweep motor, the robot's odometry from a UDP stream (standing still without it), and
   write the same outputs as the demo; ``--emulate`` runs it against the URG emulator and a
   virtual EPOS2 in the simulated closed room, faster than real time.
+* ``baywindow batch BAG… --out DIR [--workers N | --scheduler ADDRESS] [--manifest FILE]`` —
+  map many recordings on a Dask cluster (a local one of N worker processes, or a running
+  scheduler) and merge them into one global map: a map file, a map-server pair and the
+  pictures; exit code 3 when a recording was skipped (the summary says which and why).
 * ``baywindow export MAPFILE [--pcd F] [--ply F] [--map-server STEM]`` — a saved map as point
   clouds, and a global map's occupancy as a map-server pair.
 * ``baywindow bench [--full]`` — speed and memory in one table, against OctoMap and the
@@ -52,7 +56,7 @@ if TYPE_CHECKING:
 DEFAULT_SCENARIO = "reconstruction"
 #: the optional extra that provides each module the command may import
 EXTRAS = {"canopen": "hw", "can": "hw", "serial": "hw", "rosbags": "ros",
-          "matplotlib": "plot", "octomap": "bench"}
+          "matplotlib": "plot", "octomap": "bench", "distributed": "batch", "dask": "batch"}
 
 
 class CliError(Exception):
@@ -343,6 +347,81 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _batch(args: argparse.Namespace) -> int:
+    """``baywindow batch``: the recordings on Dask workers, their maps merged into one."""
+    from .batch import ManifestError, Recording, load_manifest, map_recordings
+
+    config = _load_config(args.config)
+    recs: list[Recording] = []
+    if args.manifest:
+        try:
+            recs = load_manifest(args.manifest)
+        except ManifestError as exc:
+            raise CliError(str(exc)) from None
+    listed = {os.path.realpath(r.path) for r in recs}
+    for bag in args.bag:  # a bag the manifest lists already is read as the manifest says
+        if os.path.realpath(bag) not in listed:
+            recs.append(Recording(bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
+                                  odom_topic=args.odom_topic, joint_name=args.joint_name))
+            listed.add(os.path.realpath(bag))
+    if not recs:
+        raise CliError("no recordings", "give bags, or --manifest FILE")
+    if args.workers is not None and args.scheduler:
+        raise CliError("give --workers or --scheduler, not both",
+                       "a running scheduler has its own workers")
+    import importlib.util
+
+    if importlib.util.find_spec("distributed") is None:
+        raise ModuleNotFoundError("No module named 'distributed'", name="distributed")
+    out = _out_folder(args.out)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(recs), desc="batch", unit="recording", leave=False,
+                   file=sys.stderr)
+
+    def progress(done: int, total: int, result) -> None:
+        if bar is not None:
+            bar.set_postfix_str(result.recording.name + ("" if result.ok else " (skipped)"))
+            bar.update(done - bar.n)
+
+    _compile_note()
+    try:
+        try:
+            res = map_recordings(recs, config, workers=args.workers, scheduler=args.scheduler,
+                                 integrate_every=args.integrate_every, progress=progress)
+        except OSError as exc:  # no scheduler at that address
+            raise CliError(f"--scheduler {args.scheduler}: cannot reach it: "
+                           f"{_one_line(exc)}", "is the scheduler running?") from None
+    finally:
+        if bar is not None:
+            bar.close()
+    print("\n".join(res.lines()))
+    if res.global_map is None:
+        raise CliError(f"no recording could be mapped ({len(recs)} skipped); nothing written")
+    written = _write_map_outputs(res.global_map, out, f"batch of {len(res.results)} recordings")
+    print(f"wrote {len(written)} files to {out}/")
+    return 3 if res.skipped else 0
+
+
+def _write_map_outputs(g, folder: Path, title: str) -> list[Path]:
+    """A merged global map's outputs: the map file, the occupancy as a map-server pair, the
+    floor as a point cloud and (with matplotlib) the picture."""
+    from .io import export_map_server, map_points, save_map, write_pcd
+
+    out = list(export_map_server(g, folder / "occupancy"))
+    out.append(save_map(g, folder / "global_map.npz"))
+    pts, vals = map_points(g, "floor")
+    out.append(write_pcd(folder / "global_floor.pcd", pts, vals, field="height"))
+    try:
+        from .io import plot
+        out.append(plot.plot_global(g, folder / "global.png", title=f"{title} — global"))
+    except ImportError as exc:
+        print(f"baywindow: no pictures: {exc}", file=sys.stderr)
+    return out
+
+
 def _export(args: argparse.Namespace) -> int:
     from .grids.tiles import CellBox
     from .io import MapFileError, export_map_server, load_map, map_points, write_pcd, write_ply
@@ -626,6 +705,37 @@ def _parser() -> argparse.ArgumentParser:
                         "robot clears more floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_replay)
+    p = verb("batch", "map many recordings on a Dask cluster and merge them into one map",
+             "Map ROS 1 and ROS 2 (sqlite3, MCAP) recordings on Dask workers — a local cluster "
+             "of --workers processes, or a running one at --scheduler — and merge their global "
+             "maps into one (docs/batch.md). A recording is placed in map by its /tf "
+             "map → odom, or by its initial pose from --manifest. Exit code 0, 3 when some "
+             "recording was skipped (listed with the reason), 2 when none could be mapped. "
+             "Needs the batch extra: pip install \"baywindow[batch]\".")
+    p.add_argument("bag", nargs="*", help="ROS 2 bag folders, .mcap/.db3 files or ROS 1 .bag "
+                                          "files (placed by their /tf map → odom)")
+    p.add_argument("--manifest", metavar="FILE",
+                   help="YAML list of recordings: path, initial_pose [x, y, yaw], topics, "
+                        "joint (docs/batch.md)")
+    p.add_argument("--out", default="out/batch", help="output folder (created if missing)")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="start a local Dask cluster of N single-threaded worker processes "
+                        "(default: 1)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="use the running Dask scheduler at ADDRESS (tcp://host:8786); its "
+                        "workers need baywindow installed")
+    p.add_argument("--config", help="YAML configuration, one for every recording")
+    p.add_argument("--scan-topic", default="/scan", help="sensor_msgs/LaserScan topic")
+    p.add_argument("--joint-topic", default="/joint_states",
+                   help="sensor_msgs/JointState topic with the sweep motor's angle")
+    p.add_argument("--joint-name", default="sweep_motor", help="the sweep motor's joint")
+    p.add_argument("--odom-topic", default="/odom",
+                   help="nav_msgs/Odometry topic; without it, odom → base_link on /tf")
+    p.add_argument("--integrate-every", type=float, default=None,
+                   help="seconds between integrations into the global map (default: the "
+                        "configuration's, 0.5)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_batch)
     p = verb("run", "map live with a Hokuyo and the EPOS2 sweep motor (or --emulate)",
              "Map live with a Hokuyo URG and the EPOS2 sweep motor, the robot's odometry from "
              "a UDP stream of 't x y yaw' lines (the robot standing still without it), and "

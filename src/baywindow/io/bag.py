@@ -16,6 +16,7 @@ from __future__ import annotations
 import bisect
 import math
 import os
+import struct
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry import Pose2D, wrap_angle
-from ..motion import pose_on_track, value_on_track
+from ..motion import interpolate_pose, value_on_track
 from ..scan import LaserScan
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
@@ -96,7 +97,8 @@ def write_bag(path: str | os.PathLike[str],
               joint_topic: str = "/joint_states", odom_topic: str = "/odom",
               odometry_on_tf: bool = False, joint_name: str = MOTOR_JOINT,
               other_joints: tuple[str, ...] = (), odometry: bool = True,
-              map_from_odom: Sequence[tuple[float, Pose2D]] = ()) -> Path:
+              map_from_odom: Sequence[tuple[float, Pose2D]] = (),
+              storage: str = "sqlite3") -> Path:
     """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
     or, with ``ros1``, a ROS 1 ``.bag`` file. ``motor_angles`` is per beam or ``(first, last)``;
     the motor angle and the odometry are recorded at the first and the last beam, the odometry
@@ -106,6 +108,8 @@ def write_bag(path: str | os.PathLike[str],
     ``JointState`` (at position 0), as a robot's wheels are. ``odometry`` False records none.
     ``map_from_odom`` — ``(time, transform)`` pairs, a localiser's corrections — goes to
     ``/tf`` as ``map → odom``, each before the first scan at or after its time.
+    ``storage`` is a ROS 2 bag's storage: ``"sqlite3"`` or ``"mcap"`` (the default of ROS 2
+    since Iron); a ROS 1 bag has its own.
 
     Raises
     ------
@@ -115,6 +119,8 @@ def write_bag(path: str | os.PathLike[str],
     _rosbags()
     from rosbags.typesys import Stores, get_typestore
 
+    if storage not in ("sqlite3", "mcap"):
+        raise ValueError(f"storage = {storage!r}: expected 'sqlite3' or 'mcap'")
     path = Path(path)
     if path.exists():
         raise FileExistsError(f"{path}: exists already; remove it or choose another name")
@@ -153,8 +159,9 @@ def write_bag(path: str | os.PathLike[str],
         writer = Writer(path)
         serialize = store.serialize_ros1
     else:
-        from rosbags.rosbag2 import Writer
-        writer = Writer(path, version=9)
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap"
+                        else StoragePlugin.SQLITE3)
         serialize = store.serialize_cdr
     with writer:
         c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
@@ -223,6 +230,191 @@ def write_bag(path: str | os.PathLike[str],
                     writer.write(c_odom, log_time(t),
                                  serialize(odom_msg(t, o), "nav_msgs/msg/Odometry"))
     return path
+
+
+# ------------------------------------------------------------------ fast message decoding
+# The four message types replay reads, decoded straight from their bytes (ROS 2 CDR, little
+# endian, and ROS 1 serialisation) into what replay keeps: about 20 times faster than building
+# rosbags' message objects. Every decoder walks the whole message and checks that it ends
+# where the bytes do; anything else (a big-endian CDR message, another layout, a short
+# buffer) goes to rosbags' own deserialiser, which decides. (The layouts are those of ROS 1
+# Noetic and ROS 2 Humble onwards; these four messages have not changed in either.)
+_U32 = struct.Struct("<I")
+_I32U32 = struct.Struct("<iI")
+_U32X3 = struct.Struct("<III")
+_F32X7 = struct.Struct("<7f")
+_F64X7 = struct.Struct("<7d")
+
+
+class _Mismatch(Exception):
+    """The bytes are not the layout a fast decoder expects."""
+
+
+_u32 = _U32.unpack_from
+
+
+def _start(buf: bytes, ros1: bool) -> int:
+    """Where the message's fields begin: after a CDR message's encapsulation header (little
+    endian only), at 0 for ROS 1."""
+    if ros1:
+        return 0
+    if len(buf) < 4 or buf[0] != 0 or buf[1] != 1:
+        raise _Mismatch
+    return 4
+
+
+def _al(pos: int, n: int, ros1: bool) -> int:
+    """``pos`` aligned for a primitive of ``n`` bytes (CDR: from the byte after the 4-byte
+    encapsulation header; ROS 1: no alignment)."""
+    return pos if ros1 else pos + ((4 - pos) % n)
+
+
+def _string(buf: bytes, pos: int, ros1: bool) -> tuple[str, int]:
+    """A string at ``pos`` (its length aligned first) and the position after it."""
+    pos = _al(pos, 4, ros1)
+    (n,) = _u32(buf, pos)
+    pos += 4
+    end = pos + n
+    if end > len(buf):
+        raise _Mismatch
+    if ros1:
+        return buf[pos:end].decode("utf-8"), end
+    if not n or buf[end - 1] != 0:  # CDR strings carry their NUL
+        raise _Mismatch
+    return buf[pos:end - 1].decode("utf-8"), end
+
+
+def _skip_string(buf: bytes, pos: int, ros1: bool) -> int:
+    pos = _al(pos, 4, ros1)
+    return pos + 4 + _u32(buf, pos)[0]
+
+
+def _header(buf: bytes, pos: int, ros1: bool) -> tuple[float, int]:
+    """A header's stamp (seconds; a ROS 1 header starts with its seq) and the position after
+    its frame id."""
+    if ros1:
+        _seq, sec, nsec = _U32X3.unpack_from(buf, pos)
+        return _join(sec, nsec), _skip_string(buf, pos + 12, ros1)
+    sec, nsec = _I32U32.unpack_from(buf, pos)
+    return _join(sec, nsec), _skip_string(buf, pos + 8, ros1)
+
+
+def _array(buf: bytes, pos: int, ros1: bool, dtype: str, size: int
+           ) -> tuple[np.ndarray, int]:
+    """A sequence of numbers at ``pos`` and the position after it; an empty sequence has no
+    padding (as Fast-CDR and rosbags write it)."""
+    pos = _al(pos, 4, ros1)
+    (n,) = _u32(buf, pos)
+    pos += 4
+    if n:
+        pos = _al(pos, size, ros1)
+    end = pos + n * size
+    if end > len(buf):
+        raise _Mismatch
+    return np.frombuffer(buf, dtype=dtype, count=n, offset=pos), end
+
+
+def _end(buf: bytes, pos: int, ros1: bool) -> None:
+    """The message must end here (a CDR message may be padded to a multiple of 4 bytes)."""
+    if pos > len(buf) or len(buf) - pos > (0 if ros1 else 3):
+        raise _Mismatch
+
+
+def _fast_scan(raw: bytes, ros1: bool) -> tuple[Any, ...]:
+    stamp, pos = _header(raw, _start(raw, ros1), ros1)
+    pos = _al(pos, 4, ros1)
+    # angle_min, angle_max, angle_increment, time_increment, scan_time, range_min, range_max
+    f = _F32X7.unpack_from(raw, pos)
+    ranges, pos = _array(raw, pos + 28, ros1, "<f4", 4)
+    _intensities, pos = _array(raw, pos, ros1, "<f4", 4)
+    _end(raw, pos, ros1)
+    return stamp, ranges, f[0], f[2], f[3], f[4], f[5], f[6]
+
+
+def _fast_joints(raw: bytes, ros1: bool) -> tuple[float, list[str], np.ndarray]:
+    stamp, pos = _header(raw, _start(raw, ros1), ros1)
+    pos = _al(pos, 4, ros1)
+    (count,) = _u32(raw, pos)
+    pos += 4
+    names = []
+    for _ in range(count):
+        name, pos = _string(raw, pos, ros1)
+        names.append(name)
+    position, pos = _array(raw, pos, ros1, "<f8", 8)
+    _velocity, pos = _array(raw, pos, ros1, "<f8", 8)
+    _effort, pos = _array(raw, pos, ros1, "<f8", 8)
+    _end(raw, pos, ros1)
+    return stamp, names, position
+
+
+#: An Odometry's pose covariance, twist and twist covariance: 78 float64 after its pose.
+_ODOM_TAIL = (36 + 6 + 36) * 8
+
+
+def _fast_odom(raw: bytes, ros1: bool) -> tuple[float, float, float, float, float]:
+    stamp, pos = _header(raw, _start(raw, ros1), ros1)
+    pos = _al(_skip_string(raw, pos, ros1), 8, ros1)  # after child_frame_id
+    px, py, _pz, _qx, _qy, qz, qw = _F64X7.unpack_from(raw, pos)
+    _end(raw, pos + 56 + _ODOM_TAIL, ros1)
+    return stamp, px, py, qz, qw
+
+
+def _fast_tf(raw: bytes, ros1: bool) -> list[tuple[str, str, float, float, float, float, float]]:
+    pos = _al(_start(raw, ros1), 4, ros1)
+    (count,) = _u32(raw, pos)
+    pos += 4
+    out = []
+    for _ in range(count):
+        if ros1:
+            _seq, sec, nsec = _U32X3.unpack_from(raw, pos)
+            pos += 12
+        else:
+            pos = _al(pos, 4, ros1)
+            sec, nsec = _I32U32.unpack_from(raw, pos)
+            pos += 8
+        parent, pos = _string(raw, pos, ros1)
+        child, pos = _string(raw, pos, ros1)
+        pos = _al(pos, 8, ros1)
+        tx, ty, _tz, _qx, _qy, qz, qw = _F64X7.unpack_from(raw, pos)
+        pos += 56
+        out.append((parent, child, _join(sec, nsec), tx, ty, qz, qw))
+    _end(raw, pos, ros1)
+    return out
+
+
+def _slow(msg: Any, topic_kind: str) -> Any:
+    """What the fast decoders return, from a message rosbags built."""
+    if topic_kind == "scan":
+        return (_join(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                np.asarray(msg.ranges), float(msg.angle_min), float(msg.angle_increment),
+                float(msg.time_increment), float(msg.scan_time), float(msg.range_min),
+                float(msg.range_max))
+    if topic_kind == "joints":
+        return (_join(msg.header.stamp.sec, msg.header.stamp.nanosec), list(msg.name),
+                np.asarray(msg.position))
+    if topic_kind == "odom":
+        q = msg.pose.pose.orientation
+        return (_join(msg.header.stamp.sec, msg.header.stamp.nanosec),
+                msg.pose.pose.position.x, msg.pose.pose.position.y, q.z, q.w)
+    return [(tf.header.frame_id, tf.child_frame_id,
+             _join(tf.header.stamp.sec, tf.header.stamp.nanosec), tf.transform.translation.x,
+             tf.transform.translation.y, tf.transform.rotation.z, tf.transform.rotation.w)
+            for tf in msg.transforms]
+
+
+_FAST = {"scan": _fast_scan, "joints": _fast_joints, "odom": _fast_odom, "tf": _fast_tf}
+
+
+def decode_message(raw: bytes, kind: str, ros1: bool, deserialize=None) -> Any:
+    """One message of replay's kinds (``"scan"``, ``"joints"``, ``"odom"``, ``"tf"``) as the
+    tuples replay keeps, decoded from its bytes; ``deserialize(raw)`` (rosbags') when the
+    bytes are not the layout expected (it raises if they are bad)."""
+    try:
+        return _FAST[kind](raw, ros1)
+    except (_Mismatch, struct.error, ValueError, UnicodeDecodeError):
+        if deserialize is None:
+            raise ValueError(f"a {kind} message does not decode") from None
+        return _slow(deserialize(raw), kind)
 
 
 @dataclass
@@ -314,42 +506,39 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         corr_v: list[Pose2D] = []
         joints_seen: dict[str, None] = {}
         want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf") if t in conns]
+        ros1 = not reader.is2
+        # (a topic named twice is read as the first of scan, joints, odom, /tf)
+        kinds = {"/tf": "tf", odom_topic: "odom", joint_topic: "joints", scan_topic: "scan"}
         for conn, _ns, raw in reader.messages(connections=want):
+            kind = kinds[conn.topic]
             try:
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg = decode_message(raw, kind, ros1,
+                                     lambda b, t=conn.msgtype: reader.deserialize(b, t))
             except Exception as exc:
                 raise BagError(f"{path}: a {conn.topic} message does not decode: {exc}") from None
-            stamp = _join(msg.header.stamp.sec, msg.header.stamp.nanosec) \
-                if hasattr(msg, "header") else None
-            if conn.topic == scan_topic:
-                scans.append((stamp, msg))
-            elif conn.topic == joint_topic:
-                names = list(msg.name)
+            if kind == "scan":
+                scans.append(msg)
+            elif kind == "joints":
+                stamp, names, position = msg
                 joints_seen.update(dict.fromkeys(names))
                 k = names.index(joint_name) if joint_name in names else -1
-                if k >= 0 and len(msg.position) > k:
+                if k >= 0 and len(position) > k:
                     joints_t.append(stamp)
-                    joints_v.append(float(msg.position[k]))
-            elif conn.topic == odom_topic:
-                q = msg.pose.pose.orientation
+                    joints_v.append(float(position[k]))
+            elif kind == "odom":
+                stamp, px, py, qz, qw = msg
                 odom_t.append(stamp)
-                odom_v.append((msg.pose.pose.position.x, msg.pose.pose.position.y,
-                               _yaw(q.z, q.w)))
-            elif conn.topic == "/tf":
-                for tf in msg.transforms:
-                    parent = tf.header.frame_id.lstrip("/")
-                    child = tf.child_frame_id.lstrip("/")
+                odom_v.append((px, py, _yaw(qz, qw)))
+            else:
+                for parent, child, stamp, tx, ty, qz, qw in msg:
+                    parent = parent.lstrip("/")
+                    child = child.lstrip("/")
                     if parent == "map" and child == "odom":
-                        q = tf.transform.rotation
-                        corr_t.append(_join(tf.header.stamp.sec, tf.header.stamp.nanosec))
-                        corr_v.append(Pose2D(float(tf.transform.translation.x),
-                                             float(tf.transform.translation.y),
-                                             wrap_angle(_yaw(q.z, q.w))))
+                        corr_t.append(stamp)
+                        corr_v.append(Pose2D(float(tx), float(ty), wrap_angle(_yaw(qz, qw))))
                     elif child == "base_link" and odom_topic not in conns:
-                        q = tf.transform.rotation
-                        odom_t.append(_join(tf.header.stamp.sec, tf.header.stamp.nanosec))
-                        odom_v.append((tf.transform.translation.x, tf.transform.translation.y,
-                                       _yaw(q.z, q.w)))
+                        odom_t.append(stamp)
+                        odom_v.append((tx, ty, _yaw(qz, qw)))
     finally:
         reader.close()
     if not scans:
@@ -372,35 +561,74 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     corr_t = [corr_t[k] for k in order]
     corr_v = [corr_v[k] for k in order]
     rep.corrections = len(corr_t)
-    track_t = [float(t) for t in ot]
-    track = [Pose2D(float(x), float(y), float(yaw)) for x, y, yaw in ov]
+    kept = []  # the scans in order, with the first and last beam's times
     last = None
-    for stamp, msg in scans:
+    for rec in scans:
+        stamp, ranges, _amin, _ainc, t_inc, scan_time = rec[:6]
         if last is not None and stamp < last:
             rep.backwards += 1
             continue
-        scan = LaserScan(ranges=np.asarray(msg.ranges, dtype=np.float64),
-                         angle_min=float(msg.angle_min), angle_increment=float(msg.angle_increment),
-                         time_increment=float(msg.time_increment),
-                         range_min=float(msg.range_min), range_max=float(msg.range_max),
-                         stamp=stamp, scan_time=float(msg.scan_time))
-        if last is not None and scan.scan_time > 0 and stamp - last > 2.5 * scan.scan_time:
+        scan_time = float(scan_time)
+        if last is not None and scan_time > 0 and stamp - last > 2.5 * scan_time:
             rep.gaps.append((last, stamp - last))
         last = stamp
-        t1 = _t(stamp + (len(scan) - 1) * scan.time_increment)
-        motor = ((value_on_track(stamp, jt, jv), value_on_track(t1, jt, jv)) if len(jt)
-                 else (0.0, 0.0))
-        if track:
-            poses = [pose_on_track(t, track_t, track) for t in (stamp, t1)]
-        else:
-            poses = [Pose2D(), Pose2D()]
+        kept.append((rec, stamp, _t(stamp + (len(ranges) - 1) * float(t_inc))))
+    t0s = np.array([k[1] for k in kept], dtype=np.float64)
+    t1s = np.array([k[2] for k in kept], dtype=np.float64)
+    times = np.concatenate([t0s, t1s])
+    # the motor angle and the pose at every scan's first and last beam, as value_on_track and
+    # pose_on_track find them (the bracket search for all at once)
+    if len(jt):
+        ja, jb = _brackets(times, jt)
+        motors = [float(jv[a]) if b < 0 else value_on_track(float(t), jt, jv)
+                  for t, a, b in zip(times.tolist(), ja.tolist(), jb.tolist(), strict=True)]
+    else:
+        motors = [0.0] * times.size
+    track_t = [float(t) for t in ot]
+    if len(ot):
+        oa, ob = _brackets(times, ot)
+        rows = ov.tolist()
+        poses = [Pose2D(*rows[a]) if b < 0 else interpolate_pose(
+                     float(t), track_t[a], Pose2D(*rows[a]), track_t[b], Pose2D(*rows[b]))
+                 for t, a, b in zip(times.tolist(), oa.tolist(), ob.tolist(), strict=True)]
+    else:
+        poses = [Pose2D()] * times.size
+    m = len(kept)
+    for n, (rec, stamp, t1) in enumerate(kept):
+        _stamp, ranges, angle_min, angle_inc, t_inc, scan_time, range_min, range_max = rec
+        scan = LaserScan(ranges=np.asarray(ranges, dtype=np.float64), angle_min=float(angle_min),
+                         angle_increment=float(angle_inc), time_increment=float(t_inc),
+                         range_min=float(range_min), range_max=float(range_max), stamp=stamp,
+                         scan_time=float(scan_time))
+        motor = (motors[n], motors[m + n])
+        p0, p1 = poses[n], poses[m + n]
         rep.scans += 1
         if not map_poses:
-            yield scan, motor, poses[0], poses[1]
+            yield scan, motor, p0, p1
             continue
         k = bisect.bisect_right(corr_t, t1 + 1e-9) - 1  # the latest correction at or before
-        yield (scan, motor, poses[0], poses[1],
-               corr_v[k].compose(poses[1]) if k >= 0 else None)
+        yield scan, motor, p0, p1, corr_v[k].compose(p1) if k >= 0 else None
+
+
+def _brackets(t: np.ndarray, times: np.ndarray, exact_within: float = 1e-6
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`baywindow.motion.planar._bracket` for every time of ``t`` at once: ``(a, b)``,
+    ``b`` −1 where the sample ``a`` is taken as it is."""
+    n = times.size
+    i = np.searchsorted(times, t, side="left")
+    a = i - 1
+    b = i.copy()
+    lo = np.clip(i - 1, 0, n - 1)
+    hi = np.clip(i, 0, n - 1)
+    exact_lo = (i - 1 >= 0) & (np.abs(times[lo] - t) < exact_within)
+    exact_hi = ~exact_lo & (i < n) & (np.abs(times[hi] - t) < exact_within)
+    a = np.where(exact_lo, i - 1, np.where(exact_hi, i, a))
+    b = np.where(exact_lo | exact_hi, -1, b)
+    first = ~(exact_lo | exact_hi) & (i == 0)
+    after = ~(exact_lo | exact_hi) & (i >= n)
+    a = np.where(first, 0, np.where(after, n - 1, a))
+    b = np.where(first | after, -1, b)
+    return a, b
 
 
 def _sorted(ts, vs):
