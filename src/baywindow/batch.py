@@ -324,7 +324,7 @@ class BatchResult:
         return out
 
 
-def _client(workers: int | None, scheduler: str | None):
+def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     """A dask.distributed client: of a running scheduler, or of a new local cluster (closed
     by the caller with the client)."""
     try:
@@ -340,13 +340,14 @@ def _client(workers: int | None, scheduler: str | None):
     n = 1 if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"workers = {n!r}: expected a whole number ≥ 1")
+    # no dashboard; the scheduler's HTTP routes on a free port (8787 may be taken)
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
+                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"})
     return Client(cluster), cluster
 
 
 def map_recordings(recordings: Sequence[Recording | str], config: Config | None = None, *,
-                   workers: int | None = None, scheduler: str | None = None, client=None,
+                   workers: int | None = None, scheduler: str | None = None, client: Any = None,
                    integrate_every: float | None = None,
                    progress: Callable[[int, int, RecordingResult], None] | None = None
                    ) -> BatchResult:
