@@ -326,12 +326,23 @@ def _fast_scan(raw: bytes, ros1: bool) -> tuple[Any, ...]:
     # angle_min, angle_max, angle_increment, time_increment, scan_time, range_min, range_max
     f = _F32X7.unpack_from(raw, pos)
     ranges, pos = _array(raw, pos + 28, ros1, "<f4", 4)
-    _intensities, pos = _array(raw, pos, ros1, "<f4", 4)
+    pos = _skip_array(raw, pos, ros1, 4)  # intensities
     _end(raw, pos, ros1)
     return stamp, ranges, f[0], f[2], f[3], f[4], f[5], f[6]
 
 
-def _fast_joints(raw: bytes, ros1: bool) -> tuple[float, list[str], np.ndarray]:
+def _skip_array(buf: bytes, pos: int, ros1: bool, size: int) -> int:
+    """The position after a sequence of numbers of ``size`` bytes at ``pos``."""
+    pos = _al(pos, 4, ros1)
+    (n,) = _u32(buf, pos)
+    pos += 4
+    return (_al(pos, size, ros1) if n else pos) + n * size
+
+
+_DOUBLES: dict[int, struct.Struct] = {}
+
+
+def _fast_joints(raw: bytes, ros1: bool) -> tuple[float, list[str], tuple[float, ...]]:
     stamp, pos = _header(raw, _start(raw, ros1), ros1)
     pos = _al(pos, 4, ros1)
     (count,) = _u32(raw, pos)
@@ -340,9 +351,17 @@ def _fast_joints(raw: bytes, ros1: bool) -> tuple[float, list[str], np.ndarray]:
     for _ in range(count):
         name, pos = _string(raw, pos, ros1)
         names.append(name)
-    position, pos = _array(raw, pos, ros1, "<f8", 8)
-    _velocity, pos = _array(raw, pos, ros1, "<f8", 8)
-    _effort, pos = _array(raw, pos, ros1, "<f8", 8)
+    pos = _al(pos, 4, ros1)
+    (n,) = _u32(raw, pos)
+    pos += 4
+    if n:
+        pos = _al(pos, 8, ros1)
+    st = _DOUBLES.get(n)
+    if st is None:
+        st = _DOUBLES.setdefault(n, struct.Struct(f"<{n}d"))
+    position = st.unpack_from(raw, pos)
+    pos = _skip_array(raw, pos + 8 * n, ros1, 8)  # velocity
+    pos = _skip_array(raw, pos, ros1, 8)  # effort
     _end(raw, pos, ros1)
     return stamp, names, position
 
@@ -391,7 +410,7 @@ def _slow(msg: Any, topic_kind: str) -> Any:
                 float(msg.range_max))
     if topic_kind == "joints":
         return (_join(msg.header.stamp.sec, msg.header.stamp.nanosec), list(msg.name),
-                np.asarray(msg.position))
+                tuple(float(v) for v in msg.position))
     if topic_kind == "odom":
         q = msg.pose.pose.orientation
         return (_join(msg.header.stamp.sec, msg.header.stamp.nanosec),

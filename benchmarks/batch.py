@@ -1,0 +1,185 @@
+"""Batch mapping on Dask (issue 14): eight 60 s recordings on 1 worker against 2, with the merge
+time; and a one-hour recording (36 000 URG-04LX scans) replayed, split into bag decoding and
+mapping.
+
+    python benchmarks/batch.py [--quick] [--data DIR] [--json out.json] [--only fleet|hour]
+
+The recordings are simulated once (closed room, default configuration: URG-04LX, 10 cm
+global cells), written by rosbags' writers (ROS 2 MCAP) and kept in ``--data`` (default
+``/tmp/baywindow-bench-batch``). The one-hour recording repeats one simulated minute (the
+robot drives a loop back to its start and waits), stamps shifted by a minute each time.
+Timings are wall-clock; the machine's other load shows in them, so run it on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import time
+from pathlib import Path as FsPath
+
+from baywindow import Config, Mapper, Pose2D
+from baywindow.batch import Recording, map_recording, map_recordings
+from baywindow.io.bag import read_bag, write_bag
+from baywindow.sim.scene import closed_room
+from baywindow.sim.simulator import URG04LX, Path, Simulation
+
+CFG = Config()
+T0 = 1.7e9
+
+
+def _loop(seed: int) -> Path:
+    side = 1.5 + 0.1 * (seed % 4)
+    return Path([("forward", side), ("turn", math.pi), ("forward", side), ("turn", math.pi)],
+                speed=0.3, turn_rate=0.5, wait=1.0)
+
+
+def _minute(seed: int, seconds: float) -> list:
+    sim = Simulation(closed_room(), CFG, _loop(seed), sensor=URG04LX(noise=0.01), seed=seed)
+    return [(f.scan, f.motor_angles, f.odom_first, f.odom_last) for f in sim.frames(seconds)]
+
+
+def fleet_bags(data: FsPath, n: int, seconds: float) -> list[Recording]:
+    """``n`` recordings of ``seconds`` each, 40 m apart in map, an hour apart in time."""
+    recs = []
+    for k in range(n):
+        bag = data / f"fleet-{k}-{seconds:g}s"
+        place = Pose2D(40.0 * (k % 4), 40.0 * (k // 4), 0.3 * k)
+        if not bag.exists():
+            start = T0 + 3600.0 * k
+            frames = [(dataclasses.replace(s, stamp=s.stamp + start), m, a, b)
+                      for s, m, a, b in _minute(k, seconds)]
+            write_bag(bag, frames, storage="mcap")
+        recs.append(Recording(str(bag), initial_pose=place))
+    return recs
+
+
+def hour_bag(data: FsPath, seconds: float) -> FsPath:
+    """A recording of ``seconds`` made of one simulated minute repeated."""
+    bag = data / f"hour-{seconds:g}s"
+    if bag.exists():
+        return bag
+    minute = _minute(0, 60.0)
+    assert _loop(0).duration < 60.0  # back at the start and standing at the minute's end
+
+    def frames():
+        for k in range(int(round(seconds / 60.0))):
+            for s, m, a, b in minute:
+                yield dataclasses.replace(s, stamp=s.stamp + T0 + 60.0 * k), m, a, b
+
+    write_bag(bag, frames(), storage="mcap")
+    return bag
+
+
+def _warm(client) -> None:
+    """Every worker imports baywindow and maps a scan (numba's cached kernels loaded)."""
+    def warm() -> int:
+        import numpy as np
+
+        from baywindow import LaserScan
+
+        m = Mapper(CFG)
+        scan = LaserScan(ranges=np.full(682, 2.0), angle_min=-2.09,
+                         angle_increment=0.00614, time_increment=9.77e-5)
+        m.process(scan, (0.0, 0.1), Pose2D(), Pose2D())
+        return m.scans
+
+    client.run(warm)
+
+
+def bench_fleet(data: FsPath, n: int, seconds: float) -> dict:
+    from distributed import Client, LocalCluster
+
+    recs = fleet_bags(data, n, seconds)
+    out: dict = {"recordings": n, "seconds_each": seconds}
+    maps = {}
+    for workers in (1, 2):
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}
+                          ) as lc, Client(lc) as client:
+            t_start = time.perf_counter() - t0
+            _warm(client)
+            res = map_recordings(recs, CFG, client=client)
+        assert not res.skipped, res.lines()
+        maps[workers] = res.global_map.get_state()
+        out[f"workers_{workers}"] = {
+            "wall_s": round(res.wall_seconds, 2), "cluster_start_s": round(t_start, 2),
+            "merge_s": round(res.merge_seconds, 3),
+            "decode_s": round(sum(r.decode_seconds for r in res.results), 2),
+            "map_s": round(sum(r.map_seconds for r in res.results), 2)}
+        print(f"{workers} worker(s): {res.wall_seconds:.2f} s for {n} × {seconds:g} s "
+              f"(cluster start {t_start:.1f} s, not counted), merge {res.merge_seconds*1e3:.1f} "
+              f"ms; per recording decoding {out[f'workers_{workers}']['decode_s'] / n:.2f} s, "
+              f"mapping {out[f'workers_{workers}']['map_s'] / n:.2f} s", flush=True)
+    assert maps[1] == maps[2], "the merged maps differ between 1 and 2 workers"
+    out["speedup"] = round(out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"], 2)
+    g = res.global_map
+    out["merged_tiles"] = g.tiles
+    out["state_bytes_per_recording"] = round(g.get_state().arrays["floor_tiles"].nbytes * 3
+                                             / n)
+    print(f"speed-up 2 workers / 1: {out['speedup']}× (target ≥ 1.7×); merged map: {g.tiles} "
+          f"tiles, identical for 1 and 2 workers", flush=True)
+    return out
+
+
+def bench_hour(data: FsPath, seconds: float) -> dict:
+    bag = hour_bag(data, seconds)
+    list(read_bag(bag, map_poses=True))  # warm the page cache and the imports
+    t0 = time.perf_counter()
+    frames = list(read_bag(bag, map_poses=True))
+    decode = time.perf_counter() - t0
+    m = Mapper(CFG)
+    m.process(*frames[0][:4])  # compiled kernels loaded
+    m = Mapper(CFG)
+    t0 = time.perf_counter()
+    for scan, motor, o0, o1, mp in frames:
+        m.process(scan, motor, o0, o1, map_pose=mp)
+    m.integrate()
+    mapping = time.perf_counter() - t0
+    res = map_recording(Recording(str(bag), initial_pose=Pose2D()), CFG)  # streamed, as batch
+    assert res.ok, res.error
+    total = decode + mapping
+    out = {"scans": len(frames), "recorded_s": seconds, "bag_mb": round(sum(
+        f.stat().st_size for f in FsPath(bag).iterdir()) / 1e6, 1),
+        "decode_s": round(decode, 2), "map_s": round(mapping, 2), "total_s": round(total, 2),
+        "decode_us_per_scan": round(decode / len(frames) * 1e6, 1),
+        "map_us_per_scan": round(mapping / len(frames) * 1e6, 1),
+        "realtime_factor": round(seconds / total, 1),
+        "streamed_total_s": round(res.decode_seconds + res.map_seconds, 2),
+        "streamed_decode_s": round(res.decode_seconds, 2),
+        "streamed_map_s": round(res.map_seconds, 2)}
+    print(f"{len(frames)} scans ({seconds:g} s recorded, {out['bag_mb']} MB MCAP): decoding "
+          f"{decode:.2f} s ({out['decode_us_per_scan']} µs/scan), mapping {mapping:.2f} s "
+          f"({out['map_us_per_scan']} µs/scan), total {total:.2f} s = "
+          f"{out['realtime_factor']}× real time (target ≥ 300×, ≤ 12 s for an hour); as a "
+          f"batch worker streams it: decoding {res.decode_seconds:.2f} s, mapping "
+          f"{res.map_seconds:.2f} s", flush=True)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="eight 10 s recordings and a 5-minute one (a check, not the figure)")
+    ap.add_argument("--data", default=os.environ.get("BAYWINDOW_BENCH_DATA",
+                                                     "/tmp/baywindow-bench-batch"))
+    ap.add_argument("--only", choices=("fleet", "hour"))
+    ap.add_argument("--json", help="write the figures to this file")
+    args = ap.parse_args()
+    data = FsPath(args.data)
+    data.mkdir(parents=True, exist_ok=True)
+    out = {"cpus": os.cpu_count()}
+    if args.only in (None, "fleet"):
+        out["fleet"] = bench_fleet(data, 8, 10.0 if args.quick else 60.0)
+    if args.only in (None, "hour"):
+        out["hour"] = bench_hour(data, 300.0 if args.quick else 3600.0)
+    if args.json:
+        FsPath(args.json).write_text(json.dumps(out, indent=1), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
