@@ -161,13 +161,60 @@ def bench_hour(data: FsPath, seconds: float) -> dict:
     return out
 
 
+def bench_overlap(data: FsPath, seconds: float) -> dict:
+    """Two recordings of the same room at the same place, an hour apart: the merged map
+    against mapping them one after another, where both saw the same cells."""
+    import numpy as np
+
+    from baywindow.batch import merge_results
+
+    recs = fleet_bags(data, 2, seconds)
+    recs = [dataclasses.replace(r, initial_pose=Pose2D()) for r in recs]
+    results = [map_recording(r, CFG) for r in recs]
+    merged = merge_results(results)
+    seq = None
+    for r in recs:
+        m = Mapper(CFG)
+        if seq is not None:
+            m.global_map = seq
+        for k, (scan, motor, o0, o1, _mp) in enumerate(read_bag(r.path, map_poses=True)):
+            m.process(scan, motor, o0, o1, map_pose=r.initial_pose if k == 0 else None)
+        m.integrate()
+        seq = m.global_map
+    assert merged is not None and seq is not None
+    from baywindow.grids import CellBox, GlobalElevationMap
+
+    alone = [GlobalElevationMap.from_state(r.state) for r in results]
+    ext = [g.extent for g in (seq, merged, *alone)]
+    r0, c0 = min(e.row0 for e in ext), min(e.col0 for e in ext)
+    box = CellBox(r0, c0, max(e.row0 + e.rows for e in ext) - r0,
+                  max(e.col0 + e.cols for e in ext) - c0, seq.resolution)
+    known = [g.layer("floor_mm", box) != -32768 for g in alone]
+    both = known[0] & known[1]
+    either = known[0] | known[1]
+    f_m, f_s = merged.layer("floor_mm", box), seq.layer("floor_mm", box)
+    o_m, o_s = merged.occupancy(box), seq.occupancy(box)
+    out = {"cells_known": int(either.sum()), "cells_seen_by_both": int(both.sum()),
+           "floor_equal_where_one": float(np.mean(f_m[either & ~both] == f_s[either & ~both])),
+           "floor_equal_where_both": float(np.mean(f_m[both] == f_s[both])),
+           "occupancy_equal_where_both": float(np.mean(o_m[both] == o_s[both])),
+           "occupancy_equal_all": float(np.mean(o_m[either] == o_s[either]))}
+    print(f"overlap: two {seconds:g} s recordings of one room an hour apart: {out['cells_known']}"
+          f" floor cells known, {out['cells_seen_by_both']} by both; merged = one after another"
+          f" on {out['floor_equal_where_one']:.1%} of the cells one saw, on "
+          f"{out['floor_equal_where_both']:.1%} of those both saw (occupancy "
+          f"{out['occupancy_equal_where_both']:.1%}; {out['occupancy_equal_all']:.1%} of all "
+          "known)", flush=True)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
                     help="eight 10 s recordings and a 5-minute one (a check, not the figure)")
     ap.add_argument("--data", default=os.environ.get("BAYWINDOW_BENCH_DATA",
                                                      "/tmp/baywindow-bench-batch"))
-    ap.add_argument("--only", choices=("fleet", "hour"))
+    ap.add_argument("--only", choices=("fleet", "hour", "overlap"))
     ap.add_argument("--json", help="write the figures to this file")
     args = ap.parse_args()
     data = FsPath(args.data)
@@ -175,6 +222,8 @@ def main() -> None:
     out = {"cpus": os.cpu_count()}
     if args.only in (None, "fleet"):
         out["fleet"] = bench_fleet(data, 8, 10.0 if args.quick else 60.0)
+    if args.only in (None, "overlap"):
+        out["overlap"] = bench_overlap(data, 10.0 if args.quick else 60.0)
     if args.only in (None, "hour"):
         out["hour"] = bench_hour(data, 300.0 if args.quick else 3600.0)
     if args.json:

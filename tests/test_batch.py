@@ -219,8 +219,11 @@ def test_mcap_and_sqlite3_storage_replay_alike(fleet, tmp_path):
     fr = frames(1, 1.7e9, seconds=1.0)
     a = list(read_bag(write_bag(tmp_path / "s", fr, storage="sqlite3")))
     b = list(read_bag(write_bag(tmp_path / "m", fr, storage="mcap")))
-    assert len(a) == len(b) == len(fr)
+    bare = list(read_bag(next((tmp_path / "m").glob("*.mcap"))))  # the storage file alone
+    assert len(a) == len(b) == len(bare) == len(fr)
     for (sa, ma, p0a, p1a), (sb, mb, p0b, p1b) in zip(a, b, strict=True):
         assert np.array_equal(sa.ranges, sb.ranges) and sa.stamp == sb.stamp
         assert ma == mb and p0a == p0b and p1a == p1b
+    assert all(np.array_equal(x[0].ranges, y[0].ranges) and x[1:] == y[1:]
+               for x, y in zip(b, bare, strict=True))
     assert math.isclose(a[0][0].stamp, 1.7e9)

@@ -4,7 +4,8 @@
 publishes: the scans as ``sensor_msgs/LaserScan`` on ``/scan``, the sweep motor's angle as
 ``sensor_msgs/JointState`` on ``/joint_states`` (joint ``sweep_motor``, at the first and the last
 beam of every scan) and the odometry as ``nav_msgs/Odometry`` on ``/odom`` (same instants).
-Replay reads ROS 1 (``.bag``) and ROS 2 bags alike, with configurable topic names, and takes
+Replay reads ROS 1 (``.bag``) and ROS 2 bags (sqlite3 or MCAP storage, a bag folder or a bare
+``.mcap``/``.db3`` file) alike, with configurable topic names, and takes
 the odometry from ``/tf`` (``odom → base_link``) when no odometry topic is there. A motor joint
 that is not in the bag is an error that lists the joints the bag has (a robot's
 ``/joint_states`` usually lists its wheels first), and so is missing odometry unless the robot
@@ -28,7 +29,8 @@ from ..geometry import Pose2D, wrap_angle
 from ..motion import interpolate_pose, value_on_track
 from ..scan import LaserScan
 
-__all__ = ["MOTOR_JOINT", "BagError", "BagReport", "read_bag", "ros_roundtrip", "write_bag"]
+__all__ = ["MOTOR_JOINT", "BagError", "BagReport", "decode_message", "read_bag", "ros_roundtrip",
+           "write_bag"]
 
 MOTOR_JOINT = "sweep_motor"
 
