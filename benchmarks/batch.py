@@ -127,37 +127,44 @@ def bench_fleet(data: FsPath, n: int, seconds: float) -> dict:
 
 
 def bench_hour(data: FsPath, seconds: float) -> dict:
+    """The recording replayed as a batch worker replays it (:func:`map_recording`: the bag's
+    frames streamed into the Mapper, the time inside the bag reader counted as decoding, the
+    rest as mapping), after a pass that only decodes."""
     bag = hour_bag(data, seconds)
-    list(read_bag(bag, map_poses=True))  # warm the page cache and the imports
-    t0 = time.perf_counter()
-    frames = list(read_bag(bag, map_poses=True))
-    decode = time.perf_counter() - t0
+    n = 0
+    for _ in read_bag(bag, map_poses=True):  # the page cache and the imports warm
+        n += 1
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in read_bag(bag, map_poses=True):
+        pass
+    decode_only = time.perf_counter() - t0
+    cpu_decode = time.process_time() - c0
     m = Mapper(CFG)
-    m.process(*frames[0][:4])  # compiled kernels loaded
-    m = Mapper(CFG)
-    t0 = time.perf_counter()
-    for scan, motor, o0, o1, mp in frames:
-        m.process(scan, motor, o0, o1, map_pose=mp)
-    m.integrate()
-    mapping = time.perf_counter() - t0
-    res = map_recording(Recording(str(bag), initial_pose=Pose2D()), CFG)  # streamed, as batch
+    m.process(*next(iter(read_bag(bag)))[:4])  # the compiled kernels loaded
+    c0 = time.process_time()
+    res = map_recording(Recording(str(bag), initial_pose=Pose2D()), CFG)
+    cpu_total = time.process_time() - c0
     assert res.ok, res.error
-    total = decode + mapping
-    out = {"scans": len(frames), "recorded_s": seconds, "bag_mb": round(sum(
+    total = res.decode_seconds + res.map_seconds
+    out = {"scans": n, "recorded_s": seconds, "bag_mb": round(sum(
         f.stat().st_size for f in FsPath(bag).iterdir()) / 1e6, 1),
-        "decode_s": round(decode, 2), "map_s": round(mapping, 2), "total_s": round(total, 2),
-        "decode_us_per_scan": round(decode / len(frames) * 1e6, 1),
-        "map_us_per_scan": round(mapping / len(frames) * 1e6, 1),
+        "decode_only_s": round(decode_only, 2), "decode_s": round(res.decode_seconds, 2),
+        "map_s": round(res.map_seconds, 2), "total_s": round(total, 2),
+        "decode_us_per_scan": round(res.decode_seconds / n * 1e6, 1),
+        "map_us_per_scan": round(res.map_seconds / n * 1e6, 1),
         "realtime_factor": round(seconds / total, 1),
-        "streamed_total_s": round(res.decode_seconds + res.map_seconds, 2),
-        "streamed_decode_s": round(res.decode_seconds, 2),
-        "streamed_map_s": round(res.map_seconds, 2)}
-    print(f"{len(frames)} scans ({seconds:g} s recorded, {out['bag_mb']} MB MCAP): decoding "
-          f"{decode:.2f} s ({out['decode_us_per_scan']} µs/scan), mapping {mapping:.2f} s "
-          f"({out['map_us_per_scan']} µs/scan), total {total:.2f} s = "
-          f"{out['realtime_factor']}× real time (target ≥ 300×, ≤ 12 s for an hour); as a "
-          f"batch worker streams it: decoding {res.decode_seconds:.2f} s, mapping "
-          f"{res.map_seconds:.2f} s", flush=True)
+        # CPU time (what this process got of a shared machine): decoding alone, and the
+        # whole replay; mapping is their difference
+        "cpu_decode_s": round(cpu_decode, 2), "cpu_total_s": round(cpu_total, 2),
+        "cpu_map_s": round(cpu_total - cpu_decode, 2),
+        "cpu_realtime_factor": round(seconds / cpu_total, 1)}
+    print(f"{n} scans ({seconds:g} s recorded, {out['bag_mb']} MB MCAP), replayed as a batch "
+          f"worker does: decoding {res.decode_seconds:.2f} s ({out['decode_us_per_scan']} "
+          f"µs/scan), mapping {res.map_seconds:.2f} s ({out['map_us_per_scan']} µs/scan), "
+          f"total {total:.2f} s = {out['realtime_factor']}× real time (target ≥ 300×: ≤ 12 s "
+          f"for an hour); decoding alone, no mapping: {decode_only:.2f} s. CPU time: "
+          f"decoding {cpu_decode:.2f} s, the whole replay {cpu_total:.2f} s "
+          f"({out['cpu_realtime_factor']}× real time)", flush=True)
     return out
 
 
