@@ -74,6 +74,7 @@ nav:
   - Hardware:
       - Adapters and emulators: hardware.md
       - Hardware contracts: hardware-contracts.md
+  - Batch mapping: batch.md
   - Experiments: experiments.md
   - Performance: performance.md
   - Troubleshooting: troubleshooting.md

@@ -4,11 +4,12 @@ mapping.
 
     python benchmarks/batch.py [--quick] [--data DIR] [--json out.json] [--only fleet|hour]
 
-The recordings are simulated once (closed room, default configuration: URG-04LX, 10 cm
-global cells), written by rosbags' writers (ROS 2 MCAP) and kept in ``--data`` (default
-``/tmp/baywindow-bench-batch``). The one-hour recording repeats one simulated minute (the
-robot drives a loop back to its start and waits), stamps shifted by a minute each time.
-Timings are wall-clock; the machine's other load shows in them, so run it on a quiet machine.
+The recordings are simulated once (closed room, the office robot's configuration: URG-04LX
+45 cm above the floor, 10 cm local and global cells), written by rosbags' writers (ROS 2
+MCAP) and kept in ``--data`` (default ``/tmp/baywindow-bench-batch``). The one-hour
+recording repeats one simulated minute (the robot drives a loop back to its start and
+waits), stamps shifted by a minute each time. CPU times are printed beside the wall-clock
+ones: on a shared machine the wall clock shows the others' load too.
 """
 
 from __future__ import annotations
@@ -21,13 +22,15 @@ import os
 import time
 from pathlib import Path as FsPath
 
-from baywindow import Config, Mapper, Pose2D
+from baywindow import Mapper, Pose2D
 from baywindow.batch import Recording, map_recording, map_recordings
 from baywindow.io.bag import read_bag, write_bag
+from baywindow.sim.experiments import office_robot_config
 from baywindow.sim.scene import closed_room
 from baywindow.sim.simulator import URG04LX, Path, Simulation
 
-CFG = Config()
+#: the realistic robot of the per-scan benchmark: URG-04LX 45 cm up, 10 cm local and global cells
+CFG = office_robot_config()
 T0 = 1.7e9
 
 
@@ -46,7 +49,7 @@ def fleet_bags(data: FsPath, n: int, seconds: float) -> list[Recording]:
     """``n`` recordings of ``seconds`` each, 40 m apart in map, an hour apart in time."""
     recs = []
     for k in range(n):
-        bag = data / f"fleet-{k}-{seconds:g}s"
+        bag = data / f"office-fleet-{k}-{seconds:g}s"
         place = Pose2D(40.0 * (k % 4), 40.0 * (k // 4), 0.3 * k)
         if not bag.exists():
             start = T0 + 3600.0 * k
@@ -59,7 +62,7 @@ def fleet_bags(data: FsPath, n: int, seconds: float) -> list[Recording]:
 
 def hour_bag(data: FsPath, seconds: float) -> FsPath:
     """A recording of ``seconds`` made of one simulated minute repeated."""
-    bag = data / f"hour-{seconds:g}s"
+    bag = data / f"office-hour-{seconds:g}s"
     if bag.exists():
         return bag
     minute = _minute(0, 60.0)

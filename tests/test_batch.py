@@ -227,3 +227,25 @@ def test_mcap_and_sqlite3_storage_replay_alike(fleet, tmp_path):
     assert all(np.array_equal(x[0].ranges, y[0].ranges) and x[1:] == y[1:]
                for x, y in zip(b, bare, strict=True))
     assert math.isclose(a[0][0].stamp, 1.7e9)
+
+
+def test_the_command_uses_a_running_scheduler(fleet, cluster, tmp_path, capsys):
+    """`baywindow batch --scheduler ADDRESS` on the module's cluster: the two recordings placed
+    by their /tf, merged as one after another; the cluster is left running."""
+    from baywindow.cli import main
+
+    _, recs = fleet
+    cfg = tmp_path / "c.yaml"
+    CFG.to_yaml(cfg)
+    address = cluster.scheduler.address
+    code = main(["batch", recs[2].path, recs[0].path, "--config", str(cfg), "--out",
+                 str(tmp_path / "out"), "--scheduler", address, "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "merged 2 of 2 recordings" in out and "skipped" not in out
+    ref = one_after_another([recs[0], recs[2]])
+    assert load_map(tmp_path / "out" / "global_map.npz").get_state() == ref.get_state()
+    assert cluster.submit(sum, [1, 2]).result() == 3  # still running
+    code = main(["batch", recs[0].path, "--workers", "2", "--scheduler", address])
+    err = capsys.readouterr().err
+    assert code == 2 and "not both" in err and err.count("\n") == 1
