@@ -100,6 +100,7 @@ def bench_fleet(data: FsPath, n: int, seconds: float) -> dict:
     out: dict = {"recordings": n, "seconds_each": seconds}
     maps = {}
     for workers in (1, 2):
+        load = os.getloadavg()[0]  # the machine's other load shows in the speed-up
         t0 = time.perf_counter()
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}
@@ -113,19 +114,22 @@ def bench_fleet(data: FsPath, n: int, seconds: float) -> dict:
             "wall_s": round(res.wall_seconds, 2), "cluster_start_s": round(t_start, 2),
             "merge_s": round(res.merge_seconds, 3),
             "decode_s": round(sum(r.decode_seconds for r in res.results), 2),
-            "map_s": round(sum(r.map_seconds for r in res.results), 2)}
+            "map_s": round(sum(r.map_seconds for r in res.results), 2),
+            "load_average_1min_before": round(load, 2)}
         print(f"{workers} worker(s): {res.wall_seconds:.2f} s for {n} × {seconds:g} s "
               f"(cluster start {t_start:.1f} s, not counted), merge {res.merge_seconds*1e3:.1f} "
               f"ms; per recording decoding {out[f'workers_{workers}']['decode_s'] / n:.2f} s, "
-              f"mapping {out[f'workers_{workers}']['map_s'] / n:.2f} s", flush=True)
+              f"mapping {out[f'workers_{workers}']['map_s'] / n:.2f} s; load average before "
+              f"{load:.2f}", flush=True)
     assert maps[1] == maps[2], "the merged maps differ between 1 and 2 workers"
     out["speedup"] = round(out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"], 2)
     g = res.global_map
     out["merged_tiles"] = g.tiles
-    out["state_bytes_per_recording"] = round(g.get_state().arrays["floor_tiles"].nbytes * 3
-                                             / n)
+    sizes = [sum(a.nbytes for a in r.state.arrays.values()) for r in res.results]
+    out["state_bytes_per_recording"] = round(sum(sizes) / n)  # what a worker sends back
     print(f"speed-up 2 workers / 1: {out['speedup']}× (target ≥ 1.7×); merged map: {g.tiles} "
-          f"tiles, identical for 1 and 2 workers", flush=True)
+          f"tiles, identical for 1 and 2 workers; a recording's map state "
+          f"{out['state_bytes_per_recording'] / 1e3:.0f} kB on average", flush=True)
     return out
 
 
