@@ -391,11 +391,14 @@ def map_recordings(recordings: Sequence[Recording | str], config: Config | None 
         client, own = _client(workers, scheduler)
         made = client
     try:
+        import uuid
+
         from distributed import as_completed
 
         t_start = time.perf_counter()
+        run = uuid.uuid4().hex[:8]  # keys of this call only: a scheduler keeps finished ones
         futures = {client.submit(map_recording, rec, cfg, integrate_every=integrate_every,
-                                 pure=False, key=f"baywindow-map-{k}-{rec.name}"): k
+                                 pure=False, key=f"baywindow-map-{run}-{k}-{rec.name}"): k
                    for k, rec in enumerate(recs)}
         results: list[RecordingResult | None] = [None] * len(recs)
         merged: StampedMap | None = None

@@ -42,7 +42,8 @@ is no "one after another": the cell's newest observation wins, whichever robot m
 Examples
 --------
 >>> from baywindow import Config, GlobalElevationMap
->>> from baywindow.grids.merge import StampedMap, merge_maps
+>>> from baywindow.grids import CellBox
+>>> from baywindow.grids.merge import merge_maps
 >>> cfg = Config().global_map
 >>> a, b = GlobalElevationMap(cfg), GlobalElevationMap(cfg)
 >>> _ = a.assign_points(np.array([[1.0, 1.0, 0.40]]), stamp=10.0)
@@ -63,9 +64,9 @@ from ..config import GlobalMapConfig
 from ._common import STAMP_TICK, STAMP_WRAP, finite_time
 from .contract import MapState, _json_bytes
 from .global_map import UNKNOWN_MM, GlobalElevationMap
-from .tiles import TILE, CellBox
+from .tiles import TILE
 
-__all__ = ["CellBox", "MergeError", "StampedMap", "absolute_ticks", "merge_maps"]
+__all__ = ["NEVER", "MergeError", "StampedMap", "absolute_ticks", "merge_maps"]
 
 #: The absolute tick of a cell that was never stamped (before every other).
 NEVER = np.int64(-(1 << 62))
