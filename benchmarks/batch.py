@@ -2,7 +2,8 @@
 time; and a one-hour recording (36 000 URG-04LX scans) replayed, split into bag decoding and
 mapping.
 
-    python benchmarks/batch.py [--quick] [--data DIR] [--json out.json] [--only fleet|hour]
+    python benchmarks/batch.py [--quick] [--data DIR] [--json FILE] [--only fleet|hour|overlap]
+                                [--repeat N]
 
 The recordings are simulated once (closed room, the office robot's configuration: URG-04LX
 45 cm above the floor, 10 cm local and global cells), written by rosbags' writers (ROS 2
@@ -93,42 +94,61 @@ def _warm(client) -> None:
     client.run(warm)
 
 
-def bench_fleet(data: FsPath, n: int, seconds: float) -> dict:
+def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
+    """Both clusters started (and their workers warmed) first, then ``repeat`` runs on each,
+    alternating 1 and 2 workers; the best of each (the run least disturbed by the machine's
+    other load) makes the speed-up, and every run is printed."""
+    import contextlib
+
     from distributed import Client, LocalCluster
 
     recs = fleet_bags(data, n, seconds)
-    out: dict = {"recordings": n, "seconds_each": seconds}
+    out: dict = {"recordings": n, "seconds_each": seconds, "repeat": repeat}
     maps = {}
-    for workers in (1, 2):
-        load = os.getloadavg()[0]  # the machine's other load shows in the speed-up
-        t0 = time.perf_counter()
-        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}
-                          ) as lc, Client(lc) as client:
-            t_start = time.perf_counter() - t0
-            _warm(client)
-            res = map_recordings(recs, CFG, client=client)
-        assert not res.skipped, res.lines()
-        maps[workers] = res.global_map.get_state()
-        out[f"workers_{workers}"] = {
-            "wall_s": round(res.wall_seconds, 2), "cluster_start_s": round(t_start, 2),
-            "merge_s": round(res.merge_seconds, 3),
-            "decode_s": round(sum(r.decode_seconds for r in res.results), 2),
-            "map_s": round(sum(r.map_seconds for r in res.results), 2),
-            "load_average_1min_before": round(load, 2)}
-        print(f"{workers} worker(s): {res.wall_seconds:.2f} s for {n} × {seconds:g} s "
-              f"(cluster start {t_start:.1f} s, not counted), merge {res.merge_seconds*1e3:.1f} "
-              f"ms; per recording decoding {out[f'workers_{workers}']['decode_s'] / n:.2f} s, "
-              f"mapping {out[f'workers_{workers}']['map_s'] / n:.2f} s; load average before "
-              f"{load:.2f}", flush=True)
+    with contextlib.ExitStack() as stack:
+        clients = {}
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            lc = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True,
+                dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}))
+            clients[workers] = stack.enter_context(Client(lc))
+            out[f"cluster_start_{workers}_s"] = round(time.perf_counter() - t0, 2)
+            _warm(clients[workers])
+        runs: dict[int, list] = {1: [], 2: []}
+        for rep in range(repeat):
+            for workers in (1, 2):
+                load = os.getloadavg()[0]  # the machine's other load shows in the speed-up
+                res = map_recordings(recs, CFG, client=clients[workers])
+                assert not res.skipped, res.lines()
+                maps.setdefault(workers, res.global_map.get_state())
+                assert res.global_map.get_state() == maps[workers]
+                runs[workers].append(res)
+                dec = sum(r.decode_seconds for r in res.results) / n
+                mp = sum(r.map_seconds for r in res.results) / n
+                print(f"run {rep + 1}, {workers} worker(s): {res.wall_seconds:.2f} s for {n} × "
+                      f"{seconds:g} s, merge {res.merge_seconds * 1e3:.1f} ms; per recording "
+                      f"decoding {dec:.2f} s, mapping {mp:.2f} s; load average before "
+                      f"{load:.2f}", flush=True)
     assert maps[1] == maps[2], "the merged maps differ between 1 and 2 workers"
-    out["speedup"] = round(out["workers_1"]["wall_s"] / out["workers_2"]["wall_s"], 2)
+    for workers in (1, 2):
+        walls = [r.wall_seconds for r in runs[workers]]
+        out[f"workers_{workers}"] = {
+            "wall_s": [round(w, 2) for w in walls], "best_wall_s": round(min(walls), 2),
+            "merge_s": [round(r.merge_seconds, 3) for r in runs[workers]]}
+    out["speedup_best"] = round(out["workers_1"]["best_wall_s"]
+                                / out["workers_2"]["best_wall_s"], 2)
+    out["speedup_per_run"] = [round(a.wall_seconds / b.wall_seconds, 2)
+                              for a, b in zip(runs[1], runs[2], strict=True)]
+    res = runs[2][-1]
     g = res.global_map
     out["merged_tiles"] = g.tiles
     sizes = [sum(a.nbytes for a in r.state.arrays.values()) for r in res.results]
     out["state_bytes_per_recording"] = round(sum(sizes) / n)  # what a worker sends back
-    print(f"speed-up 2 workers / 1: {out['speedup']}× (target ≥ 1.7×); merged map: {g.tiles} "
-          f"tiles, identical for 1 and 2 workers; a recording's map state "
+    print(f"speed-up 2 workers / 1, best of {repeat} each: {out['speedup_best']}× (target ≥ "
+          f"1.7×; run by run {out['speedup_per_run']}); cluster start 1 worker "
+          f"{out['cluster_start_1_s']} s, 2 workers {out['cluster_start_2_s']} s (not counted); "
+          f"merged map {g.tiles} tiles, identical for 1 and 2 workers; a recording's map state "
           f"{out['state_bytes_per_recording'] / 1e3:.0f} kB on average", flush=True)
     return out
 
@@ -229,13 +249,14 @@ def main() -> None:
     ap.add_argument("--data", default=os.environ.get("BAYWINDOW_BENCH_DATA",
                                                      "/tmp/baywindow-bench-batch"))
     ap.add_argument("--only", choices=("fleet", "hour", "overlap"))
+    ap.add_argument("--repeat", type=int, default=3, help="fleet runs on each cluster")
     ap.add_argument("--json", help="write the figures to this file")
     args = ap.parse_args()
     data = FsPath(args.data)
     data.mkdir(parents=True, exist_ok=True)
     out = {"cpus": os.cpu_count()}
     if args.only in (None, "fleet"):
-        out["fleet"] = bench_fleet(data, 8, 10.0 if args.quick else 60.0)
+        out["fleet"] = bench_fleet(data, 8, 10.0 if args.quick else 60.0, args.repeat)
     if args.only in (None, "overlap"):
         out["overlap"] = bench_overlap(data, 10.0 if args.quick else 60.0)
     if args.only in (None, "hour"):
