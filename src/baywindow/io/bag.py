@@ -15,10 +15,11 @@ is declared standing. Stamps that go backwards and gaps are reported, not fatal.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import os
 import struct
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -135,13 +136,13 @@ def write_bag(path: str | os.PathLike[str],
     Time = T["builtin_interfaces/msg/Time"]
     Header = T["std_msgs/msg/Header"]
 
-    def header(t: float, frame: str):
+    def header(t: float, frame: str) -> Any:
         sec, nsec = _split(t)
         if ros1:
             return Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
         return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
 
-    def odom_msg(t: float, p: Pose2D):
+    def odom_msg(t: float, p: Pose2D) -> Any:
         g = T
         z, w = _quat_yaw(p.yaw)
         pose = g["geometry_msgs/msg/Pose"](
@@ -156,14 +157,16 @@ def write_bag(path: str | os.PathLike[str],
                 twist=g["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
                 covariance=np.zeros(36)))
 
+    writer: Any  # rosbag1's or rosbag2's Writer: the same calls
     if ros1:
-        from rosbags.rosbag1 import Writer
-        writer = Writer(path)
+        from rosbags.rosbag1 import Writer as Writer1
+        writer = Writer1(path)
         serialize = store.serialize_ros1
     else:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP if storage == "mcap"
-                        else StoragePlugin.SQLITE3)
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as Writer2
+        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP
+                         if storage == "mcap" else StoragePlugin.SQLITE3)
         serialize = store.serialize_cdr
     with writer:
         c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
@@ -181,7 +184,7 @@ def write_bag(path: str | os.PathLike[str],
                                            typestore=store)
         corrections = sorted(map_from_odom, key=lambda c: c[0])
 
-        def transform(t: float, parent: str, child: str, o: Pose2D):
+        def transform(t: float, parent: str, child: str, o: Pose2D) -> Any:
             z, w = _quat_yaw(o.yaw)
             return T["geometry_msgs/msg/TransformStamped"](
                 header=header(t, parent), child_frame_id=child,
@@ -426,7 +429,8 @@ def _slow(msg: Any, topic_kind: str) -> Any:
 _FAST = {"scan": _fast_scan, "joints": _fast_joints, "odom": _fast_odom, "tf": _fast_tf}
 
 
-def decode_message(raw: bytes, kind: str, ros1: bool, deserialize=None) -> Any:
+def decode_message(raw: bytes, kind: str, ros1: bool,
+                   deserialize: Callable[[bytes], Any] | None = None) -> Any:
     """One message of replay's kinds (``"scan"``, ``"joints"``, ``"odom"``, ``"tf"``) as the
     tuples replay keeps, decoded from its bytes; ``deserialize(raw)`` (rosbags') when the
     bytes are not the layout expected (it raises if they are bad)."""
@@ -511,10 +515,10 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         expected = {scan_topic: "sensor_msgs/msg/LaserScan",
                     joint_topic: "sensor_msgs/msg/JointState",
                     odom_topic: "nav_msgs/msg/Odometry", "/tf": "tf2_msgs/msg/TFMessage"}
-        for topic, want in expected.items():
-            if topic in conns and conns[topic].msgtype != want:
+        for topic, msgtype in expected.items():
+            if topic in conns and conns[topic].msgtype != msgtype:
                 raise BagError(f"{path}: topic {topic} is {conns[topic].msgtype}, expected "
-                               f"{want}")
+                               f"{msgtype}")
         if scan_topic not in conns:
             raise BagError(f"{path}: no scans: topic {scan_topic} is not in the bag "
                            f"(topics: {', '.join(sorted(conns)) or 'none'})")
@@ -533,8 +537,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         for conn, _ns, raw in reader.messages(connections=want):
             kind = kinds[conn.topic]
             try:
-                msg = decode_message(raw, kind, ros1,
-                                     lambda b, t=conn.msgtype: reader.deserialize(b, t))
+                msg = decode_message(raw, kind, ros1, functools.partial(
+                    reader.deserialize, typ=conn.msgtype))
             except Exception as exc:
                 raise BagError(f"{path}: a {conn.topic} message does not decode: {exc}") from None
             if kind == "scan":
