@@ -21,6 +21,7 @@ global_map:
   drop_threshold: 0.1       # metres: deeper is a drop
   clearing: rays
   integrate_every: 0.0      # seconds: every scan
+  obstacle_memory: 1.0      # seconds: the window re-asserts what it still holds every scan
 
 motor:
   mode: V_WINDOW            # sweeps ±66.1° with this window

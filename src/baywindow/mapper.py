@@ -198,6 +198,13 @@ class Mapper:
             bay = cast(SlidingBayWindowMap, self.local)
             if self.pose is not None:
                 bay.move(Pose2D.between(self.pose, odom_last))
+            if self.rays:
+                # forget the window's readings this scan's beams passed (a person who left);
+                # beams without an echo passed everything within the sensor's range
+                s = self.config.sensor
+                bay.clear_by_scan(self._beam_ends(scan, motor_angles, points, rel),
+                                  (s.mount_x, s.mount_y, s.mount_z), mid,
+                                  angle_increment=abs(scan.angle_increment))
             written = bay.insert(points, stamp=scan.stamp)
         self.pose = odom_last
         self.last_points = points
@@ -208,6 +215,27 @@ class Mapper:
                 or scan.stamp - self._last_integration >= self.integrate_every - 1e-9):
             self.integrate(scan.stamp)
         return written
+
+    def _beam_ends(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
+                   points: np.ndarray, rel: Pose2D) -> np.ndarray:
+        """The scan's points, and for every beam without an echo (range 0, the URG's code, or
+        +inf) a point at ``range_max`` along it, in base_link, de-skewed as ``points``."""
+        rr = np.asarray(scan.ranges, dtype=np.float64)
+        gone = (rr == 0.0) | (rr == np.inf)
+        if not gone.any():
+            return points
+        rr = rr.copy()
+        rr[gone] = scan.range_max * (1.0 - 1e-6)
+        far = dataclasses.replace(scan, ranges=rr)
+        if isinstance(motor_angles, tuple):
+            ends, beams = scan_to_points(far, self.config.sensor, motor_angles[0],
+                                         motor_angles[1], return_beams=True)
+        else:
+            ends, beams = scan_to_points(far, self.config.sensor, motor_angles,
+                                         return_beams=True)
+        if rel.x or rel.y or rel.yaw:
+            _deskew(ends, beams, len(scan), rel.x, rel.y, rel.yaw)
+        return ends
 
     def integrate(self, stamp: float | None = None) -> int:
         """Fold the local map into the global map now (at the current pose)."""

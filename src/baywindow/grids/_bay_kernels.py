@@ -1091,3 +1091,65 @@ def _shift_row(a, i, lo, last, back):
         while t > np.uint64(lo):
             flat[base + t] = flat[base + t - one]
             t -= one
+
+
+# ------------------------------------------------------------------ clearing by a scan's rays
+@njit(cache=True)
+def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max_gap):
+    """Forget the readings of the window ``arrays`` (:class:`BayArrays`' fields) that one scan
+    of a **vertical** fan shows gone: a reading within ``tol`` (metres, horizontally) of the
+    scan plane through the sensor ``(ox, oy, oz)`` along ``(fx, fy)`` (both halves), between
+    two beams of the scan (neighbours in elevation angle, no more than ``max_gap`` radians
+    apart) that both reached farther than the reading by more than ``margin`` metres: the
+    beams passed where it was (a person who walked away). A nearer reading wins a window cell
+    (:func:`bay_assign`), so a reading of what left is never overwritten by what stood behind
+    it; this is what forgets it. ``points[:n_points]`` are the scan's hits in base_link.
+    Returns the cells cleared."""
+    bay = BayArrays(*arrays)
+    elevation = bay.elevation
+    flags = bay.flags
+    rows = elevation.shape[0]
+    cols = elevation.shape[2]
+    if n_points < 2:
+        return 0
+    th = np.empty(n_points)
+    rho = np.empty(n_points)
+    for n in range(n_points):
+        dx = points[n, 0] - ox
+        dy = points[n, 1] - oy
+        s = dx * fx + dy * fy
+        dz = points[n, 2] - oz
+        th[n] = math.atan2(dz, s)
+        rho[n] = math.sqrt(s * s + dz * dz)
+    order = np.argsort(th)
+    ths = th[order]
+    n_clear = 0
+    for i in range(rows):
+        for k in range(3):
+            for j in range(cols):
+                if not flags[i, k, j] & FILLED:
+                    continue
+                x, y, z = cell_point(bay, i, k, j)
+                dx = x - ox
+                dy = y - oy
+                if abs(dx * fy - dy * fx) > tol:
+                    continue
+                s = dx * fx + dy * fy
+                dz = z - oz
+                t = math.atan2(dz, s)
+                r = math.sqrt(s * s + dz * dz)
+                q = np.searchsorted(ths, t)
+                if q <= 0 or q >= n_points:
+                    continue
+                a = order[q - 1]
+                b = order[q]
+                if ths[q] - ths[q - 1] > max_gap:
+                    continue
+                if rho[a] > r + margin and rho[b] > r + margin:
+                    elevation[i, k, j] = np.nan
+                    flags[i, k, j] = 0
+                    if bay.has_residuals:
+                        bay.res_col[i, k, j] = 0
+                        bay.res_row[i, k, j] = 0
+                    n_clear += 1
+    return n_clear

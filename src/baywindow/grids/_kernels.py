@@ -398,7 +398,7 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
 @njit(cache=True)
 def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolution,
               obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
-              angle_increment, memory_ticks):
+              angle_increment, memory_ticks, reach=None, mark_below=-math.inf):
     """Clear the floor cells over which one scan's vertical fan shows the obstacle band empty.
 
     ``points[:n_points]`` are the scan's hits in ``map`` (z = height above the floor), from the
@@ -422,15 +422,22 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
     cleared; nor is the floor past a beam that hit anything else.
 
-    Every hit in the band refreshes the stamp of the obstacle its cell holds. How a ray clears
-    cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
+    Every hit in the band refreshes the stamp of the obstacle its cell holds; a hit in the band
+    lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
+    highest winning, as the integration does (a low step's top, which the window loses: its
+    10 cm rows keep the nearest reading, the step's face below the threshold). How a ray
+    clears cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
     ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
-    ``stamp_value``. Returns the cells changed.
+    ``stamp_value``. With ``reach`` (a float64 array of 2), each half-plane's **reach** is
+    written to it: the far end of its cleared rays, contiguous from the sensor (gaps of up to a
+    cell), 0 where none (:func:`fan_wedge` fills between two planes out to it). Returns the
+    cells changed.
     """
     inv_r = 1.0 / resolution
     c0 = float(round(x0 * inv_r))  # the grid's first cell in the map's cell index
     r0 = float(round(y0 * inv_r))
     thr_mm = round(obstacle_threshold * 1000.0)
+    drop_mm = round(drop_below * 1000.0)
     shadow = np.full(2, math.inf)
     rng = np.empty(n_points)
     half = np.empty(n_points, dtype=np.int8)
@@ -453,6 +460,14 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
                                             floor.shape[0], floor.shape[1])
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
+            if h < mark_below and row >= 0:
+                # a low obstacle (a step) the window's 1-cell rows lose behind the floor
+                # readings in front of it: the hit marks its cell, the highest reading wins
+                mm = np.int16(round(h * 1000.0))
+                v = floor[row, col]
+                if v == UNKNOWN_MM or (-drop_mm < v < mm):
+                    floor[row, col] = mm
+                    stamp[row, col] = stamp_value
         elif h <= -drop_below:
             start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0
         else:
@@ -464,6 +479,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     # that the floor is missing where it did
     step = resolution / 3.0
     n_set = 0
+    # the cleared intervals, for each half-plane's run contiguous from the sensor
+    iv0 = np.empty(n_points)
+    iv1 = np.empty(n_points)
+    ivh = np.empty(n_points, dtype=np.int8)
+    n_iv = 0
     prev = -1  # the previous hit, if it was a floor hit
     for n in range(n_points):
         hp = half[n]
@@ -487,9 +507,93 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
         if R - near > resolution + 2.0 * spacing:
             continue
+        d0 = max(near - margin, 0.0)
+        d1 = min(R - margin, shadow[hp])
         n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, c0, r0, inv_r,
-                            max(near - margin, 0.0), min(R - margin, shadow[hp]), step,
-                            thr_mm, stamp_value, memory_ticks)
+                            d0, d1, step, thr_mm, stamp_value, memory_ticks)
+        if d1 > d0:
+            iv0[n_iv] = d0
+            iv1[n_iv] = d1
+            ivh[n_iv] = hp
+            n_iv += 1
+    if reach is not None:
+        order = np.argsort(iv0[:n_iv])
+        for hp in range(2):
+            far_end = 0.0
+            for q in order:
+                if ivh[q] != hp:
+                    continue
+                if iv0[q] > far_end + resolution:
+                    break
+                far_end = max(far_end, iv1[q])
+            reach[hp] = far_end
+    return n_set
+
+
+@njit(cache=True)
+def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, d, margin,
+              obstacle_mm, drop_mm, stamp_value):
+    """Clear the unknown cells between two neighbouring scan planes of a sweep.
+
+    The region is the quadrilateral from ``(ax, ay)`` along ``(ux, uy)`` (the previous plane:
+    its sensor position and direction, a unit vector) and from ``(bx, by)`` along ``(vx, vy)``
+    (this one) out to ``d`` metres — the nearer of the two planes' reaches
+    (:func:`fan_clear`): both planes showed the band empty and the floor there. It stops
+    ``margin`` before the nearest cell inside it (from the two sensors' midpoint) that holds an
+    obstacle or a drop: the planes passed beside it, and what lies behind it between them is
+    not shown empty. Cells whose centre lies inside (cell ``(i, j)`` of the grids at the map's
+    cell ``(round(y0/r) + i, round(x0/r) + j)``) are tested; only unknown ones change: floor
+    0 mm (observed free), stamp ``stamp_value``. An obstacle cell stays what it is (a later
+    reading of it wins over the free value). This fills the comb of unknown a sweep leaves
+    between its scan planes, 5.4° apart at the dissertation's speed. Returns the cells
+    changed.
+    """
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    inv_r = 1.0 / resolution
+    c0 = float(round(x0 * inv_r))
+    r0 = float(round(y0 * inv_r))
+    px = np.array([ax, ax + d * ux, bx + d * vx, bx])
+    py = np.array([ay, ay + d * uy, by + d * vy, by])
+    # orientation of the quadrilateral, so that 'inside' is left of every edge
+    area = 0.0
+    for k in range(4):
+        w = (k + 1) % 4
+        area += px[k] * py[w] - px[w] * py[k]
+    sgn = 1.0 if area > 0.0 else -1.0
+    if abs(area) < 1e-12:
+        return 0
+    j_lo = max(int(math.floor(px.min() * inv_r - c0)), 0)
+    j_hi = min(int(math.ceil(px.max() * inv_r - c0)), cols - 1)
+    i_lo = max(int(math.floor(py.min() * inv_r - r0)), 0)
+    i_hi = min(int(math.ceil(py.max() * inv_r - r0)), rows - 1)
+    mx = 0.5 * (ax + bx)
+    my = 0.5 * (ay + by)
+    limit = d
+    for pass_ in range(2):
+        n_set = 0
+        for i in range(i_lo, i_hi + 1):
+            y = (i + r0) * resolution
+            for j in range(j_lo, j_hi + 1):
+                x = (j + c0) * resolution
+                inside = True
+                for k in range(4):
+                    w = (k + 1) % 4
+                    cr = (px[w] - px[k]) * (y - py[k]) - (py[w] - py[k]) * (x - px[k])
+                    if cr * sgn < 0.0:
+                        inside = False
+                        break
+                if not inside:
+                    continue
+                dist = math.sqrt((x - mx) ** 2 + (y - my) ** 2)
+                v = floor[i, j]
+                if pass_ == 0:
+                    if v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm):
+                        limit = min(limit, dist - margin)
+                elif v == UNKNOWN_MM and dist < limit:
+                    floor[i, j] = 0
+                    stamp[i, j] = stamp_value
+                    n_set += 1
     return n_set
 
 

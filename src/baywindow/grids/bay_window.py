@@ -636,6 +636,44 @@ class SlidingBayWindowMap:
                 self._yaw_steps = target
         return MoveStats("shift", readings, left, merged, hosted, derived, shifted)
 
+    def clear_by_scan(self, points: object, sensor_xyz: object, plane_azimuth: float, *,
+                      tolerance: float | None = None, margin: float | None = None,
+                      angle_increment: float = math.radians(360.0 / 1024.0)) -> int:
+        """Forget the readings one scan of a **vertical** fan shows gone; return how many
+        cells.
+
+        A reading lying within ``tolerance`` (default half a cell) of the scan plane,
+        between two neighbouring beams that both reached farther than it by more than
+        ``margin`` (default a cell), is where the beams passed: what it saw has gone (a
+        person who walked away). A nearer reading wins a cell, so without this the reading of
+        what left would stay until the window moved past it (and be integrated again and
+        again).
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 3)
+            The scan's points in ``base_link``, metres, in beam order (before :meth:`insert`).
+        sensor_xyz : array_like, shape (3,)
+            The laser's centre in ``base_link``, metres.
+        plane_azimuth : float
+            Direction of the scan plane's forward half in ``base_link``, radians.
+        tolerance, margin : float, optional
+            Metres (defaults above).
+        angle_increment : float
+            The scan's angle between beams, radians: two beams farther apart than 2.5 of it
+            (a beam without echo between them) show nothing.
+        """
+        pts = check_points(points)
+        o = np.asarray(sensor_xyz, dtype=np.float64)
+        if o.shape != (3,) or not np.all(np.isfinite(o)) or not math.isfinite(plane_azimuth):
+            raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
+                             " expected a finite point and angle")
+        tol = 0.5 * self.resolution if tolerance is None else float(tolerance)
+        mg = self.resolution if margin is None else float(margin)
+        return int(K.bay_clear_fan(self._arrays(), pts, pts.shape[0], o[0], o[1], o[2],
+                                   math.cos(plane_azimuth), math.sin(plane_azimuth), tol, mg,
+                                   2.5 * angle_increment))
+
     def clear_older_than(self, now: float, max_age: float) -> int:
         """Forget readings (and derived cells) older than ``max_age`` seconds at time ``now``;
         return how many readings.

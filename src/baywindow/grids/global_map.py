@@ -46,6 +46,46 @@ def _bridge_combs(occ: np.ndarray) -> None:
     occ[(occ == UNKNOWN) & between & ~near] = FREE
 
 
+def _guard_edges(occ: np.ndarray) -> None:
+    """In place: a free cell of ``occ`` that touches (of its 8 neighbours) both an occupied and
+    an unknown cell, or that lies between two occupied ones (opposite neighbours, across or
+    diagonally), becomes unknown.
+
+    The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
+    of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest
+    free, and a ray through that part clears the cell — while the obstacle's unseen side lies
+    in the unknown next to it. The second is a one-cell gap in a wall or between two
+    obstacles, too narrow to drive through, which a ray grazing both sides cleared. Free cells
+    inside seen free space, and those along a wall seen from the open side, stay free.
+    """
+    free = occ == FREE
+    rows, cols = occ.shape
+    po = np.pad(occ == OCCUPIED, 1)
+    pu = np.pad(occ == UNKNOWN, 1)
+    near_obst = np.zeros(occ.shape, dtype=bool)
+    near_unknown = np.zeros(occ.shape, dtype=bool)
+    for dr in range(3):
+        for dc in range(3):
+            near_obst |= po[dr:dr + rows, dc:dc + cols]
+            near_unknown |= pu[dr:dr + rows, dc:dc + cols]
+    between = ((po[1:-1, :-2] & po[1:-1, 2:]) | (po[:-2, 1:-1] & po[2:, 1:-1])
+               | (po[:-2, :-2] & po[2:, 2:]) | (po[:-2, 2:] & po[2:, :-2]))
+    occ[free & ((near_obst & near_unknown) | between)] = UNKNOWN
+
+
+#: The fan's rays clear up to this many cells before each hit (and before a plane's shadow).
+FAN_MARGIN_CELLS = 0.5
+#: Two consecutive scan planes at most this far apart in azimuth (radians), from sensor
+#: positions at most :data:`WEDGE_MAX_MOVE` apart and scans at most :data:`WEDGE_MAX_DT`
+#: apart, have the wedge between them filled (:func:`~baywindow.grids._kernels.fan_wedge`).
+WEDGE_MAX_GAP = math.radians(7.0)
+WEDGE_MAX_MOVE = 0.1
+WEDGE_MAX_DT = 0.15
+#: A fan's hit in the obstacle band lower than this above ``obstacle_threshold`` (metres)
+#: marks its cell itself (a low step, which the window's rows lose).
+LOW_HIT_BAND = 0.1
+
+
 #: A pose farther than this from the map's origin is refused, metres.
 MAX_POSITION = 1e8
 
@@ -121,6 +161,8 @@ class GlobalElevationMap:
         self.last_cleared = 0
         #: Readings beyond the configured bound, since the map was made (never any unbounded).
         self.outside = 0
+        # the previous scan plane of clear_scan: sensor x, y, azimuth, reaches, stamp
+        self._prev_fan: tuple[float, float, float, np.ndarray, float] | None = None
         self._warned_outside = False
         self._bounds = np.zeros(4, dtype=np.int64)
         self._reset_tiles(0)
@@ -424,6 +466,7 @@ class GlobalElevationMap:
         """Forget everything: every cell unknown, every tile released."""
         self._reset_tiles(0)
         self.outside = 0
+        self._prev_fan = None
 
     def occupancy(self, box: CellBox | None = None) -> np.ndarray:
         """The floor map as a tri-state occupancy grid for 2D navigation, over ``box``
@@ -446,6 +489,7 @@ class GlobalElevationMap:
         occ = _classify(f, self._obstacle_mm, self._drop_mm)
         if self.config.clearing == "rays":
             _bridge_combs(occ)
+            _guard_edges(occ)
         return occ[1:-1, 1:-1].copy()
 
     @property
@@ -577,12 +621,49 @@ class GlobalElevationMap:
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
         a = pose.yaw + plane_azimuth
         r = self.resolution
+        reach = np.zeros(2)
         n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
                         math.sin(a), floor, stamp_box, box[1] * r, box[0] * r, r,
                         cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
-                        self.resolution, st, angle_increment,
-                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
+                        FAN_MARGIN_CELLS * r, st, angle_increment,
+                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)), reach,
+                        cfg.obstacle_threshold + LOW_HIT_BAND)
         self._scatter(where, box, floor, None, stamp_box)
+        n += self._fan_wedges(o, a, reach, stamp, st)
+        return n
+
+    def _fan_wedges(self, o: np.ndarray, a: float, reach: np.ndarray, stamp: float,
+                    st: np.uint16) -> int:
+        """Fill the wedges between this scan plane and the previous one, each half-plane out
+        to the nearer of their reaches (:func:`~baywindow.grids._kernels.fan_wedge`)."""
+        prev = self._prev_fan
+        self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
+        if prev is None:
+            return 0
+        px, py, pa, preach, pstamp = prev
+        gap = abs(math.remainder(a - pa, 2.0 * math.pi))
+        if (not 0.0 < stamp - pstamp <= WEDGE_MAX_DT or gap > WEDGE_MAX_GAP
+                or math.hypot(o[0] - px, o[1] - py) > WEDGE_MAX_MOVE):
+            return 0
+        r = self.resolution
+        n = 0
+        for hp in range(2):
+            d = min(float(reach[hp]), float(preach[hp]))
+            if d <= r:
+                continue
+            sgn = 1.0 if hp == 0 else -1.0
+            u = (sgn * math.cos(pa), sgn * math.sin(pa))
+            v = (sgn * math.cos(a), sgn * math.sin(a))
+            quad = np.array([(px, py), (px + d * u[0], py + d * u[1]),
+                             (o[0] + d * v[0], o[1] + d * v[1]), (o[0], o[1])])
+            box = self._box_of(quad)
+            if box is None:
+                continue
+            where, floor, _, stamp_box = self._gather(box, ceiling=False)
+            n += K.fan_wedge(floor, stamp_box, box[1] * r, box[0] * r, r, px, py, o[0], o[1],
+                             u[0], u[1], v[0], v[1], d, r,
+                             self._obstacle_mm, self._drop_mm, st)
+            self._scatter(where, box, floor, None, stamp_box)
         return n
 
     # ------------------------------------------------------------------ integration

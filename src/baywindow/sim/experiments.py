@@ -212,6 +212,9 @@ def office_robot_config(**sections: dict[str, Any]) -> Config:
     base["global_map"]["base_height"] = 0.10
     base["global_map"]["map_resolution"] = 0.1
     base["global_map"]["integrate_every"] = 0.0
+    # the window forgets what the scans show gone and re-asserts what it holds every scan, so
+    # an obstacle's cell needs no long memory (5 s kept ghosts: docs/experiments.md)
+    base["global_map"]["obstacle_memory"] = 1.0
     for name, values in sections.items():
         base[name].update(values)
     return Config.from_dict(base)
