@@ -518,3 +518,55 @@ def deskew(points, beams, n_beams, dx0, dy0, dyaw0):
     out[:, 0] = c * x - s * y + f * dx0
     out[:, 1] = s * x + c * y + f * dy0
     return out
+
+
+def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
+    """Mask ``(rows, 3, cols)`` of the window cells one vertical scan shows gone
+    (``bay_clear_fan``): filled cells whose point lies within ``tol`` of the scan plane,
+    between two beams (neighbours in in-plane angle, at most ``max_gap`` apart) that both
+    reached farther than it by more than ``margin``."""
+    fx, fy = np.cos(azimuth), np.sin(azimuth)
+    d = points - sensor
+    s = d[:, 0] * fx + d[:, 1] * fy
+    th = np.arctan2(d[:, 2], s)
+    rho = np.hypot(s, d[:, 2])
+    order = np.argsort(th, kind="stable")
+    ths, rhos = th[order], rho[order]
+    out = np.zeros(bay.flags.shape, dtype=bool)
+    filled = np.nonzero(bay.flags & 3)
+    pts = bay_to_points(bay, 3)  # storage order, as np.nonzero gives the cells
+    for (i, k, j), p in zip(zip(*filled), pts):
+        q = p - sensor
+        if abs(q[0] * fy - q[1] * fx) > tol:
+            continue
+        sp = q[0] * fx + q[1] * fy
+        t = np.arctan2(q[2], sp)
+        r = np.hypot(sp, q[2])
+        m = np.searchsorted(ths, t)
+        if m <= 0 or m >= len(ths) or ths[m] - ths[m - 1] > max_gap:
+            continue
+        out[i, k, j] = rhos[m - 1] > r + margin and rhos[m] > r + margin
+    return out
+
+
+def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolution):
+    """Mask of the cells ``fan_wedge`` clears: unknown cells whose centre lies inside the
+    triangle from the midpoint ``m`` of ``a`` and ``b`` to ``m + d·u`` and ``m + d·v``, nearer
+    ``m`` than the nearest obstacle or drop cell inside it less ``margin`` (and than ``d``)."""
+    rows, cols = np.indices(floor.shape)
+    x = (round(x0 / resolution) + cols) * resolution
+    y = (round(y0 / resolution) + rows) * resolution
+    m = 0.5 * (np.asarray(a, dtype=float) + np.asarray(b, dtype=float))
+    poly = np.array([m, m + d * np.asarray(u, dtype=float), m + d * np.asarray(v, dtype=float)])
+    e1, e2 = poly[1] - poly[0], poly[2] - poly[0]
+    sign = np.sign(e1[0] * e2[1] - e1[1] * e2[0])
+    inside = np.ones(floor.shape, dtype=bool)
+    for k in range(3):
+        p, q = poly[k], poly[(k + 1) % 3]
+        cross = (q[0] - p[0]) * (y - p[1]) - (q[1] - p[1]) * (x - p[0])
+        inside &= cross * sign >= 0.0
+    dist = np.hypot(x - m[0], y - m[1])
+    known = floor != UNKNOWN_MM
+    blocked = inside & known & ((floor > obstacle_mm) | (floor <= -drop_mm))
+    limit = min(d, (dist[blocked] - margin).min()) if blocked.any() else d
+    return inside & ~known & (dist < limit)

@@ -499,3 +499,68 @@ def test_the_kernels_see_the_windows_own_arrays_under_their_names():
     bay.insert(np.array([[3.0, 0.0, 0.7]]))
     assert BK.bay_to_points(bay._arrays(), BK.READ, np.ones(3, dtype=np.bool_), out, st) == 1
     assert np.allclose(out[0], [3.0, 0.0, 0.7], atol=1e-6)
+
+
+# ------------------------------------------------------------- clearing by a scan's rays
+_INC = math.radians(360.0 / 1024.0)
+
+
+def _vertical_fan(rng, sensor, az, ranges):
+    """A vertical scan along azimuth ``az`` from ``sensor`` (base_link): beams every
+    360°/1024 from 110° below to 110° above the horizontal, at ``ranges``."""
+    el = -math.radians(110.0) + _INC * np.arange(ranges.size)
+    return sensor + np.column_stack([ranges * np.cos(el) * math.cos(az),
+                                     ranges * np.cos(el) * math.sin(az),
+                                     ranges * np.sin(el)])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clear_by_scan_matches_reference(seed):
+    """Random surfaces in the window, a random vertical scan through them: the cells the
+    kernel forgets are the reference's (and some are)."""
+    rng = np.random.default_rng(seed)
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(rng.uniform([1.0, -3.0, -0.1], [4.5, 3.0, 1.8], (4000, 3)))
+    sensor = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.35])
+    az = rng.uniform(-1.1, 1.1)
+    n_beams = int(math.radians(220.0) / _INC)
+    fan = _vertical_fan(rng, sensor, az, rng.uniform(0.3, 5.5, n_beams))
+    fan = fan[rng.random(n_beams) > 0.05]  # some beams without a point (gaps)
+    tol, margin = rng.uniform(0.02, 0.06), rng.uniform(0.05, 0.15)
+    want = ref.bay_clear_fan(bay, fan, sensor, az, tol, margin, 2.5 * _INC)
+    filled = (bay.flags & 3) != 0
+    n = bay.clear_by_scan(fan, sensor, az, tolerance=tol, margin=margin,
+                          angle_increment=_INC)
+    gone = filled & (bay.flags == 0)
+    assert want.any()
+    assert n == int(want.sum())
+    np.testing.assert_array_equal(gone, want)
+    assert np.isnan(bay.elevation_layer[gone]).all()
+
+
+def test_a_reading_the_beams_passed_is_forgotten_one_they_stopped_at_is_kept():
+    """A person 2 m ahead was read; they left, and the scan's beams now reach the wall at 4 m:
+    the person's readings in the plane go, the wall's stay. A scan whose beams stop at the
+    person keeps them."""
+    sensor = np.array([0.0, 0.0, 0.35])
+    person = np.array([(2.0, 0.0, z) for z in np.arange(0.1, 1.7, 0.05)])
+    for beams_reach, kept in ((4.0, False), (2.0, True)):
+        bay = SlidingBayWindowMap(LocalMapConfig())
+        bay.insert(person)
+        held = int(((bay.flags & 3) != 0).sum())
+        el = np.arange(-1.2, 1.2, _INC)
+        horizontal = beams_reach / np.maximum(np.cos(el), 1e-9)
+        ranges = np.minimum(horizontal, 5.5) + 0.0 * el
+        fan = sensor + np.column_stack([ranges * np.cos(el), 0.0 * el, ranges * np.sin(el)])
+        n = bay.clear_by_scan(fan, sensor, 0.0, angle_increment=_INC)
+        if kept:
+            assert n == 0 and int(((bay.flags & 3) != 0).sum()) == held
+        else:
+            # every reading of the person lies in the plane, under beams that went on
+            assert n == held > 10
+
+
+def test_clear_by_scan_refuses_a_bad_sensor():
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    with pytest.raises(ValueError, match="sensor_xyz"):
+        bay.clear_by_scan(np.zeros((3, 3)), (0.0, math.nan, 0.3), 0.0)

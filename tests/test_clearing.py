@@ -296,3 +296,117 @@ def test_a_ray_above_the_floor_never_clears_a_drop():
     _clear(g, _fan(np.arange(0.02, 4.0, 0.05)), stamp=500)
     assert occ_at(g, 2.0, 0.0) == 100
     assert occ_at(g, 1.5, 0.0) == 0  # the plane did clear its ray elsewhere
+
+
+# ------------------------------------------------- wedges, low hits and the edge guard
+@pytest.mark.parametrize("seed", range(5))
+def test_fan_wedge_matches_reference(seed):
+    """Random floor (unknown, free, obstacles, drops) and a random pair of neighbouring planes:
+    the kernel clears the reference's cells, and some."""
+    import reference as ref
+
+    rng = np.random.default_rng(seed)
+    r = 0.1
+    floor = rng.choice(np.array([K.UNKNOWN_MM, 0, 50, 400, -300], dtype=np.int16),
+                       size=(60, 70), p=[0.895, 0.1, 0.001, 0.002, 0.002])
+    stamp = np.zeros(floor.shape, dtype=np.uint16)
+    x0, y0 = -1.0 + 0.1 * rng.integers(0, 5), -3.0 + 0.1 * rng.integers(0, 5)
+    az = rng.uniform(-1.0, 1.0)
+    gap = rng.uniform(0.02, 0.12)
+    a = np.array([0.5, 0.0]) + rng.uniform(-0.03, 0.03, 2)
+    b = a + rng.uniform(-0.03, 0.03, 2)
+    u = np.array([math.cos(az), math.sin(az)])
+    v = np.array([math.cos(az + gap), math.sin(az + gap)])
+    d = rng.uniform(1.5, 4.0)
+    # nothing in the first 60 cm (the wedge would stop there)
+    ys, xs = np.indices(floor.shape)
+    floor[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = K.UNKNOWN_MM
+    want = ref.fan_wedge(floor, a, b, u, v, d, r, 100, 100, x0, y0, r)
+    before = floor.copy()
+    n = K.fan_wedge(floor, stamp, x0, y0, r, a[0], a[1], b[0], b[1], u[0], u[1], v[0], v[1],
+                    d, r, 100, 100, np.uint16(7))
+    changed = floor != before
+    assert want.any()
+    assert n == int(want.sum())
+    np.testing.assert_array_equal(changed, want)
+    assert (floor[changed] == 0).all() and (stamp[changed] == 7).all()
+
+
+def _two_planes(g, az0, az1, ranges, hits=((), ()), dt=0.1):
+    """Two consecutive scans of the map's own clear_scan, planes along ``az0`` then ``az1`` from
+    a robot at the origin (sensor 45 cm up): floor hits at ``ranges``, plus per plane
+    ``(range, height)`` hits."""
+    out = []
+    for k, az in enumerate((az0, az1)):
+        rows = [(q, 0.0) for q in ranges] + list(hits[k])
+        pts = np.array([(q * math.cos(az), q * math.sin(az), h - 0.0) for q, h in rows])
+        out.append(g.clear_scan(pts, Pose2D(), (0.0, 0.0, SENSOR_Z), az, stamp=1.0 + k * dt))
+    return out
+
+
+def test_two_neighbouring_planes_fill_the_wedge_between_them():
+    """Planes 5.4° apart, floor hits out to 3.5 m: the cells between them out to 3.4 m become
+    free (bridging alone fills only one-cell gaps); not beyond, not outside the wedge."""
+    g = _gmap()
+    _two_planes(g, 0.0, math.radians(5.4), np.arange(0.02, 3.5, 0.05))
+    a = math.radians(2.7)
+    for q in (1.5, 2.5, 3.3):
+        assert occ_at(g, q * math.cos(a), q * math.sin(a)) == 0, q
+    assert occ_at(g, 3.8 * math.cos(a), 3.8 * math.sin(a)) == -1
+    b = math.radians(12.0)
+    assert occ_at(g, 2.5 * math.cos(b), 2.5 * math.sin(b)) == -1
+
+
+def test_no_wedge_across_an_obstacle_or_between_planes_far_apart_in_time():
+    """A 10 cm pole between the planes, mapped at 2 m: the wedge stops before it. Planes 2 s
+    apart (not consecutive scans) fill nothing."""
+    g = _gmap()
+    a = math.radians(2.7)
+    _set(g, "floor_mm", 2.0 * math.cos(a), 2.0 * math.sin(a), 900)
+    _two_planes(g, 0.0, math.radians(5.4), np.arange(0.02, 3.5, 0.05))
+    assert occ_at(g, 1.5 * math.cos(a), 1.5 * math.sin(a)) == 0
+    assert occ_at(g, 2.0 * math.cos(a), 2.0 * math.sin(a)) == 100
+    # behind it, where a single-cell bridge cannot reach (the planes 15 cm either side)
+    for q in (2.9, 3.2):
+        assert occ_at(g, q * math.cos(a), q * math.sin(a)) == -1, q
+    late = _gmap()
+    _two_planes(late, 0.0, math.radians(5.4), np.arange(0.02, 3.5, 0.05), dt=2.0)
+    assert occ_at(late, 2.5 * math.cos(a), 2.5 * math.sin(a)) == -1
+
+
+def test_a_low_steps_hits_mark_it_and_higher_hits_only_shadow():
+    """A 12 cm step's top 2 m ahead (just over the 10 cm threshold): its hits mark the cell
+    (the window loses them behind the floor readings in front); a person's knee at 0.5 m
+    high only shadows — the window maps what stands high."""
+    g = _gmap()
+    _two_planes(g, 0.0, 0.0, np.arange(0.02, 1.9, 0.05),
+                hits=([(2.02, 0.12), (2.06, 0.12)], [(2.0, 0.5)]))
+    assert occ_at(g, 2.0, 0.0) == 100
+    assert layer_at(g, "floor_mm", 2.0, 0.0) == 120
+    h = _gmap()
+    _two_planes(h, 0.0, 0.0, np.arange(0.02, 1.9, 0.05), hits=([(2.0, 0.5)], [(2.0, 0.5)]))
+    assert occ_at(h, 2.0, 0.0) == -1
+
+
+def test_the_edge_guard_keeps_the_unknown_side_of_an_obstacles_edge_unknown():
+    """A free cell that touches an obstacle and the unknown (the part of an edge cell a ray
+    crossed beside a desk), or lies in a one-cell gap between two obstacles, reads unknown; a
+    free cell along a wall seen from the open side stays free; the positions' reading
+    agrees."""
+    g = _gmap()
+    f = g.layer("floor_mm")
+    r, c = g.extent.index_of(2.0, 0.0)
+    f[r - 3:r + 4, c - 6:c + 6] = 0         # seen free space
+    f[r + 4, c - 6:c + 6] = 700             # a wall along its top, seen from below
+    f[r, c] = 740                           # a desk's corner cell ...
+    f[r + 1, c + 1] = K.UNKNOWN_MM          # ... its unseen side
+    f[r - 3, c - 6] = f[r - 3, c - 4] = 500  # two obstacles a cell apart
+    g.write_layer("floor_mm", f)
+    occ = g.occupancy()
+    assert occ[r, c + 1] == -1 and occ[r + 1, c] == -1     # touch the desk and the unknown
+    assert occ[r - 1, c - 1] == 0                           # touches the desk, all else seen
+    assert occ[r + 3, c - 3] == 0                           # along the wall
+    assert occ[r - 3, c - 5] == -1                          # the one-cell gap
+    ys, xs = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
+    xy = np.column_stack([g.x0 + xs.ravel() * g.resolution, g.y0 + ys.ravel() * g.resolution])
+    assert np.array_equal(g.occupancy_at(xy), occ.ravel())

@@ -535,12 +535,13 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
               obstacle_mm, drop_mm, stamp_value):
     """Clear the unknown cells between two neighbouring scan planes of a sweep.
 
-    The region is the quadrilateral from ``(ax, ay)`` along ``(ux, uy)`` (the previous plane:
-    its sensor position and direction, a unit vector) and from ``(bx, by)`` along ``(vx, vy)``
-    (this one) out to ``d`` metres — the nearer of the two planes' reaches
-    (:func:`fan_clear`): both planes showed the band empty and the floor there. It stops
-    ``margin`` before the nearest cell inside it (from the two sensors' midpoint) that holds an
-    obstacle or a drop: the planes passed beside it, and what lies behind it between them is
+    ``(ax, ay)`` and ``(bx, by)`` are the sensor's positions at the previous plane and this
+    one, ``(ux, uy)`` and ``(vx, vy)`` their directions (unit vectors). The region is the
+    triangle from the two positions' midpoint along both directions out to ``d`` metres — the
+    nearer of the two planes' reaches (:func:`fan_clear`): both planes showed the band empty
+    and the floor there (the sensor moves a few centimetres between two scans; one apex keeps
+    the region a triangle where two would cross). It stops ``margin`` before the nearest cell
+    inside it (from that apex) that holds an obstacle or a drop: the planes passed beside it, and what lies behind it between them is
     not shown empty. Cells whose centre lies inside (cell ``(i, j)`` of the grids at the map's
     cell ``(round(y0/r) + i, round(x0/r) + j)``) are tested; only unknown ones change: floor
     0 mm (observed free), stamp ``stamp_value``. An obstacle cell stays what it is (a later
@@ -553,13 +554,12 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
     inv_r = 1.0 / resolution
     c0 = float(round(x0 * inv_r))
     r0 = float(round(y0 * inv_r))
-    px = np.array([ax, ax + d * ux, bx + d * vx, bx])
-    py = np.array([ay, ay + d * uy, by + d * vy, by])
-    # orientation of the quadrilateral, so that 'inside' is left of every edge
-    area = 0.0
-    for k in range(4):
-        w = (k + 1) % 4
-        area += px[k] * py[w] - px[w] * py[k]
+    mx = 0.5 * (ax + bx)
+    my = 0.5 * (ay + by)
+    px = np.array([mx, mx + d * ux, mx + d * vx])
+    py = np.array([my, my + d * uy, my + d * vy])
+    # orientation of the triangle, so that 'inside' is on one side of every edge
+    area = (px[1] - px[0]) * (py[2] - py[0]) - (py[1] - py[0]) * (px[2] - px[0])
     sgn = 1.0 if area > 0.0 else -1.0
     if abs(area) < 1e-12:
         return 0
@@ -567,8 +567,6 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
     j_hi = min(int(math.ceil(px.max() * inv_r - c0)), cols - 1)
     i_lo = max(int(math.floor(py.min() * inv_r - r0)), 0)
     i_hi = min(int(math.ceil(py.max() * inv_r - r0)), rows - 1)
-    mx = 0.5 * (ax + bx)
-    my = 0.5 * (ay + by)
     limit = d
     for pass_ in range(2):
         n_set = 0
@@ -577,8 +575,8 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
             for j in range(j_lo, j_hi + 1):
                 x = (j + c0) * resolution
                 inside = True
-                for k in range(4):
-                    w = (k + 1) % 4
+                for k in range(3):
+                    w = (k + 1) % 3
                     cr = (px[w] - px[k]) * (y - py[k]) - (py[w] - py[k]) * (x - px[k])
                     if cr * sgn < 0.0:
                         inside = False

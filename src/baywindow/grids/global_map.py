@@ -30,19 +30,27 @@ FREE = np.int8(0)
 OCCUPIED = np.int8(100)
 
 
+def _pad(a: np.ndarray) -> np.ndarray:
+    """``a`` padded by one cell (False) on its last two axes."""
+    return np.pad(a, ((0, 0),) * (a.ndim - 2) + ((1, 1), (1, 1)))
+
+
 def _bridge_combs(occ: np.ndarray) -> None:
     """In place: every unknown cell of ``occ`` whose two opposite neighbours (left and right,
     below and above, or either diagonal pair) are free, and whose 3 × 3 block holds no occupied
-    cell, becomes free. One pass: a gap of two cells stays unknown."""
-    free = np.pad(occ == FREE, 1)
-    pad_obst = np.pad(occ == OCCUPIED, 1)
-    rows, cols = occ.shape
+    cell, becomes free. One pass: a gap of two cells stays unknown. The grid is ``occ``'s last
+    two axes (leading ones: a stack of grids)."""
+    free = _pad(occ == FREE)
+    pad_obst = _pad(occ == OCCUPIED)
+    rows, cols = occ.shape[-2:]
     near = np.zeros(occ.shape, dtype=bool)
     for dr in range(3):
         for dc in range(3):
-            near |= pad_obst[dr:dr + rows, dc:dc + cols]
-    between = ((free[1:-1, :-2] & free[1:-1, 2:]) | (free[:-2, 1:-1] & free[2:, 1:-1])
-               | (free[:-2, :-2] & free[2:, 2:]) | (free[:-2, 2:] & free[2:, :-2]))
+            near |= pad_obst[..., dr:dr + rows, dc:dc + cols]
+    between = ((free[..., 1:-1, :-2] & free[..., 1:-1, 2:])
+               | (free[..., :-2, 1:-1] & free[..., 2:, 1:-1])
+               | (free[..., :-2, :-2] & free[..., 2:, 2:])
+               | (free[..., :-2, 2:] & free[..., 2:, :-2]))
     occ[(occ == UNKNOWN) & between & ~near] = FREE
 
 
@@ -56,20 +64,21 @@ def _guard_edges(occ: np.ndarray) -> None:
     free, and a ray through that part clears the cell — while the obstacle's unseen side lies
     in the unknown next to it. The second is a one-cell gap in a wall or between two
     obstacles, too narrow to drive through, which a ray grazing both sides cleared. Free cells
-    inside seen free space, and those along a wall seen from the open side, stay free.
+    inside seen free space, and those along a wall seen from the open side, stay free. The grid
+    is ``occ``'s last two axes (leading ones: a stack of grids).
     """
     free = occ == FREE
-    rows, cols = occ.shape
-    po = np.pad(occ == OCCUPIED, 1)
-    pu = np.pad(occ == UNKNOWN, 1)
+    rows, cols = occ.shape[-2:]
+    po = _pad(occ == OCCUPIED)
+    pu = _pad(occ == UNKNOWN)
     near_obst = np.zeros(occ.shape, dtype=bool)
     near_unknown = np.zeros(occ.shape, dtype=bool)
     for dr in range(3):
         for dc in range(3):
-            near_obst |= po[dr:dr + rows, dc:dc + cols]
-            near_unknown |= pu[dr:dr + rows, dc:dc + cols]
-    between = ((po[1:-1, :-2] & po[1:-1, 2:]) | (po[:-2, 1:-1] & po[2:, 1:-1])
-               | (po[:-2, :-2] & po[2:, 2:]) | (po[:-2, 2:] & po[2:, :-2]))
+            near_obst |= po[..., dr:dr + rows, dc:dc + cols]
+            near_unknown |= pu[..., dr:dr + rows, dc:dc + cols]
+    between = ((po[..., 1:-1, :-2] & po[..., 1:-1, 2:]) | (po[..., :-2, 1:-1] & po[..., 2:, 1:-1])
+               | (po[..., :-2, :-2] & po[..., 2:, 2:]) | (po[..., :-2, 2:] & po[..., 2:, :-2]))
     occ[free & ((near_obst & near_unknown) | between)] = UNKNOWN
 
 
@@ -481,16 +490,19 @@ class GlobalElevationMap:
             drop). Row-major with rows along +y, row 0 at ``box.y0``. With ``clearing: rays``
             an unknown cell between two free ones (opposite neighbours, across or diagonally)
             with no obstacle or drop in its 3 × 3 block is free: the comb that a sweep's
-            scan planes, 5.4° apart at the dissertation's speed, leave between them.
+            scan planes, 5.4° apart at the dissertation's speed, leave between them; then a
+            free cell that touches both an obstacle and the unknown, or lies between two
+            obstacles, is unknown (:func:`_guard_edges`: the part of an obstacle's edge cell
+            a ray crossed beside it is not the whole cell).
         """
         box = self._box(box)
-        wide = box.grow(1)
-        f = self.layer("floor_mm", wide)
-        occ = _classify(f, self._obstacle_mm, self._drop_mm)
-        if self.config.clearing == "rays":
-            _bridge_combs(occ)
-            _guard_edges(occ)
-        return occ[1:-1, 1:-1].copy()
+        if self.config.clearing != "rays":
+            return _classify(self.layer("floor_mm", box), self._obstacle_mm, self._drop_mm)
+        wide = box.grow(2)  # the guard reads the bridged neighbours, which read theirs
+        occ = _classify(self.layer("floor_mm", wide), self._obstacle_mm, self._drop_mm)
+        _bridge_combs(occ)
+        _guard_edges(occ)
+        return occ[2:-2, 2:-2].copy()
 
     @property
     def _obstacle_mm(self) -> int:
@@ -524,20 +536,16 @@ class GlobalElevationMap:
         inv = 1.0 / self.resolution
         i = np.floor(xy[:, 1] * inv + 0.5).astype(np.int64)
         j = np.floor(xy[:, 0] * inv + 0.5).astype(np.int64)
-        rays = self.config.clearing == "rays"
-        offs = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)] if rays else [(0, 0)]
-        f = np.stack([self._floor_at(i + di, j + dj) for di, dj in offs], axis=1)
+        if self.config.clearing != "rays":
+            return _classify(self._floor_at(i, j), self._obstacle_mm, self._drop_mm)
+        # each position's 5 × 5 block: the bridging of its 3 × 3 neighbours, then the edge
+        # guard of its own cell, exactly as occupancy() does over a grid
+        f = np.stack([self._floor_at(i + di, j + dj) for di in range(-2, 3)
+                      for dj in range(-2, 3)], axis=1).reshape(-1, 5, 5)
         occ = _classify(f, self._obstacle_mm, self._drop_mm)
-        if not rays:
-            return occ[:, 0]
-        fr = occ == FREE
-        centre = occ[:, 4]
-        between = ((fr[:, 3] & fr[:, 5]) | (fr[:, 1] & fr[:, 7]) | (fr[:, 0] & fr[:, 8])
-                   | (fr[:, 2] & fr[:, 6]))
-        near = (occ == OCCUPIED).any(axis=1)
-        out = centre.copy()
-        out[(centre == UNKNOWN) & between & ~near] = FREE
-        return out
+        _bridge_combs(occ)
+        _guard_edges(occ)
+        return occ[:, 2, 2].copy()
 
     def _floor_at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Floor mm at global cells ``(i, j)``; unknown where no tile or outside the bound."""
