@@ -535,7 +535,7 @@ def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
     out = np.zeros(bay.flags.shape, dtype=bool)
     filled = np.nonzero(bay.flags & 3)
     pts = bay_to_points(bay, 3)  # storage order, as np.nonzero gives the cells
-    for (i, k, j), p in zip(zip(*filled), pts):
+    for (i, k, j), p in zip(zip(*filled, strict=True), pts, strict=True):
         q = p - sensor
         if abs(q[0] * fy - q[1] * fx) > tol:
             continue

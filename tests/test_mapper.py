@@ -88,8 +88,11 @@ def test_a_correction_mid_run_leaves_no_smear(seed):
     mapped before it where the scene allows (measured, seeds 0–3: before 0.787, 0.811, 0.869,
     0.862; after, corrected 0.810, 0.754, 0.967, 0.947; the same cells without the slip 0.810,
     0.759, 0.967, 0.940 — seed 1's second half is the harder part of its room, slip or not).
-    Ignoring the correction maps the rest displaced (IoU ≈ 0.15–0.23); correcting without
-    re-anchoring the window smears what it held across the jump (0.68–0.88)."""
+    Ignoring the correction maps the rest displaced (IoU ≈ 0.15–0.23). Correcting without
+    re-anchoring the window smeared what it held across the jump (0.68–0.88) until the window
+    forgot what its scans show gone (issue 12): the smear is now repaired within the run
+    (seeds 0–2: 0.823, 0.738, 0.949 against 0.822, 0.738, 0.949 re-anchored), so re-anchoring
+    must only do no worse."""
     mapper, scene, cfg, box, before, after, later = _run(seed, "corrected")
     assert mapper.reanchors == 1
     _, _, _, _, _, after_ref, _ = _run(seed, "no jump")
@@ -101,7 +104,7 @@ def test_a_correction_mid_run_leaves_no_smear(seed):
     assert abs(iou_after - iou_ref) <= 0.02, (iou_after, iou_ref)
     assert iou_after >= min(iou_before, iou_ref) - 0.02, (iou_before, iou_after, iou_ref)
     _, _, _, _, _, smeared, _ = _run(seed, "no reanchor")
-    assert _iou(smeared, box, scene, cfg, later) < iou_after
+    assert iou_after >= _iou(smeared, box, scene, cfg, later) - 0.01
 
 
 def test_without_the_correction_the_map_after_the_jump_is_wrong():

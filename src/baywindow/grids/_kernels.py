@@ -541,13 +541,13 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
     nearer of the two planes' reaches (:func:`fan_clear`): both planes showed the band empty
     and the floor there (the sensor moves a few centimetres between two scans; one apex keeps
     the region a triangle where two would cross). It stops ``margin`` before the nearest cell
-    inside it (from that apex) that holds an obstacle or a drop: the planes passed beside it, and what lies behind it between them is
-    not shown empty. Cells whose centre lies inside (cell ``(i, j)`` of the grids at the map's
-    cell ``(round(y0/r) + i, round(x0/r) + j)``) are tested; only unknown ones change: floor
-    0 mm (observed free), stamp ``stamp_value``. An obstacle cell stays what it is (a later
-    reading of it wins over the free value). This fills the comb of unknown a sweep leaves
-    between its scan planes, 5.4° apart at the dissertation's speed. Returns the cells
-    changed.
+    inside it (from that apex) that holds an obstacle or a drop: the planes passed beside it,
+    and what lies behind it between them is not shown empty. Cells whose centre lies inside
+    (cell ``(i, j)`` of the grids at the map's cell ``(round(y0/r) + i, round(x0/r) + j)``)
+    are tested; only unknown ones change: floor 0 mm (observed free), stamp
+    ``stamp_value``. An obstacle cell stays what it is (a later reading of it wins over the
+    free value). This fills the comb of unknown a sweep leaves between its scan planes, 5.4°
+    apart at the dissertation's speed. Returns the cells changed.
     """
     rows = floor.shape[0]
     cols = floor.shape[1]
