@@ -576,9 +576,10 @@ class GlobalElevationMap:
 
         Within the scan plane, a cell at horizontal distance ``d`` from the sensor is free when
         the beams show the whole obstacle band (floor to ``ceiling_threshold``) empty there: the
-        beams that reached the floor clear their rays, each up to a cell before its hit and
-        never past the plane's first *shadow*, the range (less a cell) of its nearest hit in
-        the band or of its first beam under the floor by more than ``drop_threshold``. The space
+        beams that reached the floor clear their rays, each up to half a cell
+        (:data:`FAN_MARGIN_CELLS`) before its hit and never past the plane's first *shadow*,
+        the range (less half a cell) of its nearest hit in the band or of its first beam under
+        the floor by more than ``drop_threshold``. The space
         behind an obstacle, under a tabletop or a seat, over a low step, beyond a drop's edge
         is so never cleared by that plane (:func:`~baywindow.grids._kernels.fan_clear`). A ray
         clears a cell only through its central half, so a cell an obstacle fills in part is not
@@ -588,6 +589,16 @@ class GlobalElevationMap:
         seconds (a person who walked away, once the window no longer holds them). Stamps wrap
         after 6553.6 s: an obstacle unseen that long may be kept up to ``obstacle_memory``
         longer than it should.
+
+        A hit in the band less than :data:`LOW_HIT_BAND` above ``obstacle_threshold`` (a low
+        step's top) marks its cell itself, the highest reading winning: the window's rows keep
+        the nearest reading of their height, the step's face below the threshold, and lose
+        it. Between this plane and the previous one (a scan at most :data:`WEDGE_MAX_DT` s
+        before, at most :data:`WEDGE_MAX_GAP` away in azimuth, from within
+        :data:`WEDGE_MAX_MOVE` m) the unknown cells of the wedge out to the nearer of the two
+        planes' reaches become free, stopped before any obstacle or drop inside it
+        (:func:`~baywindow.grids._kernels.fan_wedge`); without stamps (all 0) no wedge is
+        filled.
 
         Parameters
         ----------
