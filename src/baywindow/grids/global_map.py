@@ -30,20 +30,69 @@ FREE = np.int8(0)
 OCCUPIED = np.int8(100)
 
 
+def _pad(a: np.ndarray) -> np.ndarray:
+    """``a`` padded by one cell (False) on its last two axes."""
+    return np.pad(a, ((0, 0),) * (a.ndim - 2) + ((1, 1), (1, 1)))
+
+
 def _bridge_combs(occ: np.ndarray) -> None:
     """In place: every unknown cell of ``occ`` whose two opposite neighbours (left and right,
     below and above, or either diagonal pair) are free, and whose 3 × 3 block holds no occupied
-    cell, becomes free. One pass: a gap of two cells stays unknown."""
-    free = np.pad(occ == FREE, 1)
-    pad_obst = np.pad(occ == OCCUPIED, 1)
-    rows, cols = occ.shape
+    cell, becomes free. One pass: a gap of two cells stays unknown. The grid is ``occ``'s last
+    two axes (leading ones: a stack of grids)."""
+    free = _pad(occ == FREE)
+    pad_obst = _pad(occ == OCCUPIED)
+    rows, cols = occ.shape[-2:]
     near = np.zeros(occ.shape, dtype=bool)
     for dr in range(3):
         for dc in range(3):
-            near |= pad_obst[dr:dr + rows, dc:dc + cols]
-    between = ((free[1:-1, :-2] & free[1:-1, 2:]) | (free[:-2, 1:-1] & free[2:, 1:-1])
-               | (free[:-2, :-2] & free[2:, 2:]) | (free[:-2, 2:] & free[2:, :-2]))
+            near |= pad_obst[..., dr:dr + rows, dc:dc + cols]
+    between = ((free[..., 1:-1, :-2] & free[..., 1:-1, 2:])
+               | (free[..., :-2, 1:-1] & free[..., 2:, 1:-1])
+               | (free[..., :-2, :-2] & free[..., 2:, 2:])
+               | (free[..., :-2, 2:] & free[..., 2:, :-2]))
     occ[(occ == UNKNOWN) & between & ~near] = FREE
+
+
+def _guard_edges(occ: np.ndarray) -> None:
+    """In place: a free cell of ``occ`` that touches (of its 8 neighbours) both an occupied and
+    an unknown cell, or that lies between two occupied ones (opposite neighbours, across or
+    diagonally), becomes unknown.
+
+    The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
+    of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest
+    free, and a ray through that part clears the cell — while the obstacle's unseen side lies
+    in the unknown next to it. The second is a one-cell gap in a wall or between two
+    obstacles, too narrow to drive through, which a ray grazing both sides cleared. Free cells
+    inside seen free space, and those along a wall seen from the open side, stay free. The grid
+    is ``occ``'s last two axes (leading ones: a stack of grids).
+    """
+    free = occ == FREE
+    rows, cols = occ.shape[-2:]
+    po = _pad(occ == OCCUPIED)
+    pu = _pad(occ == UNKNOWN)
+    near_obst = np.zeros(occ.shape, dtype=bool)
+    near_unknown = np.zeros(occ.shape, dtype=bool)
+    for dr in range(3):
+        for dc in range(3):
+            near_obst |= po[..., dr:dr + rows, dc:dc + cols]
+            near_unknown |= pu[..., dr:dr + rows, dc:dc + cols]
+    between = ((po[..., 1:-1, :-2] & po[..., 1:-1, 2:]) | (po[..., :-2, 1:-1] & po[..., 2:, 1:-1])
+               | (po[..., :-2, :-2] & po[..., 2:, 2:]) | (po[..., :-2, 2:] & po[..., 2:, :-2]))
+    occ[free & ((near_obst & near_unknown) | between)] = UNKNOWN
+
+
+#: The fan's rays clear up to this many cells before each hit (and before a plane's shadow).
+FAN_MARGIN_CELLS = 0.5
+#: Two consecutive scan planes at most this far apart in azimuth (radians), from sensor
+#: positions at most :data:`WEDGE_MAX_MOVE` apart and scans at most :data:`WEDGE_MAX_DT`
+#: apart, have the wedge between them filled (:func:`~baywindow.grids._kernels.fan_wedge`).
+WEDGE_MAX_GAP = math.radians(7.0)
+WEDGE_MAX_MOVE = 0.1
+WEDGE_MAX_DT = 0.15
+#: A fan's hit in the obstacle band lower than this above ``obstacle_threshold`` (metres)
+#: marks its cell itself (a low step, which the window's rows lose).
+LOW_HIT_BAND = 0.1
 
 
 #: A pose farther than this from the map's origin is refused, metres.
@@ -122,6 +171,8 @@ class GlobalElevationMap:
         #: Readings beyond the configured bound since the map was made (unbounded: only any
         #: more than 2⁶² cells from the origin).
         self.outside = 0
+        # the previous scan plane of clear_scan: sensor x, y, azimuth, reaches, stamp
+        self._prev_fan: tuple[float, float, float, np.ndarray, float] | None = None
         self._warned_outside = False
         self._bounds = np.zeros(4, dtype=np.int64)
         b = self.bound
@@ -481,6 +532,7 @@ class GlobalElevationMap:
         """Forget everything: every cell unknown, every tile released."""
         self._reset_tiles(0)
         self.outside = 0
+        self._prev_fan = None
 
     def occupancy(self, box: CellBox | None = None) -> np.ndarray:
         """The floor map as a tri-state occupancy grid for 2D navigation, over ``box``
@@ -495,15 +547,19 @@ class GlobalElevationMap:
             drop). Row-major with rows along +y, row 0 at ``box.y0``. With ``clearing: rays``
             an unknown cell between two free ones (opposite neighbours, across or diagonally)
             with no obstacle or drop in its 3 × 3 block is free: the comb that a sweep's
-            scan planes, 5.4° apart at the dissertation's speed, leave between them.
+            scan planes, 5.4° apart at the dissertation's speed, leave between them; then a
+            free cell that touches both an obstacle and the unknown, or lies between two
+            obstacles, is unknown (:func:`_guard_edges`: the part of an obstacle's edge cell
+            a ray crossed beside it is not the whole cell).
         """
         box = self._box(box)
-        wide = box.grow(1)
-        f = self.layer("floor_mm", wide)
-        occ = _classify(f, self._obstacle_mm, self._drop_mm)
-        if self.config.clearing == "rays":
-            _bridge_combs(occ)
-        return occ[1:-1, 1:-1].copy()
+        if self.config.clearing != "rays":
+            return _classify(self.layer("floor_mm", box), self._obstacle_mm, self._drop_mm)
+        wide = box.grow(2)  # the guard reads the bridged neighbours, which read theirs
+        occ = _classify(self.layer("floor_mm", wide), self._obstacle_mm, self._drop_mm)
+        _bridge_combs(occ)
+        _guard_edges(occ)
+        return occ[2:-2, 2:-2].copy()
 
     @property
     def _obstacle_mm(self) -> int:
@@ -537,20 +593,16 @@ class GlobalElevationMap:
         inv = 1.0 / self.resolution
         i = np.floor(xy[:, 1] * inv + 0.5).astype(np.int64)
         j = np.floor(xy[:, 0] * inv + 0.5).astype(np.int64)
-        rays = self.config.clearing == "rays"
-        offs = [(di, dj) for di in (-1, 0, 1) for dj in (-1, 0, 1)] if rays else [(0, 0)]
-        f = np.stack([self._floor_at(i + di, j + dj) for di, dj in offs], axis=1)
+        if self.config.clearing != "rays":
+            return _classify(self._floor_at(i, j), self._obstacle_mm, self._drop_mm)
+        # each position's 5 × 5 block: the bridging of its 3 × 3 neighbours, then the edge
+        # guard of its own cell, exactly as occupancy() does over a grid
+        f = np.stack([self._floor_at(i + di, j + dj) for di in range(-2, 3)
+                      for dj in range(-2, 3)], axis=1).reshape(-1, 5, 5)
         occ = _classify(f, self._obstacle_mm, self._drop_mm)
-        if not rays:
-            return occ[:, 0]
-        fr = occ == FREE
-        centre = occ[:, 4]
-        between = ((fr[:, 3] & fr[:, 5]) | (fr[:, 1] & fr[:, 7]) | (fr[:, 0] & fr[:, 8])
-                   | (fr[:, 2] & fr[:, 6]))
-        near = (occ == OCCUPIED).any(axis=1)
-        out = centre.copy()
-        out[(centre == UNKNOWN) & between & ~near] = FREE
-        return out
+        _bridge_combs(occ)
+        _guard_edges(occ)
+        return occ[:, 2, 2].copy()
 
     def _floor_at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Floor mm at global cells ``(i, j)``; unknown where no tile or outside the bound."""
@@ -581,9 +633,10 @@ class GlobalElevationMap:
 
         Within the scan plane, a cell at horizontal distance ``d`` from the sensor is free when
         the beams show the whole obstacle band (floor to ``ceiling_threshold``) empty there: the
-        beams that reached the floor clear their rays, each up to a cell before its hit and
-        never past the plane's first *shadow*, the range (less a cell) of its nearest hit in
-        the band or of its first beam under the floor by more than ``drop_threshold``. The space
+        beams that reached the floor clear their rays, each up to half a cell
+        (:data:`FAN_MARGIN_CELLS`) before its hit and never past the plane's first *shadow*,
+        the range (less half a cell) of its nearest hit in the band or of its first beam under
+        the floor by more than ``drop_threshold``. The space
         behind an obstacle, under a tabletop or a seat, over a low step, beyond a drop's edge
         is so never cleared by that plane (:func:`~baywindow.grids._kernels.fan_clear`). A ray
         clears a cell only through its central half, so a cell an obstacle fills in part is not
@@ -593,6 +646,16 @@ class GlobalElevationMap:
         seconds (a person who walked away, once the window no longer holds them). Stamps wrap
         after 6553.6 s: an obstacle unseen that long may be kept up to ``obstacle_memory``
         longer than it should.
+
+        A hit in the band less than :data:`LOW_HIT_BAND` above ``obstacle_threshold`` (a low
+        step's top) marks its cell itself, the highest reading winning: the window's rows keep
+        the nearest reading of their height, the step's face below the threshold, and lose
+        it. Between this plane and the previous one (a scan at most :data:`WEDGE_MAX_DT` s
+        before, at most :data:`WEDGE_MAX_GAP` away in azimuth, from within
+        :data:`WEDGE_MAX_MOVE` m) the unknown cells of the wedge out to the nearer of the two
+        planes' reaches become free, stopped before any obstacle or drop inside it
+        (:func:`~baywindow.grids._kernels.fan_wedge`); without stamps (all 0) no wedge is
+        filled.
 
         Parameters
         ----------
@@ -634,12 +697,49 @@ class GlobalElevationMap:
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
         a = pose.yaw + plane_azimuth
         r = self.resolution
+        reach = np.zeros(2)
         n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
                         math.sin(a), floor, stamp_box, box[1] * r, box[0] * r, r,
                         cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
-                        self.resolution, st, angle_increment,
-                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)))
+                        FAN_MARGIN_CELLS * r, st, angle_increment,
+                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)), reach,
+                        cfg.obstacle_threshold + LOW_HIT_BAND)
         self._scatter(where, box, floor, None, stamp_box)
+        n += self._fan_wedges(o, a, reach, stamp, st)
+        return n
+
+    def _fan_wedges(self, o: np.ndarray, a: float, reach: np.ndarray, stamp: float,
+                    st: np.uint16) -> int:
+        """Fill the wedges between this scan plane and the previous one, each half-plane out
+        to the nearer of their reaches (:func:`~baywindow.grids._kernels.fan_wedge`)."""
+        prev = self._prev_fan
+        self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
+        if prev is None:
+            return 0
+        px, py, pa, preach, pstamp = prev
+        gap = abs(math.remainder(a - pa, 2.0 * math.pi))
+        if (not 0.0 < stamp - pstamp <= WEDGE_MAX_DT or gap > WEDGE_MAX_GAP
+                or math.hypot(o[0] - px, o[1] - py) > WEDGE_MAX_MOVE):
+            return 0
+        r = self.resolution
+        n = 0
+        for hp in range(2):
+            d = min(float(reach[hp]), float(preach[hp]))
+            if d <= r:
+                continue
+            sgn = 1.0 if hp == 0 else -1.0
+            u = (sgn * math.cos(pa), sgn * math.sin(pa))
+            v = (sgn * math.cos(a), sgn * math.sin(a))
+            quad = np.array([(px, py), (px + d * u[0], py + d * u[1]),
+                             (o[0] + d * v[0], o[1] + d * v[1]), (o[0], o[1])])
+            box = self._box_of(quad)
+            if box is None:
+                continue
+            where, floor, _, stamp_box = self._gather(box, ceiling=False)
+            n += K.fan_wedge(floor, stamp_box, box[1] * r, box[0] * r, r, px, py, o[0], o[1],
+                             u[0], u[1], v[0], v[1], d, r,
+                             self._obstacle_mm, self._drop_mm, st)
+            self._scatter(where, box, floor, None, stamp_box)
         return n
 
     # ------------------------------------------------------------------ integration
