@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import re
 import sys
@@ -52,7 +53,7 @@ if TYPE_CHECKING:
 DEFAULT_SCENARIO = "reconstruction"
 #: the optional extra that provides each module the command may import
 EXTRAS = {"canopen": "hw", "can": "hw", "serial": "hw", "rosbags": "ros",
-          "matplotlib": "plot", "octomap": "bench"}
+          "matplotlib": "plot", "octomap": "bench", "foxglove": "viz", "mcap": "viz"}
 
 
 class CliError(Exception):
@@ -207,7 +208,7 @@ def _nav_table(records: list[dict]) -> str:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .sim.experiments import SCENARIOS, run_setting, scenario_settings
+    from .sim.experiments import SCENARIOS
 
     names = list(args.scenario) or [DEFAULT_SCENARIO]
     if "all" in names:
@@ -216,10 +217,36 @@ def _demo(args: argparse.Namespace) -> int:
         if n not in SCENARIOS:
             raise CliError(f"scenario {n!r} is not one of {', '.join(SCENARIOS)}, all")
     out = _out_folder(args.out)
-    metrics_path = out / "metrics.json"
-    records = []
+    records: list[dict] = []
     t_all = time.perf_counter()
     _compile_note()
+    with _live_view(args) as view:
+        with _observed(view, args) as pace:
+            last = _demo_settings(args, names, out, records, pace)
+        _demo_report(records, out, t_all)
+        _serve_final(view, last, args)
+    return 0
+
+
+def _demo_report(records: list, out: Path, t_all: float) -> None:
+    chapter5 = [r for r in records if r["scenario"] != "office"]
+    office = [r for r in records if r["scenario"] == "office"]
+    if chapter5:
+        print(_table(chapter5))
+    if office:
+        print(("\n" if chapter5 else "") + _nav_table(office))
+    print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml, map files, point clouds and "
+          f"metrics.json per setting) in "
+          f"{time.perf_counter() - t_all:.1f} s")
+
+
+def _demo_settings(args: argparse.Namespace, names: list[str], out: Path, records: list,
+                   pace: list) -> object:
+    """Run the demo's settings; return the last one's mapper."""
+    from .sim.experiments import run_setting, scenario_settings
+
+    metrics_path = out / "metrics.json"
+    last = None
     for name in names:
         for setting in scenario_settings(name, quick=args.quick):
             seeds = range(args.seeds) if name == "office" else (0,)
@@ -232,25 +259,18 @@ def _demo(args: argparse.Namespace) -> int:
                 label = f"{name}: {setting.name}" + (f", seed {seed}" if name == "office"
                                                       else "")
                 bar = _Progress(total, label, args.no_progress)
+                _new_pace(pace, args)
                 try:
                     result = run_setting(setting, progress=bar, seed=seed)
                 finally:
                     bar.close()
+                last = result.mapper
                 rec = result.record()
                 records.append(rec)
                 _write_outputs(result.mapper, folder, label, truth=result.truth_occupancy)
                 (folder / "metrics.json").write_text(json.dumps(rec, indent=2))
     metrics_path.write_text(json.dumps(records, indent=2))
-    chapter5 = [r for r in records if r["scenario"] != "office"]
-    office = [r for r in records if r["scenario"] == "office"]
-    if chapter5:
-        print(_table(chapter5))
-    if office:
-        print(("\n" if chapter5 else "") + _nav_table(office))
-    print(f"\nwrote {out}/ (pictures, occupancy.pgm/.yaml, map files, point clouds and "
-          f"metrics.json per setting) in "
-          f"{time.perf_counter() - t_all:.1f} s")
-    return 0
+    return last
 
 
 def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
@@ -277,6 +297,117 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     return out
 
 
+# ---------------------------------------------------------------- --foxglove and --mcap
+@contextlib.contextmanager
+def _live_view(args: argparse.Namespace) -> Iterator[object]:
+    """A Foxglove live server with ``--foxglove`` (None without), stopped on leaving."""
+    if not getattr(args, "foxglove", False):
+        yield None
+        return
+    from .viz import LiveView
+
+    view = LiveView(args.port, args.host)
+    print(f"baywindow: Foxglove live view on {view.url} (open Foxglove, 'Open connection', "
+          "Foxglove WebSocket; docs/live-view.md)", file=sys.stderr, flush=True)
+    try:
+        yield view
+    finally:
+        view.close()
+
+
+@contextlib.contextmanager
+def _observed(view, args: argparse.Namespace) -> Iterator[list]:
+    """While inside, every scan a Mapper maps is published on ``view`` (nothing without a
+    view), paced at ``--rate`` × the recording's rate when the verb has ``--rate``; yields the
+    pacer's holder, for :func:`_new_pace` at each new run."""
+    pace: list = [None]
+    if view is None:
+        yield pace
+        return
+    from .viz import observe_mappers
+
+    _new_pace(pace, args)
+
+    def before(scan) -> None:
+        if pace[0] is not None:
+            pace[0].wait(scan.stamp)
+
+    with observe_mappers(view.publish, before):
+        yield pace
+
+
+def _new_pace(pace: list, args: argparse.Namespace) -> None:
+    """A fresh pacer (a new run's stamps start again) when pacing is on."""
+    if getattr(args, "foxglove", False) and getattr(args, "rate", None) is not None:
+        from .viz import Pacer
+
+        pace[0] = Pacer(args.rate)
+
+
+def _serve_final(view, mapper, args: argparse.Namespace) -> None:
+    """After a run with ``--foxglove``: publish the final maps and keep serving them until
+    interrupted (Ctrl-C, SIGTERM) or for ``--serve-seconds``."""
+    if view is None or mapper is None:
+        return
+    import signal
+
+    view.publish_maps(mapper)
+    seconds = args.serve_seconds
+    print(f"baywindow: serving the final maps on {view.url} "
+          + (f"for {seconds:g} s" if seconds is not None else "until interrupted (Ctrl-C)"),
+          file=sys.stderr, flush=True)
+
+    def stop(_signum, _frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, stop)
+    try:
+        end = math.inf if seconds is None else time.monotonic() + seconds
+        while time.monotonic() < end:
+            time.sleep(min(0.2, max(end - time.monotonic(), 0.0)))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    print("baywindow: live view stopped", file=sys.stderr, flush=True)
+
+
+def _check_mcap_target(path: str | None) -> Path | None:
+    """``--mcap PATH`` checked before anything is written: a new file in an existing folder."""
+    if not path:
+        return None
+    target = Path(path)
+    if target.exists() or target.is_symlink():
+        raise CliError(f"--mcap {target}: exists already", "remove it or choose another name")
+    if not target.parent.is_dir():
+        raise CliError(f"--mcap {target}: folder {target.parent} does not exist",
+                       "create it first")
+    import importlib.util
+
+    for mod in ("foxglove", "rosbags"):
+        if importlib.util.find_spec(mod) is None:
+            raise ModuleNotFoundError(f"No module named {mod!r}", name=mod)
+    return target
+
+
+def _add_live_options(p: argparse.ArgumentParser, pacing: bool) -> None:
+    """``--foxglove`` and its options, on run, replay and demo."""
+    g = p.add_argument_group("live view in Foxglove (needs the viz extra; docs/live-view.md)")
+    g.add_argument("--foxglove", action="store_true",
+                   help="serve the scan, the bay window, the maps, the frames and the pose to "
+                        "Foxglove while mapping, and the final maps after the run")
+    g.add_argument("--port", type=int, default=8765, help="with --foxglove: the server's port")
+    g.add_argument("--host", default="127.0.0.1",
+                   help="with --foxglove: the address to listen on (0.0.0.0: every interface)")
+    if pacing:
+        g.add_argument("--rate", type=float, default=1.0,
+                       help="with --foxglove: pace the scans at this × the recording's rate "
+                            "(0: as fast as possible)")
+    g.add_argument("--serve-seconds", type=float, default=None, metavar="S",
+                   help="with --foxglove: serve the final maps S seconds after the run "
+                        "(default: until interrupted)")
+
+
 def _record(args: argparse.Namespace) -> int:
     from .io.bag import write_bag
     from .sim.experiments import SCENARIOS, scenario_settings
@@ -295,6 +426,7 @@ def _record(args: argparse.Namespace) -> int:
                            "--force", "choose another name")
     if not bag.parent.is_dir():
         raise CliError(f"{bag}: folder {bag.parent} does not exist", "create it first")
+    mcap = _check_mcap_target(args.mcap)
     import importlib.util
 
     if importlib.util.find_spec("rosbags") is None:
@@ -309,7 +441,27 @@ def _record(args: argparse.Namespace) -> int:
               for f in sim.frames(st.duration))
     path = write_bag(bag, frames, ros1=args.ros1)
     print(f"recorded {args.scenario}: {st.name} into {path}")
+    if mcap is not None:
+        _record_mcap(path, mcap, st.config)
     return 0
+
+
+def _record_mcap(bag: Path, target: Path, config: Config) -> None:
+    """``record --mcap``: map the bag just written, as ``replay`` maps it, into an MCAP file
+    of the live view's channels and the ROS 2 messages."""
+    from .io.bag import read_bag
+    from .mapper import Mapper
+    from .viz import McapRecorder
+
+    mapper = Mapper(config)
+    with McapRecorder(target) as rec:
+        for scan, motor, o0, o1, map_pose in read_bag(bag, map_poses=True):
+            mapper.process(scan, motor, o0, o1, map_pose=map_pose)
+            rec.publish(mapper, scan, motor)
+        mapper.integrate()
+        rec.publish_maps(mapper)
+    print(f"wrote {target}: {mapper.scans} scans mapped (Foxglove channels and ROS 2 "
+          "OccupancyGrid, GridMap, PointCloud2)")
 
 
 def _replay(args: argparse.Namespace) -> int:
@@ -321,25 +473,28 @@ def _replay(args: argparse.Namespace) -> int:
     report = BagReport(str(args.bag))
     mapper = Mapper(config, integrate_every=args.integrate_every)
     bar = _Progress(None, "replay", args.no_progress)
-    try:
-        frames = read_bag(args.bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
-                          joint_name=args.joint_name, odom_topic=args.odom_topic,
-                          standing=args.standing, report=report, map_poses=True)
-        first = True
-        for scan, motor, o0, o1, map_pose in frames:
-            if first:
-                _compile_note()
-                first = False
-            mapper.process(scan, motor, o0, o1, map_pose=map_pose)
-            bar(mapper.scans)
-    except BagError as exc:
-        raise CliError(str(exc)) from None
-    finally:
-        bar.close()
-    mapper.integrate()
-    written = _write_outputs(mapper, out, f"replay of {Path(args.bag).name}")
-    print("\n".join(report.lines()))
-    print(f"wrote {len(written)} files to {out}/")
+    with _live_view(args) as view, _observed(view, args):
+        try:
+            frames = read_bag(args.bag, scan_topic=args.scan_topic,
+                              joint_topic=args.joint_topic, joint_name=args.joint_name,
+                              odom_topic=args.odom_topic, standing=args.standing,
+                              report=report, map_poses=True)
+            first = True
+            for scan, motor, o0, o1, map_pose in frames:
+                if first:
+                    _compile_note()
+                    first = False
+                mapper.process(scan, motor, o0, o1, map_pose=map_pose)
+                bar(mapper.scans)
+        except BagError as exc:
+            raise CliError(str(exc)) from None
+        finally:
+            bar.close()
+        mapper.integrate()
+        written = _write_outputs(mapper, out, f"replay of {Path(args.bag).name}")
+        print("\n".join(report.lines()))
+        print(f"wrote {len(written)} files to {out}/", flush=True)
+        _serve_final(view, mapper, args)
     return 0
 
 
@@ -351,8 +506,9 @@ def _export(args: argparse.Namespace) -> int:
     if args.map_server:
         stem = Path(args.map_server)
         targets += [stem.with_suffix(".pgm"), stem.with_suffix(".yaml")]
-    if not targets:
-        raise CliError(f"{args.mapfile}: nothing to write", "give --pcd, --ply or --map-server")
+    if not targets and not args.mcap:
+        raise CliError(f"{args.mapfile}: nothing to write",
+                       "give --pcd, --ply, --map-server or --mcap")
     try:
         m = load_map(args.mapfile)
     except MapFileError as exc:
@@ -375,8 +531,14 @@ def _export(args: argparse.Namespace) -> int:
             raise CliError(f"{t}: folder {t.parent} does not exist", "create it first")
         if t.is_dir():
             raise CliError(f"{t}: is a folder", "give a file name")
+    mcap = _check_mcap_target(args.mcap)
+    if mcap is not None and m.kind not in ("global", "bay_window"):
+        raise CliError(f"{args.mapfile}: a {type(m).__name__}: --mcap writes a global map "
+                       "or a bay window")
     pts, vals = map_points(m)
     done = []
+    if mcap is not None:
+        done.append(_export_mcap(m, mcap))
     if args.pcd:
         done.append(write_pcd(args.pcd, pts, vals))
     if args.ply:
@@ -386,6 +548,19 @@ def _export(args: argparse.Namespace) -> int:
     print(f"{args.mapfile}: {type(m).__name__}, {len(pts)} points"
           + "".join(f"\n  wrote {p}" for p in done))
     return 0
+
+
+def _export_mcap(m, target: Path) -> Path:
+    """``export --mcap``: a saved global map's grids (and ``OccupancyGrid``, ``GridMap``) or a
+    bay window's cells and panes (and ``PointCloud2``), one message each, at time 0."""
+    from .viz import McapRecorder
+
+    with McapRecorder(target) as rec:
+        if m.kind == "global":
+            rec.publisher.publish_global_map(m)
+        else:
+            rec.publisher.publish_local_map(m)
+    return target
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -444,6 +619,11 @@ def _scan_source(url: str) -> contextlib.AbstractContextManager[ScanSource]:
 
 
 def _run(args: argparse.Namespace) -> int:
+    with _live_view(args) as view:
+        return _run_mapping(args, view)
+
+
+def _run_mapping(args: argparse.Namespace, view) -> int:
     canopen = require_module("canopen", "baywindow run")
     for mod in ("can", "serial"):
         require_module(mod, "baywindow run")
@@ -498,7 +678,7 @@ def _run(args: argparse.Namespace) -> int:
                            "can0 up type can bitrate 1000000") from None
         with _sweep_motor(network, node_id, config) as motor:
             _compile_note()
-            with _scan_source(url) as scanner:
+            with _scan_source(url) as scanner, _observed(view, args):
                 mapper, stats = run_live(scanner, motor, config, duration=args.duration,
                                          odometry=odometry, progress=bar,
                                          after_scan=rig.scan_done if rig else None)
@@ -523,7 +703,8 @@ def _run(args: argparse.Namespace) -> int:
     print(odometry.summary() if odometry is not None
           else "odometry: none (no --odometry): the robot was taken as standing still")
     print(f"{stats.scans} scans, {stats.targets} motor targets, {mapper.points} points; "
-          f"wrote {len(written)} files to {out}/")
+          f"wrote {len(written)} files to {out}/", flush=True)
+    _serve_final(view, mapper, args)
     return 0
 
 
@@ -597,6 +778,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="office scenario: run seeds 0 … N−1 (scene offsets, noise) "
                         "(default: %(default)s)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_live_options(p, pacing=True)
     p.set_defaults(func=_demo)
     p = verb("record", "record a simulated run into a ROS bag")
     p.add_argument("bag", help="output: a ROS 2 bag folder, or a .bag file with --ros1")
@@ -604,6 +786,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--ros1", action="store_true", help="write a ROS 1 .bag file")
     p.add_argument("--quick", action="store_true", help="the scenario's short version")
     p.add_argument("--force", action="store_true", help="overwrite an existing bag")
+    p.add_argument("--mcap", metavar="PATH",
+                   help="also map the recording into an MCAP file: the live view's channels "
+                        "and ROS 2 OccupancyGrid, GridMap, PointCloud2 (viz and ros extras)")
     p.set_defaults(func=_record)
     p = verb("replay", "map a ROS 1 or ROS 2 bag: scans, the motor's joint and odometry")
     p.add_argument("bag", help="a ROS 2 bag folder or a ROS 1 .bag file")
@@ -625,6 +810,7 @@ def _parser() -> argparse.ArgumentParser:
                         "global_map.integrate_every of the configuration, 0.5; 0 on a moving "
                         "robot clears more floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_live_options(p, pacing=True)
     p.set_defaults(func=_replay)
     p = verb("run", "map live with a Hokuyo and the EPOS2 sweep motor (or --emulate)",
              "Map live with a Hokuyo URG and the EPOS2 sweep motor, the robot's odometry from "
@@ -647,6 +833,7 @@ def _parser() -> argparse.ArgumentParser:
                         "(odometry then drives the emulated robot, clock=run)")
     p.add_argument("--out", default="out/run", help="output folder (created if missing)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_live_options(p, pacing=False)
     p.set_defaults(func=_run)
     p = verb("export", "a saved map as point clouds or a map-server pair")
     p.add_argument("mapfile", help="a map file (.npz) written by baywindow")
@@ -658,6 +845,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--box", nargs=4, type=float, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
                    help="the map-server export's box in map metres (default: every known "
                         "cell)")
+    p.add_argument("--mcap", metavar="PATH",
+                   help="write an MCAP file: a global map's grids and ROS 2 OccupancyGrid and "
+                        "GridMap, or a bay window's cells, panes and PointCloud2 (viz and ros "
+                        "extras)")
     p.set_defaults(func=_export)
     p = verb("bench", "measure speed and memory (a few seconds; --full for longer)",
              "Measure speed and memory of the main operations in one table: a few seconds "

@@ -1,0 +1,211 @@
+"""Foxglove messages of the mapping state: the scan, the bay window, the grids, the frames.
+
+Each function builds one ``foxglove.messages`` object (``pip install "baywindow[viz]"``) from
+baywindow's data, read through the maps' public methods. Frames (ROS REP 105 / 103):
+
+* ``map`` — the global maps; ``map → odom`` is the mapper's ``map_from_odom``;
+* ``odom`` — ``odom → base_link`` is the odometry pose of the last scan;
+* ``base_link`` — the bay window's cells and panes;
+* ``laser`` — the scan; ``base_link → laser`` is ``translation(mount) · Rz(θ) · Rx(−90°)``
+  (vertical mounting) or ``translation(mount) · Ry(θ)`` (horizontal), θ the motor angle at
+  the scan's middle beam (the sweep turns a few degrees during one scan).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from ..config import SensorConfig
+    from ..geometry import Pose2D
+    from ..grids import GlobalElevationMap, SlidingBayWindowMap
+    from ..grids.tiles import CellBox
+    from ..scan import LaserScan
+
+__all__ = ["GRID_LAYERS", "cells_cloud", "frame_transforms", "grid_message", "laser_rotation",
+           "panes_scene", "pose_in_map", "scan_cloud", "timestamp"]
+
+#: The global map's layers published as ``foxglove.Grid``, with their field's numeric type.
+GRID_LAYERS = {"floor": "float32", "ceiling": "float32", "occupancy": "int8"}
+
+
+def _fm() -> Any:
+    try:
+        import foxglove.messages as fm
+    except ImportError as exc:
+        raise ImportError('the Foxglove view needs foxglove-sdk: pip install "baywindow[viz]"'
+                          ) from exc
+    return fm
+
+
+def timestamp(t: float) -> Any:
+    """Seconds as a ``foxglove.Timestamp`` (whole seconds and nanoseconds; ≥ 0)."""
+    fm = _fm()
+    if not (math.isfinite(t) and t >= 0.0):
+        raise ValueError(f"stamp {t!r}: expected finite seconds ≥ 0")
+    sec = math.floor(t)
+    nsec = min(round((t - sec) * 1e9), 999_999_999)
+    return fm.Timestamp(sec=int(sec), nsec=int(nsec))
+
+
+def _quat(q: tuple[float, float, float, float]) -> Any:
+    x, y, z, w = q
+    return _fm().Quaternion(x=x, y=y, z=z, w=w)
+
+
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+          ) -> tuple[float, float, float, float]:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _yaw_q(yaw: float) -> tuple[float, float, float, float]:
+    return (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+def laser_rotation(sensor: SensorConfig, motor_angle: float) -> tuple[float, float, float, float]:
+    """The rotation of ``base_link → laser`` at motor angle ``motor_angle`` (radians), as a
+    quaternion ``(x, y, z, w)``: ``Rz(θ) · Rx(−90°)`` vertical, ``Ry(θ)`` horizontal (the
+    conversion of :mod:`baywindow.scan`)."""
+    h = 0.5 * motor_angle
+    if sensor.mounting == "horizontal":
+        return (0.0, math.sin(h), 0.0, math.cos(h))
+    s = math.sqrt(0.5)
+    return _qmul((0.0, 0.0, math.sin(h), math.cos(h)), (-s, 0.0, 0.0, s))
+
+
+def _transform(fm: Any, stamp: Any, parent: str, child: str, xyz: tuple[float, float, float],
+               q: tuple[float, float, float, float]) -> Any:
+    return fm.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                             translation=fm.Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
+                             rotation=_quat(q))
+
+
+def frame_transforms(map_from_odom: Pose2D, odom_pose: Pose2D, sensor: SensorConfig,
+                     motor_angle: float, stamp: float) -> Any:
+    """``map → odom → base_link → laser`` as one ``foxglove.FrameTransforms``."""
+    fm = _fm()
+    ts = timestamp(stamp)
+    m, o = map_from_odom, odom_pose
+    return fm.FrameTransforms(transforms=[
+        _transform(fm, ts, "map", "odom", (m.x, m.y, 0.0), _yaw_q(m.yaw)),
+        _transform(fm, ts, "odom", "base_link", (o.x, o.y, 0.0), _yaw_q(o.yaw)),
+        _transform(fm, ts, "base_link", "laser", (sensor.mount_x, sensor.mount_y,
+                                                   sensor.mount_z),
+                   laser_rotation(sensor, motor_angle))])
+
+
+def pose_in_map(map_pose: Pose2D, stamp: float) -> Any:
+    """The robot's pose in ``map`` as a ``foxglove.PoseInFrame``."""
+    fm = _fm()
+    return fm.PoseInFrame(timestamp=timestamp(stamp), frame_id="map", pose=fm.Pose(
+        position=fm.Vector3(x=map_pose.x, y=map_pose.y, z=0.0),
+        orientation=_quat(_yaw_q(map_pose.yaw))))
+
+
+def _cloud(fm: Any, stamp: float, frame: str, columns: dict[str, np.ndarray]) -> Any:
+    names = list(columns)
+    n = len(next(iter(columns.values())))
+    rec = np.empty(n, dtype=[(k, "<f4") for k in names])
+    for k in names:
+        rec[k] = columns[k]
+    f32 = fm.PackedElementFieldNumericType.Float32
+    return fm.PointCloud(timestamp=timestamp(stamp), frame_id=frame,
+                         pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
+                                      orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                         point_stride=4 * len(names),
+                         fields=[fm.PackedElementField(name=k, offset=4 * i, type=f32)
+                                 for i, k in enumerate(names)],
+                         data=rec.tobytes())
+
+
+def scan_cloud(scan: LaserScan) -> Any:
+    """The scan's valid beams as a ``foxglove.PointCloud`` in ``laser`` (``x = ρ cos β``,
+    ``y = ρ sin β``, ``z = 0``; fields ``x, y, z, range`` float32), stamped at its first beam."""
+    fm = _fm()
+    ok = scan.valid
+    rho = scan.ranges[ok]
+    beta = scan.angles[ok]
+    return _cloud(fm, scan.stamp, "laser", {"x": rho * np.cos(beta), "y": rho * np.sin(beta),
+                                            "z": np.zeros(rho.size), "range": rho})
+
+
+def cells_cloud(points: np.ndarray, elevation: np.ndarray, stamp: float) -> Any:
+    """Bay window cells (points in ``base_link``) as a ``foxglove.PointCloud``, fields
+    ``x, y, z, elevation`` float32 (metres; elevation towards the robot)."""
+    fm = _fm()
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return _cloud(fm, stamp, "base_link", {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2],
+                                           "elevation": np.asarray(elevation)})
+
+
+def panes_scene(bay: SlidingBayWindowMap, stamp: float) -> Any:
+    """The three panes as ``foxglove.SceneUpdate`` entities in ``base_link`` (``frame_locked``,
+    so they move with the robot): one thin translucent box per pane, centred on the pane,
+    ``cols · r`` wide and ``rows · r`` high, with its name as a label."""
+    fm = _fm()
+    ts = timestamp(stamp)
+    r = bay.resolution
+    rows, _three, cols = bay.shape
+    colours = {"right": (0.9, 0.3, 0.3), "front": (0.3, 0.8, 0.3), "left": (0.3, 0.4, 0.9)}
+    entities = []
+    for name in ("right", "front", "left"):
+        pane = bay.pane(name)
+        o = np.asarray(pane.origin, dtype=np.float64)
+        n = np.asarray(pane.normal, dtype=np.float64)
+        yaw = math.atan2(n[1], n[0])  # box x along the normal, y along the columns
+        q = _quat(_yaw_q(yaw))
+        cr, cg, cb = colours[name]
+        box = fm.CubePrimitive(
+            pose=fm.Pose(position=fm.Vector3(x=o[0], y=o[1], z=o[2]), orientation=q),
+            size=fm.Vector3(x=0.01, y=cols * r, z=rows * r),
+            color=fm.Color(r=cr, g=cg, b=cb, a=0.15))
+        label = fm.TextPrimitive(
+            pose=fm.Pose(position=fm.Vector3(x=o[0], y=o[1], z=o[2] + 0.5 * rows * r + 0.1),
+                         orientation=q),
+            billboard=True, font_size=14.0, scale_invariant=True,
+            color=fm.Color(r=cr, g=cg, b=cb, a=1.0), text=f"{name} pane")
+        entities.append(fm.SceneEntity(timestamp=ts, frame_id="base_link", id=f"pane-{name}",
+                                       frame_locked=True, cubes=[box], texts=[label]))
+    return fm.SceneUpdate(entities=entities)
+
+
+def grid_message(global_map: GlobalElevationMap, layer: str, box: CellBox | None = None,
+                 stamp: float = 0.0) -> Any:
+    """One layer of the global map over ``box`` (default its extent) as a ``foxglove.Grid``
+    in ``map``.
+
+    ``layer``: ``floor`` or ``ceiling`` (one float32 field of that name, metres, NaN unknown)
+    or ``occupancy`` (one int8 field ``occupancy``: −1 unknown, 0 free, 100 occupied). The
+    grid's ``pose`` is the lower-left corner of the box's first cell, ``(x0 − r/2,
+    y0 − r/2)``; ``column_count`` is the box's columns (along +x), rows go along +y from the
+    lowest y, row-major (``row_stride = cols · cell_stride``), as
+    :meth:`~baywindow.GlobalElevationMap.layer` returns them.
+    """
+    fm = _fm()
+    if layer not in GRID_LAYERS:
+        raise ValueError(f"layer {layer!r}: expected one of {', '.join(GRID_LAYERS)}")
+    box = global_map.extent if box is None else box
+    if layer == "occupancy":
+        values = np.ascontiguousarray(global_map.occupancy(box), dtype=np.int8)
+        ftype = fm.PackedElementFieldNumericType.Int8
+    else:
+        values = np.ascontiguousarray(global_map.layer(layer, box), dtype="<f4")
+        ftype = fm.PackedElementFieldNumericType.Float32
+    r = box.resolution
+    item = values.dtype.itemsize
+    return fm.Grid(timestamp=timestamp(stamp), frame_id="map",
+                   pose=fm.Pose(position=fm.Vector3(x=box.x0 - 0.5 * r, y=box.y0 - 0.5 * r,
+                                                    z=0.0),
+                                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                   column_count=box.cols, cell_size=fm.Vector2(x=r, y=r),
+                   row_stride=box.cols * item, cell_stride=item,
+                   fields=[fm.PackedElementField(name=layer, offset=0, type=ftype)],
+                   data=values.tobytes())

@@ -1,0 +1,318 @@
+"""Issue 15: the Foxglove live view and the MCAP output.
+
+``replay --foxglove`` is run as a subprocess and watched by a WebSocket client of the test's
+own (the ``websockets`` package speaking the Foxglove WebSocket protocol, subprotocol
+``foxglove.sdk.v1``); the ``foxglove.Grid`` messages are decoded with ``protobuf`` from the
+schema the server advertises, never with the SDK. The MCAP files are read with the ``mcap``
+reader library and their ROS 2 messages decoded by ``rosbags`` from the schemas in the file.
+"""
+
+import asyncio
+import base64
+import json
+import queue
+import re
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from baywindow import Config, Mapper
+from baywindow.io import load_map
+from baywindow.io.bag import read_bag, write_bag
+from baywindow.sim import URG04LX, Path, Simulation, closed_room
+
+pytest.importorskip("foxglove")
+websockets = pytest.importorskip("websockets")
+pytest.importorskip("google.protobuf")
+pytest.importorskip("mcap")
+
+CFG = Config.from_dict({"sensor": {"mount_z": 0.4}})
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+def frames(seconds, seed):
+    path = Path([("forward", 0.4), ("turn", 0.6)], speed=0.3, wait=0.2)
+    sim = Simulation(closed_room(), CFG, path, sensor=URG04LX(noise=0.01), seed=seed)
+    return [(f.scan, f.motor_angles, f.odom_first, f.odom_last) for f in sim.frames(seconds)]
+
+
+# ---------------------------------------------------------------------- protocol helpers
+def message_class(schema_b64: str, name: str):
+    """The protobuf class of ``name`` from a base64 FileDescriptorSet (as advertised)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(schema_b64))
+    pool = descriptor_pool.DescriptorPool()
+    pending = list(fds.file)
+    added: set[str] = set()
+    while pending:  # a file after the files it imports
+        f = next(f for f in pending if all(d in added for d in f.dependency))
+        pool.Add(f)
+        added.add(f.name)
+        pending.remove(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+
+
+def grid_cells(grid, field: str) -> np.ndarray:
+    """A decoded foxglove.Grid's one field as a (rows, cols) array, read through its strides."""
+    (f,) = [f for f in grid.fields if f.name == field]
+    dtype = {"INT8": np.int8, "FLOAT32": np.float32}[type(f).NumericType.Name(f.type)]
+    rows = len(grid.data) // grid.row_stride
+    raw = np.frombuffer(grid.data, dtype=np.uint8).reshape(rows, grid.row_stride)
+    cells = raw[:, :grid.column_count * grid.cell_stride].reshape(
+        rows, grid.column_count, grid.cell_stride)[:, :, f.offset:f.offset + 1]
+    return np.ascontiguousarray(cells).view(dtype)[:, :, 0]
+
+
+async def watch(port: int, topic: str, until: threading.Event | None, timeout: float):
+    """Connect, subscribe to ``topic``; collect ``(timestamp, payload)`` of its messages until
+    ``until`` is set (or, without it, the first message). Returns (serverInfo, channel,
+    messages)."""
+    url = f"ws://127.0.0.1:{port}"
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL], max_size=None) as ws:
+        assert ws.subprotocol == SUBPROTOCOL
+        info = json.loads(await asyncio.wait_for(ws.recv(), timeout))
+        assert info["op"] == "serverInfo"
+        channel = None
+        got = []
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if until is not None and until.is_set() and got:
+                break
+            try:
+                frame = await asyncio.wait_for(ws.recv(), 0.2)
+            except TimeoutError:
+                continue
+            if isinstance(frame, str):
+                op = json.loads(frame)
+                if op["op"] == "advertise" and channel is None:
+                    mine = [c for c in op["channels"] if c["topic"] == topic]
+                    if mine:
+                        channel = mine[0]
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                            {"id": 42, "channelId": channel["id"]}]}))
+                continue
+            opcode, sub_id, stamp = struct.unpack_from("<BIQ", frame)
+            assert opcode == 0x01 and sub_id == 42  # messageData of our subscription
+            got.append((stamp, frame[13:]))
+            if until is None:
+                break
+        return info, channel, got
+
+
+def read_lines(stream, out: queue.Queue) -> None:
+    for line in stream:
+        out.put(line)
+
+
+# ---------------------------------------------------------------------- the live view
+def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_a_late_viewer(
+        tmp_path):
+    bag = write_bag(tmp_path / "run", frames(3.0, seed=3))
+    cfg = tmp_path / "c.yaml"
+    CFG.to_yaml(cfg)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "baywindow.cli", "replay", str(bag), "--config", str(cfg),
+         "--out", str(out), "--no-progress", "--foxglove", "--port", "0", "--rate", "2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=read_lines, args=(proc.stderr, lines), daemon=True).start()
+    finished = threading.Event()
+    try:
+        port = None
+        log = []
+        while port is None:
+            line = lines.get(timeout=120)  # a first run compiles the kernels
+            log.append(line)
+            m = re.search(r"live view on ws://localhost:(\d+)", line)
+            port = int(m.group(1)) if m else None
+
+        def wait_final():
+            while True:
+                line = lines.get(timeout=120)
+                log.append(line)
+                if "serving the final maps" in line:
+                    finished.set()
+                    return
+
+        waiter = threading.Thread(target=wait_final, daemon=True)
+        waiter.start()
+        # a viewer connected while the map builds: occupancy grids arrive during the run
+        _info, channel, during = asyncio.run(watch(port, "/map/occupancy", finished, 60.0))
+        waiter.join(60)
+        assert finished.is_set(), "".join(log)
+        assert channel["schemaName"] == "foxglove.Grid" and channel["encoding"] == "protobuf"
+        assert during, "no occupancy grid while mapping"
+        # a viewer connecting after the run gets the final map at once (nothing new is
+        # published any more: only the latest message, re-sent on subscribe)
+        t0 = time.monotonic()
+        _info, channel, late = asyncio.run(watch(port, "/map/occupancy", None, 10.0))
+        assert late and time.monotonic() - t0 < 5.0
+        Grid = message_class(channel["schema"], "foxglove.Grid")
+        grid = Grid.FromString(late[0][1])
+        # the map the run wrote, after the run: what the server must be showing now
+        g = load_map(out / "global_map.npz")
+        box = g.extent
+        occ = g.occupancy(box)
+        assert (occ == 100).sum() > 20 and (occ == 0).sum() > 100  # a real map
+        cells = grid_cells(grid, "occupancy")
+        assert cells.shape == occ.shape
+        np.testing.assert_array_equal(cells, occ)
+        r = g.resolution
+        assert grid.frame_id == "map"
+        assert grid.cell_size.x == pytest.approx(r) and grid.cell_size.y == pytest.approx(r)
+        assert grid.pose.position.x == pytest.approx(box.x0 - r / 2)
+        assert grid.pose.position.y == pytest.approx(box.y0 - r / 2)
+        # the grids seen while mapping were the map so far: smaller or equal, never more
+        first = Grid.FromString(during[0][1])
+        assert (grid_cells(first, "occupancy") != -1).sum() <= (occ != -1).sum()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+        proc.stderr.close()
+
+
+# ---------------------------------------------------------------------- MCAP
+def mcap_messages(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        msgs = [(schema, channel, message) for schema, channel, message
+                in reader.iter_messages()]
+    return summary, msgs
+
+
+def ros_decode(schema, data: bytes):
+    """A CDR message decoded by rosbags from the ros2msg schema stored in the file."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(schema.data.decode("utf-8"), schema.name))
+    return store.deserialize_cdr(data, schema.name)
+
+
+def grid_map_layer(msg, k: int) -> np.ndarray:
+    """Layer ``k`` of a GridMap back in baywindow's orientation, from grid_map's rules stated
+    here by hand: column-major size_x × size_y, index (0, 0) at the largest x and y."""
+    dims = msg.data[k].layout.dim
+    assert [d.label for d in dims] == ["column_index", "row_index"]
+    size_y, size_x = dims[0].size, dims[1].size
+    flat = np.asarray(msg.data[k].data)
+    out = np.empty((size_y, size_x), dtype=np.float32)  # rows along +y, cols along +x
+    for i in range(size_x):
+        for j in range(size_y):
+            out[size_y - 1 - j, size_x - 1 - i] = flat[i + j * size_x]
+    return out
+
+
+def test_record_mcap_has_every_channel_with_its_schema_and_ros_maps_equal_to_the_replay(
+        tmp_path):
+    from baywindow.cli import main
+    from baywindow.sim.experiments import scenario_settings
+
+    bag, mc = tmp_path / "rec", tmp_path / "rec.mcap"
+    assert main(["record", str(bag), "--scenario", "navigation", "--quick", "--mcap",
+                 str(mc)]) == 0
+    summary, msgs = mcap_messages(mc)
+    topics = {c.topic: c for c in summary.channels.values()}
+    assert set(topics) == {"/scan", "/bay_window/readings", "/bay_window/derived",
+                           "/bay_window/panes", "/map/floor", "/map/ceiling",
+                           "/map/occupancy", "/tf", "/pose", "/map", "/grid_map",
+                           "/scan/points", "/bay_window/points"}
+    for c in summary.channels.values():
+        schema = summary.schemas.get(c.schema_id)
+        assert c.schema_id != 0 and schema is not None and schema.data, c.topic
+        assert summary.statistics.channel_message_counts[c.id] > 0, c.topic
+        assert (schema.encoding, c.message_encoding) in (("protobuf", "protobuf"),
+                                                         ("ros2msg", "cdr")), c.topic
+    assert summary.schemas[topics["/map"].schema_id].name == "nav_msgs/msg/OccupancyGrid"
+    assert summary.schemas[topics["/grid_map"].schema_id].name == "grid_map_msgs/msg/GridMap"
+    # the same map as a replay of the bag makes
+    setting = scenario_settings("navigation", quick=True)[0]
+    mapper = Mapper(setting.config)
+    n = 0
+    for scan, motor, o0, o1, mp in read_bag(bag, map_poses=True):
+        mapper.process(scan, motor, o0, o1, map_pose=mp)
+        n += 1
+    mapper.integrate()
+    g = mapper.global_map
+    box, r = g.extent, g.resolution
+    assert summary.statistics.channel_message_counts[topics["/scan"].id] == n
+    # the grids at most once a second of scan time, plus the final one
+    assert summary.statistics.channel_message_counts[topics["/map"].id] <= n * 0.1 + 2
+    last = {}
+    for schema, channel, message in msgs:
+        last[channel.topic] = (schema, message)
+    og = ros_decode(last["/map"][0], last["/map"][1].data)
+    assert og.header.frame_id == "map"
+    assert (og.info.width, og.info.height) == (box.cols, box.rows)
+    assert og.info.resolution == pytest.approx(r)
+    assert og.info.origin.position.x == pytest.approx(box.x0 - r / 2)
+    assert og.info.origin.position.y == pytest.approx(box.y0 - r / 2)
+    occ = g.occupancy(box)
+    assert (occ == 100).any() and (occ == 0).any()
+    np.testing.assert_array_equal(np.asarray(og.data).reshape(box.rows, box.cols), occ)
+    gm = ros_decode(last["/grid_map"][0], last["/grid_map"][1].data)
+    assert list(gm.layers) == ["floor", "ceiling"] and gm.header.frame_id == "map"
+    assert gm.info.pose.position.x == pytest.approx(box.x0 + (box.cols - 1) * r / 2)
+    assert gm.info.pose.position.y == pytest.approx(box.y0 + (box.rows - 1) * r / 2)
+    for k, name in enumerate(gm.layers):
+        want = g.layer(name, box)
+        assert np.isfinite(want).sum() > 50
+        np.testing.assert_array_equal(grid_map_layer(gm, k), want)
+    # the foxglove.Grid of the occupancy in the file is the same map
+    schema, message = last["/map/occupancy"]
+    grid = message_class(base64.b64encode(schema.data).decode(), "foxglove.Grid").FromString(
+        message.data)
+    np.testing.assert_array_equal(grid_cells(grid, "occupancy"), occ)
+
+
+def test_export_mcap_of_a_global_map_and_of_a_bay_window(tmp_path):
+    from baywindow.cli import main
+    from baywindow.io import save_map
+
+    mapper = Mapper(CFG)
+    for scan, motor, o0, o1 in frames(1.5, seed=11):
+        mapper.process(scan, motor, o0, o1)
+    mapper.integrate()
+    gpath, lpath = save_map(mapper.global_map, tmp_path / "g.npz"), save_map(
+        mapper.local, tmp_path / "l.npz")
+    assert main(["export", str(gpath), "--mcap", str(tmp_path / "g.mcap")]) == 0
+    summary, msgs = mcap_messages(tmp_path / "g.mcap")
+    by_topic = {c.topic: m for _s, c, m in msgs}
+    assert set(by_topic) == {"/map/floor", "/map/ceiling", "/map/occupancy", "/map",
+                             "/grid_map"}
+    g = load_map(gpath)
+    schema = summary.schemas[[c for c in summary.channels.values()
+                              if c.topic == "/map"][0].schema_id]
+    og = ros_decode(schema, by_topic["/map"].data)
+    np.testing.assert_array_equal(np.asarray(og.data).reshape(g.shape), g.occupancy())
+    assert main(["export", str(lpath), "--mcap", str(tmp_path / "l.mcap")]) == 0
+    summary, msgs = mcap_messages(tmp_path / "l.mcap")
+    by_topic = {c.topic: (s, m) for s, c, m in msgs}
+    assert set(by_topic) == {"/bay_window/readings", "/bay_window/derived",
+                             "/bay_window/panes", "/bay_window/points"}
+    schema, message = by_topic["/bay_window/points"]
+    pc = ros_decode(schema, message.data)
+    rec = np.frombuffer(bytes(pc.data), dtype=[(f.name, "<f4") for f in pc.fields])
+    read = rec["kind"] == 1
+    bay = load_map(lpath)
+    want = bay.to_points()
+    assert read.sum() == len(want) > 100 and pc.header.frame_id == "base_link"
+    got = np.column_stack([rec["x"][read], rec["y"][read], rec["z"][read]])
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    # an existing target is refused before anything is written
+    assert main(["export", str(lpath), "--mcap", str(tmp_path / "l.mcap")]) == 2
