@@ -74,6 +74,7 @@ nav:
   - Hardware:
       - Adapters and emulators: hardware.md
       - Hardware contracts: hardware-contracts.md
+  - Live view and MCAP: live-view.md
   - Experiments: experiments.md
   - Performance: performance.md
   - Troubleshooting: troubleshooting.md

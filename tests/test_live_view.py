@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -65,9 +66,10 @@ def grid_cells(grid, field: str) -> np.ndarray:
     dtype = {"INT8": np.int8, "FLOAT32": np.float32}[type(f).NumericType.Name(f.type)]
     rows = len(grid.data) // grid.row_stride
     raw = np.frombuffer(grid.data, dtype=np.uint8).reshape(rows, grid.row_stride)
+    size = np.dtype(dtype).itemsize
     cells = raw[:, :grid.column_count * grid.cell_stride].reshape(
-        rows, grid.column_count, grid.cell_stride)[:, :, f.offset:f.offset + 1]
-    return np.ascontiguousarray(cells).view(dtype)[:, :, 0]
+        rows, grid.column_count, grid.cell_stride)[:, :, f.offset:f.offset + size]
+    return np.ascontiguousarray(cells).view(np.dtype(dtype).newbyteorder("<"))[:, :, 0]
 
 
 async def watch(port: int, topic: str, until: threading.Event | None, timeout: float):
@@ -296,8 +298,8 @@ def test_export_mcap_of_a_global_map_and_of_a_bay_window(tmp_path):
     assert set(by_topic) == {"/map/floor", "/map/ceiling", "/map/occupancy", "/map",
                              "/grid_map"}
     g = load_map(gpath)
-    schema = summary.schemas[[c for c in summary.channels.values()
-                              if c.topic == "/map"][0].schema_id]
+    schema = summary.schemas[next(c for c in summary.channels.values()
+                                  if c.topic == "/map").schema_id]
     og = ros_decode(schema, by_topic["/map"].data)
     np.testing.assert_array_equal(np.asarray(og.data).reshape(g.shape), g.occupancy())
     assert main(["export", str(lpath), "--mcap", str(tmp_path / "l.mcap")]) == 0
@@ -316,3 +318,37 @@ def test_export_mcap_of_a_global_map_and_of_a_bay_window(tmp_path):
     np.testing.assert_allclose(got, want, atol=1e-5)
     # an existing target is refused before anything is written
     assert main(["export", str(lpath), "--mcap", str(tmp_path / "l.mcap")]) == 2
+
+
+@pytest.mark.parametrize("bounded", [False, True])
+def test_the_grids_built_off_the_mapping_thread_equal_the_maps_own_reads(tmp_path, bounded):
+    """The live view reads the raw layers in the mapping thread and classifies a copy in its
+    worker; a configured bound, the comb bridging of ray clearing and the ceiling come out as
+    the map's own occupancy() and layer() give them."""
+    from baywindow.viz import McapRecorder
+
+    extra = {"global_map": {"width": 6.0, "length": 5.0}} if bounded else {}
+    cfg = Config.from_dict({"sensor": {"mount_z": 0.4}, **extra})
+    mapper = Mapper(cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the bounded map warns of the readings beyond it
+        for scan, motor, o0, o1 in frames(2.0, seed=21):
+            mapper.process(scan, motor, o0, o1)
+        mapper.integrate()
+    g = mapper.global_map
+    assert (g.outside > 0) == bounded
+    with McapRecorder(tmp_path / "m.mcap", ros2=False) as rec:
+        rec.publish_maps(mapper)
+    summary, msgs = mcap_messages(tmp_path / "m.mcap")
+    grids = {c.topic: (s, m) for s, c, m in msgs if c.topic.startswith("/map/")}
+    assert set(grids) == {"/map/floor", "/map/ceiling", "/map/occupancy"}
+    for topic, (schema, message) in grids.items():
+        layer = topic.rsplit("/", 1)[1]
+        grid = message_class(base64.b64encode(schema.data).decode(), "foxglove.Grid"
+                             ).FromString(message.data)
+        want = g.layer(layer)
+        if layer == "floor":
+            assert np.isfinite(want).sum() > 20
+        if layer == "occupancy":
+            assert (want == 0).sum() > 20 and (want == 100).any()
+        np.testing.assert_array_equal(grid_cells(grid, layer), want)

@@ -6,12 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from baywindow import Config, GlobalElevationMap, LaserScan, Mapper, scan_to_points
+from baywindow import Config, GlobalElevationMap, LaserScan, Mapper, ros, scan_to_points
 from baywindow.grids.tiles import CellBox
 from baywindow.sim import URG04LX, Path, Simulation, closed_room
 
 pytest.importorskip("rosbags")
-from baywindow import ros  # noqa: E402
 
 
 def roundtrip(msg):
@@ -201,7 +200,8 @@ def test_the_laser_frames_transform_carries_the_scan_onto_its_base_link_points(m
     from baywindow.viz.messages import laser_rotation
 
     rng = np.random.default_rng(7)
-    cfg = Config.from_dict({"motor": {"mode": "H_WINDOW" if mounting == "horizontal" else "V_WINDOW"},
+    mode = "H_WINDOW" if mounting == "horizontal" else "V_WINDOW"
+    cfg = Config.from_dict({"motor": {"mode": mode},
                            "sensor": {"mounting": mounting, "mount_x": 0.1, "mount_y": -0.05,
                                        "mount_z": 0.4}})
     for _ in range(5):

@@ -25,8 +25,9 @@ if TYPE_CHECKING:
     from ..grids.tiles import CellBox
     from ..scan import LaserScan
 
-__all__ = ["GRID_LAYERS", "cells_cloud", "frame_transforms", "grid_message", "laser_rotation",
-           "panes_scene", "pose_in_map", "scan_cloud", "timestamp"]
+__all__ = ["GRID_LAYERS", "cells_cloud", "frame_transforms", "grid_array", "grid_message",
+           "laser_rotation", "panes_scene", "pose_in_map", "read_layer", "scan_cloud",
+           "timestamp"]
 
 #: The global map's layers published as ``foxglove.Grid``, with their field's numeric type.
 GRID_LAYERS = {"floor": "float32", "ceiling": "float32", "occupancy": "int8"}
@@ -110,20 +111,25 @@ def pose_in_map(map_pose: Pose2D, stamp: float) -> Any:
         orientation=_quat(_yaw_q(map_pose.yaw))))
 
 
-def _cloud(fm: Any, stamp: float, frame: str, columns: dict[str, np.ndarray]) -> Any:
-    names = list(columns)
-    n = len(next(iter(columns.values())))
-    rec = np.empty(n, dtype=[(k, "<f4") for k in names])
-    for k in names:
-        rec[k] = columns[k]
+_IDENTITY: dict[str, Any] = {}
+
+
+def _identity(fm: Any) -> Any:
+    if "pose" not in _IDENTITY:
+        _IDENTITY["pose"] = fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
+                                    orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+    return _IDENTITY["pose"]
+
+
+def _cloud(fm: Any, stamp: float, frame: str, names: tuple[str, ...],
+           columns: np.ndarray) -> Any:
+    """A PointCloud of float32 ``columns`` (N, len(names)), one field a column."""
     f32 = fm.PackedElementFieldNumericType.Float32
-    return fm.PointCloud(timestamp=timestamp(stamp), frame_id=frame,
-                         pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
-                                      orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+    return fm.PointCloud(timestamp=timestamp(stamp), frame_id=frame, pose=_identity(fm),
                          point_stride=4 * len(names),
                          fields=[fm.PackedElementField(name=k, offset=4 * i, type=f32)
                                  for i, k in enumerate(names)],
-                         data=rec.tobytes())
+                         data=np.ascontiguousarray(columns, dtype="<f4").tobytes())
 
 
 def scan_cloud(scan: LaserScan) -> Any:
@@ -133,8 +139,12 @@ def scan_cloud(scan: LaserScan) -> Any:
     ok = scan.valid
     rho = scan.ranges[ok]
     beta = scan.angles[ok]
-    return _cloud(fm, scan.stamp, "laser", {"x": rho * np.cos(beta), "y": rho * np.sin(beta),
-                                            "z": np.zeros(rho.size), "range": rho})
+    cols = np.empty((rho.size, 4), dtype="<f4")
+    cols[:, 0] = rho * np.cos(beta)
+    cols[:, 1] = rho * np.sin(beta)
+    cols[:, 2] = 0.0
+    cols[:, 3] = rho
+    return _cloud(fm, scan.stamp, "laser", ("x", "y", "z", "range"), cols)
 
 
 def cells_cloud(points: np.ndarray, elevation: np.ndarray, stamp: float) -> Any:
@@ -142,8 +152,10 @@ def cells_cloud(points: np.ndarray, elevation: np.ndarray, stamp: float) -> Any:
     ``x, y, z, elevation`` float32 (metres; elevation towards the robot)."""
     fm = _fm()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    return _cloud(fm, stamp, "base_link", {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2],
-                                           "elevation": np.asarray(elevation)})
+    cols = np.empty((len(pts), 4), dtype="<f4")
+    cols[:, :3] = pts
+    cols[:, 3] = elevation
+    return _cloud(fm, stamp, "base_link", ("x", "y", "z", "elevation"), cols)
 
 
 def panes_scene(bay: SlidingBayWindowMap, stamp: float) -> Any:
@@ -177,6 +189,36 @@ def panes_scene(bay: SlidingBayWindowMap, stamp: float) -> Any:
     return fm.SceneUpdate(entities=entities)
 
 
+def read_layer(global_map: GlobalElevationMap, layer: str, box: CellBox) -> np.ndarray:
+    """The values :func:`grid_array` sends for ``layer`` over ``box``: the occupancy as int8,
+    ``floor`` or ``ceiling`` as little-endian float32 metres (NaN unknown)."""
+    if layer not in GRID_LAYERS:
+        raise ValueError(f"layer {layer!r}: expected one of {', '.join(GRID_LAYERS)}")
+    if layer == "occupancy":
+        return np.ascontiguousarray(global_map.occupancy(box), dtype=np.int8)
+    return np.ascontiguousarray(global_map.layer(layer, box), dtype="<f4")
+
+
+def grid_array(values: np.ndarray, layer: str, box: CellBox, stamp: float = 0.0) -> Any:
+    """A ``(box.rows, box.cols)`` array of :func:`read_layer` as a ``foxglove.Grid`` in
+    ``map`` (see :func:`grid_message`)."""
+    fm = _fm()
+    if values.shape != box.shape:
+        raise ValueError(f"values have shape {values.shape}: the box is {box.shape}")
+    ftype = (fm.PackedElementFieldNumericType.Int8 if values.dtype == np.int8
+             else fm.PackedElementFieldNumericType.Float32)
+    r = box.resolution
+    item = values.dtype.itemsize
+    return fm.Grid(timestamp=timestamp(stamp), frame_id="map",
+                   pose=fm.Pose(position=fm.Vector3(x=box.x0 - 0.5 * r, y=box.y0 - 0.5 * r,
+                                                    z=0.0),
+                                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                   column_count=box.cols, cell_size=fm.Vector2(x=r, y=r),
+                   row_stride=box.cols * item, cell_stride=item,
+                   fields=[fm.PackedElementField(name=layer, offset=0, type=ftype)],
+                   data=np.ascontiguousarray(values).tobytes())
+
+
 def grid_message(global_map: GlobalElevationMap, layer: str, box: CellBox | None = None,
                  stamp: float = 0.0) -> Any:
     """One layer of the global map over ``box`` (default its extent) as a ``foxglove.Grid``
@@ -189,23 +231,5 @@ def grid_message(global_map: GlobalElevationMap, layer: str, box: CellBox | None
     lowest y, row-major (``row_stride = cols · cell_stride``), as
     :meth:`~baywindow.GlobalElevationMap.layer` returns them.
     """
-    fm = _fm()
-    if layer not in GRID_LAYERS:
-        raise ValueError(f"layer {layer!r}: expected one of {', '.join(GRID_LAYERS)}")
     box = global_map.extent if box is None else box
-    if layer == "occupancy":
-        values = np.ascontiguousarray(global_map.occupancy(box), dtype=np.int8)
-        ftype = fm.PackedElementFieldNumericType.Int8
-    else:
-        values = np.ascontiguousarray(global_map.layer(layer, box), dtype="<f4")
-        ftype = fm.PackedElementFieldNumericType.Float32
-    r = box.resolution
-    item = values.dtype.itemsize
-    return fm.Grid(timestamp=timestamp(stamp), frame_id="map",
-                   pose=fm.Pose(position=fm.Vector3(x=box.x0 - 0.5 * r, y=box.y0 - 0.5 * r,
-                                                    z=0.0),
-                                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
-                   column_count=box.cols, cell_size=fm.Vector2(x=r, y=r),
-                   row_stride=box.cols * item, cell_stride=item,
-                   fields=[fm.PackedElementField(name=layer, offset=0, type=ftype)],
-                   data=values.tobytes())
+    return grid_array(read_layer(global_map, layer, box), layer, box, stamp)

@@ -29,17 +29,22 @@ With ``ros2`` (MCAP files) also, CDR-encoded with ``ros2msg`` schemas: ``/map``
 at ``scan_rate``, the bay window at ``window_rate``, the grids (the costliest: the whole known
 map is read) at ``map_rate``. A live view counts in wall-clock seconds, so its cost per second
 is bounded however fast the mapping runs; a recorder counts in scan time, so a file is the
-same however fast it was made. The SDK's send queue is per client and drops the oldest
-message for a client that cannot keep up, so a slow viewer never blocks the mapping.
+same however fast it was made. Only the channels someone listens to are built. A live view
+builds and sends the messages on a worker thread, the mapping thread only reading what is due
+of the maps. The SDK's send queue is per client and drops the oldest message for a client
+that cannot keep up, so a slow viewer never blocks the mapping.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -51,6 +56,12 @@ __all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer", "observe_mappers
 TOPICS = {"scan": "/scan", "readings": "/bay_window/readings", "derived": "/bay_window/derived",
           "panes": "/bay_window/panes", "floor": "/map/floor", "ceiling": "/map/ceiling",
           "occupancy": "/map/occupancy", "tf": "/tf", "pose": "/pose"}
+#: the rate group of every channel
+GROUPS = {"scan": "scan", "tf": "scan", "pose": "scan", "scan_points": "scan",
+          "readings": "window", "derived": "window", "panes": "window",
+          "window_points": "window", "floor": "maps", "ceiling": "maps", "occupancy": "maps",
+          "map": "maps", "grid_map": "maps"}
+SCAN_KEYS = ("tf", "pose", "scan", "scan_points")
 ROS2_TOPICS = {"map": ("/map", "nav_msgs/msg/OccupancyGrid"),
                "grid_map": ("/grid_map", "grid_map_msgs/msg/GridMap"),
                "scan_points": ("/scan/points", "sensor_msgs/msg/PointCloud2"),
@@ -88,7 +99,8 @@ class MapPublisher:
     :meth:`publish_maps` at the end (everything, now). The latest message of every channel is
     kept: :meth:`republish` sends it again (a late viewer gets the current maps at once).
     Every method is called from the mapping thread (the maps are read there), except
-    :meth:`republish`, which only re-sends kept messages.
+    :meth:`republish`, which only re-sends kept messages (and marks a channel that has none
+    yet, to be built at the next scan).
 
     Parameters
     ----------
@@ -100,11 +112,16 @@ class MapPublisher:
         Most messages per second of each group (see the module); None publishes every scan.
     ros2 : bool
         Also the ROS 2 channels (needs ``rosbags``).
+    threaded : bool
+        Build and send the messages on a worker thread: :meth:`publish` only reads what is
+        due of the maps (a live view: the mapping thread's cost stays small; see
+        docs/live-view.md). Without it everything happens in :meth:`publish` (a file: every
+        message in order).
     """
 
     def __init__(self, context: Any, *, clock: str = "wall", scan_rate: float | None = 10.0,
-                 window_rate: float | None = 5.0, map_rate: float | None = 1.0,
-                 ros2: bool = False) -> None:
+                 window_rate: float | None = 2.0, map_rate: float | None = 1.0,
+                 ros2: bool = False, threaded: bool = False) -> None:
         fg = _foxglove()
         from foxglove import channels as C
 
@@ -134,8 +151,11 @@ class MapPublisher:
         self.latest: dict[str, tuple[Any, int]] = {}
         self.published = dict.fromkeys(self.channels, 0)
         self._panes_of: int | None = None
+        #: channels a new subscriber waits for (nothing kept yet): built at the next publish
+        self._pending: set[str] = set()
         #: stamp of the last scan published, seconds
         self.last_stamp = 0.0
+        self._worker = _Worker() if threaded else None
 
     # ------------------------------------------------------------------ sending
     def _log(self, key: str, msg: Any, stamp: float) -> None:
@@ -143,47 +163,91 @@ class MapPublisher:
         self.latest[key] = (msg, t)
         self.channels[key].log(msg, log_time=t)
         self.published[key] += 1
+        self._pending.discard(key)
 
     def republish(self, topic: str | None = None) -> None:
         """Send the latest message of the channel on ``topic`` again (every channel's without
-        it)."""
-        for key, (msg, t) in list(self.latest.items()):
-            if topic is None or self.channels[key].topic() == topic:
-                self.channels[key].log(msg, log_time=t)
+        it). A channel without one yet is built at the next :meth:`publish`, whatever the
+        rates (the server's callback for a new subscriber)."""
+        for key, channel in self.channels.items():
+            if topic is not None and channel.topic() != topic:
+                continue
+            kept = self.latest.get(key)
+            if kept is None:
+                self._pending.add(key)
+            else:
+                channel.log(kept[0], log_time=kept[1])
 
     def _due(self, group: str, now: float) -> bool:
         if now - self._last[group] >= self.periods[group] - 1e-9:
             self._last[group] = now
             return True
-        return False
+        return any(GROUPS.get(k) == group for k in tuple(self._pending))
+
+    def _want(self, key: str, force: bool) -> bool:
+        """Build ``key``'s message: forced, or someone listens (a subscribed viewer, a file)."""
+        return key in self.channels and (force or self.channels[key].has_sinks())
 
     # ------------------------------------------------------------------ what is sent
+    def _run(self, slot: str, job: Callable[[], None], sync: bool = False) -> None:
+        """Run ``job`` (it builds and sends messages) now, or hand it to the worker thread,
+        replacing the job of ``slot`` it has not started yet."""
+        if self._worker is None or sync:
+            job()
+        else:
+            self._worker.put(slot, job)
+
     def publish(self, mapper: Any, scan: Any, motor_angles: Any) -> None:
         """After ``mapper.process(scan, motor_angles, …)``: what is due of the scan, the
-        frames, the pose, the bay window and the grids."""
+        frames, the pose, the bay window and the grids, for the channels someone listens
+        to. The maps are read here; with a worker thread, the messages are built there."""
         now = time.monotonic() if self.clock == "wall" else scan.stamp
         stamp = self.last_stamp = scan.stamp
-        if self._due("scan", now):
-            self._publish_scan(mapper, scan, motor_angles, stamp)
+        if self._due("scan", now) and any(self._want(k, False) for k in SCAN_KEYS):
+            # immutable inputs: nothing to read or copy here
+            self._run("scan", partial(self._send_scan, mapper.map_from_odom, mapper.pose,
+                                      mapper.map_pose, mapper.config.sensor,
+                                      _mid_angle(motor_angles), scan, stamp))
         if self._due("window", now):
-            self._publish_window(mapper.local, stamp)
+            self._window(mapper.local, stamp, force=False)
         if self._due("maps", now):
-            self.publish_global_map(mapper.global_map, stamp)
+            self._grids(mapper.global_map, stamp, force=False)
 
     def publish_maps(self, mapper: Any, stamp: float | None = None) -> None:
-        """The bay window and the grids now, whatever the rates (at the end of a run)."""
+        """The bay window and the grids now, whatever the rates and the listeners (at the
+        end of a run: kept for every viewer that comes later). Waits for the worker first,
+        so nothing older is sent after these."""
+        if self._worker is not None:
+            self._worker.flush()
         st = self.last_stamp if stamp is None else float(stamp)
-        self._publish_window(mapper.local, st)
-        self.publish_global_map(mapper.global_map, st)
+        self._window(mapper.local, st, force=True, sync=True)
+        self._grids(mapper.global_map, st, force=True, sync=True)
 
-    def _publish_scan(self, mapper: Any, scan: Any, motor_angles: Any, stamp: float) -> None:
-        angle = _mid_angle(motor_angles)
-        self._log("tf", M.frame_transforms(mapper.map_from_odom, mapper.pose,
-                                           mapper.config.sensor, angle, stamp), stamp)
-        self._log("pose", M.pose_in_map(mapper.map_pose, stamp), stamp)
-        cloud = M.scan_cloud(scan)
-        self._log("scan", cloud, stamp)
-        if self.ros2:
+    def publish_global_map(self, global_map: Any, stamp: float = 0.0) -> None:
+        """Every grid of a :class:`~baywindow.GlobalElevationMap` over its extent (and, with
+        ``ros2``, the ``OccupancyGrid`` and ``GridMap``), now."""
+        self._grids(global_map, stamp, force=True, sync=True)
+
+    def publish_local_map(self, local: Any, stamp: float = 0.0) -> None:
+        """A bay window's cells and panes (and, with ``ros2``, the cells' cloud), now; nothing
+        for another kind of local map."""
+        self._window(local, stamp, force=True, sync=True)
+
+    def close(self) -> None:
+        """Stop the worker thread (after the jobs it holds)."""
+        if self._worker is not None:
+            self._worker.close()
+
+    def _send_scan(self, map_from_odom: Any, pose: Any, map_pose: Any, sensor: Any,
+                   angle: float, scan: Any, stamp: float) -> None:
+        if self._want("tf", False):
+            self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp),
+                      stamp)
+        if self._want("pose", False):
+            self._log("pose", M.pose_in_map(map_pose, stamp), stamp)
+        if self._want("scan", False):
+            self._log("scan", M.scan_cloud(scan), stamp)
+        if self._want("scan_points", False):
             from .. import ros
 
             ok = scan.valid
@@ -192,44 +256,131 @@ class MapPublisher:
             self._log("scan_points", ros.serialize(ros.point_cloud2_msg(
                 pts, {"range": rho}, stamp=stamp, frame_id="laser")), stamp)
 
-    def _publish_window(self, local: Any, stamp: float) -> None:
+    def _window(self, local: Any, stamp: float, force: bool, sync: bool = False) -> None:
         from ..grids import SlidingBayWindowMap
-        from ..ros import READING, bay_window_cells
+        from ..ros import bay_window_cells
 
         if not isinstance(local, SlidingBayWindowMap):  # the omni map has no panes
             return
-        pts, elev, kind = bay_window_cells(local)
+        if self._want("panes", force) and (self._panes_of != id(local)
+                                           or "panes" in self._pending or force):
+            self._panes_of = id(local)  # the panes stand still in base_link: once a map
+            self._run("panes", partial(self._log, "panes", M.panes_scene(local, stamp), stamp),
+                      sync)
+        want = [k for k in ("readings", "derived", "window_points") if self._want(k, force)]
+        if want:
+            self._run("window", partial(self._send_window, bay_window_cells(local), want,
+                                        stamp), sync)
+
+    def _send_window(self, cells: tuple[np.ndarray, np.ndarray, np.ndarray], want: list[str],
+                     stamp: float) -> None:
+        from ..ros import READING
+
+        pts, elev, kind = cells
         read = kind == READING
-        self._log("readings", M.cells_cloud(pts[read], elev[read], stamp), stamp)
-        self._log("derived", M.cells_cloud(pts[~read], elev[~read], stamp), stamp)
-        if self._panes_of != id(local):  # the panes stand still in base_link: once a map
-            self._panes_of = id(local)
-            self._log("panes", M.panes_scene(local, stamp), stamp)
-        if self.ros2:
+        if "readings" in want:
+            self._log("readings", M.cells_cloud(pts[read], elev[read], stamp), stamp)
+        if "derived" in want:
+            self._log("derived", M.cells_cloud(pts[~read], elev[~read], stamp), stamp)
+        if "window_points" in want:
             from .. import ros
 
             self._log("window_points", ros.serialize(ros.point_cloud2_msg(
                 pts, {"elevation": elev, "kind": kind.astype(np.float32)}, stamp=stamp,
                 frame_id="base_link")), stamp)
 
-    def publish_global_map(self, global_map: Any, stamp: float = 0.0) -> None:
-        """The grids of a :class:`~baywindow.GlobalElevationMap` over its extent (and, with
-        ``ros2``, the ``OccupancyGrid`` and ``GridMap``)."""
+    def _grids(self, global_map: Any, stamp: float, force: bool, sync: bool = False) -> None:
+        want = [k for k in ("floor", "ceiling", "occupancy", "map", "grid_map")
+                if self._want(k, force)]
+        if not want:
+            return
+        # read here: the raw floor one cell wider (the occupancy looks at each cell's 3 × 3
+        # block) and the raw ceiling; the rest is done on a copy, in the worker
         box = global_map.extent
+        wide = box.grow(1)
+        floor_mm = global_map.layer("floor_mm", wide)
+        ceiling_mm = global_map.layer("ceiling_mm", box)
+        self._run("maps", partial(self._send_grids, global_map.config, box, floor_mm,
+                                  ceiling_mm, want, stamp), sync)
+
+    def _send_grids(self, config: Any, box: Any, floor_mm: np.ndarray, ceiling_mm: np.ndarray,
+                    want: list[str], stamp: float) -> None:
+        import dataclasses
+
+        from ..grids import GlobalElevationMap
+
+        # a copy of the map over the box: the same thresholds, unbounded (what lay beyond a
+        # configured bound was read as unknown), the same public reads
+        copy = GlobalElevationMap(dataclasses.replace(config, width=None, length=None))
+        copy.write_layer("floor_mm", floor_mm, box.grow(1))
+        copy.write_layer("ceiling_mm", ceiling_mm, box)
         for layer in M.GRID_LAYERS:
-            self._log(layer, M.grid_message(global_map, layer, box, stamp), stamp)
-        if self.ros2:
+            if layer in want:
+                self._log(layer, M.grid_message(copy, layer, box, stamp), stamp)
+        if "map" in want or "grid_map" in want:
             from .. import ros
 
-            self._log("map", ros.serialize(ros.occupancy_grid_msg(global_map, box,
-                                                                  stamp=stamp)), stamp)
-            self._log("grid_map", ros.serialize(ros.grid_map_msg(global_map, box,
-                                                                 stamp=stamp)), stamp)
+            if "map" in want:
+                self._log("map", ros.serialize(ros.occupancy_grid_msg(copy, box,
+                                                                      stamp=stamp)), stamp)
+            if "grid_map" in want:
+                self._log("grid_map", ros.serialize(ros.grid_map_msg(copy, box, stamp=stamp)),
+                          stamp)
 
-    def publish_local_map(self, local: Any, stamp: float = 0.0) -> None:
-        """A bay window's cells and panes (and, with ``ros2``, the cells' cloud); nothing for
-        another kind of local map."""
-        self._publish_window(local, stamp)
+
+class _Worker:
+    """A thread that runs the latest job of each slot: message building and sending, off the
+    mapping thread. A slot's job not started yet is replaced by a newer one (the newer
+    message supersedes it), so the worker never falls behind by more than one job a slot."""
+
+    def __init__(self) -> None:
+        self._slots: dict[str, Callable[[], None]] = {}
+        self._cv = threading.Condition()
+        self._busy = False
+        self._stop = False
+        #: jobs that raised (the first is printed on stderr); the mapping goes on regardless
+        self.errors = 0
+        self._thread = threading.Thread(target=self._loop, name="baywindow-foxglove",
+                                        daemon=True)
+        self._thread.start()
+
+    def put(self, slot: str, job: Callable[[], None]) -> None:
+        with self._cv:
+            self._slots[slot] = job
+            self._cv.notify()
+
+    def _loop(self) -> None:
+        while True:
+            with self._cv:
+                while not self._slots and not self._stop:
+                    self._cv.wait()
+                if not self._slots:
+                    return
+                jobs = list(self._slots.values())
+                self._slots.clear()
+                self._busy = True
+            for job in jobs:
+                try:
+                    job()
+                except Exception as exc:
+                    self.errors += 1
+                    if self.errors == 1:
+                        print(f"baywindow: live view: {type(exc).__name__}: {exc} (the "
+                              "mapping goes on)", file=sys.stderr, flush=True)
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
+
+    def flush(self, timeout: float = 30.0) -> None:
+        """Wait until every job handed over has run."""
+        with self._cv:
+            self._cv.wait_for(lambda: not self._slots and not self._busy, timeout)
+
+    def close(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._cv.notify_all()
+        self._thread.join(timeout=30.0)
 
 
 class _Listener:
@@ -269,17 +420,19 @@ class LiveView:
     """
 
     def __init__(self, port: int = 8765, host: str = "127.0.0.1", *, scan_rate: float = 10.0,
-                 window_rate: float = 5.0, map_rate: float = 1.0, backlog: int = 64) -> None:
+                 window_rate: float = 2.0, map_rate: float = 1.0, backlog: int = 64) -> None:
         fg = _foxglove()
         self.context = fg.Context()
         self.publisher = MapPublisher(self.context, clock="wall", scan_rate=scan_rate,
-                                      window_rate=window_rate, map_rate=map_rate)
+                                      window_rate=window_rate, map_rate=map_rate,
+                                      threaded=True)
         try:
             self.server = fg.start_server(name="baywindow", host=host, port=port,
                                           context=self.context,
                                           server_listener=_Listener(self.publisher),
                                           message_backlog_size=backlog)
         except Exception as exc:  # the SDK raises its own error type
+            self.publisher.close()
             raise OSError(f"Foxglove server on {host}:{port}: cannot start it: {exc}") from None
         self.host = host
 
@@ -303,7 +456,8 @@ class LiveView:
         self.publisher.publish_maps(mapper, stamp)
 
     def close(self) -> None:
-        """Stop the server."""
+        """Stop the worker thread and the server."""
+        self.publisher.close()
         self.server.stop()
 
     def __enter__(self) -> LiveView:

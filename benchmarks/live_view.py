@@ -1,0 +1,145 @@
+"""What the Foxglove live view costs the mapping, per scan.
+
+Run: ``python benchmarks/live_view.py [--scenario office] [--seconds 30] [--rate 1]
+[--rounds 2]``.
+
+The scans of a simulated run are made first; then the same scans are mapped three times:
+without a view, with the live server on and no viewer, and with the server on and one viewer
+connected (a Foxglove WebSocket client in another process, subscribed to every channel and
+reading everything, as Foxglove would). The scans go at ``--rate`` × their recorded pace (1:
+the sensor's 10 scans a second, the live use; 0: as fast as possible); the time measured is
+what each scan costs the mapping thread — ``Mapper.process`` plus the view's ``publish`` —
+not the pacing's sleep. Prints a markdown table: mean and median milliseconds per scan,
+the overhead against no view, and what the viewer received. Target (issue 15): the server on
+with one viewer costs ≤ 10 % more time per scan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import platform
+import statistics
+import time
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np
+
+from baywindow import Mapper
+from baywindow.sim import URG04LX, Simulation
+from baywindow.sim.experiments import scenario_settings
+from baywindow.viz import LiveView, Pacer
+
+
+def viewer(port: int, ready, stop, result) -> None:
+    """A Foxglove client: subscribe to every channel, read until told to stop."""
+    import websockets
+
+    async def run() -> None:
+        counts: dict[str, int] = {}
+        nbytes = 0
+        topics: dict[int, str] = {}
+        async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                                      max_size=None) as ws:
+            ready.set()
+            while not stop.is_set():
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.1)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    op = json.loads(frame)
+                    if op["op"] == "advertise":
+                        subs = []
+                        for c in op["channels"]:
+                            sid = len(topics) + 1
+                            topics[sid] = c["topic"]
+                            subs.append({"id": sid, "channelId": c["id"]})
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    continue
+                sid = int.from_bytes(frame[1:5], "little")
+                counts[topics.get(sid, "?")] = counts.get(topics.get(sid, "?"), 0) + 1
+                nbytes += len(frame)
+        result.put((counts, nbytes))
+
+    asyncio.run(run())
+
+
+def map_scans(frames, config, rate: float, view: LiveView | None) -> list[float]:
+    mapper = Mapper(config)
+    pace = Pacer(rate)
+    times = []
+    for scan, motor, o0, o1 in frames:
+        pace.wait(scan.stamp)
+        t = time.perf_counter()
+        mapper.process(scan, motor, o0, o1)
+        if view is not None:
+            view.publish(mapper, scan, motor)
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="office")
+    ap.add_argument("--seconds", type=float, default=30.0, help="seconds of scans")
+    ap.add_argument("--rate", type=float, default=1.0,
+                    help="pace: × the recorded rate (0: as fast as possible)")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of the three modes")
+    args = ap.parse_args()
+    st = scenario_settings(args.scenario)[0]
+    sim = Simulation(st.scene, st.config, st.path, sensor=URG04LX(noise=st.noise))
+    frames = [(f.scan, f.motor_angles, f.odom_first, f.odom_last)
+              for f in sim.frames(min(args.seconds, st.duration or args.seconds))]
+    map_scans(frames[:50], st.config, 0.0, None)  # compile, warm up
+    modes = ("no view", "server on, no viewer", "server on, one viewer")
+    times: dict[str, list[float]] = {m: [] for m in modes}
+    got: dict[str, str] = {}
+    for _round in range(args.rounds):  # the modes interleaved: the machine's load drifts
+        for label in modes:
+            times[label] += one_mode(label, frames, st.config, args.rate, got)
+    print(f"{args.scenario}: {len(frames)} scans at {args.rate:g}× the recorded rate, "
+          f"{args.rounds} rounds; {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
+    print("| mode | mean ms/scan | median ms/scan | mean vs no view | the viewer received "
+          "(last round) |")
+    print("|---|---|---|---|---|")
+    base = statistics.fmean(times["no view"])
+    for label in modes:
+        mean, med = statistics.fmean(times[label]), statistics.median(times[label])
+        print(f"| {label} | {1e3 * mean:.3f} | {1e3 * med:.3f} | "
+              f"{100 * (mean / base - 1):+.1f} % | {got.get(label, '–')} |")
+
+
+def one_mode(label: str, frames, config, rate: float, got: dict[str, str]) -> list[float]:
+    view = None if label == "no view" else LiveView(port=0)
+    proc = None
+    try:
+        if label.endswith("one viewer"):
+            assert view is not None
+            ctx = mp.get_context("spawn")
+            ready, stop, result = ctx.Event(), ctx.Event(), ctx.Queue()
+            proc = ctx.Process(target=viewer, args=(view.port, ready, stop, result))
+            proc.start()
+            ready.wait(60)
+            time.sleep(1.0)  # subscribed to every channel
+        times = map_scans(frames, config, rate, view)
+        if proc is not None:
+            time.sleep(0.5)
+            stop.set()
+            counts, nbytes = result.get(timeout=30)
+            proc.join(30)
+            got[label] = (f"{sum(counts.values())} messages, {nbytes / 1e6:.1f} MB "
+                          f"({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})")
+    finally:
+        if view is not None:
+            view.close()
+    return times
+
+
+if __name__ == "__main__":
+    main()
