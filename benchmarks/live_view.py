@@ -9,8 +9,10 @@ connected (a Foxglove WebSocket client in another process, subscribed to every c
 reading everything, as Foxglove would). The scans go at ``--rate`` × their recorded pace (1:
 the sensor's 10 scans a second, the live use; 0: as fast as possible); the time measured is
 what each scan costs the mapping thread — ``Mapper.process`` plus the view's ``publish`` —
-not the pacing's sleep. Prints a markdown table: mean and median milliseconds per scan,
-the overhead against no view, and what the viewer received. Target (issue 15): the server on
+not the pacing's sleep — in wall-clock time and in the mapping thread's CPU time (which
+leaves out the other processes of a shared machine). Prints a markdown table: mean and median
+milliseconds per scan, the overhead against no view, publish()'s share, and what the viewer
+received. Target (issue 15): the server on
 with one viewer costs ≤ 10 % more time per scan.
 """
 
@@ -69,17 +71,27 @@ def viewer(port: int, ready, stop, result) -> None:
     asyncio.run(run())
 
 
-def map_scans(frames, config, rate: float, view: LiveView | None) -> list[float]:
+def map_scans(frames, config, rate: float, view: LiveView | None,
+              publish_times: list[float] | None = None,
+              cpu_times: list[float] | None = None) -> list[float]:
+    """Map the frames; return each scan's wall time in the mapping thread (process and
+    publish); append publish()'s alone and each scan's CPU time of the mapping thread."""
     mapper = Mapper(config)
     pace = Pacer(rate)
     times = []
     for scan, motor, o0, o1 in frames:
         pace.wait(scan.stamp)
+        c = time.thread_time()
         t = time.perf_counter()
         mapper.process(scan, motor, o0, o1)
         if view is not None:
+            t1 = time.perf_counter()
             view.publish(mapper, scan, motor)
+            if publish_times is not None:
+                publish_times.append(time.perf_counter() - t1)
         times.append(time.perf_counter() - t)
+        if cpu_times is not None:
+            cpu_times.append(time.thread_time() - c)
     return times
 
 
@@ -98,24 +110,32 @@ def main() -> None:
     map_scans(frames[:50], st.config, 0.0, None)  # compile, warm up
     modes = ("no view", "server on, no viewer", "server on, one viewer")
     times: dict[str, list[float]] = {m: [] for m in modes}
+    publish: dict[str, list[float]] = {m: [] for m in modes}
+    cpu: dict[str, list[float]] = {m: [] for m in modes}
     got: dict[str, str] = {}
     for _round in range(args.rounds):  # the modes interleaved: the machine's load drifts
         for label in modes:
-            times[label] += one_mode(label, frames, st.config, args.rate, got)
+            times[label] += one_mode(label, frames, st.config, args.rate, got, publish[label],
+                                     cpu[label])
     print(f"{args.scenario}: {len(frames)} scans at {args.rate:g}× the recorded rate, "
           f"{args.rounds} rounds; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
-    print("| mode | mean ms/scan | median ms/scan | mean vs no view | the viewer received "
-          "(last round) |")
-    print("|---|---|---|---|---|")
+    print("| mode | mean ms/scan | median ms/scan | mean vs no view | of which publish(), mean "
+          "| CPU ms/scan, mean | CPU vs no view | the viewer received (last round) |")
+    print("|---|---|---|---|---|---|---|---|")
     base = statistics.fmean(times["no view"])
+    cpu_base = statistics.fmean(cpu["no view"])
     for label in modes:
         mean, med = statistics.fmean(times[label]), statistics.median(times[label])
+        pub = f"{1e3 * statistics.fmean(publish[label]):.3f}" if publish[label] else "–"
+        c = statistics.fmean(cpu[label])
         print(f"| {label} | {1e3 * mean:.3f} | {1e3 * med:.3f} | "
-              f"{100 * (mean / base - 1):+.1f} % | {got.get(label, '–')} |")
+              f"{100 * (mean / base - 1):+.1f} % | {pub} | {1e3 * c:.3f} | "
+              f"{100 * (c / cpu_base - 1):+.1f} % | {got.get(label, '–')} |")
 
 
-def one_mode(label: str, frames, config, rate: float, got: dict[str, str]) -> list[float]:
+def one_mode(label: str, frames, config, rate: float, got: dict[str, str],
+             publish_times: list[float], cpu_times: list[float]) -> list[float]:
     view = None if label == "no view" else LiveView(port=0)
     proc = None
     try:
@@ -127,7 +147,7 @@ def one_mode(label: str, frames, config, rate: float, got: dict[str, str]) -> li
             proc.start()
             ready.wait(60)
             time.sleep(1.0)  # subscribed to every channel
-        times = map_scans(frames, config, rate, view)
+        times = map_scans(frames, config, rate, view, publish_times, cpu_times)
         if proc is not None:
             time.sleep(0.5)
             stop.set()

@@ -24,6 +24,11 @@ Verbs:
 * ``baywindow config [--config FILE] [--write FILE]`` — print the default (or a given)
   configuration as YAML, or write the commented default file to edit.
 
+``--foxglove [--port N] [--host H]`` on ``demo``, ``replay`` (and ``--rate R``, the pace) and
+``run`` serves the run to Foxglove while it maps, and the final maps after it until
+interrupted (or ``--serve-seconds S``); ``--mcap PATH`` on ``record`` and ``export`` writes an
+MCAP file (docs/live-view.md).
+
 Every everyday failure (a bad file, a missing device, a missing optional extra, an output that
 exists) ends with a one-line message that says what to do, and exit code 2.
 """

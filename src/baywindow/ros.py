@@ -307,10 +307,9 @@ def bay_window_cells(bay: SlidingBayWindowMap) -> tuple[np.ndarray, np.ndarray, 
     elevation (N,) metres towards the robot, kind (N,) uint8)``, ``kind`` :data:`READING` for a
     cell that holds a reading, :data:`DERIVED` for one the motion compensation filled in."""
     pts = np.asarray(bay.to_points(include_derived=True), dtype=np.float64)
-    filled = bay.filled_mask()
-    i, k, j = np.nonzero(filled)  # the storage order to_points walks: row, pane, column
-    read = bay.read_mask()[i, k, j]
-    elevation = bay.layer("elevation")[i, k, j].astype(np.float64)
+    filled = bay.filled_mask().ravel()  # C order: the order to_points walks (row, pane, col)
+    read = bay.read_mask().ravel()[filled]
+    elevation = bay.layer("elevation").ravel()[filled].astype(np.float64)
     kind = np.where(read, READING, DERIVED).astype(np.uint8)
     if len(pts) != len(kind):  # pragma: no cover - the two walks are the same by contract
         raise RuntimeError("bay window cells and their points disagree")

@@ -206,8 +206,8 @@ class MapPublisher:
         if self._due("scan", now) and any(self._want(k, False) for k in SCAN_KEYS):
             # immutable inputs: nothing to read or copy here
             self._run("scan", partial(self._send_scan, mapper.map_from_odom, mapper.pose,
-                                      mapper.map_pose, mapper.config.sensor,
-                                      _mid_angle(motor_angles), scan, stamp))
+                                      mapper.config.sensor, _mid_angle(motor_angles), scan,
+                                      stamp))
         if self._due("window", now):
             self._window(mapper.local, stamp, force=False)
         if self._due("maps", now):
@@ -238,13 +238,13 @@ class MapPublisher:
         if self._worker is not None:
             self._worker.close()
 
-    def _send_scan(self, map_from_odom: Any, pose: Any, map_pose: Any, sensor: Any,
-                   angle: float, scan: Any, stamp: float) -> None:
+    def _send_scan(self, map_from_odom: Any, pose: Any, sensor: Any, angle: float, scan: Any,
+                   stamp: float) -> None:
         if self._want("tf", False):
             self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp),
                       stamp)
         if self._want("pose", False):
-            self._log("pose", M.pose_in_map(map_pose, stamp), stamp)
+            self._log("pose", M.pose_in_map(map_from_odom.compose(pose), stamp), stamp)
         if self._want("scan", False):
             self._log("scan", M.scan_cloud(scan), stamp)
         if self._want("scan_points", False):
@@ -331,13 +331,17 @@ class MapPublisher:
 class _Worker:
     """A thread that runs the latest job of each slot: message building and sending, off the
     mapping thread. A slot's job not started yet is replaced by a newer one (the newer
-    message supersedes it), so the worker never falls behind by more than one job a slot."""
+    message supersedes it), so the worker never falls behind by more than one job a slot.
+
+    Handing a job over never blocks the mapping thread: the job goes into a dict and a token
+    into a ``queue.SimpleQueue`` (neither takes a lock the worker holds), so the mapping
+    thread never waits for the worker to give up the interpreter."""
 
     def __init__(self) -> None:
+        import queue
+
         self._slots: dict[str, Callable[[], None]] = {}
-        self._cv = threading.Condition()
-        self._busy = False
-        self._stop = False
+        self._tokens: queue.SimpleQueue[Any] = queue.SimpleQueue()
         #: jobs that raised (the first is printed on stderr); the mapping goes on regardless
         self.errors = 0
         self._thread = threading.Thread(target=self._loop, name="baywindow-foxglove",
@@ -345,41 +349,36 @@ class _Worker:
         self._thread.start()
 
     def put(self, slot: str, job: Callable[[], None]) -> None:
-        with self._cv:
-            self._slots[slot] = job
-            self._cv.notify()
+        self._slots[slot] = job
+        self._tokens.put(slot)
 
     def _loop(self) -> None:
         while True:
-            with self._cv:
-                while not self._slots and not self._stop:
-                    self._cv.wait()
-                if not self._slots:
-                    return
-                jobs = list(self._slots.values())
-                self._slots.clear()
-                self._busy = True
-            for job in jobs:
-                try:
-                    job()
-                except Exception as exc:
-                    self.errors += 1
-                    if self.errors == 1:
-                        print(f"baywindow: live view: {type(exc).__name__}: {exc} (the "
-                              "mapping goes on)", file=sys.stderr, flush=True)
-            with self._cv:
-                self._busy = False
-                self._cv.notify_all()
+            token = self._tokens.get()
+            if token is None:
+                return
+            if isinstance(token, threading.Event):  # a flush: everything before it is done
+                token.set()
+                continue
+            job = self._slots.pop(token, None)
+            if job is None:  # already run from an earlier token of its slot
+                continue
+            try:
+                job()
+            except Exception as exc:
+                self.errors += 1
+                if self.errors == 1:
+                    print(f"baywindow: live view: {type(exc).__name__}: {exc} (the mapping "
+                          "goes on)", file=sys.stderr, flush=True)
 
     def flush(self, timeout: float = 30.0) -> None:
         """Wait until every job handed over has run."""
-        with self._cv:
-            self._cv.wait_for(lambda: not self._slots and not self._busy, timeout)
+        done = threading.Event()
+        self._tokens.put(done)
+        done.wait(timeout)
 
     def close(self) -> None:
-        with self._cv:
-            self._stop = True
-            self._cv.notify_all()
+        self._tokens.put(None)
         self._thread.join(timeout=30.0)
 
 
