@@ -4,20 +4,19 @@
 ``pip install "baywindow[viz]"`` (foxglove-sdk; the ROS 2 messages of an MCAP file also need
 ``rosbags``). The channels (docs/live-view.md shows them in Foxglove):
 
-====================== ========================= ==========================================
-topic                  schema                    what
-====================== ========================= ==========================================
-``/scan``              ``foxglove.PointCloud``   the scan's valid beams, in ``laser``
-``/bay_window/readings`` ``foxglove.PointCloud`` bay window cells that hold a reading,
-                                                 ``base_link``
-``/bay_window/derived`` ``foxglove.PointCloud``  cells the motion compensation filled in
-``/bay_window/panes``  ``foxglove.SceneUpdate``  the three panes, ``base_link``
-``/map/floor``         ``foxglove.Grid``         floor heights, metres, ``map``
-``/map/ceiling``       ``foxglove.Grid``         ``ceiling_height − height``, metres
-``/map/occupancy``     ``foxglove.Grid``         −1 unknown / 0 free / 100 occupied
-``/tf``                ``foxglove.FrameTransforms`` ``map → odom → base_link → laser``
-``/pose``              ``foxglove.PoseInFrame``  the robot in ``map``
-====================== ========================= ==========================================
+======================== ============================ ========================================
+topic                    schema                       what
+======================== ============================ ========================================
+``/scan``                ``foxglove.PointCloud``      the scan's valid beams, in ``laser``
+``/bay_window/readings`` ``foxglove.PointCloud``      cells that hold a reading, ``base_link``
+``/bay_window/derived``  ``foxglove.PointCloud``      cells the motion compensation filled in
+``/bay_window/panes``    ``foxglove.SceneUpdate``     the three panes, ``base_link``
+``/map/floor``           ``foxglove.Grid``            floor heights, metres, ``map``
+``/map/ceiling``         ``foxglove.Grid``            ``ceiling_height − height``, metres
+``/map/occupancy``       ``foxglove.Grid``            −1 unknown / 0 free / 100 occupied
+``/tf``                  ``foxglove.FrameTransforms`` ``map → odom → base_link → laser``
+``/pose``                ``foxglove.PoseInFrame``     the robot in ``map``
+======================== ============================ ========================================
 
 With ``ros2`` (MCAP files) also, CDR-encoded with ``ros2msg`` schemas: ``/map``
 (``nav_msgs/msg/OccupancyGrid``), ``/grid_map`` (``grid_map_msgs/msg/GridMap``, layers
@@ -156,6 +155,7 @@ class MapPublisher:
         #: stamp of the last scan published, seconds
         self.last_stamp = 0.0
         self._worker = _Worker() if threaded else None
+        self._batch: list[tuple[str, Callable[[], None]]] = []
 
     # ------------------------------------------------------------------ sending
     def _log(self, key: str, msg: Any, stamp: float) -> None:
@@ -195,7 +195,7 @@ class MapPublisher:
         if self._worker is None or sync:
             job()
         else:
-            self._worker.put(slot, job)
+            self._batch.append((slot, job))
 
     def publish(self, mapper: Any, scan: Any, motor_angles: Any) -> None:
         """After ``mapper.process(scan, motor_angles, …)``: what is due of the scan, the
@@ -212,6 +212,14 @@ class MapPublisher:
             self._window(mapper.local, stamp, force=False)
         if self._due("maps", now):
             self._grids(mapper.global_map, stamp, force=False)
+        if self._batch:
+            # handed over last, once everything is read: a woken worker could otherwise take
+            # the interpreter while a call above gives it up (the SDK's calls may), and this
+            # thread would wait for the worker's job
+            assert self._worker is not None
+            for slot, job in self._batch:
+                self._worker.put(slot, job)
+            self._batch.clear()
 
     def publish_maps(self, mapper: Any, stamp: float | None = None) -> None:
         """The bay window and the grids now, whatever the rates and the listeners (at the
