@@ -156,6 +156,7 @@ class MapPublisher:
         self.last_stamp = 0.0
         self._worker = _Worker() if threaded else None
         self._batch: list[tuple[str, Callable[[], None]]] = []
+        self._bay_copies: dict[int, Any] = {}
 
     # ------------------------------------------------------------------ sending
     def _log(self, key: str, msg: Any, stamp: float) -> None:
@@ -217,8 +218,7 @@ class MapPublisher:
             # the interpreter while a call above gives it up (the SDK's calls may), and this
             # thread would wait for the worker's job
             assert self._worker is not None
-            for slot, job in self._batch:
-                self._worker.put(slot, job)
+            self._worker.put_all(self._batch)
             self._batch.clear()
 
     def publish_maps(self, mapper: Any, stamp: float | None = None) -> None:
@@ -276,9 +276,28 @@ class MapPublisher:
             self._run("panes", partial(self._log, "panes", M.panes_scene(local, stamp), stamp),
                       sync)
         want = [k for k in ("readings", "derived", "window_points") if self._want(k, force)]
-        if want:
-            self._run("window", partial(self._send_window, bay_window_cells(local), want,
-                                        stamp), sync)
+        if not want:
+            return
+        if self._worker is None or sync:  # the readings themselves, residuals and all
+            self._send_window(bay_window_cells(local), want, stamp)
+        else:  # two small copies here; the cells' points (at the cells' centres) in the worker
+            self._run("window", partial(self._send_window_copy, local.config,
+                                        local.layer("elevation").copy(),
+                                        local.layer("flags").copy(), want, stamp))
+
+    def _send_window_copy(self, config: Any, elevation: np.ndarray, flags: np.ndarray,
+                          want: list[str], stamp: float) -> None:
+        from ..grids import SlidingBayWindowMap
+        from ..ros import bay_window_cells
+
+        copy = self._bay_copies.get(id(config))
+        if copy is None or copy.config is not config:
+            copy = self._bay_copies[id(config)] = SlidingBayWindowMap(config)
+        # a window of the same geometry holding these cells, its residuals zero: each cell's
+        # point is its centre on its pane at its elevation
+        np.copyto(copy.layer("elevation"), elevation)
+        np.copyto(copy.layer("flags"), flags)
+        self._send_window(bay_window_cells(copy), want, stamp)
 
     def _send_window(self, cells: tuple[np.ndarray, np.ndarray, np.ndarray], want: list[str],
                      stamp: float) -> None:
@@ -357,8 +376,14 @@ class _Worker:
         self._thread.start()
 
     def put(self, slot: str, job: Callable[[], None]) -> None:
-        self._slots[slot] = job
-        self._tokens.put(slot)
+        self.put_all([(slot, job)])
+
+    def put_all(self, jobs: list[tuple[str, Callable[[], None]]]) -> None:
+        """Hand over jobs with one wake-up of the worker (a wake-up costs the caller tens of
+        microseconds on a busy machine)."""
+        for slot, job in jobs:
+            self._slots[slot] = job
+        self._tokens.put(True)
 
     def _loop(self) -> None:
         while True:
@@ -368,16 +393,17 @@ class _Worker:
             if isinstance(token, threading.Event):  # a flush: everything before it is done
                 token.set()
                 continue
-            job = self._slots.pop(token, None)
-            if job is None:  # already run from an earlier token of its slot
-                continue
-            try:
-                job()
-            except Exception as exc:
-                self.errors += 1
-                if self.errors == 1:
-                    print(f"baywindow: live view: {type(exc).__name__}: {exc} (the mapping "
-                          "goes on)", file=sys.stderr, flush=True)
+            for slot in list(self._slots):
+                job = self._slots.pop(slot, None)
+                if job is None:  # run already, from an earlier token
+                    continue
+                try:
+                    job()
+                except Exception as exc:
+                    self.errors += 1
+                    if self.errors == 1:
+                        print(f"baywindow: live view: {type(exc).__name__}: {exc} (the "
+                              "mapping goes on)", file=sys.stderr, flush=True)
 
     def flush(self, timeout: float = 30.0) -> None:
         """Wait until every job handed over has run."""
