@@ -175,6 +175,19 @@ def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_
         # the grids seen while mapping were the map so far: smaller or equal, never more
         first = Grid.FromString(during[0][1])
         assert (grid_cells(first, "occupancy") != -1).sum() <= (occ != -1).sum()
+        # the bay window's readings: one point a read cell, at the cell's centre
+        _info, channel, cells = asyncio.run(watch(port, "/bay_window/readings", None, 10.0))
+        assert channel["schemaName"] == "foxglove.PointCloud" and cells
+        cloud = message_class(channel["schema"], "foxglove.PointCloud").FromString(cells[0][1])
+        assert cloud.frame_id == "base_link"
+        names = [f.name for f in cloud.fields]
+        rec = np.frombuffer(cloud.data, dtype=[(n, "<f4") for n in names])
+        bay = load_map(out / "local_map.npz")
+        readings = bay.to_points()
+        assert len(rec) == bay.read_count == len(readings) > 50
+        got = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(np.float64)
+        nearest = np.sqrt(((got[:, None, :] - readings[None, :, :]) ** 2).sum(-1)).min(1)
+        assert nearest.max() <= bay.resolution
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     finally:
@@ -339,7 +352,7 @@ def test_the_grids_built_off_the_mapping_thread_equal_the_maps_own_reads(tmp_pat
     assert (g.outside > 0) == bounded
     with McapRecorder(tmp_path / "m.mcap", ros2=False) as rec:
         rec.publish_maps(mapper)
-    summary, msgs = mcap_messages(tmp_path / "m.mcap")
+    _summary, msgs = mcap_messages(tmp_path / "m.mcap")
     grids = {c.topic: (s, m) for s, c, m in msgs if c.topic.startswith("/map/")}
     assert set(grids) == {"/map/floor", "/map/ceiling", "/map/occupancy"}
     for topic, (schema, message) in grids.items():
@@ -352,3 +365,51 @@ def test_the_grids_built_off_the_mapping_thread_equal_the_maps_own_reads(tmp_pat
         if layer == "occupancy":
             assert (want == 0).sum() > 20 and (want == 100).any()
         np.testing.assert_array_equal(grid_cells(grid, layer), want)
+
+
+def test_the_live_views_worker_sends_the_cells_and_grids_of_the_last_scan(tmp_path):
+    """The threaded publisher (the live view's): the cells from copies of two layers, at their
+    cells' centres, readings and derived apart; the grids classified on a copy."""
+    import foxglove
+
+    from baywindow.viz import MapPublisher
+
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(str(tmp_path / "w.mcap"), context=ctx)  # subscribes to all
+    pub = MapPublisher(ctx, clock="stamp", scan_rate=None, window_rate=None, map_rate=None,
+                       threaded=True)
+    mapper = Mapper(CFG)
+    for scan, motor, o0, o1 in frames(2.5, seed=8):
+        mapper.process(scan, motor, o0, o1)
+        pub.publish(mapper, scan, motor)
+    pub.close()  # runs what the worker holds
+    writer.close()
+    _summary, msgs = mcap_messages(tmp_path / "w.mcap")
+    last = {c.topic: (s, m) for s, c, m in msgs}
+    bay, g = mapper.local, mapper.global_map
+
+    def cloud(topic):
+        schema, message = last[topic]
+        pc = message_class(base64.b64encode(schema.data).decode(), "foxglove.PointCloud"
+                           ).FromString(message.data)
+        rec = np.frombuffer(pc.data, dtype=[(f.name, "<f4") for f in pc.fields])
+        return np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(np.float64), rec[
+            "elevation"]
+
+    for topic, mask in (("/bay_window/readings", bay.read_mask()),
+                        ("/bay_window/derived", bay.filled_mask() & ~bay.read_mask())):
+        cells = {(("right", "front", "left")[k], int(i), int(j))
+                 for i, k, j in zip(*np.nonzero(mask), strict=True)}
+        pts, elev = cloud(topic)
+        assert len(pts) == len(cells) > (10 if topic.endswith("readings") else 0), topic
+        # each point is its cell's centre on the ray at its elevation: within a cell of the
+        # exact point of some filled cell
+        exact = bay.to_points(include_derived=True)
+        nearest = np.sqrt(((pts[:, None, :] - exact[None, :, :]) ** 2).sum(-1)).min(1)
+        assert nearest.max() <= bay.resolution, topic
+        want = bay.layer("elevation")[mask]
+        np.testing.assert_allclose(np.sort(elev), np.sort(want), rtol=1e-6)
+    schema, message = last["/map/occupancy"]
+    grid = message_class(base64.b64encode(schema.data).decode(), "foxglove.Grid").FromString(
+        message.data)
+    np.testing.assert_array_equal(grid_cells(grid, "occupancy"), g.occupancy())
