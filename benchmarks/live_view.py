@@ -120,18 +120,28 @@ def main() -> None:
     print(f"{args.scenario}: {len(frames)} scans at {args.rate:g}× the recorded rate, "
           f"{args.rounds} rounds; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
-    print("| mode | mean ms/scan | median ms/scan | mean vs no view | of which publish(), mean "
-          "| CPU ms/scan, mean | CPU vs no view | the viewer received (last round) |")
-    print("|---|---|---|---|---|---|---|---|")
-    base = statistics.fmean(times["no view"])
+    print("| mode | mean ms/scan | median ms/scan | median vs no view | trimmed mean vs no view "
+          "| publish(), mean / median | CPU ms/scan, mean | CPU vs no view "
+          "| the viewer received (last round) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    med_base = statistics.median(times["no view"])
+    trim_base = trimmed(times["no view"])
     cpu_base = statistics.fmean(cpu["no view"])
     for label in modes:
         mean, med = statistics.fmean(times[label]), statistics.median(times[label])
-        pub = f"{1e3 * statistics.fmean(publish[label]):.3f}" if publish[label] else "–"
+        pub = (f"{1e3 * statistics.fmean(publish[label]):.3f} / "
+               f"{1e3 * statistics.median(publish[label]):.3f}" if publish[label] else "–")
         c = statistics.fmean(cpu[label])
         print(f"| {label} | {1e3 * mean:.3f} | {1e3 * med:.3f} | "
-              f"{100 * (mean / base - 1):+.1f} % | {pub} | {1e3 * c:.3f} | "
-              f"{100 * (c / cpu_base - 1):+.1f} % | {got.get(label, '–')} |")
+              f"{100 * (med / med_base - 1):+.1f} % | "
+              f"{100 * (trimmed(times[label]) / trim_base - 1):+.1f} % | {pub} | "
+              f"{1e3 * c:.3f} | {100 * (c / cpu_base - 1):+.1f} % | {got.get(label, '–')} |")
+
+
+def trimmed(values: list[float], cut: float = 0.05) -> float:
+    """The mean without the slowest ``cut`` of the scans (a shared machine's preemptions)."""
+    v = sorted(values)
+    return statistics.fmean(v[:max(1, int(len(v) * (1.0 - cut)))])
 
 
 def one_mode(label: str, frames, config, rate: float, got: dict[str, str],
