@@ -75,6 +75,7 @@ nav:
       - Adapters and emulators: hardware.md
       - Hardware contracts: hardware-contracts.md
   - Batch mapping: batch.md
+  - Live view and MCAP: live-view.md
   - Experiments: experiments.md
   - Performance: performance.md
   - Troubleshooting: troubleshooting.md
