@@ -170,12 +170,7 @@ class Mapper:
         if self._last_stamp is not None and scan.stamp < self._last_stamp:
             raise ValueError(f"scan stamp {scan.stamp!r} is before the previous one "
                              f"{self._last_stamp!r}")
-        if isinstance(motor_angles, tuple):
-            points, beams = scan_to_points(scan, self.config.sensor, motor_angles[0],
-                                           motor_angles[1], return_beams=True)
-        else:
-            points, beams = scan_to_points(scan, self.config.sensor, motor_angles,
-                                           return_beams=True)
+        points, beams = self._points(scan, motor_angles)
         rel = Pose2D.between(odom_last, odom_first)  # first beam's frame in the last one's
         if rel.x or rel.y or rel.yaw:
             _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
@@ -216,6 +211,17 @@ class Mapper:
             self.integrate(scan.stamp)
         return written
 
+    def _points(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float]
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The scan's points in base_link and their beams, the motor angles per beam or at
+        the first and last beam."""
+        if isinstance(motor_angles, tuple):
+            out = scan_to_points(scan, self.config.sensor, motor_angles[0], motor_angles[1],
+                                 return_beams=True)
+        else:
+            out = scan_to_points(scan, self.config.sensor, motor_angles, return_beams=True)
+        return cast(tuple[np.ndarray, np.ndarray], out)
+
     def _beam_ends(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
                    points: np.ndarray, rel: Pose2D) -> np.ndarray:
         """The scan's points, and for every beam without an echo (range 0, the URG's code, or
@@ -227,12 +233,7 @@ class Mapper:
         rr = rr.copy()
         rr[gone] = scan.range_max * (1.0 - 1e-6)
         far = dataclasses.replace(scan, ranges=rr)
-        if isinstance(motor_angles, tuple):
-            ends, beams = scan_to_points(far, self.config.sensor, motor_angles[0],
-                                         motor_angles[1], return_beams=True)
-        else:
-            ends, beams = scan_to_points(far, self.config.sensor, motor_angles,
-                                         return_beams=True)
+        ends, beams = self._points(far, motor_angles)
         if rel.x or rel.y or rel.yaw:
             _deskew(ends, beams, len(scan), rel.x, rel.y, rel.yaw)
         return ends

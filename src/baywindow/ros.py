@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = ["DERIVED", "GRID_MAP_MSGS", "READING", "bay_window_cells", "grid_map_layers",
            "grid_map_msg", "laser_scan_from_msg", "laser_scan_to_msg", "msgdef",
-           "occupancy_grid_msg", "point_cloud2_msg", "serialize", "typestore"]
+           "occupancy_grid_msg", "point_cloud2_msg", "serialize", "split_stamp", "typestore"]
 
 #: ``grid_map_msgs`` of grid_map's ``ros2`` branch (ANYbotics/grid_map): the ROS 2 definitions,
 #: with the header in ``GridMap`` (the ROS 1 ones keep it in ``GridMapInfo``).
@@ -100,7 +100,9 @@ def msgdef(typename: str) -> str:
     return str(text)
 
 
-def _split_stamp(t: float) -> tuple[int, int]:
+def split_stamp(t: float) -> tuple[int, int]:
+    """A time in seconds as ROS's ``(sec, nanosec)``, ``0 <= nanosec < 10⁹``; ValueError
+    unless it is finite."""
     if not math.isfinite(t):
         raise ValueError(f"stamp {t!r}: expected finite seconds")
     sec = math.floor(t)
@@ -112,7 +114,7 @@ def _split_stamp(t: float) -> tuple[int, int]:
 
 def _header(stamp: float, frame_id: str) -> Any:
     T = typestore().types
-    sec, nsec = _split_stamp(stamp)
+    sec, nsec = split_stamp(stamp)
     return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec,
                                                                           nanosec=nsec),
                                     frame_id=frame_id)

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..geometry import Pose2D, wrap_angle
 from ..motion import interpolate_pose, value_on_track
+from ..ros import split_stamp
 from ..scan import LaserScan
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagReport", "decode_message", "read_bag", "ros_roundtrip",
@@ -47,21 +48,13 @@ def _rosbags():
         raise ImportError("ROS bags need rosbags: pip install 'baywindow[ros]'") from exc
 
 
-def _split(t: float) -> tuple[int, int]:
-    sec = math.floor(t)
-    nsec = round((t - sec) * 1e9)
-    if nsec >= 1_000_000_000:
-        sec, nsec = sec + 1, nsec - 1_000_000_000
-    return int(sec), int(nsec)
-
-
 def _join(sec: int, nsec: int) -> float:
     return sec + nsec * 1e-9
 
 
 def _t(t: float) -> float:
     """A time as it comes back from a message stamp."""
-    return _join(*_split(t))
+    return _join(*split_stamp(t))
 
 
 def _quat_yaw(yaw: float) -> tuple[float, float]:
@@ -137,7 +130,7 @@ def write_bag(path: str | os.PathLike[str],
     Header = T["std_msgs/msg/Header"]
 
     def header(t: float, frame: str) -> Any:
-        sec, nsec = _split(t)
+        sec, nsec = split_stamp(t)
         if ros1:
             return Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
         return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
