@@ -43,13 +43,17 @@ Storage conventions:
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from ..motion.planar import rigid_inverse_2d
 from ._kernels import _FAR, filter_block
+
+if TYPE_CHECKING:
+    from ..geometry import Pane
 
 RESIDUAL_SCALE = 65534.0
 #: Residuals are stored within ±32766 steps (one step inside the cell's edge), so that a reading
@@ -111,7 +115,7 @@ G_UO = np.uint64(12)
 G_FIELDS = np.uint64(13)
 
 
-def pane_geometry(panes) -> np.ndarray:
+def pane_geometry(panes: Sequence[Pane]) -> np.ndarray:
     """The kernels' ``(3, G_FIELDS)`` float64 geometry of three
     :class:`~baywindow.geometry.Pane` (right, front, left), laid out as the ``G_*`` offsets
     name it."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 
@@ -327,8 +327,8 @@ class SlidingBayWindowMap:
                 arr = self.res_row.astype(np.float64) * (self.resolution
                                                          / K.ROW_RESIDUAL_SCALE)
         else:
-            arr = {"elevation": self.elevation_layer, "flags": self.flags,
-                   "stamp": self.stamp}[layer]
+            arr = cast(np.ndarray, {"elevation": self.elevation_layer, "flags": self.flags,
+                                    "stamp": self.stamp}[layer])
         return arr if pane is None else arr[:, self._pane_index(pane), :]
 
     def elevation(self, pane: str) -> np.ndarray:
@@ -714,6 +714,7 @@ class SlidingBayWindowMap:
             # one stamp for the whole cloud (the usual case): plain floats, no numpy overhead
             t = finite_time(stamp)
             self._fit_epoch(t, t)
+            assert self.stamp_epoch is not None  # _fit_epoch set it
             tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)
             self._one_tick[0] = min(max(tick, 0), _STAMP_TOP)
             return self._one_tick
@@ -738,6 +739,7 @@ class SlidingBayWindowMap:
         st = self.stamp.astype(np.int64) - shift
         np.clip(st, 0, _STAMP_TOP, out=st)
         self.stamp[...] = st
+        assert self.stamp_epoch is not None  # stamps to move only once there is an epoch
         self.stamp_epoch = float(self.stamp_epoch) + shift * LOCAL_STAMP_TICK
 
     def _stamp_seconds(self, ticks: np.ndarray) -> np.ndarray:
@@ -900,4 +902,5 @@ class SlidingBayWindowMap:
             Each point's cell elevation, metres towards the robot.
         """
         i, k, j = np.nonzero(self.read_mask())
-        return self.to_points(), self.elevation_layer[i, k, j].astype(np.float64)
+        return (cast(np.ndarray, self.to_points()),
+                self.elevation_layer[i, k, j].astype(np.float64))
