@@ -189,7 +189,8 @@ def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_
         nearest = np.sqrt(((got[:, None, :] - readings[None, :, :]) ** 2).sum(-1)).min(1)
         assert nearest.max() <= bay.resolution
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        # a hang guard, not a timing: a loaded CI machine once took more than 20 s
+        assert proc.wait(timeout=180) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
