@@ -370,7 +370,10 @@ def _serve_final(view, mapper, args: argparse.Namespace) -> None:
     def stop(_signum, _frame):
         raise KeyboardInterrupt
 
-    old = signal.signal(signal.SIGTERM, stop)
+    # SIGINT too, explicitly: a process started in the background of a shell without job
+    # control inherits SIGINT ignored, and Python then never raises KeyboardInterrupt
+    old_term = signal.signal(signal.SIGTERM, stop)
+    old_int = signal.signal(signal.SIGINT, stop)
     try:
         end = math.inf if seconds is None else time.monotonic() + seconds
         while time.monotonic() < end:
@@ -378,7 +381,8 @@ def _serve_final(view, mapper, args: argparse.Namespace) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        signal.signal(signal.SIGTERM, old)
+        signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     print("baywindow: live view stopped", file=sys.stderr, flush=True)
 
 

@@ -268,7 +268,8 @@ class MapPublisher:
         from ..grids import SlidingBayWindowMap
         from ..ros import bay_window_cells
 
-        if not isinstance(local, SlidingBayWindowMap):  # the omni map has no panes
+        # by the map contract's kind (the omni map has no panes), not by its class
+        if getattr(local, "kind", None) != SlidingBayWindowMap.kind:
             return
         if self._want("panes", force) and (self._panes_of != id(local)
                                            or "panes" in self._pending or force):
