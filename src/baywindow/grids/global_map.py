@@ -248,9 +248,7 @@ class GlobalElevationMap:
 
     def _covers(self, ti0: int, tj0: int, ti1: int, tj1: int) -> bool:
         """Whether the directory covers tiles ``ti0..ti1`` × ``tj0..tj1``."""
-        d0, d1 = int(self._dir0[0]), int(self._dir0[1])
-        h, w = self._dir.shape
-        return d0 <= ti0 and ti1 < d0 + h and d1 <= tj0 and tj1 < d1 + w
+        return _lut_covers(self._dir, self._dir0, ti0, tj0, ti1, tj1)
 
     def _grow_dir(self, ti0: int, tj0: int, ti1: int, tj1: int) -> bool:
         """Grow the directory over tiles ``ti0..ti1`` × ``tj0..tj1`` too, with a margin, unless
@@ -836,7 +834,7 @@ class GlobalElevationMap:
                              out) < 0:
             # point state[0] needs a tile beyond lut, or a new tile and the pool is full
             ti, tj = int(out[0]) >> TILE_SHIFT, int(out[1]) >> TILE_SHIFT
-            if self._count[0] >= self._keys.shape[0] and self._covers_lut(lut, org, ti, tj):
+            if self._count[0] >= self._keys.shape[0] and _lut_covers(lut, org, ti, tj, ti, tj):
                 self._reserve(1)
             elif self._grow_dir(ti - 1, tj - 1, ti + 1, tj + 1):
                 lut, org = self._dir, self._dir0
@@ -852,11 +850,6 @@ class GlobalElevationMap:
         if self._count[0] != n0:
             self._index_new(n0)
         return int(state[1])
-
-    @staticmethod
-    def _covers_lut(lut: np.ndarray, org: np.ndarray, ti: int, tj: int) -> bool:
-        a, b = ti - int(org[0]), tj - int(org[1])
-        return 0 <= a < lut.shape[0] and 0 <= b < lut.shape[1]
 
     def _index_new(self, n0: int) -> None:
         """Index the tiles a kernel allocated since there were ``n0``, in the dict and, where
@@ -1059,6 +1052,15 @@ class GlobalElevationMap:
                  else f"bound {self.bound.rows} × {self.bound.cols} cells")
         return (f"GlobalElevationMap({self.resolution} m cells, {bound}, {self.tiles} tiles, "
                 f"{self.nbytes} B)")
+
+
+def _lut_covers(lut: np.ndarray, org: np.ndarray, ti0: int, tj0: int, ti1: int,
+                tj1: int) -> bool:
+    """Whether tile table ``lut``, its first tile ``org``, covers tiles ``ti0..ti1`` ×
+    ``tj0..tj1``."""
+    a0, b0 = int(org[0]), int(org[1])
+    h, w = lut.shape
+    return a0 <= ti0 and ti1 < a0 + h and b0 <= tj0 and tj1 < b0 + w
 
 
 def _t(box: CellBox) -> tuple[int, int, int, int]:
