@@ -434,7 +434,7 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     scans (same points, same odometry), projected as octomap_server does. Both are scored with
     :func:`~baywindow.sim.navscore.nav_score`; OctoMap's figures carry the prefix
     ``octomap_``. ``duration`` shortens the run (the tests' short runs)."""
-    from .navscore import Grid, nav_score
+    from .navscore import Grid, nav_score, planes_of
     from .office import office
 
     world = office(seed)
@@ -455,10 +455,15 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     total = int(math.floor(dur / 0.1 + 1e-9))
     mount = np.array([cfg.sensor.mount_x, cfg.sensor.mount_y])
     sensor_poses, sensor_times = [], []
+    plane_t, plane_az = [], []
     t0 = time.perf_counter()
     frame = None
     for k, frame in enumerate(sim.frames(dur)):
         mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
+        # the scan plane, at its middle beam, from the true path (for the scoring's reference)
+        mid = frame.motor_angles.size // 2
+        plane_t.append(frame.scan.stamp + mid * frame.scan.time_increment)
+        plane_az.append(float(frame.motor_angles[mid]) if frame.motor_angles.size else 0.0)
         if tree is not None:  # the very points the Mapper got, in map
             pm = frame.odom_last.transform_points(mapper.last_points)
             pm[:, 2] += gcfg.base_height
@@ -478,7 +483,13 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     grid = Grid(g.x0 + np.arange(g.cols) * g.resolution, g.y0 + np.arange(g.rows) * g.resolution,
                 g.resolution)
     lo, hi = sweep_limits(cfg)
-    common = {"t_end": dur, "sensor_poses": np.array(sensor_poses),
+    pt = np.array(plane_t)
+    true_mid = world.path.pose(pt)
+    sensor_xy = np.column_stack([
+        true_mid[:, 0] + np.cos(true_mid[:, 2]) * mount[0] - np.sin(true_mid[:, 2]) * mount[1],
+        true_mid[:, 1] + np.sin(true_mid[:, 2]) * mount[0] + np.cos(true_mid[:, 2]) * mount[1]])
+    common = {"planes": planes_of(sensor_xy, true_mid[:, 2] + np.array(plane_az), pt),
+              "t_end": dur, "sensor_poses": np.array(sensor_poses),
               "sensor_times": np.array(sensor_times), "max_range": URG04LX().range_max,
               "half_fov": max(abs(lo), abs(hi)), "ceiling_threshold": gcfg.ceiling_threshold,
               "obstacle_threshold": gcfg.obstacle_threshold, "named": world.named}

@@ -16,8 +16,14 @@ knows, so baywindow's grid and OctoMap's projection are scored by one function:
 ``free_recall``
     Of the truly free cells within :data:`NEAR` of the path that a sensor on the path had a line
     of sight to (``visible``: horizontal rays in the obstacle band from the sensor's position,
-    within its range and its swept azimuths, stopped by the first truly occupied cell), the
-    fraction the map marks free.
+    within its range, stopped by the first truly occupied cell), the fraction the map marks
+    free. With ``planes`` (what the runs give), the rays are those of the azimuths the scan
+    planes swept: from each scan's plane to the next one's (5.4° at the dissertation's sweep
+    speed), from where the sensor was (:func:`swept_visibility`) — the space a vertical fan
+    passed over. Without, every azimuth within ``±half_fov`` of the robot's heading at every
+    sampled pose (:func:`visibility`): that counts the cells at the sweep's limits at times
+    the sensor pointed elsewhere, and the side of a doorway or a corner the robot turned at,
+    as seen.
 ``occupancy_iou``, ``false_occupied``
     As in :mod:`baywindow.sim.experiments`: over the cells the map knows, a cell whose centre
     lies on an obstacle must be occupied and one an obstacle only grazes may be either;
@@ -41,7 +47,8 @@ from scipy import ndimage
 
 from .scene import Scene
 
-__all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "nav_score", "visibility"]
+__all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "nav_score", "swept_visibility",
+           "visibility"]
 
 #: The figures a table of navigation results shows, in order.
 FIGURES = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
@@ -103,6 +110,53 @@ def visibility(blocked: np.ndarray, grid: Grid, sensors: np.ndarray, max_range: 
     return seen
 
 
+def swept_visibility(blocked: np.ndarray, grid: Grid, planes: np.ndarray, max_range: float,
+                     *, step: float | None = None) -> np.ndarray:
+    """Cells seen by horizontal rays swept by a vertical fan: for each row ``(x, y, a0, a1,
+    t)`` of ``planes`` (the sensor at ``(x, y)`` when its scan plane pointed at azimuth
+    ``a0``, the next scan's plane at ``a1``, radians in ``map``), rays every 0.5° from ``a0``
+    to ``a1`` (both included), out to ``max_range``, each marking the cells it crosses until
+    (and including) the first ``blocked`` cell. Returns the last row index that saw each cell
+    (−1: never)."""
+    rows, cols = blocked.shape
+    step = 0.25 * grid.resolution if step is None else step
+    ts = np.arange(step, max_range + 1e-9, step)
+    seen = np.full(blocked.shape, -1, dtype=np.int64)
+    for s, (sx, sy, a0, a1, _t) in enumerate(planes):
+        n_az = max(int(math.ceil(abs(a1 - a0) / math.radians(0.5))), 1)
+        az = np.linspace(a0, a1, n_az + 1)
+        px = sx + np.cos(az)[:, None] * ts[None, :]
+        py = sy + np.sin(az)[:, None] * ts[None, :]
+        r, c = grid.index(px, py)
+        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+        rc = np.where(inside, r, 0)
+        cc = np.where(inside, c, 0)
+        hit = blocked[rc, cc] & inside
+        stop = np.cumsum(hit | ~inside, axis=1)
+        first = (stop == 0) | ((stop == 1) & hit)
+        seen[rc[first], cc[first]] = s
+    return seen
+
+
+def planes_of(xy: np.ndarray, azimuths: np.ndarray, times: np.ndarray,
+              max_gap: float = 0.15) -> np.ndarray:
+    """The ``planes`` rows of :func:`swept_visibility` for a run's scans: the sensor's true
+    position ``xy`` (N, 2), its scan plane's azimuth in ``map`` and the scan's time, in scan
+    order. Each scan sweeps to the next one's plane if that came within ``max_gap`` seconds,
+    else it is its own plane only."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    az = np.asarray(azimuths, dtype=np.float64).ravel()
+    t = np.asarray(times, dtype=np.float64).ravel()
+    if not xy.shape[0] == az.size == t.size:
+        raise ValueError(f"{xy.shape[0]} positions, {az.size} azimuths and {t.size} times: "
+                         "expected one of each per scan")
+    nxt = az.copy()
+    if az.size > 1:
+        close = np.diff(t) <= max_gap
+        nxt[:-1] = np.where(close, az[1:], az[:-1])
+    return np.column_stack([xy, az, nxt, t])
+
+
 def _near_path(grid: Grid, path_xy: np.ndarray, distance: float) -> np.ndarray:
     X, Y = np.meshgrid(grid.xs, grid.ys)
     near = np.zeros(X.shape, dtype=bool)
@@ -114,11 +168,14 @@ def _near_path(grid: Grid, path_xy: np.ndarray, distance: float) -> np.ndarray:
 def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
               sensor_poses: np.ndarray, sensor_times: np.ndarray, max_range: float,
               half_fov: float, ceiling_threshold: float, obstacle_threshold: float,
-              named: dict[str, Sequence[tuple[float, float, float, float]]] | None = None
+              named: dict[str, Sequence[tuple[float, float, float, float]]] | None = None,
+              planes: np.ndarray | None = None
               ) -> dict[str, float | int | dict[str, int]]:
     """Score a tri-state occupancy grid (−1 unknown, 0 free, 100 occupied; rows along y) of a
     run whose sensor stood at ``sensor_poses`` ``(x, y, yaw)`` at ``sensor_times`` (the true
-    path, sampled). See the module docstring for the figures."""
+    path, sampled), and whose scan planes, if given, swept ``planes``
+    (:func:`planes_of`; then ``half_fov`` is not used). See the module docstring for the
+    figures."""
     if occ.shape != (grid.ys.size, grid.xs.size):
         raise ValueError(f"occupancy of shape {occ.shape} for a grid of "
                          f"{grid.ys.size} × {grid.xs.size}")
@@ -127,7 +184,12 @@ def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
     any_part = _truth(final, grid, **kw)
     centre = _truth(final, grid, centre_only=True, **kw)
     solid = _truth(final, grid, margin=GRAZE, **kw)
-    seen_by = visibility(any_part, grid, sensor_poses, max_range, half_fov)
+    if planes is not None:
+        seen_by = swept_visibility(any_part, grid, planes, max_range)
+        seen_times = planes[:, 4]
+    else:
+        seen_by = visibility(any_part, grid, sensor_poses, max_range, half_fov)
+        seen_times = sensor_times
     near = _near_path(grid, sensor_poses[:, :2], NEAR)
     visible_free = (seen_by >= 0) & ~any_part & near
     border = ndimage.binary_dilation(visible_free, structure=np.ones((3, 3), dtype=bool))
@@ -171,7 +233,7 @@ def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
     candidates = np.isfinite(last_cover) & ~any_part
     if candidates.any():
         # the last time each cell was seen, from the visibility of the final (static) truth
-        seen_time = np.where(seen_by >= 0, sensor_times[np.maximum(seen_by, 0)], -np.inf)
+        seen_time = np.where(seen_by >= 0, seen_times[np.maximum(seen_by, 0)], -np.inf)
         looked_again = candidates & (seen_time > last_cover + 1.0)
         n = int(looked_again.sum())
         out["ghost_fraction"] = round(float((mapped & looked_again).sum() / n), 4) if n \
