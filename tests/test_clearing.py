@@ -36,8 +36,9 @@ def _clear(g, pts, az=0.0, oy=0.0, stamp=100):
     """The fan kernel on the bounded map's layers (a dense copy, written back)."""
     floor, stamps = g.layer("floor_mm"), g.layer("stamp")
     n = K.fan_clear(pts, len(pts), 0.0, oy, SENSOR_Z, math.cos(az), math.sin(az), floor,
-                    stamps, g.x0, g.y0, g.resolution, g.config.obstacle_threshold,
-                    g.config.ceiling_threshold, g.config.drop_threshold,
+                    stamps, np.zeros(floor.shape, dtype=np.uint16), g.x0, g.y0, g.resolution,
+                    g.config.obstacle_threshold, g.config.ceiling_threshold,
+                    g.config.drop_threshold,
                     g.resolution, np.uint16(stamp), math.radians(360 / 1024),
                     np.uint16(50))
     g.write_layer("floor_mm", floor)
@@ -410,3 +411,71 @@ def test_the_edge_guard_keeps_the_unknown_side_of_an_obstacles_edge_unknown():
     ys, xs = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
     xy = np.column_stack([g.x0 + xs.ravel() * g.resolution, g.y0 + ys.ravel() * g.resolution])
     assert np.array_equal(g.occupancy_at(xy), occ.ravel())
+
+
+def _plane_through(g, qx, qy, t, hits=()):
+    """One scan of the map's own clear_scan from a sensor at the origin (45 cm up) whose plane
+    passes through ``(qx, qy)``: floor hits every 5 cm out to 4 m, plus ``(range, height)``
+    hits along it."""
+    az = math.atan2(qy, qx)
+    rows = [(q, 0.0) for q in np.arange(0.3, 4.0, 0.05)] + list(hits)
+    rows.sort()
+    pts = np.array([(q * math.cos(az), q * math.sin(az), h) for q, h in rows])
+    return g.clear_scan(pts, Pose2D(), (0.0, 0.0, SENSOR_Z), az, stamp=t)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_pole_hit_once_stays_until_a_ray_passes_where_it_was_hit(seed):
+    """A 3 cm pole in a corner of a 10 cm cell, hit by one scan plane and written by the
+    integration. Long after the obstacle memory, planes that pass through the cell's centre
+    beside the pole (they miss it by more than its radius) leave the cell occupied; only a
+    plane through where it was hit, which no longer meets it, clears it (it was taken away)."""
+    rng = np.random.default_rng(seed)
+    g = _gmap(obstacle_memory=1.0)
+    cx, cy = 2.0 + rng.integers(-3, 4) * 0.1, rng.integers(-3, 4) * 0.1
+    side = rng.choice([-1.0, 1.0])
+    px = cx - rng.uniform(0.02, 0.03)                  # on the sensor's side of the cell,
+    py = cy + side * rng.uniform(0.03, 0.035)          # its face 3.5-4.5 cm from the centre
+    rp = math.hypot(px, py)
+    _plane_through(g, px, py, 1.0, hits=[(rp - 0.015, h) for h in np.arange(0.15, 1.0, 0.1)])
+    g.assign_points(np.array([[px, py, 0.9]]), stamp=1.0)   # the window's reading of it
+    assert occ_at(g, cx, cy) == 100
+    for k, off in enumerate(rng.uniform(0.005, 0.02, 5)):
+        qy = cy - side * off                             # through the centre, beside the pole
+        _plane_through(g, cx, qy, 10.0 + k)
+        assert occ_at(g, cx, cy) == 100, (k, off)
+    _plane_through(g, px, py, 20.0)                      # the pole is gone
+    assert occ_at(g, cx, cy) == 0
+
+
+def test_a_hit_that_range_noise_may_have_brought_short_of_the_next_cell_pins_nothing():
+    """A hit 1 cm before the edge of its cell, 2 m away (2σ of the URG's noise is 4 cm there):
+    it may be a short reading of a face in the next cell, so its own cell keeps no hit and a
+    ray through the cell's centre clears it once the memory has passed, as before."""
+    g = _gmap(obstacle_memory=1.0)
+    x = 2.04                                                 # cell 2.0 spans 1.95 to 2.05
+    _plane_through(g, x, 0.0, 1.0, hits=[(x, 0.5)])
+    g.assign_points(np.array([[x, 0.0, 0.5]]), stamp=1.0)
+    assert occ_at(g, 2.0, 0.0) == 100
+    assert (g.get_state().arrays["hit_tiles"] == 0).all()
+    _plane_through(g, 2.0, 0.0, 10.0)
+    assert occ_at(g, 2.0, 0.0) == 0
+
+
+def test_readings_that_do_not_support_an_obstacle_leave_its_stamp():
+    """The stamp of a cell holding an obstacle is refreshed by readings of the obstacle, not by
+    a floor reading in the cell (the floor where a person stood) nor by a ceiling reading over
+    it; a floor reading still stamps a free cell."""
+    g = _gmap()
+    box = CellBox(*g.cell_of(2.0, 0.0), 1, 1, g.resolution)
+    stamp = lambda: int(g.layer("stamp", box)[0, 0])       # noqa: E731
+    g.assign_points(np.array([[2.0, 0.0, 0.9]]), stamp=1.0)
+    assert stamp() == 10
+    g.assign_points(np.array([[2.0, 0.0, 0.02]]), stamp=2.0)   # floor
+    g.assign_points(np.array([[2.0, 0.0, 2.2]]), stamp=3.0)    # ceiling
+    assert stamp() == 10 and occ_at(g, 2.0, 0.0) == 100
+    g.assign_points(np.array([[2.0, 0.0, 0.5]]), stamp=4.0)    # the obstacle again
+    assert stamp() == 40
+    _set(g, "floor_mm", 3.0, 0.0, 0)                           # a cleared cell
+    g.assign_points(np.array([[3.0, 0.0, 0.02]]), stamp=5.0)
+    assert layer_at(g, "stamp", 3.0, 0.0) == 50

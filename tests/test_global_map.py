@@ -104,7 +104,7 @@ def test_open_floor_is_free_to_the_farthest_floor_reading():
 @pytest.mark.parametrize(("res", "cells"), [(0.4, 51), (0.2, 101), (0.1, 201), (0.05, 401)])
 def test_table5_bound_and_tiled_memory(res, cells):
     """The dissertation's 20 m square (table 5) as a bound: its cell counts; seen whole, it
-    takes the tiles over it, 6 bytes a cell; seen not at all, nothing."""
+    takes the tiles over it, 8 bytes a cell (four layers); seen not at all, nothing."""
     g = GlobalElevationMap(GlobalMapConfig(map_resolution=res, width=20.0, length=20.0))
     assert g.shape == (cells, cells) and g.tiles == 0 and g.nbytes == 0
     xs = (np.arange(cells) - cells // 2) * res
@@ -112,7 +112,7 @@ def test_table5_bound_and_tiled_memory(res, cells):
     g.assign_points(np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.5)]))
     side = len({int(v) >> TILE_SHIFT for v in range(-(cells // 2), cells // 2 + 1)})
     assert g.tiles == side * side
-    assert g.nbytes == g.tiles * TILE * TILE * 6
+    assert g.nbytes == g.tiles * TILE * TILE * 8
     assert (g.occupancy() == 100).all()
     assert g.outside == 0
 

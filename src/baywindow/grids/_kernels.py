@@ -327,15 +327,18 @@ def _grid_cell(x, y, c0, r0, inv_r, rows, cols):
 
 @njit(cache=True)
 def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, thr_mm,
-               stamp_value, memory_ticks):
+               stamp_value, memory_ticks, hits):
     """Clear the cells along the ray of hit ``n`` from horizontal distance ``d0`` to ``d1``:
     unknown cells, and cells holding an obstacle that nothing has hit or asserted for more
     than ``memory_ticks`` stamp ticks (a person who left; an obstacle's cell that a ray crosses
     beside it, in the part it leaves free, is hit again within a sweep) — never a drop: a beam
-    above the floor's plane does not show that the floor is back. Each only from its central
-    half: off its centre a ray may pass beside an obstacle that fills the rest of the cell
-    (tried: off-centre samples where no neighbour was occupied gave free recall 0.83 for
-    false-free 2.2–3.3 % in the office, against 0.71 and 1.7 %). Returns the cells changed."""
+    above the floor's plane does not show that the floor is back. A cell that fan hits landed
+    in (``hits``, :func:`hit_bit`) is cleared only by a ray through one of the quarter-cell
+    squares they landed in: through the rest the ray passed beside what was hit (a pole's
+    cell, a step's edge); it is then forgotten. Any other cell only from its central half:
+    off its centre a ray may pass beside an obstacle that fills the rest of the cell (tried:
+    off-centre samples where no neighbour was occupied gave free recall 0.83 for false-free
+    2.2–3.3 % in the office, against 0.71 and 1.7 %). Returns the cells changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
     if not (R > 0.0 and d1 > d0):
@@ -346,21 +349,53 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     d = step * math.floor(d0 / step) + 0.5 * step
     while d < d1:
         row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
+        here = d
         d += step
         if row < 0:
             continue
         v = floor[row, col]
         if not (v == UNKNOWN_MM or v > thr_mm):
             continue
-        if abs(fc - col) > 0.25 or abs(fr - row) > 0.25:
-            continue
         if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])
                                 <= memory_ticks):
             continue  # hit (or asserted by the window) too recently
+        h = hits[row, col]
+        if h != 0:
+            # the squares of the cell the ray crosses, sampled at a 16th of a cell around
+            # this sample (the samples are a third of a cell apart)
+            crossed = np.uint16(0)
+            e = max(here - step, d0)
+            e1 = min(here + step, d1)
+            while e < e1:
+                r2, c2, fr2, fc2 = _grid_cell(ox + e * ux, oy + e * uy, c0, r0, inv_r, rows,
+                                              cols)
+                if r2 == row and c2 == col:
+                    crossed |= hit_bit(fr2 - row, fc2 - col)
+                e += step * 0.1875
+            if not h & crossed:
+                continue  # beside where the hits landed
+        elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:
+            continue
         floor[row, col] = 0
         stamp[row, col] = stamp_value
+        hits[row, col] = 0
         n_set += 1
     return n_set
+
+
+#: How far a fan hit may lie short of the face it hit: the larger of a constant (metres) and a
+#: fraction of the range — 2σ of the URG-04LX's range noise (±10 mm to 1 m, 1 % beyond); see
+#: :func:`fan_clear`.
+HIT_SLACK = (0.02, 0.02)
+
+
+@njit(cache=True, inline="always")
+def hit_bit(dr, dc):
+    """The bit of the hit layer for a position ``(dr, dc)`` cells from a cell's centre (each in
+    ``[-0.5, 0.5]``): the cell is split into 4 × 4 squares, bit ``4·row + column``."""
+    sr = min(max(int((dr + 0.5) * 4.0), 0), 3)
+    sc = min(max(int((dc + 0.5) * 4.0), 0), 3)
+    return np.uint16(1 << (4 * sr + sc))
 
 
 @njit(cache=True)
@@ -396,7 +431,7 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
 
 
 @njit(cache=True)
-def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolution,
+def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, resolution,
               obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
               angle_increment, memory_ticks, reach=None, mark_below=-math.inf):
     """Clear the floor cells over which one scan's vertical fan shows the obstacle band empty.
@@ -422,7 +457,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
     cleared; nor is the floor past a beam that hit anything else.
 
-    Every hit in the band refreshes the stamp of the obstacle its cell holds; a hit in the band
+    Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint16,
+    :func:`hit_bit`: where in the cell something was hit, which :func:`_clear_ray` needs a ray
+    through to clear it) — if it would still lie in that cell :data:`HIT_SLACK` farther along
+    its beam (else it may be a short reading of the next cell's face) — and refreshes the stamp
+    of the obstacle its cell holds; a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
     highest winning, as the integration does (a low step's top, which the window loses: its
     10 cm rows keep the nearest reading, the step's face below the threshold). How a ray
@@ -456,8 +495,18 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         if obstacle_threshold < h < ceiling_threshold:
             start = R - margin
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
-            row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
+            row, col, fr, fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
+                                          floor.shape[0], floor.shape[1])
+            if row >= 0 and R > 0.0:
+                # a hit records where it landed only if its cell holds what it hit whatever
+                # the range noise: moved on along its beam by HIT_SLACK (a short reading of a
+                # face in the next cell lands here too, and may not pin this cell)
+                slack = max(HIT_SLACK[0], HIT_SLACK[1] * R)
+                r2, c2, _a, _b = _grid_cell(points[n, 0] + slack * dx / R,
+                                            points[n, 1] + slack * dy / R, c0, r0, inv_r,
                                             floor.shape[0], floor.shape[1])
+                if r2 == row and c2 == col:
+                    hits[row, col] |= hit_bit(fr - row, fc - col)
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
             if h < mark_below and row >= 0:
@@ -510,7 +559,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, x0, y0, resolu
         d0 = max(near - margin, 0.0)
         d1 = min(R - margin, shadow[hp])
         n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, c0, r0, inv_r,
-                            d0, d1, step, thr_mm, stamp_value, memory_ticks)
+                            d0, d1, step, thr_mm, stamp_value, memory_ticks, hits)
         if d1 > d0:
             iv0[n_iv] = d0
             iv1[n_iv] = d1
@@ -623,6 +672,29 @@ def tiles_forget(points, floor, ceiling, lut, lut0, limits, params):
                 ceiling[t, i & mask, j & mask] = UNKNOWN_MM
 
 
+@njit(cache=True, inline="always")
+def _class_mm(obstacle_threshold, drop_below):
+    """The floor layer's class thresholds in millimetres, as the occupancy reads them (a value
+    above the first is an obstacle, one at or below minus the second a drop); −inf stays."""
+    o = float(round(obstacle_threshold * 1000.0)) if math.isfinite(obstacle_threshold) \
+        else obstacle_threshold
+    d = float(round(drop_below * 1000.0)) if math.isfinite(drop_below) else drop_below
+    return o, d
+
+
+@njit(cache=True, inline="always")
+def _is_obstacle(v, obstacle_mm, drop_mm):
+    """Whether a known floor value (mm) is an obstacle or a drop."""
+    return v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm)
+
+
+@njit(cache=True, inline="always")
+def _supports(mm, v, obstacle_mm, drop_mm):
+    """Whether a floor reading of ``mm`` supports the value ``v`` its cell now holds: both an
+    obstacle (or drop), or both floor."""
+    return (mm > obstacle_mm or mm <= -drop_mm) == _is_obstacle(v, obstacle_mm, drop_mm)
+
+
 @njit(cache=True)
 def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
                  stamp_value, state, out):
@@ -650,6 +722,8 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     ceiling_height = params[2]
     obstacle_threshold = params[3]
     drop_below = params[4]
+    obstacle_mm, drop_mm = _class_mm(obstacle_threshold, drop_below)
+    classes = math.isfinite(obstacle_threshold)  # else every reading writes the stamp
     lo_i = limits[0]
     hi_i = limits[1]
     lo_j = limits[2]
@@ -725,9 +799,13 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
                 fl[f] = np.int16(mm)
-        elif mm > old:
-            ce[f] = np.int16(mm)
-        sp[f] = stamp_value
+            if not classes or _supports(mm, fl[f], obstacle_mm, drop_mm):
+                sp[f] = stamp_value
+        else:
+            if mm > old:
+                ce[f] = np.int16(mm)
+            if not classes or not _is_obstacle(fl[f], obstacle_mm, drop_mm):
+                sp[f] = stamp_value
         n_assigned += 1
     state[0] = points.shape[0]
     state[1] = n_assigned
@@ -749,7 +827,12 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     reading (a height from ``−drop_below`` to ``obstacle_threshold``) shows the floor at one
     spot, not that the cell is free (a seat may stand over it): it goes only to a cell already
     known (cleared, or holding a reading); with the defaults (−inf: no reading is a floor
-    reading) any reading goes to any cell. Returns the points assigned. The grid's first cell
+    reading) any reading goes to any cell. A reading writes the cell's stamp only where it
+    supports what the floor holds (:func:`_supports`): a floor reading in a cell holding an
+    obstacle, or a ceiling reading over one, leaves its stamp, so the obstacle memory of
+    :func:`_clear_ray` runs from the last reading of the obstacle (the floor seen where a
+    person stood does not keep them). Without classes (``obstacle_threshold`` −inf) every
+    reading writes it. Returns the points assigned. The grid's first cell
     is the map's cell ``(round(y0/r), round(x0/r))``. :func:`tiles_assign` is the same rule on
     the global map's tiles; both are checked against one numpy twin.
     """
@@ -758,6 +841,8 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
     inv_r = 1.0 / resolution
     c0 = round(x0 * inv_r)  # the grid's first cell in the map's cell index
     r0 = round(y0 * inv_r)
+    obstacle_mm, drop_mm = _class_mm(obstacle_threshold, drop_below)
+    classes = math.isfinite(obstacle_threshold)  # else every reading writes the stamp
     if overwrite:
         for n in range(n_points):
             col = int(math.floor(points[n, 0] * inv_r + 0.5)) - c0
@@ -786,11 +871,14 @@ def global_assign(points, n_points, floor, ceiling, stamp, x0, y0, resolution,
             if (old == UNKNOWN_MM or abs(mm) > abs(old)
                     or (abs(mm) == abs(old) and mm > old)):
                 floor[row, col] = np.int16(mm)
+            if not classes or _supports(mm, floor[row, col], obstacle_mm, drop_mm):
+                stamp[row, col] = stamp_value
         else:
             mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)
             if mm > ceiling[row, col]:
                 ceiling[row, col] = np.int16(mm)
-        stamp[row, col] = stamp_value
+            if not classes or not _is_obstacle(floor[row, col], obstacle_mm, drop_mm):
+                stamp[row, col] = stamp_value
         n_assigned += 1
     return n_assigned
 

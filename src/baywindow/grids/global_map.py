@@ -125,12 +125,12 @@ class GlobalElevationMap:
     ``(j·r, i·r)`` of ``map``, in an index that stays the same as the map grows
     (:meth:`cell_of`, :meth:`position_of`; the tiles and boxes are in
     :mod:`baywindow.grids.tiles`). Memory grows with the area seen: a tile of 32 × 32 cells,
-    6 KiB, is allocated the first time a cell of it becomes known. ``global_map.width`` and
+    8 KiB, is allocated the first time a cell of it becomes known. ``global_map.width`` and
     ``length``, if configured, bound the map to the cells centred within ``±width/2``,
     ``±length/2`` of the origin; readings beyond are counted in :attr:`outside` and warned
     about once.
 
-    Layers, per cell (6 bytes, against the dissertation's 8):
+    Layers, per cell (8 bytes, as the dissertation's):
 
     ============ ====== =======================================================================
     layer        dtype  meaning
@@ -142,6 +142,9 @@ class GlobalElevationMap:
                         ``ceiling_threshold``, millimetres (larger = closer to the robot);
                         −32768 never observed
     stamp        uint16 time of the last update, 0.1 s ticks modulo 6553.6 s
+    hits         uint16 where in the cell the fans hit something in the obstacle band: bit
+                        ``4·row + column`` of a 4 × 4 split of the cell
+                        (:meth:`clear_scan`); 0 none
     ============ ====== =======================================================================
 
     Read them over a box of cells (:meth:`layer`, :meth:`occupancy`; by default the
@@ -197,6 +200,10 @@ class GlobalElevationMap:
         self._floor_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
         self._ceiling_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
         self._stamp_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
+        #: where in each cell the fans' hits landed (4 × 4 squares, _kernels.hit_bit): what a
+        #: ray must pass through to clear the cell. Tiles are never freed, so a new tile's
+        #: entry is the pool's initial 0
+        self._hits_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
         self._keys = np.zeros((capacity, 2), dtype=np.int64)
         self._count = np.zeros(1, dtype=np.int64)
         self._index: dict[tuple[int, int], int] = {}
@@ -215,7 +222,7 @@ class GlobalElevationMap:
             return
         new_cap = max(n + more, cap + cap // 8 + 4)
         for name, fill in (("_floor_t", K.UNKNOWN_MM), ("_ceiling_t", K.UNKNOWN_MM),
-                           ("_stamp_t", 0)):
+                           ("_stamp_t", 0), ("_hits_t", 0)):
             old = getattr(self, name)
             grown = np.full((new_cap, TILE, TILE), fill, dtype=old.dtype)
             grown[:n] = old[:n]
@@ -342,8 +349,9 @@ class GlobalElevationMap:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the layers in the allocated tiles: ``tiles × 32² × 6``."""
-        return self.tiles * TILE * TILE * 6
+        """Bytes of the layers in the allocated tiles: ``tiles × 32² × 8`` (floor, ceiling,
+        stamp and hits, 2 bytes each)."""
+        return self.tiles * TILE * TILE * 8
 
     @property
     def held_nbytes(self) -> int:
@@ -352,7 +360,7 @@ class GlobalElevationMap:
         index = sys.getsizeof(self._index) + sum(
             sys.getsizeof(k) + sys.getsizeof(k[0]) + sys.getsizeof(k[1]) for k in self._index)
         return (self._floor_t.nbytes + self._ceiling_t.nbytes + self._stamp_t.nbytes
-                + self._keys.nbytes + self._dir.nbytes + index)
+                + self._hits_t.nbytes + self._keys.nbytes + self._dir.nbytes + index)
 
     @property
     def extent(self) -> CellBox:
@@ -693,16 +701,22 @@ class GlobalElevationMap:
         if box is None:
             return 0
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
+        hits = np.empty_like(stamp_box)
+        T.gather(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits,
+                 np.uint16(0))
         a = pose.yaw + plane_azimuth
         r = self.resolution
         reach = np.zeros(2)
         n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
-                        math.sin(a), floor, stamp_box, box[1] * r, box[0] * r, r,
+                        math.sin(a), floor, stamp_box, hits, box[1] * r, box[0] * r, r,
                         cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
                         FAN_MARGIN_CELLS * r, st, angle_increment,
                         np.uint16(round(cfg.obstacle_memory / STAMP_TICK)), reach,
                         cfg.obstacle_threshold + LOW_HIT_BAND)
         self._scatter(where, box, floor, None, stamp_box)
+        # after the scatter, which allocated the tiles that became known; the hits in a tile
+        # still unknown are dropped (the first reading there comes with the next ones)
+        T.scatter_existing(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits)
         n += self._fan_wedges(o, a, reach, stamp, st)
         return n
 
@@ -925,6 +939,10 @@ class GlobalElevationMap:
     #: The arrays of :meth:`get_state`: the tiles' keys ``(T, 2)`` (tile row, tile column) in
     #: ascending order, and their layers ``(T, 32, 32)``.
     STATE_ARRAYS = ("tile_keys", "floor_tiles", "ceiling_tiles", "stamp_tiles")
+    #: Arrays of the state that may be absent (a map saved before they existed, or a merged
+    #: map): ``hit_tiles`` (T, 32, 32) uint16, where in each cell the fans' hits landed
+    #: (:meth:`clear_scan`); absent, all 0.
+    OPTIONAL_STATE_ARRAYS = ("hit_tiles",)
 
     def get_state(self) -> MapState:
         """Everything needed to rebuild this map bit for bit (copies): ``config``
@@ -939,7 +957,8 @@ class GlobalElevationMap:
                         arrays={"tile_keys": keys[order].copy(),
                                 "floor_tiles": self._floor_t[:n][order],
                                 "ceiling_tiles": self._ceiling_t[:n][order],
-                                "stamp_tiles": self._stamp_t[:n][order]})
+                                "stamp_tiles": self._stamp_t[:n][order],
+                                "hit_tiles": self._hits_t[:n][order]})
 
     @classmethod
     def from_state(cls, state: MapState) -> GlobalElevationMap:
@@ -957,7 +976,8 @@ class GlobalElevationMap:
             raise ValueError(f"state.config['global_map']: {exc}") from None
         dense = "floor_mm" in state.arrays
         scal = {"x0", "y0"} if dense else {"tile", "outside"}
-        arrs = {"floor_mm", "ceiling_mm", "stamp"} if dense else set(cls.STATE_ARRAYS)
+        arrs = ({"floor_mm", "ceiling_mm", "stamp"} if dense
+                else set(cls.STATE_ARRAYS) | set(cls.OPTIONAL_STATE_ARRAYS))
         extra = sorted((set(state.config) - {"global_map"})
                        | {f"scalars {k}" for k in set(state.scalars) - scal}
                        | {f"arrays {k}" for k in set(state.arrays) - arrs})
@@ -978,6 +998,8 @@ class GlobalElevationMap:
         layers = [state.array(name, dt, (n, TILE, TILE)) for name, dt in
                   (("floor_tiles", np.int16), ("ceiling_tiles", np.int16),
                    ("stamp_tiles", np.uint16))]
+        hit_tiles = (state.array("hit_tiles", np.uint16, (n, TILE, TILE))
+                     if "hit_tiles" in state.arrays else None)
         seen = set()
         for k in keys.tolist():
             if tuple(k) in seen:
@@ -993,6 +1015,8 @@ class GlobalElevationMap:
         m._reset_tiles(n)
         m._keys[:] = keys
         m._floor_t[:], m._ceiling_t[:], m._stamp_t[:] = layers
+        if hit_tiles is not None:
+            m._hits_t[:] = hit_tiles
         m._count[0] = n
         m._index = {(int(a), int(b)): t for t, (a, b) in enumerate(keys.tolist())}
         m.outside = outside
@@ -1079,7 +1103,7 @@ _MAX_SCRATCH = 4096 * 4096
 #: within MAX_POSITION is far inside).
 _NO_LIMIT = 1 << 62
 #: The tile directory's slots: at most this many, or this many per allocated tile (8 bytes
-#: each, against a tile's 6 KiB), whichever is more.
+#: each, against a tile's 8 KiB), whichever is more.
 _DIR_MIN_SLOTS = 1 << 14
 _DIR_PER_TILE = 16
 #: Most cells one read of a layer may cover (8192² cells: 400 m at 5 cm).

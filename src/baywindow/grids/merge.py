@@ -3,9 +3,10 @@
 Every recording is mapped into its own :class:`~baywindow.GlobalElevationMap` (on a Dask
 worker, :mod:`baywindow.batch`); the maps are then merged cell by cell through their map
 contract state (:meth:`~baywindow.GlobalElevationMap.get_state`), never through private
-attributes. A cell of the global map keeps three values: the floor (int16 mm), the ceiling
-value (``ceiling_height − height``, int16 mm) and one stamp (uint16 ticks of 0.1 s of absolute
-time, modulo 65536: they wrap every 6553.6 s).
+attributes. A cell of the global map keeps four values: the floor (int16 mm), the ceiling
+value (``ceiling_height − height``, int16 mm), one stamp (uint16 ticks of 0.1 s of absolute
+time, modulo 65536: they wrap every 6553.6 s) and the hits (uint16: where in the cell the fans
+hit something, which a ray must pass through to clear it).
 
 **One time base.** A map's stamps are taken to the absolute tick (``round(t / 0.1)``, no
 wrap) with the time of the recording's last scan, ``end``: a stamp stands for the latest
@@ -17,11 +18,11 @@ cell): it has no time.
 **The rule**, per cell, over the maps that hold it (a map without the cell's tile holds an
 empty cell):
 
-* floor and stamp come together from one map, the one whose cell is greatest in the order
+* floor, stamp and hits come together from one map, the one whose cell is greatest in the order
   (floor known, absolute stamp, ``|floor|``, floor): the **newest known floor wins**, a cell
   that knows only the ceiling never takes the floor of another map away; on the same tick
-  the value farthest from the floor wins (as the map itself assigns readings), and on the
-  same distance the larger;
+  the value farthest from the floor wins (as the map itself assigns readings), on the
+  same distance the larger, and on the same floor the larger hits;
 * the ceiling is the largest of the ceilings (the map's own rule: the lowest ceiling seen
   stays);
 * ``outside`` (readings beyond a configured bound) is the sum over the recordings, each
@@ -120,20 +121,28 @@ class StampedMap:
         Absolute stamp ticks (``round(t / 0.1)``), :data:`NEVER` for a cell never stamped.
     outside : dict of str to int
         Per source (recording), the readings beyond the configured bound.
+    hits : ndarray, shape (T, 32, 32), uint16
+        The hit layer as stored (``hit_tiles`` of the state; 0 where the state has none).
     """
 
     def __init__(self, config: GlobalMapConfig, keys: np.ndarray, floor: np.ndarray,
-                 ceiling: np.ndarray, ticks: np.ndarray, outside: dict[str, int]) -> None:
+                 ceiling: np.ndarray, ticks: np.ndarray, outside: dict[str, int],
+                 hits: np.ndarray | None = None) -> None:
         n = keys.shape[0]
+        if hits is None:
+            hits = np.zeros(floor.shape, dtype=np.uint16)
         if (keys.shape != (n, 2) or floor.shape != (n, TILE, TILE)
-                or ceiling.shape != floor.shape or ticks.shape != floor.shape):
+                or ceiling.shape != floor.shape or ticks.shape != floor.shape
+                or hits.shape != floor.shape):
             raise ValueError(f"StampedMap: keys {keys.shape}, floor {floor.shape}, ceiling "
-                             f"{ceiling.shape}, ticks {ticks.shape} do not fit together")
+                             f"{ceiling.shape}, ticks {ticks.shape}, hits {hits.shape} do not "
+                             "fit together")
         self.config = config
         self.keys = keys.astype(np.int64, copy=False)
         self.floor = floor.astype(np.int16, copy=False)
         self.ceiling = ceiling.astype(np.int16, copy=False)
         self.ticks = ticks.astype(np.int64, copy=False)
+        self.hits = hits.astype(np.uint16, copy=False)
         self.outside = dict(sorted(outside.items()))
 
     @classmethod
@@ -168,19 +177,22 @@ class StampedMap:
         abs_t[never] = NEVER
         outside = int(state.scalars["outside"])  # type: ignore[call-overload]
         return cls(config, state.arrays["tile_keys"], floor, ceiling, abs_t,
-                   {source: outside} if outside else {})
+                   {source: outside} if outside else {}, state.arrays.get("hit_tiles"))
 
     # ------------------------------------------------------------------ the merge
-    def _aligned(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _aligned(self, codes: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The layers over the tiles ``codes`` (a superset of this map's, sorted): absent
         tiles hold empty cells."""
         n = codes.shape[0]
         floor = np.full((n, TILE, TILE), _UNK, dtype=np.int16)
         ceiling = np.full((n, TILE, TILE), _UNK, dtype=np.int16)
         ticks = np.full((n, TILE, TILE), NEVER, dtype=np.int64)
+        hits = np.zeros((n, TILE, TILE), dtype=np.uint16)
         at = np.searchsorted(codes, _codes(self.keys))
-        floor[at], ceiling[at], ticks[at] = self.floor, self.ceiling, self.ticks
-        return floor, ceiling, ticks
+        floor[at], ceiling[at], ticks[at], hits[at] = (self.floor, self.ceiling, self.ticks,
+                                                       self.hits)
+        return floor, ceiling, ticks, hits
 
     def merge(self, other: StampedMap) -> StampedMap:
         """The two maps merged by the module's rule (a new map; neither changes).
@@ -201,22 +213,25 @@ class StampedMap:
                              "recording with one configuration")
         if self.keys.shape[0] == other.keys.shape[0] and np.array_equal(self.keys, other.keys):
             keys = self.keys
-            fa, ca, ta, fb, cb, tb = (self.floor, self.ceiling, self.ticks, other.floor,
-                                      other.ceiling, other.ticks)
+            fa, ca, ta, ha, fb, cb, tb, hb = (self.floor, self.ceiling, self.ticks, self.hits,
+                                              other.floor, other.ceiling, other.ticks,
+                                              other.hits)
         else:
             keys = np.unique(np.concatenate([self.keys, other.keys]), axis=0).reshape(-1, 2)
             codes = _codes(keys)
-            fa, ca, ta = self._aligned(codes)
-            fb, cb, tb = other._aligned(codes)
+            fa, ca, ta, ha = self._aligned(codes)
+            fb, cb, tb, hb = other._aligned(codes)
         ka, kb = fa != _UNK, fb != _UNK
         aa, ab = np.abs(fa.astype(np.int32)), np.abs(fb.astype(np.int32))
         a_wins = (ka > kb) | ((ka == kb) & (
-            (ta > tb) | ((ta == tb) & ((aa > ab) | ((aa == ab) & (fa >= fb))))))
+            (ta > tb) | ((ta == tb) & ((aa > ab) | ((aa == ab) & (
+                (fa > fb) | ((fa == fb) & (ha >= hb))))))))
         outside = dict(self.outside)
         for src, n in other.outside.items():
             outside[src] = max(n, outside.get(src, 0))
         return StampedMap(self.config, keys.copy(), np.where(a_wins, fa, fb),
-                          np.maximum(ca, cb), np.where(a_wins, ta, tb), outside)
+                          np.maximum(ca, cb), np.where(a_wins, ta, tb), outside,
+                          np.where(a_wins, ha, hb))
 
     def to_map(self) -> GlobalElevationMap:
         """The global map: the stamps back to uint16 ticks (modulo 65536; never stamped: 0),
@@ -226,7 +241,8 @@ class StampedMap:
                          config={"global_map": self.config.to_dict()},
                          scalars={"tile": TILE, "outside": int(sum(self.outside.values()))},
                          arrays={"tile_keys": self.keys.copy(), "floor_tiles": self.floor.copy(),
-                                 "ceiling_tiles": self.ceiling.copy(), "stamp_tiles": ticks})
+                                 "ceiling_tiles": self.ceiling.copy(), "stamp_tiles": ticks,
+                                 "hit_tiles": self.hits.copy()})
         return GlobalElevationMap.from_state(state)
 
     @property
@@ -237,7 +253,8 @@ class StampedMap:
     @property
     def nbytes(self) -> int:
         """Bytes of the arrays (what a worker would ship of it)."""
-        return int(self.keys.nbytes + self.floor.nbytes + self.ceiling.nbytes + self.ticks.nbytes)
+        return int(self.keys.nbytes + self.floor.nbytes + self.ceiling.nbytes + self.ticks.nbytes
+                   + self.hits.nbytes)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, StampedMap):
@@ -245,7 +262,7 @@ class StampedMap:
         return (_json_bytes(self.config.to_dict()) == _json_bytes(other.config.to_dict())
                 and self.outside == other.outside
                 and all(np.array_equal(getattr(self, n), getattr(other, n))
-                        for n in ("keys", "floor", "ceiling", "ticks")))
+                        for n in ("keys", "floor", "ceiling", "ticks", "hits")))
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -255,7 +272,8 @@ class StampedMap:
     def copy(self) -> Self:
         """A deep copy."""
         return type(self)(self.config, self.keys.copy(), self.floor.copy(),
-                          self.ceiling.copy(), self.ticks.copy(), dict(self.outside))
+                          self.ceiling.copy(), self.ticks.copy(), dict(self.outside),
+                          self.hits.copy())
 
 
 def merge_maps(maps: Iterable[tuple[GlobalElevationMap | MapState, float]]

@@ -174,6 +174,23 @@ def gather(pool, lut, ti0, tj0, i0, j0, out, fill):
 
 
 @njit(cache=True)
+def scatter_existing(pool, lut, ti0, tj0, i0, j0, values):
+    """Write a dense box (first cell ``(i0, j0)``) into the tiles ``lut`` holds; the cells of
+    absent tiles (``lut`` −1) are dropped."""
+    h, w = values.shape
+    for a in range(lut.shape[0]):
+        ti, r0, r1 = _span(ti0, a, i0, h)
+        for b in range(lut.shape[1]):
+            tj, c0, c1 = _span(tj0, b, j0, w)
+            t = lut[a, b]
+            if t < 0:
+                continue
+            for i in range(r0, r1):
+                for j in range(c0, c1):
+                    pool[t, i - ti, j - tj] = values[i - i0, j - j0]
+
+
+@njit(cache=True)
 def gather_layers(floor_pool, ceiling_pool, stamp_pool, lut, ti0, tj0, i0, j0, floor, ceiling,
                   stamp, unknown, with_ceiling):
     """:func:`gather` of the three layers at once (the ceiling only ``with_ceiling``)."""

@@ -42,7 +42,7 @@ def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: flo
     dict
         ``scans``, ``metres`` (driven), ``process_us_first_tenth`` / ``_last_tenth`` (median
         of :meth:`Mapper.process`, µs) and their ``ratio``; ``tiles``, ``tile_nbytes`` (the
-        layers of the tiles: tiles × 32² × 6 B), ``held_nbytes`` (the arrays with spare
+        layers of the tiles: tiles × 32² × 8 B), ``held_nbytes`` (the arrays with spare
         capacity, plus the tile index), ``known_cells`` and ``area_seen_m2``; ``memory_ratio``
         = held / tile bytes; the navigation figures when ``score``.
     """

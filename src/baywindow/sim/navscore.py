@@ -31,9 +31,11 @@ knows, so baywindow's grid and OctoMap's projection are scored by one function:
 ``unknown_fraction``
     Of the visible cells and their occupied border, the fraction the map leaves unknown.
 ``ghost_fraction``
-    Of the cells a person stood or walked on that are free at the end and that the sensor had
-    a line of sight to more than a second after the person last covered them, the fraction the
-    map still marks occupied.
+    Of the cells a person stood or walked on that are free at the end, that the sensor had a
+    line of sight to more than a second after the person last covered them, and that no
+    static obstacle touches or borders (a cell beside a table's edge that the table's range
+    noise fills is the table's false-occupied cell, not the person's ghost: ``false_occupied``
+    counts it), the fraction the map still marks occupied.
 """
 
 from __future__ import annotations
@@ -230,7 +232,9 @@ def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
             alone = Scene(*m.placed(t), name=m.name)
             cover = _truth(alone, grid, **kw)
             last_cover[cover] = t
-    candidates = np.isfinite(last_cover) & ~any_part
+    static = _truth(scene.static(), grid, **kw)
+    beside_static = ndimage.binary_dilation(static, structure=np.ones((3, 3), dtype=bool))
+    candidates = np.isfinite(last_cover) & ~any_part & ~beside_static
     if candidates.any():
         # the last time each cell was seen, from the visibility of the final (static) truth
         seen_time = np.where(seen_by >= 0, seen_times[np.maximum(seen_by, 0)], -np.inf)
