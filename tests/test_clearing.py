@@ -479,3 +479,52 @@ def test_readings_that_do_not_support_an_obstacle_leave_its_stamp():
     _set(g, "floor_mm", 3.0, 0.0, 0)                           # a cleared cell
     g.assign_points(np.array([[3.0, 0.0, 0.02]]), stamp=5.0)
     assert layer_at(g, "stamp", 3.0, 0.0) == 50
+
+
+def _beam_through(x, y, z, beyond=1.5):
+    """A scan point whose beam from the sensor at (0, 0, 0.45) passes over ``(x, y)`` at height
+    ``z`` and ends ``beyond`` metres farther (a wall hit)."""
+    d = math.hypot(x, y)
+    R = d + beyond
+    h = SENSOR_Z + (z - SENSOR_Z) * R / d
+    return (R, h)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_beam_that_passes_where_a_person_stood_clears_them_at_once(seed):
+    """A person hit over much of a cell, asserted at 0.95 m: a beam of the next scan that goes
+    on past the cell at 0.94 m through where they were hit clears it (within the obstacle
+    memory: the window re-asserts what it holds, and forgets it by the same beams). The same
+    beam leaves a thin pole's cell (hit in one square) and passes over a desk (0.74 m) without
+    clearing them, and passes under a table's top (hit over the whole cell at 0.78 m) at
+    0.6 m without clearing it."""
+    rng = np.random.default_rng(seed)
+    g = _gmap(obstacle_memory=5.0)
+    cy = rng.integers(-3, 4) * 0.1
+    person = (2.0, cy)
+    pole = (2.6, cy + 0.1)
+    desk = (1.5, cy - 0.1)
+    # the person: hits across the cell's near half, at several heights, top 0.95 m
+    ys = person[1] + np.array([-0.035, -0.015, 0.005, 0.025]) + rng.uniform(0.0, 0.01, 4)
+    xs = person[0] - rng.uniform(0.0, 0.03, 4)
+    for x, y in zip(xs, ys, strict=True):
+        _plane_through(g, x, y, 1.0, hits=[(math.hypot(x, y), h) for h in (0.5, 0.95)])
+    px, py = pole[0] - 0.02, pole[1] + 0.03
+    _plane_through(g, px, py, 1.0, hits=[(math.hypot(px, py), h) for h in (0.5, 0.95)])
+    dx, dy = desk[0] - 0.03, desk[1] + rng.uniform(-0.03, 0.03)
+    _plane_through(g, dx, dy, 1.0, hits=[(math.hypot(dx, dy), 0.7)])
+    table = (3.0, cy - 0.2)
+    for y in table[1] + np.array([-0.035, -0.015, 0.005, 0.025]):
+        _plane_through(g, table[0] - 0.02, y, 1.0,
+                       hits=[(math.hypot(table[0] - 0.02, y), 0.78)])
+    g.assign_points(np.array([[*person, 0.95], [px, py, 0.95], [dx, dy, 0.74],
+                              [*table, 0.78]]), stamp=1.0)
+    assert [occ_at(g, *c) for c in (person, pole, desk, table)] == [100] * 4
+    # next scans: beams through each where it was hit, at the height of its top reading (the
+    # desk: above it)
+    for (x, y), z in (((px, py), 0.94), ((dx, dy), 0.85), (table, 0.6), (person, 0.94)):
+        _plane_through(g, x, y, 1.2, hits=[_beam_through(x, y, z)])
+    assert occ_at(g, *pole) == 100
+    assert occ_at(g, *desk) == 100
+    assert occ_at(g, *table) == 100
+    assert occ_at(g, *person) == 0

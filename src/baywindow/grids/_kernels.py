@@ -398,6 +398,77 @@ def hit_bit(dr, dc):
     return np.uint16(1 << (4 * sr + sc))
 
 
+#: How far below a cell's highest reading (metres) a beam passing through it counts as having
+#: passed where that reading was (:func:`_pass_through`).
+PASS_BELOW = 0.03
+#: The fewest squares of a cell the fans' hits must have landed in for a beam passing through
+#: to clear it (:func:`_pass_through`): a thin pole's hits fill one or two.
+PASS_MIN_SQUARES = 3
+
+
+@njit(cache=True, inline="always")
+def _popcount16(v):
+    """Set bits of a uint16."""
+    c = 0
+    x = int(v)
+    while x:
+        x &= x - 1
+        c += 1
+    return c
+
+
+@njit(cache=True)
+def _pass_through(points, n, R, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r, margin, step,
+                  thr_mm, obstacle_threshold, ceiling_threshold, stamp_value):
+    """Clear the cells the beam of hit ``n`` (range ``R``, in the band or above it) went
+    through up to ``margin`` before its end: each holding an obstacle that nothing hit in this
+    scan and that fan hits landed in (``hits``), where the beam ran within the obstacle band
+    at a height from :data:`PASS_BELOW` under the cell's highest reading up to it, through
+    one of the squares the hits landed in. What the cell recorded stood there at that height:
+    a beam through it would have stopped. Returns the cells changed."""
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    if not R > 0.0:
+        return 0
+    ux = (points[n, 0] - ox) / R
+    uy = (points[n, 1] - oy) / R
+    slope = (points[n, 2] - oz) / R
+    n_set = 0
+    d = 0.5 * step
+    fine = step * 0.1875
+    while d < R - margin:
+        z = oz + slope * d
+        here = d
+        d += step
+        if not (obstacle_threshold < z < ceiling_threshold):
+            continue
+        row, col, _fr, _fc = _grid_cell(ox + here * ux, oy + here * uy, c0, r0, inv_r, rows,
+                                        cols)
+        if row < 0:
+            continue
+        v = floor[row, col]
+        hb = hits[row, col]
+        if v == UNKNOWN_MM or v <= thr_mm or stamp[row, col] == stamp_value:
+            continue
+        if _popcount16(hb) < PASS_MIN_SQUARES:
+            continue  # hit over less of the cell than a thin pole covers
+        top = v * 0.001
+        crossed = np.uint16(0)
+        e = max(here - step, 0.0)
+        while e < min(here + step, R - margin):
+            ze = oz + slope * e
+            r2, c2, fr2, fc2 = _grid_cell(ox + e * ux, oy + e * uy, c0, r0, inv_r, rows, cols)
+            if r2 == row and c2 == col and top - PASS_BELOW <= ze <= top:
+                crossed |= hit_bit(fr2 - row, fc2 - col)
+            e += fine
+        if hb & crossed:
+            floor[row, col] = 0
+            stamp[row, col] = stamp_value
+            hits[row, col] = 0
+            n_set += 1
+    return n_set
+
+
 @njit(cache=True)
 def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step,
                stamp_value):
@@ -467,10 +538,12 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     10 cm rows keep the nearest reading, the step's face below the threshold). How a ray
     clears cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
     ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
-    ``stamp_value``. With ``reach`` (a float64 array of 2), each half-plane's **reach** is
-    written to it: the far end of its cleared rays, contiguous from the sensor (gaps of up to a
-    cell), 0 where none (:func:`fan_wedge` fills between two planes out to it). Returns the
-    cells changed.
+    ``stamp_value``. A beam that ended in the band or above it also clears, without waiting
+    for the memory, the cells it passed where their highest reading was, through where they
+    were hit (:func:`_pass_through`: a person who left). With ``reach`` (a float64 array of
+    2), each half-plane's **reach** is written to it: the far end of its cleared rays,
+    contiguous from the sensor (gaps of up to a cell), 0 where none (:func:`fan_wedge` fills
+    between two planes out to it). Returns the cells changed.
     """
     inv_r = 1.0 / resolution
     c0 = float(round(x0 * inv_r))  # the grid's first cell in the map's cell index
@@ -565,6 +638,15 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             iv1[n_iv] = d1
             ivh[n_iv] = hp
             n_iv += 1
+    # pass 3: a beam that went on past where a cell's highest reading was, at that height
+    # and through a square the fans hit it in, shows that reading gone (a person who left)
+    for n in range(n_points):
+        h = points[n, 2]
+        if half[n] < 0 or h <= obstacle_threshold:
+            continue
+        n_set += _pass_through(points, n, rng[n], ox, oy, oz, floor, stamp, hits, c0, r0,
+                               inv_r, margin, step, thr_mm, obstacle_threshold,
+                               ceiling_threshold, stamp_value)
     if reach is not None:
         order = np.argsort(iv0[:n_iv])
         for hp in range(2):
