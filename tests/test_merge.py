@@ -35,12 +35,16 @@ def random_map(rng, n_tiles=None, key_pool=None, cfg=CFG):
     floor = rng.choice(np.array([UNK, 0, 0, 120, -120, 300, -450, 80], dtype=np.int16), shape)
     ceiling = rng.choice(np.array([UNK, UNK, 200, 900, 1500], dtype=np.int16), shape)
     stamps = rng.choice(np.array([0, 1, 7, 65535, 40000, 3], dtype=np.uint16), shape)
+    hits = rng.choice(np.array([0, 0, 1, 0x8001, 0xFFFF], dtype=np.uint16), shape)
     empty = rng.random(shape) < 0.3
-    floor[empty], ceiling[empty], stamps[empty] = UNK, UNK, 0
+    floor[empty], ceiling[empty], stamps[empty], hits[empty] = UNK, UNK, 0, 0
+    arrays = {"tile_keys": keys, "floor_tiles": floor, "ceiling_tiles": ceiling,
+              "stamp_tiles": stamps}
+    if rng.random() < 0.8:  # else a state without the optional hit layer (an older file)
+        arrays["hit_tiles"] = hits
     state = MapState(kind="global", config={"global_map": cfg.to_dict()},
                      scalars={"tile": TILE, "outside": int(rng.integers(0, 3))},
-                     arrays={"tile_keys": keys, "floor_tiles": floor, "ceiling_tiles": ceiling,
-                             "stamp_tiles": stamps})
+                     arrays=arrays)
     return GlobalElevationMap.from_state(state)
 
 
@@ -75,13 +79,14 @@ def reference_merge(maps):
                     f = int(st_.arrays["floor_tiles"][t, r, c])
                     ce = int(st_.arrays["ceiling_tiles"][t, r, c])
                     s = int(st_.arrays["stamp_tiles"][t, r, c])
+                    h = int(st_.arrays["hit_tiles"][t, r, c])
                     tick = int(NEVER) if (f == UNK and ce == UNK and s == 0) else \
                         end_tick - ((end_tick - s) % 65536)
-                    cells.setdefault((ti, tj, r, c), []).append((f, ce, tick))
+                    cells.setdefault((ti, tj, r, c), []).append((f, ce, tick, h))
     out = {}
     for key, obs in cells.items():
-        f, _, tick = max(obs, key=lambda o: (o[0] != UNK, o[2], abs(o[0]), o[0]))
-        out[key] = (f, max(o[1] for o in obs), tick)
+        f, _, tick, h = max(obs, key=lambda o: (o[0] != UNK, o[2], abs(o[0]), o[0], o[3]))
+        out[key] = (f, max(o[1] for o in obs), tick, h)
     return out
 
 
@@ -98,7 +103,7 @@ def test_merge_is_the_documented_rule_cell_by_cell(seed):
         for r in range(TILE):
             for c in range(TILE):
                 got = (int(merged.floor[t, r, c]), int(merged.ceiling[t, r, c]),
-                       int(merged.ticks[t, r, c]))
+                       int(merged.ticks[t, r, c]), int(merged.hits[t, r, c]))
                 assert got == ref[(ti, tj, r, c)], (ti, tj, r, c)
 
 
