@@ -18,7 +18,7 @@ from .geometry import Pose2D
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from .grids.global_map import check_pose
 from .motion.planar import deskew as _deskew
-from .scan import LaserScan, scan_to_points
+from .scan import LaserScan, beam_end_range, scan_points, scan_points_and_ends, scan_to_points
 
 __all__ = ["Mapper"]
 
@@ -103,6 +103,10 @@ class Mapper:
         self.points = 0
         self._last_integration: float | None = None
         self._last_stamp: float | None = None
+        sensor = config.sensor
+        self._mount = (sensor.mount_x, sensor.mount_y, sensor.mount_z)
+        self._mount_array = np.array(self._mount, dtype=np.float64)
+        self._horizontal = sensor.mounting == "horizontal"
 
     @property
     def map_pose(self) -> Pose2D | None:
@@ -170,10 +174,9 @@ class Mapper:
         if self._last_stamp is not None and scan.stamp < self._last_stamp:
             raise ValueError(f"scan stamp {scan.stamp!r} is before the previous one "
                              f"{self._last_stamp!r}")
-        points, beams = self._points(scan, motor_angles)
         rel = Pose2D.between(odom_last, odom_first)  # first beam's frame in the last one's
-        if rel.x or rel.y or rel.yaw:
-            _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
+        # the beam ends only for the window's clearing by the fan (rays, not omni)
+        points, ends = self._convert(scan, motor_angles, rel, self.rays and not self.omni)
         if map_pose is not None:
             self._set_map_from_odom(map_pose.compose(odom_last.inverse()))
         robot_in_map = self.map_from_odom.compose(odom_last)
@@ -183,9 +186,7 @@ class Mapper:
             else:
                 ma = np.asarray(motor_angles, dtype=np.float64)
                 mid = float(ma[ma.size // 2]) if ma.size else 0.0
-            s = self.config.sensor
-            self.global_map.clear_scan(points, robot_in_map, (s.mount_x, s.mount_y, s.mount_z),
-                                       mid, stamp=scan.stamp,
+            self.global_map.clear_scan(points, robot_in_map, self._mount, mid, stamp=scan.stamp,
                                        angle_increment=abs(scan.angle_increment))
         if self.omni:
             written = cast(OmniMap, self.local).insert(points, robot_in_map)
@@ -196,9 +197,8 @@ class Mapper:
             if self.rays:
                 # forget the window's readings this scan's beams passed (a person who left);
                 # beams without an echo passed everything within the sensor's range
-                s = self.config.sensor
-                bay.clear_by_scan(self._beam_ends(scan, motor_angles, points, rel),
-                                  (s.mount_x, s.mount_y, s.mount_z), mid,
+                assert ends is not None
+                bay.clear_by_scan(ends, self._mount, mid,
                                   angle_increment=abs(scan.angle_increment))
             written = bay.insert(points, stamp=scan.stamp)
         self.pose = odom_last
@@ -210,6 +210,28 @@ class Mapper:
                 or scan.stamp - self._last_integration >= self.integrate_every - 1e-9):
             self.integrate(scan.stamp)
         return written
+
+    def _convert(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
+                 rel: Pose2D, with_ends: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """The scan's points in base_link, de-skewed by ``rel`` (the first beam's frame in the
+        last one's), and with ``with_ends`` its beam ends (:meth:`_beam_ends`), else None.
+        One conversion for both where the scan allows it
+        (:func:`~baywindow.scan.scan_points_and_ends`), else two."""
+        if isinstance(motor_angles, tuple):
+            m0, m1 = motor_angles
+        else:
+            m0, m1 = motor_angles, None
+        skew = bool(rel.x or rel.y or rel.yaw)
+        if with_ends and beam_end_range(scan) is not None:
+            ends, beams, sel = scan_points_and_ends(scan, self._mount_array, self._horizontal,
+                                                    m0, m1)
+            if skew:
+                _deskew(ends, beams, len(scan), rel.x, rel.y, rel.yaw)
+            return (ends if sel is None else ends[sel]), ends
+        points, beams = scan_points(scan, self._mount_array, self._horizontal, m0, m1)
+        if skew:
+            _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
+        return points, (self._beam_ends(scan, motor_angles, points, rel) if with_ends else None)
 
     def _points(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float]
                 ) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +247,8 @@ class Mapper:
     def _beam_ends(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
                    points: np.ndarray, rel: Pose2D) -> np.ndarray:
         """The scan's points, and for every beam without an echo (range 0, the URG's code, or
-        +inf) a point at ``range_max`` along it, in base_link, de-skewed as ``points``."""
+        +inf) a point at ``range_max`` along it, in base_link, de-skewed as ``points``: a
+        second conversion, for the scans :meth:`_convert` cannot do in one."""
         rr = np.asarray(scan.ranges, dtype=np.float64)
         gone = (rr == 0.0) | (rr == np.inf)
         if not gone.any():

@@ -149,7 +149,174 @@ def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, mo
     return k
 
 
+@njit(cache=True)
+def _scan_to_points_ends(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                         motor0, motor_step, mount, horizontal, far, out, beam_out, sel):
+    """Kernel: :func:`_scan_to_points` and the beam ends of one pass. Every valid beam's point
+    and every beam without an echo (range 0 or +inf) at range ``far`` go to ``out`` and
+    ``beam_out``, in beam order; ``sel`` gets the rows of ``out`` that are valid beams'
+    points. Returns ``(rows of out, rows of sel)``. Each row is bit for bit what
+    :func:`_scan_to_points` writes for that beam at that range (the same angle recurrence).
+    The caller makes sure ``range_min > 0`` (a range 0 then is never valid) and that ``far``
+    itself is valid."""
+    n = ranges.shape[0]
+    linear = motor.shape[0] == 0
+    cdb, sdb = math.cos(angle_increment), math.sin(angle_increment)
+    cdt, sdt = math.cos(motor_step), math.sin(motor_step)
+    cb = sb = ct = st = 0.0
+    k = 0
+    kv = 0
+    for i in range(n):
+        if i % _RESYNC == 0:
+            beta = angle_min + angle_increment * i
+            cb, sb = math.cos(beta), math.sin(beta)
+            if linear:
+                theta = motor0 + motor_step * i
+                ct, st = math.cos(theta), math.sin(theta)
+        else:
+            cb, sb = cb * cdb - sb * sdb, sb * cdb + cb * sdb
+            if linear:
+                ct, st = ct * cdt - st * sdt, st * cdt + ct * sdt
+        rho = ranges[i]
+        if rho >= range_min and rho <= range_max:  # False for NaN; inf > range_max
+            sel[kv] = k
+            kv += 1
+        elif rho == 0.0 or rho == math.inf:
+            rho = far
+        else:
+            continue
+        if not linear:
+            theta = motor[i]
+            ct, st = math.cos(theta), math.sin(theta)
+        if horizontal:
+            out[k, 0] = rho * cb * ct + mount[0]
+            out[k, 1] = rho * sb + mount[1]
+            out[k, 2] = -rho * cb * st + mount[2]
+        else:
+            out[k, 0] = rho * cb * ct + mount[0]
+            out[k, 1] = rho * cb * st + mount[1]
+            out[k, 2] = -rho * sb + mount[2]
+        beam_out[k] = i
+        k += 1
+    return k, kv
+
+
+@njit(cache=True)
+def _motor_span(motor):
+    """``(all finite, lowest, highest)`` of per-beam motor angles, one pass."""
+    lo = math.inf
+    hi = -math.inf
+    for v in motor:
+        if not math.isfinite(v):
+            return False, 0.0, 0.0
+        lo = min(lo, v)
+        hi = max(hi, v)
+    return True, lo, hi
+
+
 _LINEAR = np.empty(0, dtype=np.float64)
+
+
+def _motor_args(n: int, motor_angle: float | np.ndarray | tuple[float, float],
+                motor_angle_end: float | None) -> tuple[np.ndarray, float, float]:
+    """The kernels' ``(motor, start, step)`` of a scalar motor angle (and its end) or of
+    per-beam angles, checked (ValueError) and warned about (degrees given?)."""
+    if isinstance(motor_angle, (float, int)) or np.ndim(motor_angle) == 0:
+        start = float(motor_angle)
+        end = start if motor_angle_end is None else float(motor_angle_end)
+        if not (math.isfinite(start) and math.isfinite(end)):
+            raise ValueError(f"motor angle ({start!r}, {end!r}): must be finite")
+        widest = max(abs(start), abs(end))
+        motor = _LINEAR  # the kernel steps from start to end
+        step = (end - start) / (n - 1) if n > 1 else 0.0
+    else:
+        if motor_angle_end is not None:
+            raise ValueError("motor_angle_end goes with a scalar motor_angle, not a per-beam array")
+        motor = np.ascontiguousarray(motor_angle, dtype=np.float64)
+        if motor.shape != (n,):
+            raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
+        finite, lo, hi = _motor_span(motor)
+        if not finite:
+            raise ValueError("per-beam motor angles must be finite")
+        widest = max(-lo, hi)
+        start = step = 0.0
+    if widest > 2.0 * math.pi + 1e-6:
+        unit_warning(f"motor angle ±{widest!r}: radians are expected; beyond 2π it looks like "
+                     "degrees (math.radians converts)", cause="motor-angle")
+    return motor, start, step
+
+
+def _warn_beyond(scan: LaserScan, ranges: np.ndarray) -> None:
+    """The millimetre warning of a scan without a single valid beam (if it has readings)."""
+    with np.errstate(invalid="ignore"):
+        beyond = np.isfinite(ranges) & (ranges > scan.range_max)
+    if beyond.any():
+        unit_warning(f"scan at t = {scan.stamp:.3f} s: every beam with a reading is beyond "
+                     f"range_max = {scan.range_max:g} m (up to {ranges[beyond].max():g}): "
+                     "ranges in millimetres? LaserScan.ranges are metres",
+                     cause="ranges-beyond-max")
+
+
+def scan_points(scan: LaserScan, mount: np.ndarray, horizontal: bool,
+                motor_angle: float | np.ndarray, motor_angle_end: float | None = None,
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scan_to_points` with ``return_beams``, the mount given as a float64 array
+    ``(3,)`` and ``horizontal`` for the mounting (no config read per scan): for internal use
+    (the :class:`~baywindow.Mapper`), no checks of ``mount``."""
+    n = len(scan)
+    motor, start, step = _motor_args(n, motor_angle, motor_angle_end)
+    ranges = scan.ranges
+    if ranges.dtype != np.float64 or not ranges.flags.c_contiguous:
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    out = np.empty((n, 3), dtype=np.float64)
+    beams = np.empty(n, dtype=np.int64)
+    k = _scan_to_points(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                        scan.range_max, motor, start, step, mount, horizontal, out, beams)
+    if k == 0 and n:
+        _warn_beyond(scan, ranges)
+    return out[:k], beams[:k]
+
+
+def beam_end_range(scan: LaserScan) -> float | None:
+    """The range of a beam end without echo, ``range_max·(1 − 10⁻⁶)``; None where
+    :func:`scan_points_and_ends` does not apply (``range_min`` 0: a range 0 may be a reading;
+    or the end itself would be invalid)."""
+    far = scan.range_max * (1.0 - 1e-6)
+    return far if 0.0 < scan.range_min <= far else None
+
+
+def scan_points_and_ends(scan: LaserScan, mount: np.ndarray, horizontal: bool,
+                         motor_angle: float | np.ndarray, motor_angle_end: float | None = None,
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """:func:`scan_to_points` with ``return_beams`` (the mount as a float64 array ``(3,)``,
+    ``horizontal`` the mounting), and with it in the same pass the *beam ends*: the points
+    again with, for every beam without an echo (range 0, the URG's code, or +inf), a point at
+    ``range_max·(1 − 10⁻⁶)`` along it, in beam order (what a vertical fan's clearing needs).
+
+    Returns ``(ends, end_beams, sel)``: the beam ends (``(M, 3)``) and their beams; the points
+    are ``ends[sel]`` (their beams ``end_beams[sel]``), and ``sel`` is None when every beam
+    end is a point (``ends`` then is the points). Bit for bit the points of
+    :func:`scan_to_points` and of a second call on the scan with those ranges replaced.
+    For internal use (the :class:`~baywindow.Mapper`): no checks of ``mount``; ValueError
+    where :func:`beam_end_range` is None."""
+    n = len(scan)
+    motor, start, step = _motor_args(n, motor_angle, motor_angle_end)
+    ranges = scan.ranges
+    if ranges.dtype != np.float64 or not ranges.flags.c_contiguous:
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+    far = beam_end_range(scan)
+    if far is None:
+        raise ValueError(f"scan with range_min = {scan.range_min!r}: no one-pass beam ends "
+                         "(a range 0 may be a reading)")
+    out = np.empty((n, 3), dtype=np.float64)
+    beams = np.empty(n, dtype=np.int64)
+    sel = np.empty(n, dtype=np.int64)
+    k, kv = _scan_to_points_ends(ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                                 scan.range_max, motor, start, step, mount, horizontal, far, out,
+                                 beams, sel)
+    if kv == 0 and n:
+        _warn_beyond(scan, ranges)
+    return out[:k], beams[:k], (None if k == kv else sel[:kv])
 
 
 def scan_to_points(
@@ -193,29 +360,7 @@ def scan_to_points(
         given?).
     """
     n = len(scan)
-    if np.ndim(motor_angle) == 0:
-        start = float(motor_angle)
-        end = start if motor_angle_end is None else float(motor_angle_end)
-        if not (math.isfinite(start) and math.isfinite(end)):
-            raise ValueError(f"motor angle ({start!r}, {end!r}): must be finite")
-        motor = _LINEAR  # the kernel steps from start to end
-        step = (end - start) / (n - 1) if n > 1 else 0.0
-    else:
-        if motor_angle_end is not None:
-            raise ValueError("motor_angle_end goes with a scalar motor_angle, not a per-beam array")
-        motor = np.ascontiguousarray(motor_angle, dtype=np.float64)
-        if motor.shape != (n,):
-            raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
-        if not np.all(np.isfinite(motor)):
-            raise ValueError("per-beam motor angles must be finite")
-        start = step = 0.0
-    if np.ndim(motor_angle) == 0:
-        widest = max(abs(start), abs(end))
-    else:
-        widest = max(-float(motor.min()), float(motor.max())) if n else 0.0
-    if widest > 2.0 * math.pi + 1e-6:
-        unit_warning(f"motor angle ±{widest!r}: radians are expected; beyond 2π it looks like "
-                     "degrees (math.radians converts)", cause="motor-angle")
+    motor, start, step = _motor_args(n, motor_angle, motor_angle_end)
     ranges = np.ascontiguousarray(scan.ranges, dtype=np.float64)
     mount = np.array([sensor.mount_x, sensor.mount_y, sensor.mount_z], dtype=np.float64)
     out = np.empty((n, 3), dtype=np.float64)
@@ -224,13 +369,7 @@ def scan_to_points(
                         scan.range_max, motor, start, step, mount,
                         sensor.mounting == "horizontal", out, beams)
     if k == 0 and n:
-        with np.errstate(invalid="ignore"):
-            beyond = np.isfinite(ranges) & (ranges > scan.range_max)
-        if beyond.any():
-            unit_warning(f"scan at t = {scan.stamp:.3f} s: every beam with a reading is beyond "
-                         f"range_max = {scan.range_max:g} m (up to {ranges[beyond].max():g}): "
-                         "ranges in millimetres? LaserScan.ranges are metres",
-                         cause="ranges-beyond-max")
+        _warn_beyond(scan, ranges)
     if return_beams:
         return out[:k], beams[:k]
     return out[:k]

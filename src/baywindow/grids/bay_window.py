@@ -30,6 +30,19 @@ MAX_MOVE = 1e8
 _TWO_PI = 2.0 * math.pi
 
 
+def _finite_xyz(xyz: object) -> tuple[float, float, float] | None:
+    """``xyz`` as three finite floats, or None if it is no finite point of 3."""
+    if type(xyz) is tuple and len(xyz) == 3:
+        x, y, z = xyz
+        if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
+                and math.isfinite(y) and math.isfinite(z)):
+            return x, y, z  # the Mapper's case, without numpy
+    o = np.asarray(xyz, dtype=np.float64)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        return None
+    return float(o[0]), float(o[1]), float(o[2])
+
+
 def _checked_motion(delta: object) -> tuple[float, float, float]:
     """``(dx, dy, dyaw)`` of a motion, the yaw wrapped into ``(−π, π]``; TypeError if it is no
     Pose2D, ValueError naming the coordinate if one is not finite or the translation is longer
@@ -190,6 +203,7 @@ class SlidingBayWindowMap:
         self._along_acc = np.zeros(3)
         self._along_steps = np.zeros(3, dtype=np.int64)
         self._work: K.MoveWork | None = None  # the transform's working arrays
+        self._work_tuple: tuple | None = None  # and as the plain tuple bay_transform takes
         self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
 
     def _arrays(self) -> tuple:
@@ -610,8 +624,12 @@ class SlidingBayWindowMap:
         return self._work
 
     def _move_transform(self, dx: float, dy: float, dyaw: float) -> MoveStats:
+        ws = self._move_workspace()
+        work = self._work_tuple
+        if work is None or work[0] is not ws.points:
+            work = self._work_tuple = tuple(ws)
         n, left, merged, hosted, derived = K.bay_transform(
-            self._arrays(), tuple(self._move_workspace()), dx, dy, dyaw, self.config.gap_repair)
+            self._arrays(), work, dx, dy, dyaw, self.config.gap_repair)
         return MoveStats("transform", n, left, merged, hosted, derived, 0)
 
     def _move_shift(self, dx: float, dy: float, dyaw: float) -> MoveStats:
@@ -664,8 +682,8 @@ class SlidingBayWindowMap:
             (a beam without echo between them) show nothing.
         """
         pts = check_points(points)
-        o = np.asarray(sensor_xyz, dtype=np.float64)
-        if o.shape != (3,) or not np.all(np.isfinite(o)) or not math.isfinite(plane_azimuth):
+        o = _finite_xyz(sensor_xyz)
+        if o is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")
         tol = 0.5 * self.resolution if tolerance is None else float(tolerance)

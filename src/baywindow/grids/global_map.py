@@ -99,6 +99,19 @@ LOW_HIT_BAND = 0.1
 MAX_POSITION = 1e8
 
 
+def _finite_xyz(xyz: object) -> tuple[float, float, float] | tuple[None, None, None]:
+    """``xyz`` as three finite floats, or three None if it is no finite point of 3."""
+    if type(xyz) is tuple and len(xyz) == 3:
+        x, y, z = xyz
+        if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
+                and math.isfinite(y) and math.isfinite(z)):
+            return x, y, z  # the Mapper's case, without numpy
+    s = np.asarray(xyz, dtype=np.float64)
+    if s.shape != (3,) or not np.all(np.isfinite(s)):
+        return None, None, None
+    return float(s[0]), float(s[1]), float(s[2])
+
+
 def check_pose(pose: object, name: str = "pose") -> Pose2D:
     """``pose`` if it is a :class:`Pose2D` within :data:`MAX_POSITION` of the origin, else a
     ``TypeError``/``ValueError`` naming it (a NaN or infinite pose cannot be built at all)."""
@@ -286,7 +299,7 @@ class GlobalElevationMap:
         shape = (box[2], box[3])
         floor = np.empty(shape, dtype=np.int16)
         stamp = np.empty(shape, dtype=np.uint16)
-        ceil = np.empty(shape if ceiling else (0, 0), dtype=np.int16)
+        ceil = np.empty(shape, dtype=np.int16) if ceiling else _NO_CEILING
         T.gather_layers(self._floor_t, self._ceiling_t, self._stamp_t, lut, ti0, tj0, box[0],
                         box[1], floor, ceil, stamp, K.UNKNOWN_MM, ceiling)
         return (lut, ti0, tj0), floor, (ceil if ceiling else None), stamp
@@ -296,10 +309,10 @@ class GlobalElevationMap:
         lut, ti0, tj0 = where
         self._reserve(lut.size)
         n0 = int(self._count[0])
-        T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
+        if T.scatter(self._floor_t, self._ceiling_t, self._stamp_t, self._keys, self._count, lut,
                   ti0, tj0, box[0], box[1], floor, floor if ceil is None else ceil, stamp,
-                  K.UNKNOWN_MM, ceil is not None)
-        self._index_new(n0)
+                  K.UNKNOWN_MM, ceil is not None):
+            self._index_new(n0)
 
     def _box_of(self, xy: np.ndarray, extra: tuple[float, float] | None = None,
                 pad: int = 1) -> tuple[int, int, int, int] | None:
@@ -309,7 +322,7 @@ class GlobalElevationMap:
         out = self._bounds
         inv = 1.0 / self.resolution
         m = T.cell_bounds(xy, xy.shape[0], inv, out)
-        i0, i1, j0, j1 = (int(v) for v in out) if m else (0, -1, 0, -1)
+        i0, i1, j0, j1 = out.tolist() if m else (0, -1, 0, -1)
         if extra is not None:
             ei = math.floor(extra[1] * inv + 0.5)
             ej = math.floor(extra[0] * inv + 0.5)
@@ -317,7 +330,22 @@ class GlobalElevationMap:
                               else (min(i0, ei), max(i1, ei), min(j0, ej), max(j1, ej)))
         elif not m:
             return None
-        i0, j0, i1, j1 = i0 - pad, j0 - pad, i1 + pad, j1 + pad
+        return self._clip_box(i0 - pad, j0 - pad, i1 + pad, j1 + pad)
+
+    def _box_of_finite(self, xs: tuple[float, ...], ys: tuple[float, ...],
+                       pad: int = 1) -> tuple[int, int, int, int] | None:
+        """:meth:`_box_of` of a few finite positions given as plain floats (x's, then y's),
+        binned as :func:`~baywindow.grids.tiles.cell_bounds` bins them, without numpy."""
+        inv = 1.0 / self.resolution
+        return self._clip_box(math.floor(min(ys) * inv + 0.5) - pad,
+                              math.floor(min(xs) * inv + 0.5) - pad,
+                              math.floor(max(ys) * inv + 0.5) + pad,
+                              math.floor(max(xs) * inv + 0.5) + pad)
+
+    def _clip_box(self, i0: int, j0: int, i1: int, j1: int
+                  ) -> tuple[int, int, int, int] | None:
+        """The box of cells ``i0..i1`` × ``j0..j1`` (inclusive) as ``(row0, col0, rows,
+        cols)``, clipped to the bound (None if nothing is left); ValueError if too wide."""
         if (i1 - i0 + 1) * (j1 - j0 + 1) > _MAX_SCRATCH:
             self._too_wide(i0, j0, i1, j1)
         b = self.bound
@@ -677,8 +705,8 @@ class GlobalElevationMap:
         pts = np.ascontiguousarray(points_base, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_base has shape {pts.shape}: expected (N, 3)")
-        s = np.asarray(sensor_xyz, dtype=np.float64)
-        if s.shape != (3,) or not np.all(np.isfinite(s)) or not math.isfinite(plane_azimuth):
+        sx, sy, sz = _finite_xyz(sensor_xyz)
+        if sx is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")
         if not 0.0 < angle_increment < 0.1:
@@ -688,8 +716,10 @@ class GlobalElevationMap:
         cfg = self.config
         pm = pose.transform_points(pts)
         pm[:, 2] += cfg.base_height
-        o = pose.transform_points(s[None, :])[0]
-        box = self._box_of(pm, extra=(float(o[0]), float(o[1])))
+        # the sensor in map, as transform_points moves a point (the same operations)
+        c, sn = math.cos(pose.yaw), math.sin(pose.yaw)
+        o = (c * sx - sn * sy + pose.x, sn * sx + c * sy + pose.y, sz)
+        box = self._box_of(pm, extra=(o[0], o[1]))
         if box is None:
             return 0
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
@@ -706,7 +736,8 @@ class GlobalElevationMap:
         n += self._fan_wedges(o, a, reach, stamp, st)
         return n
 
-    def _fan_wedges(self, o: np.ndarray, a: float, reach: np.ndarray, stamp: float,
+    def _fan_wedges(self, o: tuple[float, float, float], a: float, reach: np.ndarray,
+                    stamp: float,
                     st: np.uint16) -> int:
         """Fill the wedges between this scan plane and the previous one, each half-plane out
         to the nearer of their reaches (:func:`~baywindow.grids._kernels.fan_wedge`)."""
@@ -728,9 +759,8 @@ class GlobalElevationMap:
             sgn = 1.0 if hp == 0 else -1.0
             u = (sgn * math.cos(pa), sgn * math.sin(pa))
             v = (sgn * math.cos(a), sgn * math.sin(a))
-            quad = np.array([(px, py), (px + d * u[0], py + d * u[1]),
-                             (o[0] + d * v[0], o[1] + d * v[1]), (o[0], o[1])])
-            box = self._box_of(quad)
+            box = self._box_of_finite((px, px + d * u[0], o[0] + d * v[0], o[0]),
+                                      (py, py + d * u[1], o[1] + d * v[1], o[1]))
             if box is None:
                 continue
             where, floor, _, stamp_box = self._gather(box, ceiling=False)
@@ -1073,6 +1103,8 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 _LAYER_NAMES = ("floor_mm", "ceiling_mm", "stamp", "floor", "ceiling")
+#: The ceiling box of a gather without the ceiling (never written).
+_NO_CEILING = np.empty((0, 0), dtype=np.int16)
 #: Most cells one scan or local map may span at once (a 400 m square at 10 cm).
 _MAX_SCRATCH = 4096 * 4096
 #: The kernels' cell limits of an unbounded map (any cell index a finite position can have
