@@ -26,6 +26,10 @@ from .config import SensorConfig, unit_warning
 __all__ = ["LaserScan", "scan_to_points"]
 
 
+_FLOAT_FIELDS = ("angle_min", "angle_increment", "time_increment", "range_min", "range_max",
+                 "stamp", "scan_time")
+
+
 @dataclass(frozen=True)
 class LaserScan:
     """One 2D laser scan, with the fields of a ROS ``sensor_msgs/LaserScan``.
@@ -60,6 +64,19 @@ class LaserScan:
     intensities: np.ndarray | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        ranges = self.ranges
+        if (type(ranges) is np.ndarray and ranges.ndim == 1
+                and (ranges.dtype == np.float64 or ranges.dtype == np.float32)):
+            # the usual case (a driver's or a bag's scan), checked without numpy's type tests
+            for name in _FLOAT_FIELDS:
+                value = getattr(self, name)
+                if type(value) is not float or not math.isfinite(value):
+                    break
+            else:
+                if not 0.0 <= self.range_min < self.range_max:
+                    raise ValueError(f"LaserScan.range_min = {self.range_min!r}: must be ≥ 0 "
+                                     f"and below range_max = {self.range_max!r}")
+                return
         ranges = np.asarray(self.ranges)
         if ranges.ndim != 1:
             raise ValueError(f"LaserScan.ranges has shape {ranges.shape}: expected (N,)")
@@ -69,8 +86,7 @@ class LaserScan:
             else:
                 raise ValueError(f"LaserScan.ranges has dtype {ranges.dtype}: expected floats")
         object.__setattr__(self, "ranges", ranges)
-        for name in ("angle_min", "angle_increment", "time_increment", "range_min", "range_max",
-                     "stamp", "scan_time"):
+        for name in _FLOAT_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not math.isfinite(float(value)):
                 raise ValueError(f"LaserScan.{name} = {value!r}: expected a finite number")

@@ -1099,6 +1099,38 @@ def _shift_row(a, i, lo, last, back):
 
 # ------------------------------------------------------------------ clearing by a scan's rays
 @njit(cache=True)
+def _argsort_descending_run(a):
+    """``np.argsort(a, kind="stable")`` (ties in index order) for an array that runs mostly
+    downhill, as a vertical fan's elevation angles do in beam order: insertion sort from the
+    reversed order, in about ``n`` steps for such an array; after ``8·n`` moves (an array in
+    no such order), or with a NaN, the stable sort itself. The same indices either way."""
+    n = a.shape[0]
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        if math.isnan(a[i]):
+            return np.argsort(a, kind="mergesort")
+        order[i] = n - 1 - i
+    budget = 8 * n
+    for i in range(1, n):
+        m = order[i]
+        v = a[m]
+        p = i - 1
+        while p >= 0:
+            q = order[p]
+            w = a[q]
+            if w > v or (w == v and q > m):  # (value, index) after the one moved
+                order[p + 1] = q
+                p -= 1
+                budget -= 1
+            else:
+                break
+        order[p + 1] = m
+        if budget < 0:
+            return np.argsort(a, kind="mergesort")
+    return order
+
+
+@njit(cache=True)
 def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max_gap):
     """Forget the readings of the window ``arrays`` (:class:`BayArrays`' fields) that one scan
     of a **vertical** fan shows gone: a reading within ``tol`` (metres, horizontally) of the
@@ -1125,7 +1157,7 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
         dz = points[n, 2] - oz
         th[n] = math.atan2(dz, s)
         rho[n] = math.sqrt(s * s + dz * dz)
-    order = np.argsort(th)
+    order = _argsort_descending_run(th)
     ths = th[order]
     n_clear = 0
     for i in range(rows):

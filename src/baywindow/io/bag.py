@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ..geometry import Pose2D, wrap_angle
+from ..geometry import Pose2D, _derived, wrap_angle
 from ..motion import interpolate_pose, value_on_track
 from ..ros import split_stamp
 from ..scan import LaserScan
@@ -527,22 +527,32 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         ros1 = not reader.is2
         # (a topic named twice is read as the first of scan, joints, odom, /tf)
         kinds = {"/tf": "tf", odom_topic: "odom", joint_topic: "joints", scan_topic: "scan"}
+        # per topic: its kind, its fast decoder and rosbags' deserializer (made once, not per
+        # message: the per-message Python work is what a long replay's decoding costs)
+        how = {c.topic: (kinds[c.topic], _FAST[kinds[c.topic]],
+                         functools.partial(reader.deserialize, typ=c.msgtype)) for c in want}
+        last_names: list[str] | None = None
+        k_joint = -1
         for conn, _ns, raw in reader.messages(connections=want):
-            kind = kinds[conn.topic]
+            kind, fast, deserialize = how[conn.topic]
             try:
-                msg = decode_message(raw, kind, ros1, functools.partial(
-                    reader.deserialize, typ=conn.msgtype))
+                try:
+                    msg = fast(raw, ros1)
+                except (_Mismatch, struct.error, ValueError, UnicodeDecodeError):
+                    msg = decode_message(raw, kind, ros1, deserialize)
             except Exception as exc:
                 raise BagError(f"{path}: a {conn.topic} message does not decode: {exc}") from None
             if kind == "scan":
                 scans.append(msg)
             elif kind == "joints":
                 stamp, names, position = msg
-                joints_seen.update(dict.fromkeys(names))
-                k = names.index(joint_name) if joint_name in names else -1
-                if k >= 0 and len(position) > k:
+                if names != last_names:  # most publishers name the same joints every time
+                    joints_seen.update(dict.fromkeys(names))
+                    k_joint = names.index(joint_name) if joint_name in names else -1
+                    last_names = names
+                if k_joint >= 0 and len(position) > k_joint:
                     joints_t.append(stamp)
-                    joints_v.append(float(position[k]))
+                    joints_v.append(float(position[k_joint]))
             elif kind == "odom":
                 stamp, px, py, qz, qw = msg
                 odom_t.append(stamp)
@@ -606,8 +616,11 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     if len(ot):
         oa, ob = _brackets(times, ot)
         rows = ov.tolist()
-        poses = [Pose2D(*rows[a]) if b < 0 else interpolate_pose(
-                     float(t), track_t[a], Pose2D(*rows[a]), track_t[b], Pose2D(*rows[b]))
+        # the track's poses made once each (their yaws from _yaw, within ±π: no degrees
+        # warning to give, only the finiteness check)
+        track = [_derived(x, y, yaw) for x, y, yaw in rows]
+        poses = [track[a] if b < 0 else interpolate_pose(
+                     float(t), track_t[a], track[a], track_t[b], track[b])
                  for t, a, b in zip(times.tolist(), oa.tolist(), ob.tolist(), strict=True)]
     else:
         poses = [Pose2D()] * times.size

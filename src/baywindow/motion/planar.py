@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 from numba import njit
 
-from ..geometry import Pose2D, wrap_angle
+from ..geometry import Pose2D, _derived, wrap_angle
 
 __all__ = ["deskew", "interpolate_pose", "odometry_delta", "pose_on_track", "rigid_inverse_2d",
            "value_on_track"]
@@ -60,8 +60,9 @@ def interpolate_pose(t: float, t0: float, pose0: Pose2D, t1: float, pose1: Pose2
             raise ValueError(f"t0 = t1 = {t0!r} with two different poses")
         return pose0
     a = (t - t0) / (t1 - t0)
-    return Pose2D(pose0.x + a * (pose1.x - pose0.x), pose0.y + a * (pose1.y - pose0.y),
-                  wrap_angle(pose0.yaw + a * wrap_angle(pose1.yaw - pose0.yaw)))
+    # a wrapped yaw needs no degrees warning: only the finiteness check of the constructor
+    return _derived(pose0.x + a * (pose1.x - pose0.x), pose0.y + a * (pose1.y - pose0.y),
+                    wrap_angle(pose0.yaw + a * wrap_angle(pose1.yaw - pose0.yaw)))
 
 
 def _bracket(t: float, times: Sequence[float], exact_within: float) -> tuple[int, int]:
