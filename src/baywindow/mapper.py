@@ -217,6 +217,8 @@ class Mapper:
         last one's), and with ``with_ends`` its beam ends (:meth:`_beam_ends`), else None.
         One conversion for both where the scan allows it
         (:func:`~baywindow.scan.scan_points_and_ends`), else two."""
+        m0: float | np.ndarray
+        m1: float | None
         if isinstance(motor_angles, tuple):
             m0, m1 = motor_angles
         else:

@@ -233,8 +233,8 @@ def _motor_span(motor):
 _LINEAR = np.empty(0, dtype=np.float64)
 
 
-def _motor_args(n: int, motor_angle: float | np.ndarray | tuple[float, float],
-                motor_angle_end: float | None) -> tuple[np.ndarray, float, float]:
+def _motor_args(n: int, motor_angle: float | np.ndarray, motor_angle_end: float | None
+                ) -> tuple[np.ndarray, float, float]:
     """The kernels' ``(motor, start, step)`` of a scalar motor angle (and its end) or of
     per-beam angles, checked (ValueError) and warned about (degrees given?)."""
     if isinstance(motor_angle, (float, int)) or np.ndim(motor_angle) == 0:

@@ -99,8 +99,8 @@ LOW_HIT_BAND = 0.1
 MAX_POSITION = 1e8
 
 
-def _finite_xyz(xyz: object) -> tuple[float, float, float] | tuple[None, None, None]:
-    """``xyz`` as three finite floats, or three None if it is no finite point of 3."""
+def _finite_xyz(xyz: object) -> tuple[float, float, float] | None:
+    """``xyz`` as three finite floats, or None if it is no finite point of 3."""
     if type(xyz) is tuple and len(xyz) == 3:
         x, y, z = xyz
         if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
@@ -108,7 +108,7 @@ def _finite_xyz(xyz: object) -> tuple[float, float, float] | tuple[None, None, N
             return x, y, z  # the Mapper's case, without numpy
     s = np.asarray(xyz, dtype=np.float64)
     if s.shape != (3,) or not np.all(np.isfinite(s)):
-        return None, None, None
+        return None
     return float(s[0]), float(s[1]), float(s[2])
 
 
@@ -705,10 +705,11 @@ class GlobalElevationMap:
         pts = np.ascontiguousarray(points_base, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_base has shape {pts.shape}: expected (N, 3)")
-        sx, sy, sz = _finite_xyz(sensor_xyz)
-        if sx is None or not math.isfinite(plane_azimuth):
+        sensor = _finite_xyz(sensor_xyz)
+        if sensor is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")
+        sx, sy, sz = sensor
         if not 0.0 < angle_increment < 0.1:
             raise ValueError(f"angle_increment = {angle_increment!r}: expected a scan's angle "
                              "between beams, radians (0 to 0.1)")

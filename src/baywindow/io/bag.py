@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import bisect
 import functools
+import gc
 import math
 import os
 import struct
@@ -421,6 +422,96 @@ def _slow(msg: Any, topic_kind: str) -> Any:
 
 _FAST = {"scan": _fast_scan, "joints": _fast_joints, "odom": _fast_odom, "tf": _fast_tf}
 
+# The CDR (ROS 2) decoders of scan, joints and odometry written out, without the helpers'
+# calls (a long replay decodes five messages a scan): the same checks and results as
+# _fast_scan, _fast_joints and _fast_odom with ros1 False. CDR aligns a primitive of n bytes
+# at an offset from byte 4 (after the encapsulation header) that is a multiple of n.
+_I32U32U32 = struct.Struct("<iII")
+_F32X7U32 = struct.Struct("<7fI")
+
+
+def _cdr_head(raw: bytes) -> tuple[float, int]:
+    """A CDR message's header stamp and the position after its frame id."""
+    if len(raw) < 4 or raw[0] != 0 or raw[1] != 1:
+        raise _Mismatch
+    sec, nsec, n = _I32U32U32.unpack_from(raw, 4)
+    return _join(sec, nsec), 16 + n
+
+
+def _cdr_scan(raw: bytes) -> tuple[Any, ...]:
+    stamp, pos = _cdr_head(raw)
+    pos += (4 - pos) % 4
+    # angle_min, angle_max, angle_increment, time_increment, scan_time, range_min,
+    # range_max, then the ranges' count (4-aligned: so are the float32 ranges)
+    f = _F32X7U32.unpack_from(raw, pos)
+    n = f[7]
+    pos += 32
+    end = pos + 4 * n
+    if end > len(raw):
+        raise _Mismatch
+    ranges = np.frombuffer(raw, dtype="<f4", count=n, offset=pos)
+    (m,) = _u32(raw, end)  # intensities
+    pos = end + 4 + 4 * m
+    if pos > len(raw) or len(raw) - pos > 3:
+        raise _Mismatch
+    return stamp, ranges, f[0], f[2], f[3], f[4], f[5], f[6]
+
+
+def _cdr_joints(raw: bytes) -> tuple[float, list[str], tuple[float, ...]]:
+    stamp, pos = _cdr_head(raw)
+    pos += (4 - pos) % 4
+    (count,) = _u32(raw, pos)
+    pos += 4
+    names = []
+    size = len(raw)
+    for _ in range(count):
+        pos += (4 - pos) % 4
+        (n,) = _u32(raw, pos)
+        pos += 4
+        end = pos + n
+        if end > size or not n or raw[end - 1] != 0:  # CDR strings carry their NUL
+            raise _Mismatch
+        names.append(raw[pos:end - 1].decode("utf-8"))
+        pos = end
+    pos += (4 - pos) % 4
+    (n,) = _u32(raw, pos)
+    pos += 4
+    if n:
+        pos += (4 - pos) % 8
+    st = _DOUBLES.get(n)
+    if st is None:
+        st = _DOUBLES.setdefault(n, struct.Struct(f"<{n}d"))
+    position = st.unpack_from(raw, pos)
+    pos += 8 * n
+    for _ in range(2):  # velocity, effort
+        pos += (4 - pos) % 4
+        (m,) = _u32(raw, pos)
+        pos += 4
+        if m:
+            pos += (4 - pos) % 8
+        pos += 8 * m
+    if pos > size or size - pos > 3:
+        raise _Mismatch
+    return stamp, names, position
+
+
+def _cdr_odom(raw: bytes) -> tuple[float, float, float, float, float]:
+    stamp, pos = _cdr_head(raw)
+    pos += (4 - pos) % 4
+    (n,) = _u32(raw, pos)  # child_frame_id
+    pos += 4 + n
+    pos += (4 - pos) % 8
+    px, py, _pz, _qx, _qy, qz, qw = _F64X7.unpack_from(raw, pos)
+    pos += 56 + _ODOM_TAIL
+    if pos > len(raw) or len(raw) - pos > 3:
+        raise _Mismatch
+    return stamp, px, py, qz, qw
+
+
+_FAST_CDR: dict[str, Callable[[bytes], Any]] = {
+    "scan": _cdr_scan, "joints": _cdr_joints, "odom": _cdr_odom,
+    "tf": functools.partial(_fast_tf, ros1=False)}
+
 
 def decode_message(raw: bytes, kind: str, ros1: bool,
                    deserialize: Callable[[bytes], Any] | None = None) -> Any:
@@ -503,6 +594,10 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         reader.open()
     except Exception as exc:  # rosbags raises its own error types for every bad file
         raise BagError(f"{path}: cannot open the bag: {exc}") from None
+    # the decoding makes a few small objects per message and no cycles: the cyclic garbage
+    # collector, run again and again over the growing lists, cost a sixth of it
+    collecting = gc.isenabled()
+    gc.disable()
     try:
         conns = {c.topic: c for c in reader.connections}
         expected = {scan_topic: "sensor_msgs/msg/LaserScan",
@@ -529,19 +624,27 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         kinds = {"/tf": "tf", odom_topic: "odom", joint_topic: "joints", scan_topic: "scan"}
         # per topic: its kind, its fast decoder and rosbags' deserializer (made once, not per
         # message: the per-message Python work is what a long replay's decoding costs)
-        how = {c.topic: (kinds[c.topic], _FAST[kinds[c.topic]],
+        # a decoder of the bytes alone, per kind
+        fast_of = ({k: functools.partial(f, ros1=True) for k, f in _FAST.items()} if ros1
+                   else _FAST_CDR)
+        how = {c.topic: (kinds[c.topic], fast_of[kinds[c.topic]],
                          functools.partial(reader.deserialize, typ=c.msgtype)) for c in want}
         last_names: list[str] | None = None
         k_joint = -1
-        for conn, _ns, raw in reader.messages(connections=want):
-            kind, fast, deserialize = how[conn.topic]
+        direct = _mcap_messages(path, {c.topic for c in want}) if reader.is2 else None
+        # not one plain MCAP file: rosbags reads the messages
+        source: Iterable[tuple[str, bytes]] = (
+            direct if direct is not None
+            else ((c.topic, raw) for c, _ns, raw in reader.messages(connections=want)))
+        for topic, raw in source:
+            kind, fast, deserialize = how[topic]
             try:
                 try:
-                    msg = fast(raw, ros1)
+                    msg = fast(raw)
                 except (_Mismatch, struct.error, ValueError, UnicodeDecodeError):
                     msg = decode_message(raw, kind, ros1, deserialize)
             except Exception as exc:
-                raise BagError(f"{path}: a {conn.topic} message does not decode: {exc}") from None
+                raise BagError(f"{path}: a {topic} message does not decode: {exc}") from None
             if kind == "scan":
                 scans.append(msg)
             elif kind == "joints":
@@ -568,6 +671,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                         odom_t.append(stamp)
                         odom_v.append((tx, ty, _yaw(qz, qw)))
     finally:
+        if collecting:
+            gc.enable()
         reader.close()
     if not scans:
         raise BagError(f"{path}: the bag holds no scans on {scan_topic}")
@@ -639,6 +744,100 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
             continue
         k = bisect.bisect_right(corr_t, t1 + 1e-9) - 1  # the latest correction at or before
         yield scan, motor, p0, p1, corr_v[k].compose(p1) if k >= 0 else None
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_Q = struct.Struct("<Q")
+_BQ = struct.Struct("<BQ")
+_HH = struct.Struct("<HH")
+_HIQ = struct.Struct("<HIQ")
+_CHUNK_HEAD = struct.Struct("<QQQI")
+
+
+def _mcap_messages(path: Path, topics: set[str]) -> list[tuple[str, bytes]] | None:
+    """The messages on ``topics`` of a ROS 2 bag stored as one MCAP file with uncompressed
+    chunks (rosbags' writers' default), read straight from the file's bytes: ``(topic,
+    raw)`` in the order rosbags' reader yields them (by log time; a tie in the order of the
+    file). rosbags' reader costs about 40 µs a URG scan's messages in Python objects per
+    message; this, a few. None for anything else (a ROS 1 bag or sqlite3, compressed or
+    unchunked MCAP, a topic on two channels, a chunk whose CRC does not match, a record that
+    does not parse): rosbags then reads the bag as before, and reports what is wrong."""
+    import mmap
+    import zlib
+
+    files = (sorted(path.glob("*.mcap")) if path.is_dir()
+             else [path] if path.suffix == ".mcap" else [])
+    if len(files) != 1:
+        return None
+    try:
+        with open(files[0], "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            return _mcap_parse(mm, topics, zlib.crc32)
+    except (OSError, ValueError, struct.error, UnicodeDecodeError, _Mismatch):
+        return None
+
+
+def _mcap_parse(mm: Any, topics: set[str], crc32: Callable[[Any], int]
+                ) -> list[tuple[str, bytes]] | None:
+    """:func:`_mcap_messages` on the mapped file."""
+    size = len(mm)
+    if mm[:8] != _MCAP_MAGIC:
+        return None
+    channels: dict[int, str] = {}
+    msgs: list[tuple[int, str, bytes]] = []  # (log time, topic, raw), file order
+    chunks = 0
+
+    def channel(pos: int) -> None:
+        cid, _schema = _HH.unpack_from(mm, pos)
+        (n,) = _U32.unpack_from(mm, pos + 4)
+        topic = mm[pos + 8:pos + 8 + n].decode("utf-8")
+        if channels.get(cid, topic) != topic:
+            raise _Mismatch
+        channels[cid] = topic
+
+    def records(pos: int, end: int, chunked: bool) -> None:
+        while pos < end:
+            op, length = _BQ.unpack_from(mm, pos)
+            body = pos + 9
+            pos = body + length
+            if pos > end:
+                raise _Mismatch
+            if op == 0x05:  # message: channel, sequence, log time, publish time, data
+                cid, _seq, log_time = _HIQ.unpack_from(mm, body)
+                topic = channels.get(cid)
+                if topic is None:
+                    raise _Mismatch  # a message before its channel
+                if topic in topics:
+                    msgs.append((log_time, topic, mm[body + 22:pos]))
+            elif op == 0x04:
+                channel(body)
+            elif op == 0x06 and not chunked:
+                chunk(body, pos)
+            elif op == 0x0F:  # data end
+                return
+
+    def chunk(body: int, end: int) -> None:
+        nonlocal chunks
+        _t0, _t1, usize, crc = _CHUNK_HEAD.unpack_from(mm, body)
+        (n,) = _U32.unpack_from(mm, body + 28)
+        if n:  # compressed
+            raise _Mismatch
+        start = body + 32 + n
+        (rlen,) = _Q.unpack_from(mm, start)
+        start += 8
+        if rlen != usize or start + rlen != end:
+            raise _Mismatch
+        if crc and crc32(mm[start:start + rlen]) != crc:
+            raise _Mismatch  # rosbags names the corruption
+        chunks += 1
+        records(start, start + rlen, True)
+
+    records(8, size, False)
+    if not chunks:
+        return None  # unchunked: rosbags checks the order
+    if any(list(channels.values()).count(t) > 1 for t in topics):
+        return None
+    msgs.sort(key=lambda m: m[0])  # stable: ties keep the file's order, as rosbags'
+    return [(t, raw) for _lt, t, raw in msgs]
 
 
 def _brackets(t: np.ndarray, times: np.ndarray, exact_within: float = 1e-6
