@@ -404,6 +404,8 @@ PASS_BELOW = 0.03
 #: The fewest squares of a cell the fans' hits must have landed in for a beam passing through
 #: to clear it (:func:`_pass_through`): a thin pole's hits fill one or two.
 PASS_MIN_SQUARES = 3
+#: The most consecutive beams :func:`_pass_through` takes along one line on the floor.
+PASS_GROUP = 32
 
 
 @njit(cache=True, inline="always")
@@ -418,49 +420,61 @@ def _popcount16(v):
 
 
 @njit(cache=True)
-def _pass_through(points, n, R, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r, margin, step,
-                  thr_mm, obstacle_threshold, ceiling_threshold, stamp_value):
-    """Clear the cells the beam of hit ``n`` (range ``R``, in the band or above it) went
-    through up to ``margin`` before its end: each holding an obstacle that nothing hit in this
-    scan and that fan hits landed in (``hits``), where the beam ran within the obstacle band
-    at a height from :data:`PASS_BELOW` under the cell's highest reading up to it, through
-    one of the squares the hits landed in. What the cell recorded stood there at that height:
-    a beam through it would have stopped. Returns the cells changed."""
+def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r, margin,
+                  step, thr_mm, obstacle_threshold, ceiling_threshold, stamp_value):
+    """Clear the cells the beams of hits ``n0 … n1 − 1`` (one half-plane's consecutive beams
+    that ended in the band or above it, ranges ``rng``) went through, each up to ``margin``
+    before its end: each cell holding an obstacle that nothing hit in this scan and that fan
+    hits landed in over at least :data:`PASS_MIN_SQUARES` squares (``hits``), where a beam ran
+    within the obstacle band at a height from :data:`PASS_BELOW` under the cell's highest
+    reading up to it, through one of the squares the hits landed in. What the cell recorded
+    stood there at that height: a beam through it would have stopped. The beams' line on the
+    floor is the farthest one's (they lie in one vertical plane, a scan's de-skew apart).
+    Returns the cells changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
+    far = n0
+    for k in range(n0, n1):
+        if rng[k] > rng[far]:
+            far = k
+    R = rng[far]
     if not R > 0.0:
         return 0
-    ux = (points[n, 0] - ox) / R
-    uy = (points[n, 1] - oy) / R
-    slope = (points[n, 2] - oz) / R
+    ux = (points[far, 0] - ox) / R
+    uy = (points[far, 1] - oy) / R
     n_set = 0
     d = 0.5 * step
     fine = step * 0.1875
     while d < R - margin:
-        z = oz + slope * d
         here = d
         d += step
-        if not (obstacle_threshold < z < ceiling_threshold):
-            continue
         row, col, _fr, _fc = _grid_cell(ox + here * ux, oy + here * uy, c0, r0, inv_r, rows,
                                         cols)
         if row < 0:
             continue
         v = floor[row, col]
-        hb = hits[row, col]
         if v == UNKNOWN_MM or v <= thr_mm or stamp[row, col] == stamp_value:
             continue
+        hb = hits[row, col]
         if _popcount16(hb) < PASS_MIN_SQUARES:
             continue  # hit over less of the cell than a thin pole covers
         top = v * 0.001
         crossed = np.uint16(0)
-        e = max(here - step, 0.0)
-        while e < min(here + step, R - margin):
-            ze = oz + slope * e
-            r2, c2, fr2, fc2 = _grid_cell(ox + e * ux, oy + e * uy, c0, r0, inv_r, rows, cols)
-            if r2 == row and c2 == col and top - PASS_BELOW <= ze <= top:
-                crossed |= hit_bit(fr2 - row, fc2 - col)
-            e += fine
+        for k in range(n0, n1):
+            Rk = rng[k]
+            if not Rk > here + margin:
+                continue
+            slope = (points[k, 2] - oz) / Rk
+            e = max(here - step, 0.0)
+            e1 = min(here + step, Rk - margin)
+            while e < e1:
+                ze = oz + slope * e
+                if obstacle_threshold < ze < ceiling_threshold and top - PASS_BELOW <= ze <= top:
+                    r2, c2, fr2, fc2 = _grid_cell(ox + e * ux, oy + e * uy, c0, r0, inv_r,
+                                                  rows, cols)
+                    if r2 == row and c2 == col:
+                        crossed |= hit_bit(fr2 - row, fc2 - col)
+                e += fine
         if hb & crossed:
             floor[row, col] = 0
             stamp[row, col] = stamp_value
@@ -639,14 +653,22 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             ivh[n_iv] = hp
             n_iv += 1
     # pass 3: a beam that went on past where a cell's highest reading was, at that height
-    # and through a square the fans hit it in, shows that reading gone (a person who left)
-    for n in range(n_points):
-        h = points[n, 2]
-        if half[n] < 0 or h <= obstacle_threshold:
+    # and through a square the fans hit it in, shows that reading gone (a person who left).
+    # The beams of a run of up to PASS_GROUP consecutive ones of a half-plane that ended in
+    # the band or above share one line on the floor (a vertical plane): it is walked once
+    n = 0
+    while n < n_points:
+        if half[n] < 0 or not points[n, 2] > obstacle_threshold:
+            n += 1
             continue
-        n_set += _pass_through(points, n, rng[n], ox, oy, oz, floor, stamp, hits, c0, r0,
+        m = n + 1
+        while (m < n_points and m - n < PASS_GROUP and half[m] == half[n]
+               and points[m, 2] > obstacle_threshold):
+            m += 1
+        n_set += _pass_through(points, n, m, rng, ox, oy, oz, floor, stamp, hits, c0, r0,
                                inv_r, margin, step, thr_mm, obstacle_threshold,
                                ceiling_threshold, stamp_value)
+        n = m
     if reach is not None:
         order = np.argsort(iv0[:n_iv])
         for hp in range(2):
