@@ -738,12 +738,29 @@ class GlobalElevationMap:
         box = self._box_of(pm, extra=(o[0], o[1]))
         if box is None:
             return 0
+        a = pose.yaw + plane_azimuth
+        r = self.resolution
+        # the wedges to the previous plane lie within the sensor's reach of it, so one box
+        # holds the fan and them: its layers are gathered and scattered back once
+        prev = self._prev_fan
+        if prev is not None and not self._wedge_follows(prev, o, a, stamp):
+            prev = None
+        if prev is not None:
+            reach_max = float(max(prev[3])) + r
+            px, py = prev[0], prev[1]
+            b2 = self._box_of_finite(
+                (px - reach_max, px + reach_max, o[0] - reach_max, o[0] + reach_max),
+                (py - reach_max, py + reach_max, o[1] - reach_max, o[1] + reach_max), pad=0)
+            if b2 is not None:
+                i0, j0 = min(box[0], b2[0]), min(box[1], b2[1])
+                i1 = max(box[0] + box[2], b2[0] + b2[2]) - 1
+                j1 = max(box[1] + box[3], b2[1] + b2[3]) - 1
+                big = self._clip_box(i0, j0, i1, j1)
+                box = big if big is not None else box
         where, floor, _, stamp_box = self._gather(box, ceiling=False)
         hits = np.empty_like(stamp_box)
         T.gather(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits,
                  np.uint16(0))
-        a = pose.yaw + plane_azimuth
-        r = self.resolution
         reach = np.zeros(2)
         n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
                         math.sin(a), floor, stamp_box, hits, box[1] * r, box[0] * r, r,
@@ -751,27 +768,34 @@ class GlobalElevationMap:
                         FAN_MARGIN_CELLS * r, st, angle_increment,
                         np.uint16(round(cfg.obstacle_memory / STAMP_TICK)), reach,
                         cfg.obstacle_threshold + LOW_HIT_BAND)
+        self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
+        if prev is not None:
+            n += self._fan_wedges(prev, o, a, reach, st, box, floor, stamp_box)
         self._scatter(where, box, floor, None, stamp_box)
         # after the scatter, which allocated the tiles that became known; the hits in a tile
         # still unknown are dropped (the first reading there comes with the next ones)
         T.scatter_existing(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits)
-        n += self._fan_wedges(o, a, reach, stamp, st)
         return n
 
-    def _fan_wedges(self, o: tuple[float, float, float], a: float, reach: np.ndarray,
-                    stamp: float,
-                    st: np.uint16) -> int:
-        """Fill the wedges between this scan plane and the previous one, each half-plane out
-        to the nearer of their reaches (:func:`~baywindow.grids._kernels.fan_wedge`)."""
-        prev = self._prev_fan
-        self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
-        if prev is None:
-            return 0
-        px, py, pa, preach, pstamp = prev
+    @staticmethod
+    def _wedge_follows(prev: tuple, o: tuple[float, float, float], a: float,
+                       stamp: float) -> bool:
+        """Whether this scan plane and the previous one (``prev``: its sensor position,
+        azimuth, reaches and stamp) are neighbours of one sweep, the wedge between them filled
+        (:data:`WEDGE_MAX_DT`, :data:`WEDGE_MAX_GAP`, :data:`WEDGE_MAX_MOVE`)."""
+        px, py, pa, _preach, pstamp = prev
         gap = abs(math.remainder(a - pa, 2.0 * math.pi))
-        if (not 0.0 < stamp - pstamp <= WEDGE_MAX_DT or gap > WEDGE_MAX_GAP
-                or math.hypot(o[0] - px, o[1] - py) > WEDGE_MAX_MOVE):
-            return 0
+        return (0.0 < stamp - pstamp <= WEDGE_MAX_DT and gap <= WEDGE_MAX_GAP
+                and math.hypot(o[0] - px, o[1] - py) <= WEDGE_MAX_MOVE)
+
+    def _fan_wedges(self, prev: tuple, o: tuple[float, float, float], a: float,
+                    reach: np.ndarray, st: np.uint16, box: tuple[int, int, int, int],
+                    floor: np.ndarray, stamp_box: np.ndarray) -> int:
+        """Fill the wedges between this scan plane and the previous one (``prev``), each
+        half-plane out to the nearer of their reaches
+        (:func:`~baywindow.grids._kernels.fan_wedge`), on the layers gathered over ``box``
+        (which holds both planes' reaches)."""
+        px, py, pa, preach, _pstamp = prev
         r = self.resolution
         n = 0
         for hp in range(2):
@@ -781,15 +805,9 @@ class GlobalElevationMap:
             sgn = 1.0 if hp == 0 else -1.0
             u = (sgn * math.cos(pa), sgn * math.sin(pa))
             v = (sgn * math.cos(a), sgn * math.sin(a))
-            box = self._box_of_finite((px, px + d * u[0], o[0] + d * v[0], o[0]),
-                                      (py, py + d * u[1], o[1] + d * v[1], o[1]))
-            if box is None:
-                continue
-            where, floor, _, stamp_box = self._gather(box, ceiling=False)
             n += K.fan_wedge(floor, stamp_box, box[1] * r, box[0] * r, r, px, py, o[0], o[1],
                              u[0], u[1], v[0], v[1], d, r,
                              self._obstacle_mm, self._drop_mm, st)
-            self._scatter(where, box, floor, None, stamp_box)
         return n
 
     # ------------------------------------------------------------------ integration
