@@ -422,7 +422,9 @@ class LiveStats:
 def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration: float,
              odometry: Callable[[float], Pose2D] | None = None,
              after_scan: Callable[[], None] | None = None,
-             progress: Callable[[int], None] | None = None) -> tuple[Mapper, LiveStats]:
+             progress: Callable[[int], None] | None = None,
+             on_scan: Callable[[Mapper, LaserScan, tuple[float, float]], None] | None = None
+             ) -> tuple[Mapper, LiveStats]:
     """Map live for ``duration`` seconds of sensor time.
 
     ``scanner`` is any :class:`~baywindow.hw.contracts.ScanSource` and ``motor`` any
@@ -433,8 +435,11 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
     the scans' stamps), e.g. a :class:`StreamOdometry`; it is asked at each scan's first and
     last beam. Without it the robot is taken as standing at the origin. The motor angle at a
     scan's last beam is read as the scan arrives; its first beam takes the previous reading
-    (linear in between). ``progress(scans)`` is called after every scan, ``after_scan()`` too
-    (the emulated rig's hook). The global map integrates every
+    (linear in between). ``on_scan(mapper, scan, motor_angles)`` is called right after each
+    scan is mapped, with the :class:`~baywindow.Mapper`, the scan and the motor angles it
+    was given (radians at the first and last beam): how a live view watches the run.
+    ``progress(scans)`` is called after every scan, ``after_scan()`` too (the emulated rig's
+    hook). The global map integrates every
     ``config.global_map.integrate_every`` seconds.
 
     Raises
@@ -461,7 +466,10 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
             angle = ctrl.angle
             t0 = scan.stamp if t0 is None else t0
             t_last = scan.stamp + (len(scan) - 1) * scan.time_increment
-            mapper.process(scan, (prev, angle), odom(scan.stamp), odom(t_last))
+            motor_angles = (prev, angle)
+            mapper.process(scan, motor_angles, odom(scan.stamp), odom(t_last))
+            if on_scan is not None:
+                on_scan(mapper, scan, motor_angles)
             prev = angle
             stats.scans += 1
             if ctrl.update():

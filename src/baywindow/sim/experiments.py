@@ -364,10 +364,14 @@ def score(mapper: Mapper, scene: Scene, true_pose: Pose2D) -> tuple[dict[str, An
 
 
 def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = None,
-                seed: int = 0) -> Result:
-    """Run one setting of a scenario; ``progress(done, total)`` is called after every scan."""
+                seed: int = 0, *,
+                on_scan: Callable[[Mapper, Any, Any], None] | None = None) -> Result:
+    """Run one setting of a scenario; ``progress(done, total)`` is called after every scan,
+    and ``on_scan(mapper, scan, motor_angles)`` right after the scan is mapped (the
+    :class:`~baywindow.Mapper`, the :class:`~baywindow.LaserScan` and the motor angles it was
+    given: how a live view watches the run)."""
     if setting.scenario == "office":
-        return run_office(setting, progress, seed)
+        return run_office(setting, progress, seed, on_scan=on_scan)
     sim = Simulation(setting.scene, setting.config, setting.path,
                      sensor=URG04LX(noise=setting.noise), seed=seed)
     mapper = Mapper(setting.config, integrate_every=0.5)
@@ -380,6 +384,8 @@ def run_setting(setting: Setting, progress: Callable[[int, int], None] | None = 
             mapper.integrate()
             before = mapper.global_map.occupancy(_scene_box(mapper.global_map.resolution))
         mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
+        if on_scan is not None:
+            on_scan(mapper, frame.scan, frame.motor_angles)
         if progress is not None:
             progress(k + 1, total)
     mapper.integrate()
@@ -426,14 +432,16 @@ def _octomap_occupancy(tree, grid, cfg) -> np.ndarray:
 
 
 def run_office(setting: Setting, progress: Callable[[int, int], None] | None = None,
-               seed: int = 0, *, octomap: bool = True, duration: float | None = None
-               ) -> Result:
+               seed: int = 0, *, octomap: bool = True, duration: float | None = None,
+               on_scan: Callable[[Mapper, Any, Any], None] | None = None) -> Result:
     """Drive the office loop of ``seed`` (:func:`~baywindow.sim.office.office`), map it with the
     real :class:`~baywindow.Mapper` and, when ``octomap-python`` is installed and ``octomap``
     is true, with OctoMap's per-scan ``insertPointCloud`` from the sensor origin on the same
     scans (same points, same odometry), projected as octomap_server does. Both are scored with
     :func:`~baywindow.sim.navscore.nav_score`; OctoMap's figures carry the prefix
-    ``octomap_``. ``duration`` shortens the run (the tests' short runs)."""
+    ``octomap_``. ``duration`` shortens the run (the tests' short runs). ``on_scan(mapper,
+    scan, motor_angles)`` is called right after each scan is mapped (see
+    :func:`run_setting`)."""
     from .navscore import Grid, nav_score
     from .office import office
 
@@ -459,6 +467,8 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     frame = None
     for k, frame in enumerate(sim.frames(dur)):
         mapper.process(frame.scan, frame.motor_angles, frame.odom_first, frame.odom_last)
+        if on_scan is not None:
+            on_scan(mapper, frame.scan, frame.motor_angles)
         if tree is not None:  # the very points the Mapper got, in map
             pm = frame.odom_last.transform_points(mapper.last_points)
             pm[:, 2] += gcfg.base_height
