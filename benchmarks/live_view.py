@@ -73,9 +73,11 @@ def viewer(port: int, ready, stop, result) -> None:
 
 def map_scans(frames, config, rate: float, view: LiveView | None,
               publish_times: list[float] | None = None,
-              cpu_times: list[float] | None = None) -> list[float]:
+              cpu_times: list[float] | None = None,
+              publish_cpu: list[float] | None = None) -> list[float]:
     """Map the frames; return each scan's wall time in the mapping thread (process and
-    publish); append publish()'s alone and each scan's CPU time of the mapping thread."""
+    publish); append publish()'s alone, each scan's CPU time of the mapping thread, and
+    publish()'s CPU time."""
     mapper = Mapper(config)
     pace = Pacer(rate)
     times = []
@@ -85,10 +87,13 @@ def map_scans(frames, config, rate: float, view: LiveView | None,
         t = time.perf_counter()
         mapper.process(scan, motor, o0, o1)
         if view is not None:
+            c1 = time.thread_time()
             t1 = time.perf_counter()
             view.publish(mapper, scan, motor)
             if publish_times is not None:
                 publish_times.append(time.perf_counter() - t1)
+            if publish_cpu is not None:
+                publish_cpu.append(time.thread_time() - c1)
         times.append(time.perf_counter() - t)
         if cpu_times is not None:
             cpu_times.append(time.thread_time() - c)
@@ -102,7 +107,12 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1.0,
                     help="pace: × the recorded rate (0: as fast as possible)")
     ap.add_argument("--rounds", type=int, default=2, help="rounds of the three modes")
+    for group, default in (("scan", 10.0), ("window", 2.0), ("map", 1.0)):
+        ap.add_argument(f"--{group}-rate", type=float, default=default,
+                        help=f"the live view's {group}_rate (LiveView's default: {default:g})")
     args = ap.parse_args()
+    rates = {"scan_rate": args.scan_rate, "window_rate": args.window_rate,
+             "map_rate": args.map_rate}
     st = scenario_settings(args.scenario)[0]
     sim = Simulation(st.scene, st.config, st.path, sensor=URG04LX(noise=st.noise))
     frames = [(f.scan, f.motor_angles, f.odom_first, f.odom_last)
@@ -112,18 +122,22 @@ def main() -> None:
     times: dict[str, list[float]] = {m: [] for m in modes}
     publish: dict[str, list[float]] = {m: [] for m in modes}
     cpu: dict[str, list[float]] = {m: [] for m in modes}
+    pub_cpu: dict[str, list[float]] = {m: [] for m in modes}
     got: dict[str, str] = {}
     for _round in range(args.rounds):  # the modes interleaved: the machine's load drifts
         for label in modes:
             times[label] += one_mode(label, frames, st.config, args.rate, got, publish[label],
-                                     cpu[label])
+                                     cpu[label], pub_cpu[label], rates)
     print(f"{args.scenario}: {len(frames)} scans at {args.rate:g}× the recorded rate, "
           f"{args.rounds} rounds; {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
+          f"{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}; "
+          f"live view rates: scan {args.scan_rate:g}, window {args.window_rate:g}, "
+          f"maps {args.map_rate:g} a second")
     print("| mode | mean ms/scan | median ms/scan | median vs no view | trimmed mean vs no view "
           "| publish(), mean / median | CPU ms/scan, mean | CPU vs no view "
+          "| CPU of process() alone vs no view | publish()'s CPU, mean "
           "| the viewer received (last round) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     med_base = statistics.median(times["no view"])
     trim_base = trimmed(times["no view"])
     cpu_base = statistics.fmean(cpu["no view"])
@@ -132,10 +146,13 @@ def main() -> None:
         pub = (f"{1e3 * statistics.fmean(publish[label]):.3f} / "
                f"{1e3 * statistics.median(publish[label]):.3f}" if publish[label] else "–")
         c = statistics.fmean(cpu[label])
+        pc = statistics.fmean(pub_cpu[label]) if pub_cpu[label] else 0.0
         print(f"| {label} | {1e3 * mean:.3f} | {1e3 * med:.3f} | "
               f"{100 * (med / med_base - 1):+.1f} % | "
               f"{100 * (trimmed(times[label]) / trim_base - 1):+.1f} % | {pub} | "
-              f"{1e3 * c:.3f} | {100 * (c / cpu_base - 1):+.1f} % | {got.get(label, '–')} |")
+              f"{1e3 * c:.3f} | {100 * (c / cpu_base - 1):+.1f} % | "
+              f"{100 * ((c - pc) / cpu_base - 1):+.1f} % | "
+              f"{1e3 * pc:.3f} ms ({100 * pc / cpu_base:.1f} %) | {got.get(label, '–')} |")
 
 
 def trimmed(values: list[float], cut: float = 0.05) -> float:
@@ -145,8 +162,9 @@ def trimmed(values: list[float], cut: float = 0.05) -> float:
 
 
 def one_mode(label: str, frames, config, rate: float, got: dict[str, str],
-             publish_times: list[float], cpu_times: list[float]) -> list[float]:
-    view = None if label == "no view" else LiveView(port=0)
+             publish_times: list[float], cpu_times: list[float], publish_cpu: list[float],
+             rates: dict[str, float]) -> list[float]:
+    view = None if label == "no view" else LiveView(port=0, **rates)
     proc = None
     try:
         if label.endswith("one viewer"):
@@ -157,7 +175,7 @@ def one_mode(label: str, frames, config, rate: float, got: dict[str, str],
             proc.start()
             ready.wait(60)
             time.sleep(1.0)  # subscribed to every channel
-        times = map_scans(frames, config, rate, view, publish_times, cpu_times)
+        times = map_scans(frames, config, rate, view, publish_times, cpu_times, publish_cpu)
         if proc is not None:
             time.sleep(0.5)
             stop.set()

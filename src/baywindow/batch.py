@@ -16,6 +16,10 @@ in ``map`` at its first scan, given per recording (:class:`Recording`, a manifes
 transform when there is no initial pose. A recording with neither is not mapped: it fails
 with a message saying so, never stacked at the origin.
 
+**Watching it.** ``on_merge`` (``baywindow batch --foxglove``: the live view) is called with
+the merged map so far each time a recording's map arrives and merges; every
+:class:`RecordingResult` carries the robot's path in ``map``.
+
 **Failures.** A recording that is missing, truncated, corrupt or cannot be placed is reported
 by name with the reason (:attr:`RecordingResult.error`); the others still merge.
 """
@@ -29,6 +33,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from .config import Config
 from .geometry import Pose2D
@@ -187,6 +193,11 @@ class RecordingResult:
         Why the recording was skipped (one line), or None.
     decode_seconds, map_seconds : float
         Time reading and decoding the bag, and mapping its scans.
+    path : ndarray, shape (N, 3)
+        The robot's path in ``map``: ``x, y`` (metres), ``yaw`` (radians) after the first
+        scan, then each time it has moved :data:`PATH_STEP` metres or turned
+        :data:`PATH_TURN` radians since the last pose kept, and after the last scan (empty
+        if nothing was mapped).
     """
 
     recording: Recording
@@ -199,11 +210,44 @@ class RecordingResult:
     error: str | None = None
     decode_seconds: float = 0.0
     map_seconds: float = 0.0
+    path: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
 
     @property
     def ok(self) -> bool:
         """Whether the recording was mapped."""
         return self.error is None and self.state is not None
+
+
+#: The path of a :class:`RecordingResult` keeps a pose every this many metres …
+PATH_STEP = 0.1
+#: … or radians of turn.
+PATH_TURN = math.radians(5.0)
+
+
+class _Path:
+    """The robot's map poses after each scan, thinned to :data:`PATH_STEP` / :data:`PATH_TURN`."""
+
+    def __init__(self) -> None:
+        self.poses: list[tuple[float, float, float]] = []
+        self.last: tuple[float, float, float] | None = None
+
+    def add(self, pose: Pose2D | None) -> None:
+        if pose is None:
+            return
+        p = (pose.x, pose.y, pose.yaw)
+        self.last = p
+        if self.poses:
+            x, y, yaw = self.poses[-1]
+            turn = abs(math.remainder(p[2] - yaw, math.tau))
+            if math.hypot(p[0] - x, p[1] - y) < PATH_STEP and turn < PATH_TURN:
+                return
+        self.poses.append(p)
+
+    def array(self) -> np.ndarray:
+        out = list(self.poses)
+        if self.last is not None and (not out or out[-1] != self.last):
+            out.append(self.last)
+        return np.array(out, dtype=np.float64).reshape(-1, 3)
 
 
 def map_recording(recording: Recording, config: Config | None = None, *,
@@ -222,6 +266,7 @@ def map_recording(recording: Recording, config: Config | None = None, *,
     cfg = config if config is not None else Config()
     report = BagReport(recording.path)
     t_decode = t_map = 0.0
+    path = _Path()
     try:
         mapper = Mapper(cfg, integrate_every=integrate_every)
         frames = read_bag(recording.path, scan_topic=recording.scan_topic,
@@ -254,9 +299,11 @@ def map_recording(recording: Recording, config: Config | None = None, *,
                 transform = map_pose.compose(o1.inverse())
                 for h_scan, h_motor, h0, h1 in held:
                     mapper.process(h_scan, h_motor, h0, h1, map_pose=transform.compose(h1))
+                    path.add(mapper.map_pose)
                 last = held[-1][0].stamp
                 held = []
             mapper.process(scan, motor, o0, o1, map_pose=map_pose)
+            path.add(mapper.map_pose)
             last = scan.stamp
             t_map += time.perf_counter() - t1
         if held:
@@ -279,6 +326,8 @@ def map_recording(recording: Recording, config: Config | None = None, *,
     res.decode_seconds, res.map_seconds = t_decode, t_map
     if res.error is not None:
         res.state = None
+    else:
+        res.path = path.array()
     return res
 
 
@@ -349,8 +398,9 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
 def map_recordings(recordings: Sequence[Recording | str], config: Config | None = None, *,
                    workers: int | None = None, scheduler: str | None = None, client: Any = None,
                    integrate_every: float | None = None,
-                   progress: Callable[[int, int, RecordingResult], None] | None = None
-                   ) -> BatchResult:
+                   progress: Callable[[int, int, RecordingResult], None] | None = None,
+                   on_merge: Callable[[GlobalElevationMap, list[RecordingResult]], None]
+                   | None = None) -> BatchResult:
     """Map recordings on a Dask cluster and merge their global maps into one.
 
     Parameters
@@ -370,6 +420,11 @@ def map_recordings(recordings: Sequence[Recording | str], config: Config | None 
         Seconds between integrations (:class:`~baywindow.Mapper`).
     progress : callable, optional
         Called ``progress(done, total, result)`` as each recording comes back.
+    on_merge : callable, optional
+        Called ``on_merge(global_map, merged)`` each time a recording's map has merged: the
+        merged map so far (a :class:`~baywindow.GlobalElevationMap` of its own) and the
+        results merged into it, in the order they arrived. Its time counts in
+        ``merge_seconds``; what it raises ends the run.
 
     Returns
     -------
@@ -404,6 +459,7 @@ def map_recordings(recordings: Sequence[Recording | str], config: Config | None 
         merged: StampedMap | None = None
         merge_s = 0.0
         done = 0
+        arrived: list[RecordingResult] = []
         for fut in as_completed(list(futures)):
             k = futures[fut]
             try:
@@ -417,6 +473,9 @@ def map_recordings(recordings: Sequence[Recording | str], config: Config | None 
                 assert res.state is not None
                 piece = StampedMap.of(res.state, res.end, source=res.recording.path)
                 merged = piece if merged is None else merged.merge(piece)
+                if on_merge is not None:
+                    arrived.append(res)
+                    on_merge(merged.to_map(), list(arrived))
                 merge_s += time.perf_counter() - t0
             done += 1
             if progress is not None:

@@ -231,8 +231,7 @@ def _demo(args: argparse.Namespace) -> int:
     t_all = time.perf_counter()
     _compile_note()
     with _live_view(args) as view:
-        with _observed(view, args) as pace:
-            last = _demo_settings(args, names, out, records, pace)
+        last = _demo_settings(args, names, out, records, view)
         _demo_report(records, out, t_all)
         _serve_final(view, last, args)
     return 0
@@ -251,8 +250,9 @@ def _demo_report(records: list, out: Path, t_all: float) -> None:
 
 
 def _demo_settings(args: argparse.Namespace, names: list[str], out: Path, records: list,
-                   pace: list) -> object:
-    """Run the demo's settings; return the last one's mapper."""
+                   view) -> object:
+    """Run the demo's settings (each published on ``view``, if any); return the last one's
+    mapper."""
     from .sim.experiments import run_setting, scenario_settings
 
     metrics_path = out / "metrics.json"
@@ -269,9 +269,9 @@ def _demo_settings(args: argparse.Namespace, names: list[str], out: Path, record
                 label = f"{name}: {setting.name}" + (f", seed {seed}" if name == "office"
                                                       else "")
                 bar = _Progress(total, label, args.no_progress)
-                _new_pace(pace, args)
                 try:
-                    result = run_setting(setting, progress=bar, seed=seed)
+                    result = run_setting(setting, progress=bar, seed=seed,
+                                         on_scan=_on_scan(view, args))
                 finally:
                     bar.close()
                 last = result.mapper
@@ -325,43 +325,37 @@ def _live_view(args: argparse.Namespace) -> Iterator[object]:
         view.close()
 
 
-@contextlib.contextmanager
-def _observed(view, args: argparse.Namespace) -> Iterator[list]:
-    """While inside, every scan a Mapper maps is published on ``view`` (nothing without a
-    view), paced at ``--rate`` × the recording's rate when the verb has ``--rate``; yields the
-    pacer's holder, for :func:`_new_pace` at each new run."""
-    pace: list = [None]
+def _on_scan(view, args: argparse.Namespace):
+    """The per-scan hook (``on_scan(mapper, scan, motor_angles)``) of one run with
+    ``--foxglove``: publish on ``view``, then, when the verb has ``--rate``, wait for the next
+    scan's turn at that × the recording's pace (a new pacer: each run's stamps start again).
+    None without a view."""
     if view is None:
-        yield pace
-        return
-    from .viz import observe_mappers
+        return None
+    if getattr(args, "rate", None) is None:
+        return view.publish
+    from .viz import Pacer
 
-    _new_pace(pace, args)
+    pace = Pacer(args.rate)
 
-    def before(scan) -> None:
-        if pace[0] is not None:
-            pace[0].wait(scan.stamp)
+    def on_scan(mapper, scan, motor_angles) -> None:
+        view.publish(mapper, scan, motor_angles)
+        pace.wait(scan.stamp)
 
-    with observe_mappers(view.publish, before):
-        yield pace
-
-
-def _new_pace(pace: list, args: argparse.Namespace) -> None:
-    """A fresh pacer (a new run's stamps start again) when pacing is on."""
-    if getattr(args, "foxglove", False) and getattr(args, "rate", None) is not None:
-        from .viz import Pacer
-
-        pace[0] = Pacer(args.rate)
+    return on_scan
 
 
-def _serve_final(view, mapper, args: argparse.Namespace) -> None:
-    """After a run with ``--foxglove``: publish the final maps and keep serving them until
-    interrupted (Ctrl-C, SIGTERM) or for ``--serve-seconds``."""
-    if view is None or mapper is None:
+def _serve_final(view, mapper, args: argparse.Namespace, global_map=None) -> None:
+    """After a run with ``--foxglove``: publish the final maps (the mapper's, or a merged
+    ``global_map``) and keep serving them until interrupted (Ctrl-C, SIGTERM) or for
+    ``--serve-seconds``."""
+    if view is None or (mapper is None and global_map is None):
         return
     import signal
 
-    view.publish_maps(mapper)
+    if mapper is not None:
+        view.publish_maps(mapper)
+    # a merged global_map was published as each recording merged: the last is the final one
     seconds = args.serve_seconds
     print(f"baywindow: serving the final maps on {view.url} "
           + (f"for {seconds:g} s" if seconds is not None else "until interrupted (Ctrl-C)"),
@@ -405,7 +399,7 @@ def _check_mcap_target(path: str | None) -> Path | None:
 
 
 def _add_live_options(p: argparse.ArgumentParser, pacing: bool) -> None:
-    """``--foxglove`` and its options, on run, replay and demo."""
+    """``--foxglove`` and its options, on run, replay, demo and batch."""
     g = p.add_argument_group("live view in Foxglove (needs the viz extra; docs/live-view.md)")
     g.add_argument("--foxglove", action="store_true",
                    help="serve the scan, the bay window, the maps, the frames and the pose to "
@@ -487,7 +481,8 @@ def _replay(args: argparse.Namespace) -> int:
     report = BagReport(str(args.bag))
     mapper = Mapper(config, integrate_every=args.integrate_every)
     bar = _Progress(None, "replay", args.no_progress)
-    with _live_view(args) as view, _observed(view, args):
+    with _live_view(args) as view:
+        on_scan = _on_scan(view, args)
         try:
             frames = read_bag(args.bag, scan_topic=args.scan_topic,
                               joint_topic=args.joint_topic, joint_name=args.joint_name,
@@ -499,6 +494,8 @@ def _replay(args: argparse.Namespace) -> int:
                     _compile_note()
                     first = False
                 mapper.process(scan, motor, o0, o1, map_pose=map_pose)
+                if on_scan is not None:
+                    on_scan(mapper, scan, motor)
                 bar(mapper.scans)
         except BagError as exc:
             raise CliError(str(exc)) from None
@@ -552,21 +549,32 @@ def _batch(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
     _compile_note()
-    try:
+    with _live_view(args) as view:
+        on_merge = None
+        if view is not None:
+            def on_merge(gmap, merged) -> None:  # the merged map so far, and the robots' paths
+                view.publish_global_map(gmap, max(r.end for r in merged),
+                                        paths={r.recording.name: r.path for r in merged})
         try:
-            res = map_recordings(recs, config, workers=args.workers, scheduler=args.scheduler,
-                                 integrate_every=args.integrate_every, progress=progress)
-        except OSError as exc:  # no scheduler at that address
-            raise CliError(f"--scheduler {args.scheduler}: cannot reach it: "
-                           f"{_one_line(exc)}", "is the scheduler running?") from None
-    finally:
-        if bar is not None:
-            bar.close()
-    print("\n".join(res.lines()))
-    if res.global_map is None:
-        raise CliError(f"no recording could be mapped ({len(recs)} skipped); nothing written")
-    written = _write_map_outputs(res.global_map, out, f"batch of {len(res.results)} recordings")
-    print(f"wrote {len(written)} files to {out}/")
+            try:
+                res = map_recordings(recs, config, workers=args.workers,
+                                     scheduler=args.scheduler,
+                                     integrate_every=args.integrate_every, progress=progress,
+                                     on_merge=on_merge)
+            except OSError as exc:  # no scheduler at that address
+                raise CliError(f"--scheduler {args.scheduler}: cannot reach it: "
+                               f"{_one_line(exc)}", "is the scheduler running?") from None
+        finally:
+            if bar is not None:
+                bar.close()
+        print("\n".join(res.lines()))
+        if res.global_map is None:
+            raise CliError(f"no recording could be mapped ({len(recs)} skipped); nothing "
+                           "written")
+        written = _write_map_outputs(res.global_map, out,
+                                     f"batch of {len(res.results)} recordings")
+        print(f"wrote {len(written)} files to {out}/", flush=True)
+        _serve_final(view, None, args, global_map=res.global_map)
     return 3 if res.skipped else 0
 
 
@@ -767,10 +775,11 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
                            "can0 up type can bitrate 1000000") from None
         with _sweep_motor(network, node_id, config) as motor:
             _compile_note()
-            with _scan_source(url) as scanner, _observed(view, args):
+            with _scan_source(url) as scanner:
                 mapper, stats = run_live(scanner, motor, config, duration=args.duration,
                                          odometry=odometry, progress=bar,
-                                         after_scan=rig.scan_done if rig else None)
+                                         after_scan=rig.scan_done if rig else None,
+                                         on_scan=_on_scan(view, args))
     except Exception as exc:
         if isinstance(exc, ModuleNotFoundError) or not _hardware_error(exc):
             raise  # a missing extra is main's to say
@@ -931,6 +940,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="seconds between integrations into the global map (default: the "
                         "configuration's, 0.5)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_live_options(p, pacing=False)
     p.set_defaults(func=_batch)
     p = verb("run", "map live with a Hokuyo and the EPOS2 sweep motor (or --emulate)",
              "Map live with a Hokuyo URG and the EPOS2 sweep motor, the robot's odometry from "

@@ -6,6 +6,6 @@
 is used, never on import. docs/live-view.md shows the channels in Foxglove.
 """
 
-from .publisher import LiveView, MapPublisher, McapRecorder, Pacer, observe_mappers
+from .publisher import LiveView, MapPublisher, McapRecorder, Pacer
 
-__all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer", "observe_mappers"]
+__all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer"]

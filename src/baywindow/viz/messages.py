@@ -26,8 +26,8 @@ if TYPE_CHECKING:
     from ..scan import LaserScan
 
 __all__ = ["GRID_LAYERS", "cells_cloud", "frame_transforms", "grid_array", "grid_message",
-           "laser_rotation", "panes_scene", "pose_in_map", "read_layer", "scan_cloud",
-           "timestamp"]
+           "laser_rotation", "panes_scene", "paths_scene", "pose_in_map", "read_layer",
+           "scan_cloud", "timestamp"]
 
 #: The global map's layers published as ``foxglove.Grid``, with their field's numeric type.
 GRID_LAYERS = {"floor": "float32", "ceiling": "float32", "occupancy": "int8"}
@@ -186,6 +186,41 @@ def panes_scene(bay: SlidingBayWindowMap, stamp: float) -> Any:
             color=fm.Color(r=cr, g=cg, b=cb, a=1.0), text=f"{name} pane")
         entities.append(fm.SceneEntity(timestamp=ts, frame_id="base_link", id=f"pane-{name}",
                                        frame_locked=True, cubes=[box], texts=[label]))
+    return fm.SceneUpdate(entities=entities)
+
+
+#: The colours of :func:`paths_scene`, one a path in turn (r, g, b).
+PATH_COLOURS = ((0.95, 0.6, 0.1), (0.2, 0.7, 0.95), (0.9, 0.3, 0.7), (0.4, 0.85, 0.3),
+                (0.95, 0.9, 0.2), (0.6, 0.5, 0.95))
+
+
+def paths_scene(paths: dict[str, np.ndarray], stamp: float = 0.0) -> Any:
+    """Robots' paths in ``map`` as one ``foxglove.SceneUpdate``: for each named ``(N, 3)``
+    array of poses ``x, y`` (metres), ``yaw`` (radians), an entity ``path-NAME`` holding the
+    path as a line strip 5 cm above the floor, an arrow at its last pose pointing along
+    the robot's heading, and the name as a label there."""
+    fm = _fm()
+    ts = timestamp(stamp)
+    entities = []
+    for k, (name, poses) in enumerate(paths.items()):
+        p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        if not len(p):
+            continue
+        cr, cg, cb = PATH_COLOURS[k % len(PATH_COLOURS)]
+        colour = fm.Color(r=cr, g=cg, b=cb, a=1.0)
+        x, y, yaw = (float(v) for v in p[-1])
+        end = fm.Pose(position=fm.Vector3(x=x, y=y, z=0.05), orientation=_quat(_yaw_q(yaw)))
+        line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip,
+                                pose=_identity(fm), thickness=3.0, scale_invariant=True,
+                                points=[fm.Point3(x=float(a), y=float(b), z=0.05)
+                                        for a, b in p[:, :2]], color=colour)
+        arrow = fm.ArrowPrimitive(pose=end, shaft_length=0.3, shaft_diameter=0.05,
+                                  head_length=0.15, head_diameter=0.15, color=colour)
+        label = fm.TextPrimitive(
+            pose=fm.Pose(position=fm.Vector3(x=x, y=y, z=0.4), orientation=_quat((0, 0, 0, 1))),
+            billboard=True, font_size=14.0, scale_invariant=True, color=colour, text=name)
+        entities.append(fm.SceneEntity(timestamp=ts, frame_id="map", id=f"path-{name}",
+                                       lines=[line], arrows=[arrow], texts=[label]))
     return fm.SceneUpdate(entities=entities)
 
 

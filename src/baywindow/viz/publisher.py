@@ -41,26 +41,32 @@ import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
 import numpy as np
 
+from ..grids import GlobalElevationMap, SlidingBayWindowMap
+from ..ros import READING, bay_window_cells
 from . import messages as M
 
-__all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer", "observe_mappers"]
+__all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer"]
 
 TOPICS = {"scan": "/scan", "readings": "/bay_window/readings", "derived": "/bay_window/derived",
           "panes": "/bay_window/panes", "floor": "/map/floor", "ceiling": "/map/ceiling",
           "occupancy": "/map/occupancy", "tf": "/tf", "pose": "/pose"}
+#: the robots' paths (``batch``'s live view)
+PATHS_TOPIC = "/paths"
 #: the rate group of every channel
 GROUPS = {"scan": "scan", "tf": "scan", "pose": "scan", "scan_points": "scan",
           "readings": "window", "derived": "window", "panes": "window",
           "window_points": "window", "floor": "maps", "ceiling": "maps", "occupancy": "maps",
           "map": "maps", "grid_map": "maps"}
 SCAN_KEYS = ("tf", "pose", "scan", "scan_points")
+#: the channels of each rate group
+GROUP_KEYS = {g: frozenset(k for k, v in GROUPS.items() if v == g) for g in ("scan", "window",
+                                                                            "maps")}
 ROS2_TOPICS = {"map": ("/map", "nav_msgs/msg/OccupancyGrid"),
                "grid_map": ("/grid_map", "grid_map_msgs/msg/GridMap"),
                "scan_points": ("/scan/points", "sensor_msgs/msg/PointCloud2"),
@@ -81,6 +87,11 @@ def _mid_angle(motor_angles: Any) -> float:
         return 0.5 * (float(motor_angles[0]) + float(motor_angles[1]))
     a = np.asarray(motor_angles, dtype=np.float64)
     return float(a[a.size // 2]) if a.size else 0.0
+
+
+def _nanoseconds(stamp: float) -> int:
+    """A log time: seconds as whole nanoseconds, ≥ 0."""
+    return max(int(round(stamp * 1e9)), 0)
 
 
 def _check_rate(name: str, value: float | None) -> float:
@@ -127,6 +138,8 @@ class MapPublisher:
         if clock not in ("wall", "stamp"):
             raise ValueError(f"clock = {clock!r}: expected 'wall' or 'stamp'")
         self.clock = clock
+        self._context = context
+        self._wall = clock == "wall"
         self.periods = {"scan": 1.0 / _check_rate("scan_rate", scan_rate),
                         "window": 1.0 / _check_rate("window_rate", window_rate),
                         "maps": 1.0 / _check_rate("map_rate", map_rate)}
@@ -154,13 +167,19 @@ class MapPublisher:
         self._pending: set[str] = set()
         #: stamp of the last scan published, seconds
         self.last_stamp = 0.0
-        self._worker = _Worker() if threaded else None
-        self._batch: list[tuple[str, Callable[[], None]]] = []
+        self._scan_channels = [self.channels[k] for k in SCAN_KEYS if k in self.channels]
+        #: the earliest time (clock seconds) a group is due
+        self._next_due = -math.inf
+        #: the latest scan's inputs for the worker, and the last it sent (threaded)
+        self._scan_now: tuple[Any, ...] | None = None
+        self._scan_sent: tuple[Any, ...] | None = None
+        self._worker = (_Worker(min(max(self.periods["scan"], 0.01), 0.1), self._tick)
+                        if threaded else None)
         self._bay_copies: dict[int, Any] = {}
 
     # ------------------------------------------------------------------ sending
     def _log(self, key: str, msg: Any, stamp: float) -> None:
-        t = max(int(round(stamp * 1e9)), 0)
+        t = _nanoseconds(stamp)
         self.latest[key] = (msg, t)
         self.channels[key].log(msg, log_time=t)
         self.published[key] += 1
@@ -183,7 +202,7 @@ class MapPublisher:
         if now - self._last[group] >= self.periods[group] - 1e-9:
             self._last[group] = now
             return True
-        return any(GROUPS.get(k) == group for k in tuple(self._pending))
+        return bool(self._pending & GROUP_KEYS[group])
 
     def _want(self, key: str, force: bool) -> bool:
         """Build ``key``'s message: forced, or someone listens (a subscribed viewer, a file)."""
@@ -191,42 +210,65 @@ class MapPublisher:
 
     # ------------------------------------------------------------------ what is sent
     def _run(self, slot: str, job: Callable[[], None], sync: bool = False) -> None:
-        """Run ``job`` (it builds and sends messages) now, or hand it to the worker thread,
+        """Run ``job`` (it builds and sends messages) now, or leave it for the worker thread,
         replacing the job of ``slot`` it has not started yet."""
         if self._worker is None or sync:
             job()
         else:
-            self._batch.append((slot, job))
+            self._worker.put(slot, job)
 
     def publish(self, mapper: Any, scan: Any, motor_angles: Any) -> None:
         """After ``mapper.process(scan, motor_angles, …)``: what is due of the scan, the
         frames, the pose, the bay window and the grids, for the channels someone listens
-        to. The maps are read here; with a worker thread, the messages are built there."""
-        now = time.monotonic() if self.clock == "wall" else scan.stamp
+        to.
+
+        With a worker thread, this is all the mapping thread does after a scan: it keeps a
+        reference to the scan's inputs (immutable: the poses, the scan, the motor angles),
+        which the worker takes at the scan rate, and when the bay window or the grids are
+        due it reads them (copies of the few arrays the listened-to channels need). The
+        worker wakes on its own clock, so handing over costs no wake-up; it builds and
+        sends the messages. Without a worker everything is built and sent here."""
         stamp = self.last_stamp = scan.stamp
-        if self._due("scan", now) and any(self._want(k, False) for k in SCAN_KEYS):
-            # immutable inputs: nothing to read or copy here
-            self._run("scan", partial(self._send_scan, mapper.map_from_odom, mapper.pose,
-                                      mapper.config.sensor, _mid_angle(motor_angles), scan,
-                                      stamp))
+        now = time.monotonic() if self._wall else stamp
+        latest = self._scan_now = (mapper.map_from_odom, mapper.pose, mapper.config.sensor,
+                                   motor_angles, scan, stamp)
+        if self._worker is not None:
+            if now < self._next_due and not self._pending:
+                return
+        elif self._due("scan", now):
+            self._scan_sent = latest
+            if any(c.has_sinks() for c in self._scan_channels):
+                self._send_scan(*latest)
         if self._due("window", now):
             self._window(mapper.local, stamp, force=False)
         if self._due("maps", now):
             self._grids(mapper.global_map, stamp, force=False)
-        if self._batch:
-            # handed over last, once everything is read: a woken worker could otherwise take
-            # the interpreter while a call above gives it up (the SDK's calls may), and this
-            # thread would wait for the worker's job
-            assert self._worker is not None
-            self._worker.put_all(self._batch)
-            self._batch.clear()
+        last, periods = self._last, self.periods
+        self._next_due = min(last["window"] + periods["window"],
+                             last["maps"] + periods["maps"]) - 1e-9
+
+    def _tick(self) -> None:
+        """The worker's turn for the scan, the frames and the pose: the latest scan's, at
+        most at the scan rate, once each."""
+        latest = self._scan_now
+        if latest is None or latest is self._scan_sent:
+            return
+        now = time.monotonic() if self._wall else latest[-1]
+        if self._due("scan", now):
+            self._scan_sent = latest
+            if any(c.has_sinks() for c in self._scan_channels):
+                self._send_scan(*latest)
 
     def publish_maps(self, mapper: Any, stamp: float | None = None) -> None:
-        """The bay window and the grids now, whatever the rates and the listeners (at the
-        end of a run: kept for every viewer that comes later). Waits for the worker first,
-        so nothing older is sent after these."""
+        """The bay window and the grids now, whatever the rates and the listeners, and the
+        last scan's frames, pose and scan where not sent yet (at the end of a run: kept for
+        every viewer that comes later). Waits for the worker first, so nothing older is sent
+        after these."""
         if self._worker is not None:
             self._worker.flush()
+        if self._scan_now is not None:
+            map_from_odom, pose, sensor, motor_angles, scan, st = self._scan_now
+            self._send_scan(map_from_odom, pose, sensor, motor_angles, scan, st, final=True)
         st = self.last_stamp if stamp is None else float(stamp)
         self._window(mapper.local, st, force=True, sync=True)
         self._grids(mapper.global_map, st, force=True, sync=True)
@@ -235,6 +277,18 @@ class MapPublisher:
         """Every grid of a :class:`~baywindow.GlobalElevationMap` over its extent (and, with
         ``ros2``, the ``OccupancyGrid`` and ``GridMap``), now."""
         self._grids(global_map, stamp, force=True, sync=True)
+
+    def publish_paths(self, paths: dict[str, np.ndarray], stamp: float = 0.0) -> None:
+        """Robots' paths in ``map`` (``(N, 3)`` poses ``x, y, yaw`` by name) on ``/paths``, a
+        ``foxglove.SceneUpdate`` (:func:`~baywindow.viz.messages.paths_scene`), now. The
+        channel is made at the first call (``batch`` has paths; a single run has
+        ``/pose``)."""
+        if "paths" not in self.channels:
+            from foxglove import channels as C
+
+            self.channels["paths"] = C.SceneUpdateChannel(PATHS_TOPIC, context=self._context)
+            self.published["paths"] = 0
+        self._log("paths", M.paths_scene(paths, stamp), stamp)
 
     def publish_local_map(self, local: Any, stamp: float = 0.0) -> None:
         """A bay window's cells and panes (and, with ``ros2``, the cells' cloud), now; nothing
@@ -246,16 +300,29 @@ class MapPublisher:
         if self._worker is not None:
             self._worker.close()
 
-    def _send_scan(self, map_from_odom: Any, pose: Any, sensor: Any, angle: float, scan: Any,
-                   stamp: float) -> None:
-        if self._want("tf", False):
+    def _send_scan(self, map_from_odom: Any, pose: Any, sensor: Any, motor_angles: Any,
+                   scan: Any, stamp: float, final: bool = False) -> None:
+        """The scan's channels someone listens to; ``final``: those whose kept message is
+        not of this scan, listened to or not."""
+        t = _nanoseconds(stamp)
+
+        def want(key: str) -> bool:
+            if key not in self.channels:
+                return False
+            if final:
+                kept = self.latest.get(key)
+                return kept is None or kept[1] != t
+            return bool(self.channels[key].has_sinks())
+
+        if want("tf"):
+            angle = _mid_angle(motor_angles)
             self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp),
                       stamp)
-        if self._want("pose", False):
+        if want("pose"):
             self._log("pose", M.pose_in_map(map_from_odom.compose(pose), stamp), stamp)
-        if self._want("scan", False):
+        if want("scan"):
             self._log("scan", M.scan_cloud(scan), stamp)
-        if self._want("scan_points", False):
+        if want("scan_points"):
             from .. import ros
 
             ok = scan.valid
@@ -265,11 +332,9 @@ class MapPublisher:
                 pts, {"range": rho}, stamp=stamp, frame_id="laser")), stamp)
 
     def _window(self, local: Any, stamp: float, force: bool, sync: bool = False) -> None:
-        from ..grids import SlidingBayWindowMap
-        from ..ros import bay_window_cells
-
         # by the map contract's kind (the omni map has no panes), not by its class
         if getattr(local, "kind", None) != SlidingBayWindowMap.kind:
+            self._pending -= GROUP_KEYS["window"]  # nothing to wait for
             return
         if self._want("panes", force) and (self._panes_of != id(local)
                                            or "panes" in self._pending or force):
@@ -288,9 +353,6 @@ class MapPublisher:
 
     def _send_window_copy(self, config: Any, elevation: np.ndarray, flags: np.ndarray,
                           want: list[str], stamp: float) -> None:
-        from ..grids import SlidingBayWindowMap
-        from ..ros import bay_window_cells
-
         copy = self._bay_copies.get(id(config))
         if copy is None or copy.config is not config:
             copy = self._bay_copies[id(config)] = SlidingBayWindowMap(config)
@@ -302,8 +364,6 @@ class MapPublisher:
 
     def _send_window(self, cells: tuple[np.ndarray, np.ndarray, np.ndarray], want: list[str],
                      stamp: float) -> None:
-        from ..ros import READING
-
         pts, elev, kind = cells
         read = kind == READING
         if "readings" in want:
@@ -322,26 +382,29 @@ class MapPublisher:
                 if self._want(k, force)]
         if not want:
             return
-        # read here: the raw floor one cell wider (the occupancy looks at each cell's 3 × 3
-        # block) and the raw ceiling; the rest is done on a copy, in the worker
+        # read here, only what the wanted channels need: the raw floor one cell wider (the
+        # occupancy looks at each cell's 3 × 3 block), the raw ceiling; the rest is done on
+        # a copy, in the worker
         box = global_map.extent
-        wide = box.grow(1)
-        floor_mm = global_map.layer("floor_mm", wide)
-        ceiling_mm = global_map.layer("ceiling_mm", box)
+        floor_mm = ceiling_mm = None
+        if any(k in want for k in ("floor", "occupancy", "map", "grid_map")):
+            floor_mm = global_map.layer("floor_mm", box.grow(1))
+        if "ceiling" in want or "grid_map" in want:
+            ceiling_mm = global_map.layer("ceiling_mm", box)
         self._run("maps", partial(self._send_grids, global_map.config, box, floor_mm,
                                   ceiling_mm, want, stamp), sync)
 
-    def _send_grids(self, config: Any, box: Any, floor_mm: np.ndarray, ceiling_mm: np.ndarray,
-                    want: list[str], stamp: float) -> None:
+    def _send_grids(self, config: Any, box: Any, floor_mm: np.ndarray | None,
+                    ceiling_mm: np.ndarray | None, want: list[str], stamp: float) -> None:
         import dataclasses
-
-        from ..grids import GlobalElevationMap
 
         # a copy of the map over the box: the same thresholds, unbounded (what lay beyond a
         # configured bound was read as unknown), the same public reads
         copy = GlobalElevationMap(dataclasses.replace(config, width=None, length=None))
-        copy.write_layer("floor_mm", floor_mm, box.grow(1))
-        copy.write_layer("ceiling_mm", ceiling_mm, box)
+        if floor_mm is not None:
+            copy.write_layer("floor_mm", floor_mm, box.grow(1))
+        if ceiling_mm is not None:
+            copy.write_layer("ceiling_mm", ceiling_mm, box)
         for layer in M.GRID_LAYERS:
             if layer in want:
                 self._log(layer, M.grid_message(copy, layer, box, stamp), stamp)
@@ -357,17 +420,21 @@ class MapPublisher:
 
 
 class _Worker:
-    """A thread that runs the latest job of each slot: message building and sending, off the
-    mapping thread. A slot's job not started yet is replaced by a newer one (the newer
-    message supersedes it), so the worker never falls behind by more than one job a slot.
+    """A thread that runs the latest job of each slot, and ``poll()``, every ``tick``
+    seconds: message building and sending, off the mapping thread. A slot's job not started
+    yet is replaced by a newer one (the newer message supersedes it), so the worker never
+    falls behind by more than one job a slot.
 
-    Handing a job over never blocks the mapping thread: the job goes into a dict and a token
-    into a ``queue.SimpleQueue`` (neither takes a lock the worker holds), so the mapping
-    thread never waits for the worker to give up the interpreter."""
+    Handing a job over is a dict assignment: the worker is not woken (waking a thread costs
+    the waker tens of microseconds of a busy machine's time, more in a virtual machine),
+    it wakes on its own clock. When the mapping goes at its pace, the worker's turns mostly
+    fall while the mapping thread waits for the next scan."""
 
-    def __init__(self) -> None:
+    def __init__(self, tick: float, poll: Callable[[], None]) -> None:
         import queue
 
+        self._tick = float(tick)
+        self._poll = poll
         self._slots: dict[str, Callable[[], None]] = {}
         self._tokens: queue.SimpleQueue[Any] = queue.SimpleQueue()
         #: jobs that raised (the first is printed on stderr); the mapping goes on regardless
@@ -377,34 +444,35 @@ class _Worker:
         self._thread.start()
 
     def put(self, slot: str, job: Callable[[], None]) -> None:
-        self.put_all([(slot, job)])
-
-    def put_all(self, jobs: list[tuple[str, Callable[[], None]]]) -> None:
-        """Hand over jobs with one wake-up of the worker (a wake-up costs the caller tens of
-        microseconds on a busy machine)."""
-        for slot, job in jobs:
-            self._slots[slot] = job
-        self._tokens.put(True)
+        """Leave ``job`` in ``slot`` for the worker's next turn (no wake-up)."""
+        self._slots[slot] = job
 
     def _loop(self) -> None:
+        import queue
+
         while True:
-            token = self._tokens.get()
+            try:
+                token = self._tokens.get(timeout=self._tick)
+            except queue.Empty:
+                token = True
+            self._call(self._poll)
+            for slot in list(self._slots):
+                job = self._slots.pop(slot, None)
+                if job is not None:  # None: run already
+                    self._call(job)
             if token is None:
                 return
             if isinstance(token, threading.Event):  # a flush: everything before it is done
                 token.set()
-                continue
-            for slot in list(self._slots):
-                job = self._slots.pop(slot, None)
-                if job is None:  # run already, from an earlier token
-                    continue
-                try:
-                    job()
-                except Exception as exc:
-                    self.errors += 1
-                    if self.errors == 1:
-                        print(f"baywindow: live view: {type(exc).__name__}: {exc} (the "
-                              "mapping goes on)", file=sys.stderr, flush=True)
+
+    def _call(self, job: Callable[[], None]) -> None:
+        try:
+            job()
+        except Exception as exc:
+            self.errors += 1
+            if self.errors == 1:
+                print(f"baywindow: live view: {type(exc).__name__}: {exc} (the mapping goes "
+                      "on)", file=sys.stderr, flush=True)
 
     def flush(self, timeout: float = 30.0) -> None:
         """Wait until every job handed over has run."""
@@ -413,6 +481,7 @@ class _Worker:
         done.wait(timeout)
 
     def close(self) -> None:
+        """Run what is held, then stop."""
         self._tokens.put(None)
         self._thread.join(timeout=30.0)
 
@@ -469,6 +538,7 @@ class LiveView:
             self.publisher.close()
             raise OSError(f"Foxglove server on {host}:{port}: cannot start it: {exc}") from None
         self.host = host
+        _warm_up()
 
     @property
     def port(self) -> int:
@@ -489,6 +559,15 @@ class LiveView:
         """:meth:`MapPublisher.publish_maps`."""
         self.publisher.publish_maps(mapper, stamp)
 
+    def publish_global_map(self, global_map: Any, stamp: float = 0.0,
+                           paths: dict[str, np.ndarray] | None = None) -> None:
+        """A global map's grids now (:meth:`MapPublisher.publish_global_map`; a merged map,
+        on the calling thread), and with ``paths`` the robots' paths
+        (:meth:`MapPublisher.publish_paths`)."""
+        self.publisher.publish_global_map(global_map, stamp)
+        if paths is not None:
+            self.publisher.publish_paths(paths, stamp)
+
     def close(self) -> None:
         """Stop the worker thread and the server."""
         self.publisher.close()
@@ -499,6 +578,17 @@ class LiveView:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _warm_up() -> None:
+    """Load the kernels the mapping thread's reads use (numba's cache: milliseconds at the
+    first call), so that the first scan with a viewer does not pay for it."""
+    from ..config import GlobalMapConfig
+    from ..grids.tiles import CellBox
+
+    g = GlobalElevationMap(GlobalMapConfig())
+    box = g.extent
+    g.layer("floor_mm", CellBox(box.row0, box.col0, 1, 1, box.resolution))
 
 
 class McapRecorder:
@@ -579,28 +669,3 @@ class Pacer:
         due = self._start[0] + (stamp - self._start[1]) / self.rate
         if due > now:
             time.sleep(due - now)
-
-
-@contextmanager
-def observe_mappers(callback: Callable[[Any, Any, Any], None],
-                    before: Callable[[Any], None] | None = None) -> Iterator[None]:
-    """While inside, every :meth:`baywindow.Mapper.process` call is followed by
-    ``callback(mapper, scan, motor_angles)`` (and preceded by ``before(scan)``): how the
-    ``demo`` and ``run`` verbs, whose loops make their own mappers, reach them. Restored on
-    leaving."""
-    from ..mapper import Mapper
-
-    original = Mapper.process
-
-    def process(self: Any, scan: Any, motor_angles: Any, *args: Any, **kwargs: Any) -> int:
-        if before is not None:
-            before(scan)
-        written = original(self, scan, motor_angles, *args, **kwargs)
-        callback(self, scan, motor_angles)
-        return written
-
-    Mapper.process = process  # type: ignore[method-assign]
-    try:
-        yield
-    finally:
-        Mapper.process = original  # type: ignore[method-assign]
