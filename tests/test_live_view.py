@@ -188,6 +188,16 @@ def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_
         got = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(np.float64)
         nearest = np.sqrt(((got[:, None, :] - readings[None, :, :]) ** 2).sum(-1)).min(1)
         assert nearest.max() <= bay.resolution
+        # and the frames of the last scan, so that the cells in base_link can be placed
+        _info, channel, tfs = asyncio.run(watch(port, "/tf", None, 10.0))
+        assert channel["schemaName"] == "foxglove.FrameTransforms" and tfs
+        tf = message_class(channel["schema"], "foxglove.FrameTransforms").FromString(
+            tfs[0][1])
+        assert [(t.parent_frame_id, t.child_frame_id) for t in tf.transforms] == [
+            ("map", "odom"), ("odom", "base_link"), ("base_link", "laser")]
+        last = list(read_bag(bag, map_poses=True))[-1]
+        odom = tf.transforms[1].translation
+        assert (odom.x, odom.y) == pytest.approx((last[3].x, last[3].y))
         proc.send_signal(signal.SIGINT)
         # a hang guard, not a timing: a loaded CI machine once took more than 20 s
         assert proc.wait(timeout=180) == 0

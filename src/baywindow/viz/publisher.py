@@ -29,9 +29,12 @@ at ``scan_rate``, the bay window at ``window_rate``, the grids (the costliest: t
 map is read) at ``map_rate``. A live view counts in wall-clock seconds, so its cost per second
 is bounded however fast the mapping runs; a recorder counts in scan time, so a file is the
 same however fast it was made. Only the channels someone listens to are built. A live view
-builds and sends the messages on a worker thread, the mapping thread only reading what is due
-of the maps. The SDK's send queue is per client and drops the oldest message for a client
-that cannot keep up, so a slow viewer never blocks the mapping.
+builds and sends the messages on a worker thread that wakes on its own clock (ten times a
+second); after a scan the mapping thread only keeps a reference to the scan's inputs and, when
+the bay window or the grids are due, copies the few arrays of them that the listened-to
+channels need. The SDK's send queue is per client and drops the oldest message for a client
+that cannot keep up, so a slow viewer never blocks the mapping. ``batch``'s live view also has
+``/paths`` (``foxglove.SceneUpdate``, :meth:`MapPublisher.publish_paths`).
 """
 
 from __future__ import annotations
@@ -649,7 +652,8 @@ class McapRecorder:
 
 class Pacer:
     """Sleeps so that scans go at ``rate`` × their recorded pace (``rate`` 0: no waiting):
-    call :meth:`wait` with each scan's stamp before mapping it."""
+    call :meth:`wait` with each scan's stamp before mapping it (or after: the CLI's
+    ``on_scan`` hook waits after publishing, so the run goes one scan ahead)."""
 
     def __init__(self, rate: float) -> None:
         if not (math.isfinite(rate) and rate >= 0.0):
