@@ -1,7 +1,8 @@
 """What the Foxglove live view costs the mapping, per scan.
 
 Run: ``python benchmarks/live_view.py [--scenario office] [--seconds 30] [--rate 1]
-[--rounds 2]``.
+[--rounds 2] [--scan-rate 10] [--window-rate 2] [--map-rate 1]`` (the last three: the live
+view's rates, LiveView's defaults).
 
 The scans of a simulated run are made first; then the same scans are mapped three times:
 without a view, with the live server on and no viewer, and with the server on and one viewer
@@ -11,9 +12,10 @@ the sensor's 10 scans a second, the live use; 0: as fast as possible); the time 
 what each scan costs the mapping thread — ``Mapper.process`` plus the view's ``publish`` —
 not the pacing's sleep — in wall-clock time and in the mapping thread's CPU time (which
 leaves out the other processes of a shared machine). Prints a markdown table: mean and median
-milliseconds per scan, the overhead against no view, publish()'s share, and what the viewer
-received. Target (issue 15): the server on
-with one viewer costs ≤ 10 % more time per scan.
+milliseconds per scan, the overhead against no view, the CPU overhead with and without
+publish()'s own CPU time (what is left is the view's effect on ``Mapper.process``: other
+threads and processes sharing the caches and cores, or noise), and what the viewer received.
+Target (issue 15): the server on with one viewer costs ≤ 10 % more time per scan.
 """
 
 from __future__ import annotations

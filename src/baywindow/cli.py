@@ -28,10 +28,10 @@ Verbs:
 * ``baywindow config [--config FILE] [--write FILE]`` — print the default (or a given)
   configuration as YAML, or write the commented default file to edit.
 
-``--foxglove [--port N] [--host H]`` on ``demo``, ``replay`` (and ``--rate R``, the pace) and
-``run`` serves the run to Foxglove while it maps, and the final maps after it until
-interrupted (or ``--serve-seconds S``); ``--mcap PATH`` on ``record`` and ``export`` writes an
-MCAP file (docs/live-view.md).
+``--foxglove [--port N] [--host H]`` on ``demo``, ``replay`` (and ``--rate R``, the pace),
+``run`` and ``batch`` (the merged map as recordings merge) serves the run to Foxglove while it
+maps, and the final maps after it until interrupted (or ``--serve-seconds S``);
+``--mcap PATH`` on ``record`` and ``export`` writes an MCAP file (docs/live-view.md).
 
 Every everyday failure (a bad file, a missing device, a missing optional extra, an output that
 exists) ends with a one-line message that says what to do, and exit code 2.
@@ -552,9 +552,17 @@ def _batch(args: argparse.Namespace) -> int:
     with _live_view(args) as view:
         on_merge = None
         if view is not None:
+            failed: list[str] = []
+
             def on_merge(gmap, merged) -> None:  # the merged map so far, and the robots' paths
-                view.publish_global_map(gmap, max(r.end for r in merged),
-                                        paths={r.recording.name: r.path for r in merged})
+                try:
+                    view.publish_global_map(gmap, max(r.end for r in merged),
+                                            paths={r.recording.name: r.path for r in merged})
+                except Exception as exc:  # the view is not the batch's: the merge goes on
+                    if not failed:
+                        print(f"baywindow: live view: {type(exc).__name__}: {exc} (the batch "
+                              "goes on)", file=sys.stderr, flush=True)
+                    failed.append(str(exc))
         try:
             try:
                 res = map_recordings(recs, config, workers=args.workers,
