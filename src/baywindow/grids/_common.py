@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import SupportsFloat, cast
 
@@ -108,3 +109,17 @@ class InsertStats:
     assigned: int = 0
     outside: int = 0
     cells_written: int = 0
+
+
+def finite_xyz(xyz: object) -> tuple[float, float, float] | None:
+    """``xyz`` (a sensor's position, metres) as three finite floats, or None if it is no
+    finite point of 3."""
+    if type(xyz) is tuple and len(xyz) == 3:
+        x, y, z = xyz
+        if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
+                and math.isfinite(y) and math.isfinite(z)):
+            return x, y, z  # the Mapper's case, without numpy
+    o = np.asarray(xyz, dtype=np.float64)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        return None
+    return float(o[0]), float(o[1]), float(o[2])

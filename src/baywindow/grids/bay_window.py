@@ -11,7 +11,7 @@ import numpy as np
 from ..config import ConfigError, LocalMapConfig
 from ..geometry import PANE_NAMES, Pane, Pose2D, bay_window_panes, cells_per_side
 from . import _bay_kernels as K
-from ._common import InsertStats, check_points, finite_time, stamp_seconds
+from ._common import InsertStats, check_points, finite_time, finite_xyz, stamp_seconds
 from .contract import MapState, register_map
 
 __all__ = ["MAX_MOVE", "MoveStats", "SlidingBayWindowMap"]
@@ -28,19 +28,6 @@ MAX_LOCAL_AGE = _STAMP_REBASE * LOCAL_STAMP_TICK
 #: that long; a longer one is a unit or overflow error, refused before it changes anything.
 MAX_MOVE = 1e8
 _TWO_PI = 2.0 * math.pi
-
-
-def _finite_xyz(xyz: object) -> tuple[float, float, float] | None:
-    """``xyz`` as three finite floats, or None if it is no finite point of 3."""
-    if type(xyz) is tuple and len(xyz) == 3:
-        x, y, z = xyz
-        if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
-                and math.isfinite(y) and math.isfinite(z)):
-            return x, y, z  # the Mapper's case, without numpy
-    o = np.asarray(xyz, dtype=np.float64)
-    if o.shape != (3,) or not np.all(np.isfinite(o)):
-        return None
-    return float(o[0]), float(o[1]), float(o[2])
 
 
 def _checked_motion(delta: object) -> tuple[float, float, float]:
@@ -682,7 +669,7 @@ class SlidingBayWindowMap:
             (a beam without echo between them) show nothing.
         """
         pts = check_points(points)
-        o = _finite_xyz(sensor_xyz)
+        o = finite_xyz(sensor_xyz)
         if o is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")

@@ -14,7 +14,7 @@ from ..config import ConfigError, GlobalMapConfig
 from ..geometry import Pose2D
 from . import _kernels as K
 from . import tiles as T
-from ._common import STAMP_TICK, stamp_ticks
+from ._common import STAMP_TICK, finite_xyz, stamp_ticks
 from .bay_window import SlidingBayWindowMap
 from .contract import MapState, register_map
 from .omni import OmniMap
@@ -97,19 +97,6 @@ LOW_HIT_BAND = 0.1
 
 #: A pose farther than this from the map's origin is refused, metres.
 MAX_POSITION = 1e8
-
-
-def _finite_xyz(xyz: object) -> tuple[float, float, float] | None:
-    """``xyz`` as three finite floats, or None if it is no finite point of 3."""
-    if type(xyz) is tuple and len(xyz) == 3:
-        x, y, z = xyz
-        if (type(x) is float and type(y) is float and type(z) is float and math.isfinite(x)
-                and math.isfinite(y) and math.isfinite(z)):
-            return x, y, z  # the Mapper's case, without numpy
-    s = np.asarray(xyz, dtype=np.float64)
-    if s.shape != (3,) or not np.all(np.isfinite(s)):
-        return None
-    return float(s[0]), float(s[1]), float(s[2])
 
 
 def check_pose(pose: object, name: str = "pose") -> Pose2D:
@@ -720,7 +707,7 @@ class GlobalElevationMap:
         pts = np.ascontiguousarray(points_base, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"points_base has shape {pts.shape}: expected (N, 3)")
-        sensor = _finite_xyz(sensor_xyz)
+        sensor = finite_xyz(sensor_xyz)
         if sensor is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")

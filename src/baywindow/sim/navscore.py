@@ -90,26 +90,32 @@ def visibility(blocked: np.ndarray, grid: Grid, sensors: np.ndarray, max_range: 
     ``sensors``), over azimuths ``yaw ± half_fov`` every 0.5°, out to ``max_range``: each ray
     marks the cells it crosses until (and including) the first ``blocked`` cell. Returns the
     last sensor index that saw each cell (−1: never)."""
-    rows, cols = blocked.shape
     step = 0.25 * grid.resolution if step is None else step
     n_az = max(int(math.ceil(2.0 * half_fov / math.radians(0.5))), 1)
     rel = np.linspace(-half_fov, half_fov, n_az + 1)
     ts = np.arange(step, max_range + 1e-9, step)
     seen = np.full(blocked.shape, -1, dtype=np.int64)
     for s, (sx, sy, yaw) in enumerate(sensors):
-        az = yaw + rel
-        px = sx + np.cos(az)[:, None] * ts[None, :]
-        py = sy + np.sin(az)[:, None] * ts[None, :]
-        r, c = grid.index(px, py)
-        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-        rc = np.where(inside, r, 0)
-        cc = np.where(inside, c, 0)
-        hit = blocked[rc, cc] & inside
-        # a ray goes on up to and including its first blocked cell, and stops leaving the grid
-        stop = np.cumsum(hit | ~inside, axis=1)
-        first = (stop == 0) | ((stop == 1) & hit)
-        seen[rc[first], cc[first]] = s
+        _mark_rays(blocked, grid, sx, sy, yaw + rel, ts, seen, s)
     return seen
+
+
+def _mark_rays(blocked: np.ndarray, grid: Grid, sx: float, sy: float, az: np.ndarray,
+               ts: np.ndarray, seen: np.ndarray, s: int) -> None:
+    """``seen[cell] = s`` for the cells the rays from ``(sx, sy)`` at azimuths ``az`` cross
+    at distances ``ts``: each up to and including its first ``blocked`` cell, stopping where it
+    leaves the grid."""
+    rows, cols = blocked.shape
+    px = sx + np.cos(az)[:, None] * ts[None, :]
+    py = sy + np.sin(az)[:, None] * ts[None, :]
+    r, c = grid.index(px, py)
+    inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+    rc = np.where(inside, r, 0)
+    cc = np.where(inside, c, 0)
+    hit = blocked[rc, cc] & inside
+    stop = np.cumsum(hit | ~inside, axis=1)
+    first = (stop == 0) | ((stop == 1) & hit)
+    seen[rc[first], cc[first]] = s
 
 
 def swept_visibility(blocked: np.ndarray, grid: Grid, planes: np.ndarray, max_range: float,
@@ -120,23 +126,12 @@ def swept_visibility(blocked: np.ndarray, grid: Grid, planes: np.ndarray, max_ra
     to ``a1`` (both included), out to ``max_range``, each marking the cells it crosses until
     (and including) the first ``blocked`` cell. Returns the last row index that saw each cell
     (−1: never)."""
-    rows, cols = blocked.shape
     step = 0.25 * grid.resolution if step is None else step
     ts = np.arange(step, max_range + 1e-9, step)
     seen = np.full(blocked.shape, -1, dtype=np.int64)
     for s, (sx, sy, a0, a1, _t) in enumerate(planes):
         n_az = max(int(math.ceil(abs(a1 - a0) / math.radians(0.5))), 1)
-        az = np.linspace(a0, a1, n_az + 1)
-        px = sx + np.cos(az)[:, None] * ts[None, :]
-        py = sy + np.sin(az)[:, None] * ts[None, :]
-        r, c = grid.index(px, py)
-        inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-        rc = np.where(inside, r, 0)
-        cc = np.where(inside, c, 0)
-        hit = blocked[rc, cc] & inside
-        stop = np.cumsum(hit | ~inside, axis=1)
-        first = (stop == 0) | ((stop == 1) & hit)
-        seen[rc[first], cc[first]] = s
+        _mark_rays(blocked, grid, sx, sy, np.linspace(a0, a1, n_az + 1), ts, seen, s)
     return seen
 
 
