@@ -493,11 +493,11 @@ def _beam_through(x, y, z, beyond=1.5):
 @pytest.mark.parametrize("seed", range(3))
 def test_a_beam_that_passes_where_a_person_stood_clears_them_at_once(seed):
     """A person hit over much of a cell, asserted at 0.95 m: a beam of the next scan that goes
-    on past the cell at 0.94 m through where they were hit clears it (within the obstacle
-    memory: the window re-asserts what it holds, and forgets it by the same beams). The same
-    beam leaves a thin pole's cell (hit in one square) and passes over a desk (0.74 m) without
-    clearing them, and passes under a table's top (hit over the whole cell at 0.78 m) at
-    0.6 m without clearing it."""
+    on past the cell at 0.94 m through where they were hit ends its obstacle memory at once
+    (the window re-asserts what it holds, and forgets it by the same beams), and the next
+    floor ray through where they were hit frees it. The same beam through a thin pole's cell
+    (hit in one square), over a desk (0.74 m), under a table's top (hit over the whole cell at
+    0.78 m, passed at 0.6 m) leaves their memory: they stay."""
     rng = np.random.default_rng(seed)
     g = _gmap(obstacle_memory=5.0)
     cy = rng.integers(-3, 4) * 0.1
@@ -524,7 +524,41 @@ def test_a_beam_that_passes_where_a_person_stood_clears_them_at_once(seed):
     # desk: above it)
     for (x, y), z in (((px, py), 0.94), ((dx, dy), 0.85), (table, 0.6), (person, 0.94)):
         _plane_through(g, x, y, 1.2, hits=[_beam_through(x, y, z)])
+    assert [occ_at(g, *c) for c in (person, pole, desk, table)] == [100] * 4
+    # then, within the 5 s memory, a floor ray through where each was hit: only the person's
+    # memory was ended by the beam through them, so only their cell is freed
+    for (x, y) in ((px, py), (dx, dy), (table[0] - 0.02, table[1] + 0.005), person):
+        _plane_through(g, x, y, 1.3)
     assert occ_at(g, *pole) == 100
     assert occ_at(g, *desk) == 100
     assert occ_at(g, *table) == 100
     assert occ_at(g, *person) == 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_beam_over_a_chairs_seat_at_its_backs_height_never_makes_it_free(seed):
+    """The hit layer records where in a cell something was hit, not at what height: a chair
+    whose seat front was hit over much of the cell and whose back post (0.9 m) stands beside
+    it is passed over the seat at 0.88 m by a beam of the next scans, whose lower beams hit
+    the seat front again (a plane through a static object meets it). The cell stays
+    occupied."""
+    rng = np.random.default_rng(seed)
+    g = _gmap(obstacle_memory=5.0)
+    cx, cy = 2.0, rng.integers(-3, 4) * 0.1
+    for y in cy + np.array([-0.035, -0.015, 0.005, 0.025]):
+        x = cx - 0.04
+        _plane_through(g, x, y, 1.0, hits=[(math.hypot(x, y), h) for h in (0.2, 0.3, 0.45)])
+    post = (cx + 0.04, cy + 0.04)
+    g.assign_points(np.array([[cx - 0.04, cy, 0.45], [*post, 0.9]]), stamp=1.0)
+    assert occ_at(g, cx, cy) == 100
+    x, y = cx - 0.04, cy - 0.03
+    seat = [(math.hypot(x, y), h) for h in (0.2, 0.3, 0.45)]
+    for k in range(3):
+        _plane_through(g, cx, cy - 0.03, 1.5 + k,
+                       hits=[*seat, _beam_through(cx, cy - 0.03, 0.88)])
+        assert occ_at(g, cx, cy) == 100, k
+    # without the seat's hits in its plane (it was taken away), the memory ends at once and
+    # the next floor ray through the hit squares frees the cell
+    _plane_through(g, cx, cy - 0.03, 5.0, hits=[_beam_through(cx, cy - 0.03, 0.88)])
+    _plane_through(g, cx, cy - 0.03, 5.1)
+    assert occ_at(g, cx, cy) == 0

@@ -421,16 +421,22 @@ def _popcount16(v):
 
 @njit(cache=True)
 def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r, margin,
-                  step, thr_mm, obstacle_threshold, ceiling_threshold, stamp_value):
-    """Clear the cells the beams of hits ``n0 … n1 − 1`` (one half-plane's consecutive beams
-    that ended in the band or above it, ranges ``rng``) went through, each up to ``margin``
-    before its end: each cell holding an obstacle that nothing hit in this scan and that fan
-    hits landed in over at least :data:`PASS_MIN_SQUARES` squares (``hits``), where a beam ran
-    within the obstacle band at a height from :data:`PASS_BELOW` under the cell's highest
-    reading up to it, through one of the squares the hits landed in. What the cell recorded
-    stood there at that height: a beam through it would have stopped. The beams' line on the
-    floor is the farthest one's (they lie in one vertical plane, a scan's de-skew apart).
-    Returns the cells changed."""
+                  step, thr_mm, obstacle_threshold, ceiling_threshold, stamp_value,
+                  memory_ticks):
+    """End the obstacle memory of the cells the beams of hits ``n0 … n1 − 1`` (one
+    half-plane's consecutive beams that ended in the band or above it, ranges ``rng``) went
+    through, each up to ``margin`` before its end: each cell holding an obstacle that nothing
+    hit in this scan and that fan hits landed in over at least :data:`PASS_MIN_SQUARES`
+    squares (``hits``), where a beam ran within the obstacle band at a height from
+    :data:`PASS_BELOW` under the cell's highest reading up to it, through one of the squares
+    the hits landed in. What the cell recorded stood there at that height: a beam through it
+    would have stopped. Its stamp is set ``memory_ticks`` + 1 ticks back, and nothing else
+    changes: the next floor ray through its hit squares frees it (:func:`_clear_ray`), unless
+    the window asserts it again first. The hits record where, not at what height, the cell
+    was hit, so a static object whose top stands beside the squares its lower part was hit in
+    (a chair's back over its seat) may be passed at its top's height; it never reads free or
+    unknown for that. The beams' line on the floor is the farthest one's (they lie in one
+    vertical plane, a scan's de-skew apart). Returns the cells whose memory it ended."""
     rows = floor.shape[0]
     cols = floor.shape[1]
     far = n0
@@ -476,9 +482,11 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
                         crossed |= hit_bit(fr2 - row, fc2 - col)
                 e += fine
         if hb & crossed:
-            floor[row, col] = 0
-            stamp[row, col] = stamp_value
-            hits[row, col] = 0
+            # the obstacle memory ends now; the cell stays what it is until a floor ray
+            # through its hit squares frees it (_clear_ray): the hits have no height, and an
+            # object whose top stands beside the squares its lower part was hit in (a
+            # chair's back over its seat) must not read free or unknown for it
+            stamp[row, col] = np.uint16(stamp_value - memory_ticks - np.uint16(1))
             n_set += 1
     return n_set
 
@@ -552,12 +560,12 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     10 cm rows keep the nearest reading, the step's face below the threshold). How a ray
     clears cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
     ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
-    ``stamp_value``. A beam that ended in the band or above it also clears, without waiting
-    for the memory, the cells it passed where their highest reading was, through where they
-    were hit (:func:`_pass_through`: a person who left). With ``reach`` (a float64 array of
-    2), each half-plane's **reach** is written to it: the far end of its cleared rays,
-    contiguous from the sensor (gaps of up to a cell), 0 where none (:func:`fan_wedge` fills
-    between two planes out to it). Returns the cells changed.
+    ``stamp_value``. A beam that ended in the band or above it also ends the obstacle memory
+    of the cells it passed where their highest reading was, through where they were hit
+    (:func:`_pass_through`: a person who left; the next floor ray through them frees them).
+    With ``reach`` (a float64 array of 2), each half-plane's **reach** is written to it: the
+    far end of its cleared rays, contiguous from the sensor (gaps of up to a cell), 0 where
+    none (:func:`fan_wedge` fills between two planes out to it). Returns the cells changed.
     """
     inv_r = 1.0 / resolution
     c0 = float(round(x0 * inv_r))  # the grid's first cell in the map's cell index
@@ -665,9 +673,9 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
         while (m < n_points and m - n < PASS_GROUP and half[m] == half[n]
                and points[m, 2] > obstacle_threshold):
             m += 1
-        n_set += _pass_through(points, n, m, rng, ox, oy, oz, floor, stamp, hits, c0, r0,
-                               inv_r, margin, step, thr_mm, obstacle_threshold,
-                               ceiling_threshold, stamp_value)
+        _pass_through(points, n, m, rng, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r,
+                      margin, step, thr_mm, obstacle_threshold, ceiling_threshold,
+                      stamp_value, memory_ticks)
         n = m
     if reach is not None:
         order = np.argsort(iv0[:n_iv])

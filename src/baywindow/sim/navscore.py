@@ -130,6 +130,7 @@ def swept_visibility(blocked: np.ndarray, grid: Grid, planes: np.ndarray, max_ra
     ts = np.arange(step, max_range + 1e-9, step)
     seen = np.full(blocked.shape, -1, dtype=np.int64)
     for s, (sx, sy, a0, a1, _t) in enumerate(planes):
+        a1 = a0 + math.remainder(a1 - a0, 2.0 * math.pi)  # the short way round
         n_az = max(int(math.ceil(abs(a1 - a0) / math.radians(0.5))), 1)
         _mark_rays(blocked, grid, sx, sy, np.linspace(a0, a1, n_az + 1), ts, seen, s)
     return seen
@@ -238,4 +239,6 @@ def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
         out["ghost_fraction"] = round(float((mapped & looked_again).sum() / n), 4) if n \
             else float("nan")
         out["ghost_cells_looked_at"] = n
+        out["ghost_cells_beside_static"] = int((np.isfinite(last_cover) & ~any_part
+                                                & beside_static).sum())
     return out
