@@ -672,8 +672,9 @@ class GlobalElevationMap:
         of the cell); a ray clears a cell that was hit only by passing through one of those
         squares (a pole's corner, a step's edge stay), and a beam that went on past a cell
         where its highest reading was, at that height and through where it was hit over at
-        least :data:`~baywindow.grids._kernels.PASS_MIN_SQUARES` squares, clears it at once
-        (a person who left; a pole's few squares, a tabletop passed under, stay).
+        least :data:`~baywindow.grids._kernels.PASS_MIN_SQUARES` squares, ends its obstacle
+        memory at once (a person who left: the next ray through the squares frees it; a
+        pole's few squares, a tabletop passed under, stay).
 
         A hit in the band less than :data:`LOW_HIT_BAND` above ``obstacle_threshold`` (a low
         step's top) marks its cell itself, the highest reading winning: the window's rows keep
