@@ -549,10 +549,12 @@ def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
     return out
 
 
-def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolution):
+def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolution,
+              hits=None):
     """Mask of the cells ``fan_wedge`` clears: unknown cells whose centre lies inside the
     triangle from the midpoint ``m`` of ``a`` and ``b`` to ``m + d·u`` and ``m + d·v``, nearer
-    ``m`` than the nearest obstacle or drop cell inside it less ``margin`` (and than ``d``)."""
+    ``m`` than the nearest obstacle or drop cell, or cell with ``hits``, inside it less
+    ``margin`` (and than ``d``)."""
     rows, cols = np.indices(floor.shape)
     x = (round(x0 / resolution) + cols) * resolution
     y = (round(y0 / resolution) + rows) * resolution
@@ -568,5 +570,7 @@ def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolu
     dist = np.hypot(x - m[0], y - m[1])
     known = floor != UNKNOWN_MM
     blocked = inside & known & ((floor > obstacle_mm) | (floor <= -drop_mm))
+    if hits is not None:
+        blocked |= inside & (hits != 0)
     limit = min(d, (dist[blocked] - margin).min()) if blocked.any() else d
     return inside & ~known & (dist < limit)

@@ -302,8 +302,8 @@ def test_a_ray_above_the_floor_never_clears_a_drop():
 # ------------------------------------------------- wedges, low hits and the edge guard
 @pytest.mark.parametrize("seed", range(5))
 def test_fan_wedge_matches_reference(seed):
-    """Random floor (unknown, free, obstacles, drops) and a random pair of neighbouring planes:
-    the kernel clears the reference's cells, and some."""
+    """Random floor (unknown, free, obstacles, drops), cells with hits, and a random pair of
+    neighbouring planes: the kernel clears the reference's cells, and some."""
     import reference as ref
 
     rng = np.random.default_rng(seed)
@@ -322,10 +322,13 @@ def test_fan_wedge_matches_reference(seed):
     # nothing in the first 60 cm (the wedge would stop there)
     ys, xs = np.indices(floor.shape)
     floor[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = K.UNKNOWN_MM
-    want = ref.fan_wedge(floor, a, b, u, v, d, r, 100, 100, x0, y0, r)
+    # a few cells the fans hit something in, no reading of it there yet
+    hits = np.where(rng.random(floor.shape) < 0.002, 1, 0).astype(np.uint16)
+    hits[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = 0
+    want = ref.fan_wedge(floor, a, b, u, v, d, r, 100, 100, x0, y0, r, hits)
     before = floor.copy()
-    n = K.fan_wedge(floor, stamp, x0, y0, r, a[0], a[1], b[0], b[1], u[0], u[1], v[0], v[1],
-                    d, r, 100, 100, np.uint16(7))
+    n = K.fan_wedge(floor, stamp, hits, x0, y0, r, a[0], a[1], b[0], b[1], u[0], u[1], v[0],
+                    v[1], d, r, 100, 100, np.uint16(7))
     changed = floor != before
     assert want.any()
     assert n == int(want.sum())

@@ -692,8 +692,8 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
 
 
 @njit(cache=True)
-def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, d, margin,
-              obstacle_mm, drop_mm, stamp_value):
+def fan_wedge(floor, stamp, hits, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, d,
+              margin, obstacle_mm, drop_mm, stamp_value):
     """Clear the unknown cells between two neighbouring scan planes of a sweep.
 
     ``(ax, ay)`` and ``(bx, by)`` are the sensor's positions at the previous plane and this
@@ -702,8 +702,10 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
     nearer of the two planes' reaches (:func:`fan_clear`): both planes showed the band empty
     and the floor there (the sensor moves a few centimetres between two scans; one apex keeps
     the region a triangle where two would cross). It stops ``margin`` before the nearest cell
-    inside it (from that apex) that holds an obstacle or a drop: the planes passed beside it,
-    and what lies behind it between them is not shown empty. Cells whose centre lies inside
+    inside it (from that apex) that holds an obstacle or a drop, or that fan hits landed in
+    (``hits`` nonzero, :func:`fan_clear`: something was hit there even if no reading of it
+    reached the cell yet): the planes passed beside it, and what lies behind it between them
+    is not shown empty. Cells whose centre lies inside
     (cell ``(i, j)`` of the grids at the map's cell ``(round(y0/r) + i, round(x0/r) + j)``)
     are tested; only unknown ones change: floor 0 mm (observed free), stamp
     ``stamp_value``. An obstacle cell stays what it is (a later reading of it wins over the
@@ -747,7 +749,7 @@ def fan_wedge(floor, stamp, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx, vy, 
                 dist = math.sqrt((x - mx) ** 2 + (y - my) ** 2)
                 v = floor[i, j]
                 if pass_ == 0:
-                    if v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm):
+                    if (v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm)) or hits[i, j]:
                         limit = min(limit, dist - margin)
                 elif v == UNKNOWN_MM and dist < limit:
                     floor[i, j] = 0

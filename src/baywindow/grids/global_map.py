@@ -758,7 +758,7 @@ class GlobalElevationMap:
                         cfg.obstacle_threshold + LOW_HIT_BAND)
         self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
         if prev is not None:
-            n += self._fan_wedges(prev, o, a, reach, st, box, floor, stamp_box)
+            n += self._fan_wedges(prev, o, a, reach, st, box, floor, stamp_box, hits)
         self._scatter(where, box, floor, None, stamp_box)
         # after the scatter, which allocated the tiles that became known; the hits in a tile
         # still unknown are dropped (the first reading there comes with the next ones)
@@ -778,7 +778,7 @@ class GlobalElevationMap:
 
     def _fan_wedges(self, prev: tuple, o: tuple[float, float, float], a: float,
                     reach: np.ndarray, st: np.uint16, box: tuple[int, int, int, int],
-                    floor: np.ndarray, stamp_box: np.ndarray) -> int:
+                    floor: np.ndarray, stamp_box: np.ndarray, hits: np.ndarray) -> int:
         """Fill the wedges between this scan plane and the previous one (``prev``), each
         half-plane out to the nearer of their reaches
         (:func:`~baywindow.grids._kernels.fan_wedge`), on the layers gathered over ``box``
@@ -793,9 +793,9 @@ class GlobalElevationMap:
             sgn = 1.0 if hp == 0 else -1.0
             u = (sgn * math.cos(pa), sgn * math.sin(pa))
             v = (sgn * math.cos(a), sgn * math.sin(a))
-            n += K.fan_wedge(floor, stamp_box, box[1] * r, box[0] * r, r, px, py, o[0], o[1],
-                             u[0], u[1], v[0], v[1], d, r,
-                             self._obstacle_mm, self._drop_mm, st)
+            n += K.fan_wedge(floor, stamp_box, hits, box[1] * r, box[0] * r, r, px, py, o[0],
+                             o[1], u[0], u[1], v[0], v[1], d, r, self._obstacle_mm,
+                             self._drop_mm, st)
         return n
 
     # ------------------------------------------------------------------ integration
