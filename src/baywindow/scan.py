@@ -121,6 +121,38 @@ class LaserScan:
 _RESYNC = 32
 
 
+@njit(cache=True, inline="always")
+def _advance(i, angle_min, angle_increment, cdb, sdb, linear, motor0, motor_step, cdt, sdt,
+             cb, sb, ct, st):
+    """Beam ``i``'s ``(cos, sin)`` of its scan angle and, for linear motor angles, of its motor
+    angle: exact every ``_RESYNC`` beams, else the previous beam's rotated by one step."""
+    if i % _RESYNC == 0:
+        beta = angle_min + angle_increment * i
+        cb, sb = math.cos(beta), math.sin(beta)
+        if linear:
+            theta = motor0 + motor_step * i
+            ct, st = math.cos(theta), math.sin(theta)
+    else:
+        cb, sb = cb * cdb - sb * sdb, sb * cdb + cb * sdb
+        if linear:
+            ct, st = ct * cdt - st * sdt, st * cdt + ct * sdt
+    return cb, sb, ct, st
+
+
+@njit(cache=True, inline="always")
+def _write_point(out, k, rho, cb, sb, ct, st, mount, horizontal):
+    """Row ``k`` of ``out``: the point at range ``rho`` of a beam at scan angle (cos, sin)
+    ``(cb, sb)`` and motor angle ``(ct, st)``, in base_link (the sensor's mounting)."""
+    if horizontal:
+        out[k, 0] = rho * cb * ct + mount[0]
+        out[k, 1] = rho * sb + mount[1]
+        out[k, 2] = -rho * cb * st + mount[2]
+    else:
+        out[k, 0] = rho * cb * ct + mount[0]
+        out[k, 1] = rho * cb * st + mount[1]
+        out[k, 2] = -rho * sb + mount[2]
+
+
 @njit(cache=True)
 def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, motor,
                     motor0, motor_step, mount, horizontal, out, beam_out):
@@ -136,30 +168,15 @@ def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, mo
     cb = sb = ct = st = 0.0
     k = 0
     for i in range(n):
-        if i % _RESYNC == 0:
-            beta = angle_min + angle_increment * i
-            cb, sb = math.cos(beta), math.sin(beta)
-            if linear:
-                theta = motor0 + motor_step * i
-                ct, st = math.cos(theta), math.sin(theta)
-        else:
-            cb, sb = cb * cdb - sb * sdb, sb * cdb + cb * sdb
-            if linear:
-                ct, st = ct * cdt - st * sdt, st * cdt + ct * sdt
+        cb, sb, ct, st = _advance(i, angle_min, angle_increment, cdb, sdb, linear, motor0,
+                                  motor_step, cdt, sdt, cb, sb, ct, st)
         rho = ranges[i]
         if not (rho >= range_min and rho <= range_max):  # False for NaN; inf > range_max
             continue
         if not linear:
             theta = motor[i]
             ct, st = math.cos(theta), math.sin(theta)
-        if horizontal:
-            out[k, 0] = rho * cb * ct + mount[0]
-            out[k, 1] = rho * sb + mount[1]
-            out[k, 2] = -rho * cb * st + mount[2]
-        else:
-            out[k, 0] = rho * cb * ct + mount[0]
-            out[k, 1] = rho * cb * st + mount[1]
-            out[k, 2] = -rho * sb + mount[2]
+        _write_point(out, k, rho, cb, sb, ct, st, mount, horizontal)
         beam_out[k] = i
         k += 1
     return k
@@ -183,16 +200,8 @@ def _scan_to_points_ends(ranges, angle_min, angle_increment, range_min, range_ma
     k = 0
     kv = 0
     for i in range(n):
-        if i % _RESYNC == 0:
-            beta = angle_min + angle_increment * i
-            cb, sb = math.cos(beta), math.sin(beta)
-            if linear:
-                theta = motor0 + motor_step * i
-                ct, st = math.cos(theta), math.sin(theta)
-        else:
-            cb, sb = cb * cdb - sb * sdb, sb * cdb + cb * sdb
-            if linear:
-                ct, st = ct * cdt - st * sdt, st * cdt + ct * sdt
+        cb, sb, ct, st = _advance(i, angle_min, angle_increment, cdb, sdb, linear, motor0,
+                                  motor_step, cdt, sdt, cb, sb, ct, st)
         rho = ranges[i]
         if rho >= range_min and rho <= range_max:  # False for NaN; inf > range_max
             sel[kv] = k
@@ -204,14 +213,7 @@ def _scan_to_points_ends(ranges, angle_min, angle_increment, range_min, range_ma
         if not linear:
             theta = motor[i]
             ct, st = math.cos(theta), math.sin(theta)
-        if horizontal:
-            out[k, 0] = rho * cb * ct + mount[0]
-            out[k, 1] = rho * sb + mount[1]
-            out[k, 2] = -rho * cb * st + mount[2]
-        else:
-            out[k, 0] = rho * cb * ct + mount[0]
-            out[k, 1] = rho * cb * st + mount[1]
-            out[k, 2] = -rho * sb + mount[2]
+        _write_point(out, k, rho, cb, sb, ct, st, mount, horizontal)
         beam_out[k] = i
         k += 1
     return k, kv
