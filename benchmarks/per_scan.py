@@ -98,7 +98,6 @@ def stages(cfg, frames, rounds: int) -> dict[str, float]:
     wrap(M, "scan_points", "scan conversion")
     wrap(M, "_deskew", "de-skew")
     wrap(GlobalElevationMap, "clear_scan", "global clear_scan (fan + wedges)")
-    wrap(GlobalElevationMap, "_fan_wedges", "  of which the wedges")
     wrap(GlobalElevationMap, "integrate", "global integrate")
     wrap(SlidingBayWindowMap, "move", "window move")
     wrap(SlidingBayWindowMap, "clear_by_scan", "window clear_by_scan")

@@ -16,7 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .tiles import TILE_SHIFT, new_tile
+from ..geometry import _transform
+from .tiles import TILE_SHIFT, cell_bounds, gather, new_tile, scatter, scatter_existing
 
 #: Clouds shorter than four times this run the plain sequential loop.
 _CHAIN_MIN = 2048
@@ -1048,3 +1049,63 @@ def omni_assign(points, idx, n_idx, cos_yaw, sin_yaw, rel_x, rel_y, base_height,
             grid[pi, pj] = value
             n_written += 1
     return n_assigned, n_written
+
+
+# ------------------------------------------------------------------ clear_scan, fused
+@njit(cache=True)
+def scan_to_map(points, c, s, x, y, dz, out, bounds, inv_r):
+    """A scan's points in ``map`` and their cells' bounds, in one call: ``out`` = ``points``
+    rotated by ``(c, s)`` (cos, sin of the yaw), moved by ``(x, y)`` and raised by ``dz``
+    (as :meth:`~baywindow.Pose2D.transform_points` and then ``out[:, 2] += dz``), and
+    :func:`~baywindow.grids.tiles.cell_bounds` of them into ``bounds``. Returns how many are
+    finite."""
+    _transform(points, c, s, x, y, out)
+    for k in range(out.shape[0]):
+        out[k, 2] += dz
+    return cell_bounds(out, out.shape[0], inv_r, bounds)
+
+
+@njit(cache=True)
+def clear_scan_tiles(pools, lut, where, points, fan, prev, stamp_value, memory_ticks, reach):
+    """One scan's fan clearing (:func:`fan_clear`) and the wedges to the previous scan plane
+    (:func:`fan_wedge`) on the global map's tiles, in one call from Python: gather the floor,
+    stamp and hits layers of a dense box out of the tiles, clear, and write the box back
+    (:func:`~baywindow.grids.tiles.scatter`, then the hits into the tiles that exist after
+    it: :func:`~baywindow.grids.tiles.scatter_existing`) — the very kernels
+    :meth:`~baywindow.grids.global_map.GlobalElevationMap.clear_scan` called one by one.
+
+    ``pools`` = ``(floor, ceiling, stamp, hits, keys, count)`` of the tile pool (room for
+    every tile of ``lut`` reserved); ``lut`` the tile table over the box, ``where`` =
+    ``(row0, col0, rows, cols, ti0, tj0)`` the box and ``lut``'s first tile; ``points`` the
+    scan's hits in ``map``; ``fan`` = ``(ox, oy, oz, fx, fy, x0, y0, resolution,
+    obstacle_threshold, ceiling_threshold, drop_below, margin, angle_increment, mark_below)``
+    :func:`fan_clear`'s floats; ``prev`` = ``(has_prev, px, py, pux, puy, reach0, reach1,
+    obstacle_mm, drop_mm)`` the previous plane (sensor position, direction, reaches; 0 in
+    ``has_prev``: no wedge) and :func:`fan_wedge`'s thresholds; ``stamp_value``,
+    ``memory_ticks`` the uint16 ticks as plain integers. ``reach`` (2) receives this plane's
+    reaches. Returns ``(cells changed, tiles allocated)``."""
+    floor_t, ceiling_t, stamp_t, hits_t, keys, count = pools
+    i0, j0, h, w, ti0, tj0 = where
+    ox, oy, oz, fx, fy, x0, y0, r, thr, ceil_thr, drop, margin, a_inc, mark = fan
+    st = np.uint16(stamp_value)
+    floor = np.empty((h, w), dtype=np.int16)
+    stamp = np.empty((h, w), dtype=np.uint16)
+    hits = np.empty((h, w), dtype=np.uint16)
+    gather(floor_t, lut, ti0, tj0, i0, j0, floor, UNKNOWN_MM)
+    gather(stamp_t, lut, ti0, tj0, i0, j0, stamp, np.uint16(0))
+    gather(hits_t, lut, ti0, tj0, i0, j0, hits, np.uint16(0))
+    n = fan_clear(points, points.shape[0], ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, r,
+                  thr, ceil_thr, drop, margin, st, a_inc, np.uint16(memory_ticks), reach, mark)
+    has_prev, px, py, pux, puy, pr0, pr1, obstacle_mm, drop_mm = prev
+    if has_prev:
+        for hp in range(2):
+            d = min(reach[hp], pr0 if hp == 0 else pr1)
+            if d <= r:
+                continue
+            sgn = 1.0 if hp == 0 else -1.0
+            n += fan_wedge(floor, stamp, hits, x0, y0, r, px, py, ox, oy, sgn * pux, sgn * puy,
+                           sgn * fx, sgn * fy, d, r, obstacle_mm, drop_mm, st)
+    new = scatter(floor_t, ceiling_t, stamp_t, keys, count, lut, ti0, tj0, i0, j0, floor,
+                  floor, stamp, UNKNOWN_MM, False)
+    scatter_existing(hits_t, lut, ti0, tj0, i0, j0, hits)
+    return n, new

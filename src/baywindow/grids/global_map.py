@@ -175,7 +175,11 @@ class GlobalElevationMap:
         #: more than 2⁶² cells from the origin).
         self.outside = 0
         # the previous scan plane of clear_scan: sensor x, y, azimuth, reaches, stamp
-        self._prev_fan: tuple[float, float, float, np.ndarray, float] | None = None
+        # (and the cosine and sine of the azimuth)
+        self._prev_fan: tuple[float, float, float, tuple[float, float], float, float,
+                              float] | None = None
+        #: clear_scan's constants of the configuration (:func:`_fan_constants`)
+        self._fan_consts = _fan_constants(config, self.resolution)
         self._warned_outside = False
         self._bounds = np.zeros(4, dtype=np.int64)
         b = self.bound
@@ -313,10 +317,15 @@ class GlobalElevationMap:
         """The (bound-clipped) box ``(row0, col0, rows, cols)`` of the cells of the finite
         positions ``xy`` (rows of x, y; more columns ignored) and of ``extra``, grown by
         ``pad`` cells; None when there is none."""
-        out = self._bounds
+        m = T.cell_bounds(xy, xy.shape[0], 1.0 / self.resolution, self._bounds)
+        return self._box_from_bounds(m, extra, pad)
+
+    def _box_from_bounds(self, m: int, extra: tuple[float, float] | None = None,
+                         pad: int = 1) -> tuple[int, int, int, int] | None:
+        """:meth:`_box_of` once :func:`~baywindow.grids.tiles.cell_bounds` has written the
+        cells' bounds of ``m`` finite positions to ``_bounds``."""
         inv = 1.0 / self.resolution
-        m = T.cell_bounds(xy, xy.shape[0], inv, out)
-        i0, i1, j0, j1 = out.tolist() if m else (0, -1, 0, -1)
+        i0, i1, j0, j1 = self._bounds.tolist() if m else (0, -1, 0, -1)
         if extra is not None:
             ei = math.floor(extra[1] * inv + 0.5)
             ej = math.floor(extra[0] * inv + 0.5)
@@ -718,15 +727,23 @@ class GlobalElevationMap:
                              "between beams, radians (0 to 0.1)")
         st = stamp_ticks(stamp)
         cfg = self.config
-        pm = pose.transform_points(pts)
-        pm[:, 2] += cfg.base_height
-        # the sensor in map, as transform_points moves a point (the same operations)
+        consts = self._fan_consts
+        if consts[0] is not cfg:
+            consts = self._fan_consts = _fan_constants(cfg, self.resolution)
+        _cfg, mark_below, margin, memory_ticks, obstacle_mm, drop_mm = consts
+        # the points in map, z above the floor (as pose.transform_points, then + base_height),
+        # and the bounds of their cells, in one kernel call
         c, sn = math.cos(pose.yaw), math.sin(pose.yaw)
+        pm = np.empty(pts.shape)
+        m = K.scan_to_map(pts, c, sn, pose.x, pose.y, cfg.base_height, pm, self._bounds,
+                          1.0 / self.resolution)
+        # the sensor in map, as transform_points moves a point (the same operations)
         o = (c * sx - sn * sy + pose.x, sn * sx + c * sy + pose.y, sz)
-        box = self._box_of(pm, extra=(o[0], o[1]))
+        box = self._box_from_bounds(m, extra=(o[0], o[1]))
         if box is None:
             return 0
         a = pose.yaw + plane_azimuth
+        ca, sa = math.cos(a), math.sin(a)
         r = self.resolution
         # the wedges to the previous plane lie within the sensor's reach of it, so one box
         # holds the fan and them: its layers are gathered and scattered back once
@@ -745,25 +762,30 @@ class GlobalElevationMap:
                 j1 = max(box[1] + box[3], b2[1] + b2[3]) - 1
                 big = self._clip_box(i0, j0, i1, j1)
                 box = big if big is not None else box
-        where, floor, _, stamp_box = self._gather(box, ceiling=False)
-        hits = np.empty_like(stamp_box)
-        T.gather(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits,
-                 np.uint16(0))
+            # its sensor position, direction and reaches, for the wedges
+            wedge = (1, px, py, prev[5], prev[6], prev[3][0], prev[3][1], obstacle_mm,
+                     drop_mm)
+        else:
+            wedge = (0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, obstacle_mm, drop_mm)
+        # gather the box's floor, stamp and hits out of the tiles, clear the fan and the
+        # wedges, scatter the box back (allocating the tiles that became known; the hits in a
+        # tile still unknown are dropped: the first reading there comes with the next ones):
+        # one kernel call (K.clear_scan_tiles)
+        lut, ti0, tj0 = self._lut(box)
+        self._reserve(lut.size)
+        n0 = int(self._count[0])
         reach = np.zeros(2)
-        n = K.fan_clear(pm, pm.shape[0], o[0], o[1], o[2] + cfg.base_height, math.cos(a),
-                        math.sin(a), floor, stamp_box, hits, box[1] * r, box[0] * r, r,
-                        cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold,
-                        FAN_MARGIN_CELLS * r, st, angle_increment,
-                        np.uint16(round(cfg.obstacle_memory / STAMP_TICK)), reach,
-                        cfg.obstacle_threshold + LOW_HIT_BAND)
-        self._prev_fan = (float(o[0]), float(o[1]), a, reach.copy(), stamp)
-        if prev is not None:
-            n += self._fan_wedges(prev, o, a, reach, st, box, floor, stamp_box, hits)
-        self._scatter(where, box, floor, None, stamp_box)
-        # after the scatter, which allocated the tiles that became known; the hits in a tile
-        # still unknown are dropped (the first reading there comes with the next ones)
-        T.scatter_existing(self._hits_t, where[0], where[1], where[2], box[0], box[1], hits)
-        return n
+        n, new = K.clear_scan_tiles(
+            (self._floor_t, self._ceiling_t, self._stamp_t, self._hits_t, self._keys,
+             self._count), lut, (box[0], box[1], box[2], box[3], ti0, tj0), pm,
+            (o[0], o[1], o[2] + cfg.base_height, ca, sa, box[1] * r, box[0] * r, r,
+             cfg.obstacle_threshold, cfg.ceiling_threshold, cfg.drop_threshold, margin,
+             float(angle_increment), mark_below), wedge, int(st), memory_ticks, reach)
+        self._prev_fan = (float(o[0]), float(o[1]), a, (float(reach[0]), float(reach[1])),
+                          stamp, ca, sa)
+        if new:
+            self._index_new(n0)
+        return int(n)
 
     @staticmethod
     def _wedge_follows(prev: tuple, o: tuple[float, float, float], a: float,
@@ -771,32 +793,10 @@ class GlobalElevationMap:
         """Whether this scan plane and the previous one (``prev``: its sensor position,
         azimuth, reaches and stamp) are neighbours of one sweep, the wedge between them filled
         (:data:`WEDGE_MAX_DT`, :data:`WEDGE_MAX_GAP`, :data:`WEDGE_MAX_MOVE`)."""
-        px, py, pa, _preach, pstamp = prev
+        px, py, pa, _preach, pstamp = prev[:5]
         gap = abs(math.remainder(a - pa, 2.0 * math.pi))
         return (0.0 < stamp - pstamp <= WEDGE_MAX_DT and gap <= WEDGE_MAX_GAP
                 and math.hypot(o[0] - px, o[1] - py) <= WEDGE_MAX_MOVE)
-
-    def _fan_wedges(self, prev: tuple, o: tuple[float, float, float], a: float,
-                    reach: np.ndarray, st: np.uint16, box: tuple[int, int, int, int],
-                    floor: np.ndarray, stamp_box: np.ndarray, hits: np.ndarray) -> int:
-        """Fill the wedges between this scan plane and the previous one (``prev``), each
-        half-plane out to the nearer of their reaches
-        (:func:`~baywindow.grids._kernels.fan_wedge`), on the layers gathered over ``box``
-        (which holds both planes' reaches)."""
-        px, py, pa, preach, _pstamp = prev
-        r = self.resolution
-        n = 0
-        for hp in range(2):
-            d = min(float(reach[hp]), float(preach[hp]))
-            if d <= r:
-                continue
-            sgn = 1.0 if hp == 0 else -1.0
-            u = (sgn * math.cos(pa), sgn * math.sin(pa))
-            v = (sgn * math.cos(a), sgn * math.sin(a))
-            n += K.fan_wedge(floor, stamp_box, hits, box[1] * r, box[0] * r, r, px, py, o[0],
-                             o[1], u[0], u[1], v[0], v[1], d, r, self._obstacle_mm,
-                             self._drop_mm, st)
-        return n
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
@@ -1120,6 +1120,14 @@ class GlobalElevationMap:
                  else f"bound {self.bound.rows} × {self.bound.cols} cells")
         return (f"GlobalElevationMap({self.resolution} m cells, {bound}, {self.tiles} tiles, "
                 f"{self.nbytes} B)")
+
+
+def _fan_constants(cfg: GlobalMapConfig, resolution: float) -> tuple:
+    """:meth:`GlobalElevationMap.clear_scan`'s constants of ``cfg``: ``(cfg, mark_below,
+    margin, memory_ticks, obstacle_mm, drop_mm)`` (the ticks a plain int, for the kernel)."""
+    return (cfg, cfg.obstacle_threshold + LOW_HIT_BAND, FAN_MARGIN_CELLS * resolution,
+            int(np.uint16(round(cfg.obstacle_memory / STAMP_TICK))),
+            round(cfg.obstacle_threshold * 1000.0), round(cfg.drop_threshold * 1000.0))
 
 
 def _lut_covers(lut: np.ndarray, org: np.ndarray, ti0: int, tj0: int, ti1: int,

@@ -161,16 +161,30 @@ def new_tile(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, a, b, ti0, 
 @njit(cache=True)
 def gather(pool, lut, ti0, tj0, i0, j0, out, fill):
     """Fill ``out`` (a dense box whose first cell is ``(i0, j0)``) from the tiles: tile
-    ``(ti0 + a, tj0 + b)`` is ``pool[lut[a, b]]``, or absent (``lut`` −1: ``fill``)."""
+    ``(ti0 + a, tj0 + b)`` is ``pool[lut[a, b]]``, or absent (``lut`` −1: ``fill``).
+
+    Row by row of each tile's part, with unsigned offsets (numba checks every signed index
+    for a negative one): twice as fast as the cell-by-cell loop."""
     h, w = out.shape
     for a in range(lut.shape[0]):
         ti, r0, r1 = _span(ti0, a, i0, h)
         for b in range(lut.shape[1]):
             tj, c0, c1 = _span(tj0, b, j0, w)
+            if c1 <= c0:
+                continue
             t = lut[a, b]
+            n = np.uint64(c1 - c0)
+            ob = np.uint64(c0 - j0)
+            sb = np.uint64(c0 - tj)
             for i in range(r0, r1):
-                for j in range(c0, c1):
-                    out[i - i0, j - j0] = fill if t < 0 else pool[t, i - ti, j - tj]
+                orow = out[i - i0]
+                if t < 0:
+                    for q in range(n):
+                        orow[ob + q] = fill
+                else:
+                    srow = pool[t, i - ti]
+                    for q in range(n):
+                        orow[ob + q] = srow[sb + q]
 
 
 @njit(cache=True)
@@ -183,11 +197,16 @@ def scatter_existing(pool, lut, ti0, tj0, i0, j0, values):
         for b in range(lut.shape[1]):
             tj, c0, c1 = _span(tj0, b, j0, w)
             t = lut[a, b]
-            if t < 0:
+            if t < 0 or c1 <= c0:
                 continue
+            n = np.uint64(c1 - c0)
+            vb = np.uint64(c0 - j0)
+            pb = np.uint64(c0 - tj)
             for i in range(r0, r1):
-                for j in range(c0, c1):
-                    pool[t, i - ti, j - tj] = values[i - i0, j - j0]
+                vrow = values[i - i0]
+                prow = pool[t, i - ti]
+                for q in range(n):
+                    prow[pb + q] = vrow[vb + q]
 
 
 @njit(cache=True)
@@ -243,13 +262,19 @@ def scatter(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, ti0, tj0, i0
             tj, c0, c1 = _span(tj0, b, j0, w)
             if r1 <= r0 or c1 <= c0:
                 continue
+            n = np.uint64(c1 - c0)
+            vb = np.uint64(c0 - j0)
+            pb = np.uint64(c0 - tj)
             t = lut[a, b]
             if t < 0:
                 known = False
                 for i in range(r0, r1):
-                    for j in range(c0, c1):
-                        if (floor[i - i0, j - j0] != unknown or stamp[i - i0, j - j0] != 0
-                                or (with_ceiling and ceiling[i - i0, j - j0] != unknown)):
+                    frow = floor[i - i0]
+                    srow = stamp[i - i0]
+                    crow = ceiling[i - i0] if with_ceiling else frow
+                    for q in range(n):
+                        if (frow[vb + q] != unknown or srow[vb + q] != 0
+                                or (with_ceiling and crow[vb + q] != unknown)):
                             known = True
                             break
                     if known:
@@ -260,11 +285,18 @@ def scatter(floor_pool, ceiling_pool, stamp_pool, keys, count, lut, ti0, tj0, i0
                              ti0, tj0, unknown)
                 new += 1
             for i in range(r0, r1):
-                for j in range(c0, c1):
-                    floor_pool[t, i - ti, j - tj] = floor[i - i0, j - j0]
-                    stamp_pool[t, i - ti, j - tj] = stamp[i - i0, j - j0]
-                    if with_ceiling:
-                        ceiling_pool[t, i - ti, j - tj] = ceiling[i - i0, j - j0]
+                frow = floor[i - i0]
+                srow = stamp[i - i0]
+                pf = floor_pool[t, i - ti]
+                ps = stamp_pool[t, i - ti]
+                for q in range(n):
+                    pf[pb + q] = frow[vb + q]
+                    ps[pb + q] = srow[vb + q]
+                if with_ceiling:
+                    crow = ceiling[i - i0]
+                    pc = ceiling_pool[t, i - ti]
+                    for q in range(n):
+                        pc[pb + q] = crow[vb + q]
     return new
 
 
