@@ -14,13 +14,30 @@ from typing import cast
 import numpy as np
 
 from .config import Config
-from .geometry import Pose2D
+from .geometry import Pose2D, wrap_angle
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
-from .grids.global_map import check_pose
+from .grids._common import finite_xyz
+from .grids.bay_window import _checked_xyyaw
+from .grids.global_map import MAX_POSITION, check_pose
 from .motion.planar import deskew as _deskew
 from .scan import LaserScan, beam_end_range, scan_points, scan_points_and_ends, scan_to_points
 
 __all__ = ["Mapper"]
+
+
+def _compose(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
+    """``a.compose(b)``'s floats, by the same operations, without making a Pose2D."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.yaw + b.yaw)
+
+
+def _between(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
+    """``Pose2D.between(a, b)``'s floats (``a.inverse().compose(b)``), by the same
+    operations, without making a Pose2D. Of checked poses (within 10⁸ m): always finite."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    ix, iy, iyaw = -(c * a.x + s * a.y), s * a.x - c * a.y, wrap_angle(-a.yaw)
+    c, s = math.cos(iyaw), math.sin(iyaw)
+    return ix + c * b.x - s * b.y, iy + s * b.x + c * b.y, wrap_angle(iyaw + b.yaw)
 
 
 class Mapper:
@@ -106,6 +123,7 @@ class Mapper:
         sensor = config.sensor
         self._mount = (sensor.mount_x, sensor.mount_y, sensor.mount_z)
         self._mount_array = np.array(self._mount, dtype=np.float64)
+        self._mount_ok = finite_xyz(self._mount) is not None
         self._horizontal = sensor.mounting == "horizontal"
 
     @property
@@ -174,26 +192,36 @@ class Mapper:
         if self._last_stamp is not None and scan.stamp < self._last_stamp:
             raise ValueError(f"scan stamp {scan.stamp!r} is before the previous one "
                              f"{self._last_stamp!r}")
-        rel = Pose2D.between(odom_last, odom_first)  # first beam's frame in the last one's
+        # the first beam's frame in the last one's (Pose2D.between's floats, no Pose2D made)
+        rel = _between(odom_last, odom_first)
         # the beam ends only for the window's clearing by the fan (rays, not omni)
         points, ends = self._convert(scan, motor_angles, rel, self.rays and not self.omni)
         if map_pose is not None:
             self._set_map_from_odom(map_pose.compose(odom_last.inverse()))
-        robot_in_map = self.map_from_odom.compose(odom_last)
         if self.rays:
             if isinstance(motor_angles, tuple):
                 mid = 0.5 * (motor_angles[0] + motor_angles[1])
             else:
                 ma = np.asarray(motor_angles, dtype=np.float64)
                 mid = float(ma[ma.size // 2]) if ma.size else 0.0
-            self.global_map.clear_scan(points, robot_in_map, self._mount, mid, stamp=scan.stamp,
-                                       angle_increment=abs(scan.angle_increment))
+            rx, ry, ryaw = _compose(self.map_from_odom, odom_last)  # the robot in map
+            inc = abs(scan.angle_increment)
+            if (self._mount_ok and math.isfinite(mid) and 0.0 < inc < 0.1
+                    and abs(rx) <= MAX_POSITION and abs(ry) <= MAX_POSITION):
+                # what clear_scan would check holds: straight to its work
+                self.global_map._clear_scan(points, rx, ry, ryaw, self._mount, mid, scan.stamp,
+                                            float(inc))
+            else:  # the public method's checks, and their errors
+                self.global_map.clear_scan(points, self.map_from_odom.compose(odom_last),
+                                           self._mount, mid, stamp=scan.stamp,
+                                           angle_increment=inc)
         if self.omni:
-            written = cast(OmniMap, self.local).insert(points, robot_in_map)
+            written = cast(OmniMap, self.local).insert(points,
+                                                       self.map_from_odom.compose(odom_last))
         else:
             bay = cast(SlidingBayWindowMap, self.local)
             if self.pose is not None:
-                bay.move(Pose2D.between(self.pose, odom_last))
+                bay._move(*_checked_xyyaw(*_between(self.pose, odom_last)))
             if self.rays:
                 # forget the window's readings this scan's beams passed (a person who left);
                 # beams without an echo passed everything within the sensor's range
@@ -212,7 +240,8 @@ class Mapper:
         return written
 
     def _convert(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
-                 rel: Pose2D, with_ends: bool) -> tuple[np.ndarray, np.ndarray | None]:
+                 rel: tuple[float, float, float], with_ends: bool
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
         """The scan's points in base_link, de-skewed by ``rel`` (the first beam's frame in the
         last one's), and with ``with_ends`` its beam ends (:meth:`_beam_ends`), else None.
         One conversion for both where the scan allows it
@@ -223,16 +252,17 @@ class Mapper:
             m0, m1 = motor_angles
         else:
             m0, m1 = motor_angles, None
-        skew = bool(rel.x or rel.y or rel.yaw)
+        rx, ry, ryaw = rel
+        skew = bool(rx or ry or ryaw)
         if with_ends and beam_end_range(scan) is not None:
             ends, beams, sel = scan_points_and_ends(scan, self._mount_array, self._horizontal,
                                                     m0, m1)
             if skew:
-                _deskew(ends, beams, len(scan), rel.x, rel.y, rel.yaw)
+                _deskew(ends, beams, len(scan), rx, ry, ryaw)
             return (ends if sel is None else ends[sel]), ends
         points, beams = scan_points(scan, self._mount_array, self._horizontal, m0, m1)
         if skew:
-            _deskew(points, beams, len(scan), rel.x, rel.y, rel.yaw)
+            _deskew(points, beams, len(scan), rx, ry, ryaw)
         return points, (self._beam_ends(scan, motor_angles, points, rel) if with_ends else None)
 
     def _points(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float]
@@ -247,7 +277,7 @@ class Mapper:
         return cast(tuple[np.ndarray, np.ndarray], out)
 
     def _beam_ends(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
-                   points: np.ndarray, rel: Pose2D) -> np.ndarray:
+                   points: np.ndarray, rel: tuple[float, float, float]) -> np.ndarray:
         """The scan's points, and for every beam without an echo (range 0, the URG's code, or
         +inf) a point at ``range_max`` along it, in base_link, de-skewed as ``points``: a
         second conversion, for the scans :meth:`_convert` cannot do in one."""
@@ -259,8 +289,8 @@ class Mapper:
         rr[gone] = scan.range_max * (1.0 - 1e-6)
         far = dataclasses.replace(scan, ranges=rr)
         ends, beams = self._points(far, motor_angles)
-        if rel.x or rel.y or rel.yaw:
-            _deskew(ends, beams, len(scan), rel.x, rel.y, rel.yaw)
+        if rel[0] or rel[1] or rel[2]:
+            _deskew(ends, beams, len(scan), rel[0], rel[1], rel[2])
         return ends
 
     def integrate(self, stamp: float | None = None) -> int:

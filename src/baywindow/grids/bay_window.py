@@ -36,7 +36,11 @@ def _checked_motion(delta: object) -> tuple[float, float, float]:
     than :data:`MAX_MOVE`."""
     if not isinstance(delta, Pose2D):
         raise TypeError(f"delta is a {type(delta).__name__}: expected a Pose2D")
-    dx, dy, dyaw = delta.x, delta.y, delta.yaw
+    return _checked_xyyaw(delta.x, delta.y, delta.yaw)
+
+
+def _checked_xyyaw(dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
+    """:func:`_checked_motion` of a motion given as three floats."""
     for name, v in (("x", dx), ("y", dy), ("yaw", dyaw)):
         if not math.isfinite(v):
             raise ValueError(f"delta.{name} = {v!r}: must be finite")
@@ -83,6 +87,10 @@ class MoveStats:
     hosted: int = 0
     derived: int = 0
     columns_shifted: int = 0
+
+
+#: The stats of a move by nothing (and before the first).
+_NO_MOVE = MoveStats()
 
 
 @register_map
@@ -180,7 +188,7 @@ class SlidingBayWindowMap:
         self.stamp_epoch: float | None = None
         self._all_panes = np.ones(3, dtype=np.bool_)
         self._last_insert: InsertStats | tuple[int, ...] = InsertStats()
-        self.last_move = MoveStats()
+        self._last_move: MoveStats | tuple = _NO_MOVE
         # shift compensation state: yaw accumulated since construction, and the columns
         # shifted for it so far (integers, so no remainder is lost). The along-pane pair is
         # what map files of the former translation shift hold; translations are re-binned
@@ -568,19 +576,31 @@ class SlidingBayWindowMap:
             If a coordinate is not finite or the translation is longer than :data:`MAX_MOVE`;
             the window is left as it was.
         """
-        dx, dy, dyaw = _checked_motion(delta)
+        self._move(*_checked_motion(delta))
+        return self.last_move
+
+    def _move(self, dx: float, dy: float, dyaw: float) -> None:
+        """:meth:`move` by a checked motion (:func:`_checked_xyyaw`); its stats kept as a
+        plain tuple until :attr:`last_move` is read."""
         if dx == 0.0 and dy == 0.0 and dyaw == 0.0:
-            self.last_move = MoveStats()
+            self._last_move = _NO_MOVE
         else:
             if self.config.compensation == "transform":
-                self.last_move = self._move_transform(dx, dy, dyaw)
+                self._last_move = self._move_transform(dx, dy, dyaw)
             else:
-                self.last_move = self._move_shift(dx, dy, dyaw)
+                self._last_move = self._move_shift(dx, dy, dyaw)
             # a kept reach stands for a beam from where the robot was, binned to the column it
             # was seen in: moved, it would reach past what stood nearer (parallax) or beside
             # it (a turn re-bins it to within half a column), so any move forgets it
             self.floor_reach.fill(0)
-        return self.last_move
+
+    @property
+    def last_move(self) -> MoveStats:
+        """What the last :meth:`move` did (:class:`MoveStats`; ``method`` "none" before the
+        first)."""
+        if not isinstance(self._last_move, MoveStats):
+            self._last_move = MoveStats(*self._last_move)
+        return self._last_move
 
     @property
     def workspace_nbytes(self) -> int:
@@ -610,22 +630,21 @@ class SlidingBayWindowMap:
                 np.empty(n, dtype=np.bool_))
         return self._work
 
-    def _move_transform(self, dx: float, dy: float, dyaw: float) -> MoveStats:
+    def _move_transform(self, dx: float, dy: float, dyaw: float) -> tuple:
         ws = self._move_workspace()
         work = self._work_tuple
         if work is None or work[0] is not ws.points:
             work = self._work_tuple = tuple(ws)
         n, left, merged, hosted, derived = K.bay_transform(
             self._arrays(), work, dx, dy, dyaw, self.config.gap_repair)
-        return MoveStats("transform", n, left, merged, hosted, derived, 0)
+        return ("transform", n, left, merged, hosted, derived, 0)
 
     def _move_shift(self, dx: float, dy: float, dyaw: float) -> MoveStats:
         readings = self.read_count
         left = merged = hosted = derived = 0
         if dx != 0.0 or dy != 0.0:
             # translations re-binned exactly: no column shift can follow a central projection
-            t = self._move_transform(dx, dy, 0.0)
-            left, merged, hosted, derived = t.left, t.merged, t.hosted, t.derived
+            _m, _n, left, merged, hosted, derived, _s = self._move_transform(dx, dy, 0.0)
         shifted = 0
         if dyaw != 0.0:
             self._yaw_acc += dyaw

@@ -110,6 +110,14 @@ def check_pose(pose: object, name: str = "pose") -> Pose2D:
     return pose
 
 
+def check_angle_increment(angle_increment: float) -> None:
+    """ValueError unless ``angle_increment`` is a scan's angle between beams, radians in
+    (0, 0.1) (what :meth:`GlobalElevationMap.clear_scan` takes)."""
+    if not 0.0 < angle_increment < 0.1:
+        raise ValueError(f"angle_increment = {angle_increment!r}: expected a scan's angle "
+                         "between beams, radians (0 to 0.1)")
+
+
 def _classify(f: np.ndarray, obstacle_mm: int, drop_mm: int) -> np.ndarray:
     occ = np.where((f > obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE).astype(np.int8)
     occ[f == K.UNKNOWN_MM] = UNKNOWN
@@ -721,10 +729,17 @@ class GlobalElevationMap:
         if sensor is None or not math.isfinite(plane_azimuth):
             raise ValueError(f"sensor_xyz = {sensor_xyz!r}, plane_azimuth = {plane_azimuth!r}:"
                              " expected a finite point and angle")
+        check_angle_increment(angle_increment)
+        return self._clear_scan(pts, pose.x, pose.y, pose.yaw, sensor, plane_azimuth, stamp,
+                                float(angle_increment))
+
+    def _clear_scan(self, pts: np.ndarray, pose_x: float, pose_y: float, pose_yaw: float,
+                    sensor: tuple[float, float, float], plane_azimuth: float, stamp: float,
+                    angle_increment: float) -> int:
+        """:meth:`clear_scan` on checked input: ``pts`` C-contiguous float64 ``(N, 3)``, the
+        pose's finite coordinates, the sensor's three finite floats, a finite azimuth and an
+        angle increment in (0, 0.1) (the :class:`~baywindow.Mapper` calls it directly)."""
         sx, sy, sz = sensor
-        if not 0.0 < angle_increment < 0.1:
-            raise ValueError(f"angle_increment = {angle_increment!r}: expected a scan's angle "
-                             "between beams, radians (0 to 0.1)")
         st = stamp_ticks(stamp)
         cfg = self.config
         consts = self._fan_consts
@@ -733,16 +748,16 @@ class GlobalElevationMap:
         _cfg, mark_below, margin, memory_ticks, obstacle_mm, drop_mm = consts
         # the points in map, z above the floor (as pose.transform_points, then + base_height),
         # and the bounds of their cells, in one kernel call
-        c, sn = math.cos(pose.yaw), math.sin(pose.yaw)
+        c, sn = math.cos(pose_yaw), math.sin(pose_yaw)
         pm = np.empty(pts.shape)
-        m = K.scan_to_map(pts, c, sn, pose.x, pose.y, cfg.base_height, pm, self._bounds,
+        m = K.scan_to_map(pts, c, sn, pose_x, pose_y, cfg.base_height, pm, self._bounds,
                           1.0 / self.resolution)
         # the sensor in map, as transform_points moves a point (the same operations)
-        o = (c * sx - sn * sy + pose.x, sn * sx + c * sy + pose.y, sz)
+        o = (c * sx - sn * sy + pose_x, sn * sx + c * sy + pose_y, sz)
         box = self._box_from_bounds(m, extra=(o[0], o[1]))
         if box is None:
             return 0
-        a = pose.yaw + plane_azimuth
+        a = pose_yaw + plane_azimuth
         ca, sa = math.cos(a), math.sin(a)
         r = self.resolution
         # the wedges to the previous plane lie within the sensor's reach of it, so one box
