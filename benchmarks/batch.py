@@ -20,6 +20,7 @@ import dataclasses
 import json
 import math
 import os
+import statistics
 import time
 from pathlib import Path as FsPath
 
@@ -97,7 +98,14 @@ def _warm(client) -> None:
 def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
     """Both clusters started (and their workers warmed) first, then ``repeat`` runs on each,
     alternating 1 and 2 workers; the best of each (the run least disturbed by the machine's
-    other load) makes the speed-up, and every run is printed."""
+    other load) makes the speed-up, the median of the run-by-run speed-ups beside it, and
+    every run is printed with the load average before it.
+
+    Why it varies on a shared 2-core machine: 2 workers need both cores, so any other
+    process running takes a core's share from one of them and the slower one sets the wall
+    clock; 1 worker finds a free core as long as the others use fewer than one. Another
+    engineer's load therefore lowers the 2-worker runs far more than the 1-worker ones: the
+    run-by-run figure follows the load average, the best-of figure is the machine's own."""
     import contextlib
 
     from distributed import Client, LocalCluster
@@ -116,9 +124,11 @@ def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
             out[f"cluster_start_{workers}_s"] = round(time.perf_counter() - t0, 2)
             _warm(clients[workers])
         runs: dict[int, list] = {1: [], 2: []}
+        loads: list[float] = []
         for rep in range(repeat):
             for workers in (1, 2):
                 load = os.getloadavg()[0]  # the machine's other load shows in the speed-up
+                loads.append(round(load, 2))
                 res = map_recordings(recs, CFG, client=clients[workers])
                 assert not res.skipped, res.lines()
                 maps.setdefault(workers, res.global_map.get_state())
@@ -140,13 +150,17 @@ def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
                                 / out["workers_2"]["best_wall_s"], 2)
     out["speedup_per_run"] = [round(a.wall_seconds / b.wall_seconds, 2)
                               for a, b in zip(runs[1], runs[2], strict=True)]
+    out["speedup_median"] = round(statistics.median(
+        a.wall_seconds / b.wall_seconds for a, b in zip(runs[1], runs[2], strict=True)), 2)
+    out["load_before_runs"] = loads
     res = runs[2][-1]
     g = res.global_map
     out["merged_tiles"] = g.tiles
     sizes = [sum(a.nbytes for a in r.state.arrays.values()) for r in res.results]
     out["state_bytes_per_recording"] = round(sum(sizes) / n)  # what a worker sends back
     print(f"speed-up 2 workers / 1, best of {repeat} each: {out['speedup_best']}× (target ≥ "
-          f"1.7×; run by run {out['speedup_per_run']}); cluster start 1 worker "
+          f"1.7×; median of the runs {out['speedup_median']}×, run by run "
+          f"{out['speedup_per_run']}); cluster start 1 worker "
           f"{out['cluster_start_1_s']} s, 2 workers {out['cluster_start_2_s']} s (not counted); "
           f"merged map {g.tiles} tiles, identical for 1 and 2 workers; a recording's map state "
           f"{out['state_bytes_per_recording'] / 1e3:.0f} kB on average", flush=True)

@@ -97,9 +97,9 @@ def stages(cfg, frames, rounds: int) -> dict[str, float]:
     wrap(M, "scan_points_and_ends", "scan conversion + beam ends")
     wrap(M, "scan_points", "scan conversion")
     wrap(M, "_deskew", "de-skew")
-    wrap(GlobalElevationMap, "clear_scan", "global clear_scan (fan + wedges)")
+    wrap(GlobalElevationMap, "_clear_scan", "global clear_scan (fan + wedges)")
     wrap(GlobalElevationMap, "integrate", "global integrate")
-    wrap(SlidingBayWindowMap, "move", "window move")
+    wrap(SlidingBayWindowMap, "_move", "window move")
     wrap(SlidingBayWindowMap, "clear_by_scan", "window clear_by_scan")
     wrap(SlidingBayWindowMap, "insert", "window insert")
     best: dict[str, float] | None = None
