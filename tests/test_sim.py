@@ -84,6 +84,40 @@ def test_profile_motion_and_sweep():
     assert a.max() == pytest.approx(hi, abs=1e-4) and a.min() == pytest.approx(lo, abs=1e-4)
 
 
+def test_where_the_sweep_starts_sets_the_scan_planes_of_every_later_sweep():
+    """The simulated motor starts at ``sweep_start``; a sweep at the dissertation's speed lasts
+    almost a whole number of scans, so two starts half a plane's step apart give scan planes
+    that stay about half a step apart sweep after sweep (what falls between them differs); the
+    office draws its start per seed and its run starts the motor there."""
+    from baywindow.sim.experiments import office_robot_config, run_office
+    from baywindow.sim.office import office
+
+    cfg = office_robot_config()
+    lo, hi = sweep_limits(cfg)
+    step = 0.1 * 2.0 * math.pi / cfg.motor.turn_time  # the plane step while cruising
+    mids = []
+    for start in (lo + 0.3, lo + 0.3 + 0.5 * step):
+        sim = Simulation(open_place(), cfg, sweep_start=start)
+        frames = list(sim.frames(20.0))
+        assert frames[0].motor_angles[0] == pytest.approx(start, abs=1e-9)
+        mids.append(np.array([f.motor_angles[f.motor_angles.size // 2] for f in frames]))
+    cruise = np.abs(mids[0]) < 0.8 * hi
+    # the planes near the middle of a late sweep, each start's nearest to the other's
+    late = np.flatnonzero(cruise[120:])[:5] + 120
+    for k in late:
+        off = np.abs(mids[1][120:190, None] - mids[0][k]).min()
+        assert 0.3 * step < off <= 0.5 * step + 1e-6
+    with pytest.raises(ValueError, match="start_angle"):
+        Simulation(open_place(), cfg, sweep_start=hi + 0.1)
+    phases = {office(s).sweep_phase for s in range(5)}
+    assert len(phases) == 5 and all(0.0 <= p < 1.0 for p in phases)
+    setting = next(s for s in scenario_settings("office") if s.name == "10 cm")
+    seen = []
+    run_office(setting, seed=2, octomap=False, duration=1.0,
+               on_scan=lambda m, scan, ang: seen.append(ang[0]))
+    assert seen[0] == pytest.approx(lo + office(2).sweep_phase * (hi - lo), abs=1e-9)
+
+
 def test_path_by_hand():
     p = Path([("forward", 1.0), ("turn", math.pi / 2), ("forward", 1.0)], speed=0.5,
              turn_rate=1.0, wait=1.0)

@@ -448,8 +448,10 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     world = office(seed)
     cfg = setting.config
     gcfg = cfg.global_map
+    lo, hi = sweep_limits(cfg)
     sim = Simulation(world.scene, cfg, world.path, sensor=URG04LX(noise=setting.noise),
-                     odometry_noise=setting.odometry_noise, seed=seed)
+                     odometry_noise=setting.odometry_noise, seed=seed,
+                     sweep_start=lo + world.sweep_phase * (hi - lo))
     mapper = Mapper(cfg)
     tree = None
     if octomap:
@@ -492,7 +494,6 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     g = mapper.global_map
     grid = Grid(g.x0 + np.arange(g.cols) * g.resolution, g.y0 + np.arange(g.rows) * g.resolution,
                 g.resolution)
-    lo, hi = sweep_limits(cfg)
     pt = np.array(plane_t)
     true_mid = world.path.pose(pt)
     sensor_xy = np.column_stack([

@@ -39,6 +39,11 @@ class Office:
         The robot's drive (about 70 s, four turns).
     offset : tuple of float
         ``(dx, dy)`` the office was moved by from its own frame, metres.
+    sweep_phase : float
+        Where in its sweep the motor stands when the run starts, as a fraction of the way from
+        its low limit to its high one (``[0, 1)``, per seed): with the office and the path
+        moved together, it is what varies which azimuths the scan planes take, and so what
+        falls between them.
     named : dict
         Footprints ``(x0, y0, x1, y1)`` in ``map`` of the objects a planner must never see as
         free, by kind (``"desk"``, ``"step"``, ``"pole"``, ``"pillar"``, ...), for the per-kind
@@ -49,6 +54,7 @@ class Office:
     path: Path
     offset: tuple[float, float]
     named: dict[str, list[tuple[float, float, float, float]]]
+    sweep_phase: float = 0.0
 
 
 class Layout:
@@ -83,7 +89,8 @@ def _chair(x: float, y: float) -> tuple[list, list]:
 
 def office(seed: int = 0) -> Office:
     """The office of ``seed``: the same layout, moved by a seed's sub-cell offset (uniform in
-    ``[0, 0.2)`` m on each axis), the people's tracks jittered by up to 0.3 s."""
+    ``[0, 0.2)`` m on each axis), the people's tracks jittered by up to 0.3 s, and the motor's
+    place in its sweep at the start (``sweep_phase``, uniform)."""
     rng = np.random.default_rng(1000 + seed)
     ox, oy = (float(v) for v in rng.uniform(0.0, 0.2, 2))
     h = 2.6
@@ -148,4 +155,6 @@ def office(seed: int = 0) -> Office:
                  ("turn", math.pi / 2), ("forward", 5.0), ("turn", math.pi / 2),
                  ("forward", 2.0), ("turn", math.pi / 2), ("forward", 1.0)],
                 start=Pose2D(ox, oy, 0.0), speed=0.25, turn_rate=0.5, wait=2.0)
-    return Office(scene, path, (ox, oy), named)
+    # drawn last, from its own stream, so that the layout of every seed stays as it was
+    phase = float(np.random.default_rng(7000 + seed).uniform(0.0, 1.0))
+    return Office(scene, path, (ox, oy), named, phase)

@@ -153,16 +153,21 @@ class Simulation:
         yaw error per radian turned; ``(0, 0)`` is perfect odometry.
     seed : int
         Seed of the noise.
+    sweep_start : float, optional
+        The motor's angle at ``t = 0``, radians, within the sweep's limits (default: the low
+        limit). Where the sweep stands when the first scan starts sets which azimuths its scan
+        planes take, sweep after sweep (a sweep at the dissertation's speed lasts close to a
+        whole number of scans, so they barely move): vary it to vary what falls between them.
     """
 
     def __init__(self, scene: Scene, config: Config, path: Path | None = None,
                  sensor: URG04LX | None = None, odometry_noise: tuple[float, float] = (0.0, 0.0),
-                 seed: int = 0) -> None:
+                 seed: int = 0, sweep_start: float | None = None) -> None:
         self.scene = scene
         self.config = config
         self.path = path or Path()
         self.sensor = sensor or URG04LX()
-        self.sweep = SweepPattern(config)
+        self.sweep = SweepPattern(config, start_angle=sweep_start)
         self.odometry_noise = odometry_noise
         self.rng = np.random.default_rng(seed)
         s = config.sensor
