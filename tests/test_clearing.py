@@ -392,6 +392,48 @@ def test_a_low_steps_hits_mark_it_and_higher_hits_only_shadow():
     assert occ_at(h, 2.0, 0.0) == -1
 
 
+def _face_scan(low, high, step_floor=None):
+    """One plane along +x from the sensor at the origin (45 cm up), its points in the scan's
+    beam order: floor hits out to 1.9 m, then hits at ``low`` (range, height) pairs, then at
+    ``high`` ones (a face's upper part), then, for a low step, ``step_floor`` floor hits past
+    it (the beams that went over its top)."""
+    rows = [(q, 0.0) for q in np.arange(0.02, 1.9, 0.05)] + list(low) + list(high)
+    rows += [(q, 0.0) for q in (() if step_floor is None else step_floor)]
+    return np.array([(q, 0.0, h) for q, h in rows])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_walls_low_hits_that_noise_brought_short_do_not_mark_the_cell_before_it(seed):
+    """A wall whose face stands 1-3 cm into a cell 2 m ahead: the low hits (10-20 cm high)
+    that range noise brought short into the cell before it, where noise may have brought them
+    from the wall's cell, mark nothing there when the beams just above them hit the same face
+    higher (the window maps a tall face); the same short hits at the foot of a low step,
+    whose upper beams went over it, mark the cell; a low hit noise cannot have brought from
+    the next cell marks it whatever stands above."""
+    rng = np.random.default_rng(seed)
+    edge = 2.05  # the cell boundary between the cells centred at 2.0 and 2.1
+    face = edge + rng.uniform(0.01, 0.03)
+    short = [(edge - rng.uniform(0.003, 0.015), h) for h in (0.12, 0.15, 0.18)]
+    wall = [(face + rng.normal(0.0, 0.005), h) for h in np.arange(0.22, 0.95, 0.05)]
+    g = _gmap()
+    g.clear_scan(_face_scan(short, wall), Pose2D(), (0.0, 0.0, SENSOR_Z), 0.0,
+                 stamp=1.0)
+    assert occ_at(g, 2.0, 0.0) != 100
+    step = _gmap()
+    step.clear_scan(_face_scan(short, (), step_floor=np.arange(2.6, 3.5, 0.1)),
+                    Pose2D(), (0.0, 0.0, SENSOR_Z), 0.0, stamp=1.0)
+    assert occ_at(step, 2.0, 0.0) == 100
+    # a wall standing in the cell itself, 5-8 cm before its far edge: 4 cm of slack keep
+    # its low hits in it
+    inside = edge - rng.uniform(0.05, 0.08)
+    sure = _gmap()
+    sure.clear_scan(_face_scan([(inside - 0.003, h) for h in (0.12, 0.15, 0.18)],
+                               [(inside + rng.normal(0.0, 0.003), h)
+                                for h in np.arange(0.22, 0.95, 0.05)]),
+                    Pose2D(), (0.0, 0.0, SENSOR_Z), 0.0, stamp=1.0)
+    assert occ_at(sure, 2.0, 0.0) == 100
+
+
 def test_the_edge_guard_keeps_the_unknown_side_of_an_obstacles_edge_unknown():
     """A free cell that touches an obstacle and the unknown (the part of an edge cell a ray
     crossed beside a desk), or lies in a one-cell gap between two obstacles, reads unknown; a

@@ -524,6 +524,34 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
     return n_set
 
 
+
+#: The most neighbouring beams on each side :func:`_tall_face` walks.
+TALL_FACE_BEAMS = 64
+
+
+@njit(cache=True, inline="always")
+def _tall_face(points, n, n_points, R, ox, oy, fx, fy, mark_below, resolution):
+    """Whether hit ``n`` (range ``R``) lies on a face that stands higher than ``mark_below``:
+    walking its neighbours in the scan (either way, at most :data:`TALL_FACE_BEAMS`) while
+    they stay in its half-plane and within half a cell of its range (on the same face), one
+    hit higher than ``mark_below``. Such a hit is the window's to map (its rows keep the
+    face), and range noise may have brought it short of the face's cell."""
+    front = (points[n, 0] - ox) * fx + (points[n, 1] - oy) * fy >= 0.0
+    for step in (-1, 1):
+        k = n + step
+        while 0 <= k < n_points and abs(k - n) <= TALL_FACE_BEAMS:
+            dx = points[k, 0] - ox
+            dy = points[k, 1] - oy
+            if (dx * fx + dy * fy >= 0.0) != front:
+                break
+            if not abs(math.sqrt(dx * dx + dy * dy) - R) <= 0.5 * resolution:
+                break
+            if points[k, 2] >= mark_below:
+                return True
+            k += step
+    return False
+
+
 @njit(cache=True)
 def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, resolution,
               obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
@@ -558,7 +586,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     of the obstacle its cell holds; a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
     highest winning, as the integration does (a low step's top, which the window loses: its
-    10 cm rows keep the nearest reading, the step's face below the threshold). How a ray
+    10 cm rows keep the nearest reading, the step's face below the threshold) — unless range
+    noise may have brought it from the next cell (as for ``hits``) and its neighbouring beams
+    hit the same face higher than ``mark_below`` (:func:`_tall_face`: a wall's or a desk's
+    foot, which the window maps; marked, its short readings made the cell before the face
+    occupied). How a ray
     clears cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
     ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
     ``stamp_value``. A beam that ended in the band or above it also ends the obstacle memory
@@ -593,6 +625,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
             row, col, fr, fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
                                           floor.shape[0], floor.shape[1])
+            sure = False
             if row >= 0 and R > 0.0:
                 # a hit records where it landed only if its cell holds what it hit whatever
                 # the range noise: moved on along its beam by HIT_SLACK (a short reading of a
@@ -603,11 +636,15 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                                             floor.shape[0], floor.shape[1])
                 if r2 == row and c2 == col:
                     hits[row, col] |= hit_bit(fr - row, fc - col)
+                    sure = True
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
-            if h < mark_below and row >= 0:
+            if h < mark_below and row >= 0 and (sure or not _tall_face(
+                    points, n, n_points, R, ox, oy, fx, fy, mark_below, resolution)):
                 # a low obstacle (a step) the window's 1-cell rows lose behind the floor
-                # readings in front of it: the hit marks its cell, the highest reading wins
+                # readings in front of it: the hit marks its cell, the highest reading wins —
+                # unless range noise may have brought it from the next cell and the beams
+                # above it hit the same face higher (a wall's foot: the window maps it)
                 mm = np.int16(round(h * 1000.0))
                 v = floor[row, col]
                 if v == UNKNOWN_MM or (-drop_mm < v < mm):
