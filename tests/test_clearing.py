@@ -434,6 +434,49 @@ def test_a_walls_low_hits_that_noise_brought_short_do_not_mark_the_cell_before_i
     assert occ_at(sure, 2.0, 0.0) == 100
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_windows_short_reading_of_the_next_cells_face_writes_nothing(seed):
+    """A wall 1-3 cm past a cell boundary 2 m ahead, already in the global map: window readings
+    short of it by up to 1.5 cm (range noise), which land in the cell before it, write
+    nothing there; the same readings with nothing behind them mark their cell, and so do
+    readings that would stay in their cell 2σ farther along; a sensor given elsewhere moves
+    the line they are judged along."""
+    from baywindow.grids.bay_window import SlidingBayWindowMap
+
+    rng = np.random.default_rng(seed)
+    cfg = office_robot_config()
+    base = cfg.global_map.base_height
+    edge = 2.05
+    face = edge + rng.uniform(0.01, 0.03)
+    y = rng.uniform(-0.2, 0.2)
+    wall = np.array([(face + rng.normal(0.0, 0.003), y + dy, z - base)
+                     for z in np.arange(0.25, 0.95, 0.1) for dy in (-0.1, 0.0, 0.1)])
+    short = np.array([(edge - rng.uniform(0.002, 0.015), y, z - base)
+                      for z in (0.3, 0.5, 0.7)])
+
+    def mapped(first, then, sensor=None):
+        g = GlobalElevationMap(cfg.global_map)
+        for k, pts in enumerate((first, then)):
+            if pts is None:
+                continue
+            bay = SlidingBayWindowMap(cfg.local_map)
+            bay.insert(pts, stamp=0.1 * k)
+            g.integrate(bay, Pose2D(), stamp=0.1 * k, sensor_xy=sensor)
+        return g
+
+    g = mapped(wall, short)
+    assert occ_at(g, 2.1, y) == 100
+    assert occ_at(g, 2.0, y) != 100
+    assert occ_at(mapped(None, short), 2.0, y) == 100       # nothing behind: the reading's
+    sure = short.copy()
+    sure[:, 0] -= 0.06                                       # 4 cm more stay in the cell
+    assert occ_at(mapped(wall, sure), 2.0, y) == 100
+    # seen from beside (the sensor 2 m off to +y), the line runs along the boundary
+    assert occ_at(mapped(wall, short, sensor=(2.0, y + 2.0)), 2.0, y) == 100
+    with pytest.raises(ValueError, match="sensor_xy"):
+        mapped(wall, short, sensor=(math.nan, 0.0))
+
+
 def test_the_edge_guard_keeps_the_unknown_side_of_an_obstacles_edge_unknown():
     """A free cell that touches an obstacle and the unknown (the part of an edge cell a ray
     crossed beside a desk), or lies in a one-cell gap between two obstacles, reads unknown; a

@@ -300,4 +300,7 @@ class Mapper:
             return 0
         st = self._last_stamp if stamp is None else stamp
         self._last_integration = st
-        return self.global_map.integrate(self.local, pose, stamp=st or 0.0)
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        mx, my = self._mount[0], self._mount[1]
+        sensor = (pose.x + c * mx - s * my, pose.y + s * mx + c * my)
+        return self.global_map.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor)

@@ -853,9 +853,13 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     """:func:`global_assign` (without ``overwrite``: :func:`tiles_forget` first) on the global
     map's tiles, the same rule cell for cell, resumable.
 
-    ``points`` are moved into ``map`` on the way: ``frame`` = ``(cos yaw, sin yaw, x, y, dz)``
-    of a pose, each point taken at ``(c·px − s·py + x, s·px + c·py + y, pz + dz)``, bit for bit
-    :meth:`~baywindow.Pose2D.transform_points` (``(1, 0, 0, 0, 0)`` leaves them as they are).
+    ``points`` are moved into ``map`` on the way: ``frame`` = ``(cos yaw, sin yaw, x, y, dz,
+    sx, sy)`` of a pose, each point taken at ``(c·px − s·py + x, s·px + c·py + y, pz + dz)``,
+    bit for bit :meth:`~baywindow.Pose2D.transform_points` (``(1, 0, 0, 0, 0, …)`` leaves them
+    as they are). ``(sx, sy)`` is the sensor's ``map`` position (NaN: none): a reading in the
+    obstacle band (with classes) that :data:`HIT_SLACK` farther along its line from the sensor
+    would lie in the next cell, where an obstacle stands, writes nothing — it may be a short
+    reading of that obstacle's face.
 
     ``floor``, ``ceiling``, ``stamp`` are the tile pools, shape ``(T, 32, 32)``; ``keys`` and
     ``count`` record a new tile (:func:`~.tiles.new_tile`). ``lut[a, b]`` is the pool index of
@@ -901,6 +905,12 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     fx = frame[2]
     fy = frame[3]
     fz = frame[4]
+    # the sensor's map position (NaN: none); an obstacle reading that range noise may have
+    # brought short of the next cell along its line from the sensor, where an obstacle stands,
+    # is that obstacle's: it writes nothing here
+    sx = frame[5]
+    sy = frame[6]
+    spill = math.isfinite(sx) and math.isfinite(sy) and classes
     n_assigned = state[1]
     for n in range(state[0], points.shape[0]):
         px = points[n, 0]
@@ -927,6 +937,24 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             return -1
         t = lt[np.uint64(a * lw + b)]
         cell = ((i & mask) << TILE_SHIFT) + (j & mask)
+        if spill and obstacle_threshold < z < ceiling_threshold:
+            dx = x - sx
+            dy = y - sy
+            R = math.sqrt(dx * dx + dy * dy)
+            if R > 0.0:
+                sl = max(HIT_SLACK[0], HIT_SLACK[1] * R) / R
+                i2 = int(math.floor((y + sl * dy) * inv_r + 0.5))
+                j2 = int(math.floor((x + sl * dx) * inv_r + 0.5))
+                if i2 != i or j2 != j:
+                    a2 = (i2 >> TILE_SHIFT) - ti0
+                    b2 = (j2 >> TILE_SHIFT) - tj0
+                    if np.uint64(a2) < ulh and np.uint64(b2) < ulw:
+                        t2 = lt[np.uint64(a2 * lw + b2)]
+                        if t2 >= 0:
+                            v2 = fl[np.uint64((t2 << (2 * TILE_SHIFT))
+                                              + ((i2 & mask) << TILE_SHIFT) + (j2 & mask))]
+                            if v2 != UNKNOWN_MM and v2 > obstacle_mm:
+                                continue
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
             old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]

@@ -197,7 +197,7 @@ class GlobalElevationMap:
                         else np.array([-_NO_LIMIT, _NO_LIMIT, -_NO_LIMIT, _NO_LIMIT],
                                       dtype=np.float64))
         self._state = np.zeros(3, dtype=np.int64)  # tiles_assign's resumable state
-        self._frame = np.zeros(5)  # and the pose it moves the points by
+        self._frame = np.zeros(7)  # and the pose it moves the points by, the sensor
         #: tiles_assign's params, with rays (True) and with the window's clearing (False)
         self._assign_params = {
             rays: np.array([config.map_resolution, config.ceiling_threshold,
@@ -815,7 +815,7 @@ class GlobalElevationMap:
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
-                  stamp: float = 0.0) -> int:
+                  stamp: float = 0.0, sensor_xy: tuple[float, float] | None = None) -> int:
         """Fold a local map into the global maps; return the number of local points assigned.
 
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
@@ -836,6 +836,16 @@ class GlobalElevationMap:
 
         ``stamp`` (seconds) is written to the stamp layer of the cells updated.
 
+        With ``clearing: rays``, a window's reading in the obstacle band that would lie in the
+        next cell along its line from the sensor had it been :data:`~baywindow.grids._kernels.
+        HIT_SLACK` longer (2σ of the URG's range noise), where that next cell holds an
+        obstacle, writes nothing: it may be a short reading of that obstacle's face, and made
+        the cell before every face occupied (false-occupied 2.3 → 1.7 % at 10 cm and 3.0 → 1.6 %
+        at 20 cm in the office). The cost: a face that enters its cell by less than the slack
+        is left to the readings that land past it, and the office's false-free rose 0.1 points
+        (docs/experiments.md). ``sensor_xy`` is the sensor's position in ``map`` (default: the
+        pose's); the :class:`~baywindow.Mapper` gives it.
+
         For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
         carry their own positions): with ``clearing: window`` every global cell its readings
         reach forgets what it held and takes the largest of them — the omni grid is the newer
@@ -850,8 +860,13 @@ class GlobalElevationMap:
                                  if cfg.clearing == "window" else 0)
             # base_link points: the kernel moves them into map (by pose, and up by base_height)
             pts = cast(np.ndarray, local_map.to_points(include_derived=True))
+            if sensor_xy is None:
+                sensor_xy = (pose.x, pose.y)
+            sx, sy = (float(v) for v in sensor_xy)
+            if not (math.isfinite(sx) and math.isfinite(sy)):
+                raise ValueError(f"sensor_xy = {sensor_xy!r}: must be finite")
             return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False, pose,
-                                cfg.base_height)
+                                cfg.base_height, (sx, sy) if cfg.clearing == "rays" else None)
         elif isinstance(local_map, OmniMap):
             self.last_cleared = 0
             pts = local_map.to_points()
@@ -877,10 +892,13 @@ class GlobalElevationMap:
         return self._assign(pts, stamp_ticks(stamp), overwrite)
 
     def _assign(self, pts: np.ndarray, st: np.uint16, overwrite: bool,
-                pose: Pose2D | None = None, dz: float = 0.0) -> int:
+                pose: Pose2D | None = None, dz: float = 0.0,
+                sensor: tuple[float, float] | None = None) -> int:
         """:meth:`assign_points` on checked points (C-contiguous float64, ``(N, 3)``): in
         ``map``, or with ``pose`` in the frame it maps to ``map``; ``dz`` is added to their
-        heights (base_link's height above the floor)."""
+        heights (base_link's height above the floor); with ``sensor`` (its ``map`` position)
+        an obstacle reading noise may have brought short of the next cell's obstacle writes
+        nothing (:meth:`integrate`)."""
         params = self._assign_params[self.config.clearing == "rays"]
         frame = self._frame
         if pose is None:
@@ -889,6 +907,7 @@ class GlobalElevationMap:
             frame[0], frame[1] = math.cos(pose.yaw), math.sin(pose.yaw)
             frame[2], frame[3] = pose.x, pose.y
         frame[4] = dz
+        frame[5], frame[6] = sensor if sensor is not None else (math.nan, math.nan)
         if overwrite:
             assert pose is None and dz == 0.0
             box = self._box_of(pts, pad=0)
