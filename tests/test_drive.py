@@ -151,3 +151,32 @@ def test_a_100_m_map_at_5_cm_exports_within_its_tiles_and_one_image(tmp_path):
     img = np.frombuffer(head[4][-image:], dtype=np.uint8).reshape(2000, 2000)[::-1]
     occ = g.occupancy(CellBox(-1000, -1000, 2000, 2000, 0.05))
     assert np.array_equal(img == 0, occ == 100) and np.array_equal(img == 254, occ == 0)
+
+
+def test_the_long_drives_scoring_uses_what_its_scan_planes_swept():
+    """The long drive's first 20 s are scored against the azimuths its scan planes swept, as
+    the office is: the cells beside the path the planes passed are mostly free, few obstacle
+    cells are free, and a run with its planes scored against every azimuth within the sweep's
+    limits (the old reference) counts more cells as seen."""
+    from baywindow.sim import navscore
+    from baywindow.sim.longdrive import run_long_drive
+
+    seen = {}
+    real = navscore.nav_score
+
+    def spy(occ, grid, scene, **kw):
+        out = real(occ, grid, scene, **kw)
+        planes = kw.pop("planes")
+        seen["planes"] = planes
+        seen["old"] = real(occ, grid, scene, **kw)
+        return out
+
+    navscore.nav_score = spy
+    try:
+        r = run_long_drive(duration=20.0)
+    finally:
+        navscore.nav_score = real
+    assert seen["planes"].shape == (r["scans"], 5)
+    assert r["free_recall"] > 0.7 and r["false_free"] < 0.05
+    # the old line of sight counts cells at the sweep's limits the sensor never pointed at
+    assert seen["old"]["free_recall"] < r["free_recall"]
