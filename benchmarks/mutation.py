@@ -198,13 +198,14 @@ MUTANTS: list[dict] = [
          replacement="            target = math.floor(self._yaw_acc / self.step_angle)",
          tests=T_TURN),
     dict(name="shift: translation the wrong way", file=BAY,
-         original="            t = self._move_transform(dx, dy, 0.0)",
-         replacement="            t = self._move_transform(-dx, -dy, 0.0)",
+         original="            _m, _n, left, merged, hosted, derived, _s = "
+                  "self._move_transform(dx, dy, 0.0)",
+         replacement="            _m, _n, left, merged, hosted, derived, _s = "
+                     "self._move_transform(-dx, -dy, 0.0)",
          tests=T_TRANSLATE),
     dict(name="shift: translation as the former elevation offset", file=BAY,
-         original="            t = self._move_transform(dx, dy, 0.0)\n"
-                  "            left, merged, hosted, derived = t.left, t.merged, t.hosted, "
-                  "t.derived",
+         original="            _m, _n, left, merged, hosted, derived, _s = "
+                  "self._move_transform(dx, dy, 0.0)",
          replacement="            n = self.panes[1].normal[:2] @ (dx, dy)\n"
                      "            self.elevation_layer[self.filled_mask()] -= n",
          tests=T_TRANSLATE),

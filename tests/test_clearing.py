@@ -473,8 +473,24 @@ def test_a_windows_short_reading_of_the_next_cells_face_writes_nothing(seed):
     assert occ_at(mapped(wall, sure), 2.0, y) == 100
     # seen from beside (the sensor 2 m off to +y), the line runs along the boundary
     assert occ_at(mapped(wall, short, sensor=(2.0, y + 2.0)), 2.0, y) == 100
-    with pytest.raises(ValueError, match="sensor_xy"):
-        mapped(wall, short, sensor=(math.nan, 0.0))
+    # one window holding both, the short readings in rows under the wall's or over them:
+    # whichever the window hands over first, the same
+    for short_z, wall_z in (((0.3,), np.arange(0.45, 0.95, 0.1)),
+                            ((0.85,), np.arange(0.25, 0.75, 0.1))):
+        both = np.vstack([
+            [(face + rng.normal(0.0, 0.003), y + dy, z - base) for z in wall_z
+             for dy in (-0.1, 0.0, 0.1)],
+            [(edge - rng.uniform(0.002, 0.015), y, z - base) for z in short_z]])
+        one = mapped(None, both)
+        assert occ_at(one, 2.1, y) == 100 and occ_at(one, 2.0, y) != 100, short_z
+    # a bad sensor position is refused before anything is written
+    for bad in ((math.nan, 0.0), (1.0, 2.0, 3.0), "ab"):
+        g = GlobalElevationMap(cfg.global_map)
+        bay = SlidingBayWindowMap(cfg.local_map)
+        bay.insert(wall, stamp=0.0)
+        with pytest.raises(ValueError, match="sensor_xy"):
+            g.integrate(bay, Pose2D(), stamp=0.0, sensor_xy=bad)
+        assert g.tiles == 0
 
 
 def test_the_edge_guard_keeps_the_unknown_side_of_an_obstacles_edge_unknown():

@@ -851,15 +851,19 @@ def _supports(mm, v, obstacle_mm, drop_mm):
 def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
                  stamp_value, state, out):
     """:func:`global_assign` (without ``overwrite``: :func:`tiles_forget` first) on the global
-    map's tiles, the same rule cell for cell, resumable.
+    map's tiles, the same rule cell for cell (but for the sensor's short readings, below),
+    resumable.
 
     ``points`` are moved into ``map`` on the way: ``frame`` = ``(cos yaw, sin yaw, x, y, dz,
     sx, sy)`` of a pose, each point taken at ``(c·px − s·py + x, s·px + c·py + y, pz + dz)``,
     bit for bit :meth:`~baywindow.Pose2D.transform_points` (``(1, 0, 0, 0, 0, …)`` leaves them
-    as they are). ``(sx, sy)`` is the sensor's ``map`` position (NaN: none): a reading in the
-    obstacle band (with classes) that :data:`HIT_SLACK` farther along its line from the sensor
-    would lie in the next cell, where an obstacle stands, writes nothing — it may be a short
-    reading of that obstacle's face.
+    as they are). ``(sx, sy)`` is the sensor's ``map`` position (NaN, or a frame of 5: none):
+    a reading in the obstacle band (with classes) that :data:`HIT_SLACK` farther along its line
+    from the sensor would lie in the next cell, where an obstacle stands, writes nothing — it
+    may be a short reading of that obstacle's face. Such readings are taken in a second pass,
+    after every other reading of the call, so that the obstacles those wrote count whatever
+    the points' order (among themselves, the order still decides); with the sensor the
+    result is so not :func:`global_assign`'s where that rule acts.
 
     ``floor``, ``ceiling``, ``stamp`` are the tile pools, shape ``(T, 32, 32)``; ``keys`` and
     ``count`` record a new tile (:func:`~.tiles.new_tile`). ``lut[a, b]`` is the pool index of
@@ -869,9 +873,10 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     finite points beyond them are counted in ``state[2]``. ``params`` is ``(resolution,
     ceiling_threshold, ceiling_height, obstacle_threshold, drop_below)``.
 
-    Starts at point ``state[0]``, with ``state[1]`` points assigned so far. Returns 0 with
-    ``state[0]`` = the number of points when all are done (``state[1]`` the points assigned),
-    or −1 when point ``state[0]`` needs a tile beyond ``lut``, or a new tile and the pool is
+    Starts at step ``state[0]`` (point ``state[0]``, or with the sensor ``state[0] − N`` in
+    the second pass), with ``state[1]`` points assigned so far. Returns 0 with ``state[0]`` =
+    the number of points when all are done (``state[1]`` the points assigned), or −1 when the
+    step's point needs a tile beyond ``lut``, or a new tile and the pool is
     full: ``out[:2]`` is then its cell ``(i, j)``; the caller makes room and calls again."""
     inv_r = 1.0 / params[0]
     ceiling_threshold = params[1]
@@ -908,11 +913,17 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     # the sensor's map position (NaN: none); an obstacle reading that range noise may have
     # brought short of the next cell along its line from the sensor, where an obstacle stands,
     # is that obstacle's: it writes nothing here
-    sx = frame[5]
-    sy = frame[6]
+    sx = frame[5] if frame.shape[0] >= 7 else math.nan
+    sy = frame[6] if frame.shape[0] >= 7 else math.nan
     spill = math.isfinite(sx) and math.isfinite(sy) and classes
+    n_pts = points.shape[0]
     n_assigned = state[1]
-    for n in range(state[0], points.shape[0]):
+    # with the sensor, two passes: first every reading but those in the band that noise may
+    # have brought short of the next cell, then those, which so see every obstacle the
+    # others wrote in this call whatever the points' order (state[0] counts on through both)
+    for k in range(state[0], 2 * n_pts if spill else n_pts):
+        late = k >= n_pts
+        n = k - n_pts if late else k
         px = points[n, 0]
         py = points[n, 1]
         x = fc * px - fs * py + fx
@@ -922,39 +933,46 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             continue
         fj = math.floor(x * inv_r + 0.5)
         fi = math.floor(y * inv_r + 0.5)
+        i = int(fi)
+        j = int(fj)
+        short = False
+        i2 = i
+        j2 = j
+        if spill and obstacle_threshold < z < ceiling_threshold:
+            dx = x - sx
+            dy = y - sy
+            R = math.sqrt(dx * dx + dy * dy)
+            if R > 0.0 and not (bounded and not (lo_i <= fi <= hi_i and lo_j <= fj <= hi_j)):
+                sl = max(HIT_SLACK[0], HIT_SLACK[1] * R) / R
+                i2 = int(math.floor((y + sl * dy) * inv_r + 0.5))
+                j2 = int(math.floor((x + sl * dx) * inv_r + 0.5))
+                short = i2 != i or j2 != j
+        if short != late:
+            continue  # the other pass's
         if bounded and not (lo_i <= fi <= hi_i and lo_j <= fj <= hi_j):
             state[2] += 1
             continue
-        i = int(fi)
-        j = int(fj)
         a = (i >> TILE_SHIFT) - ti0
         b = (j >> TILE_SHIFT) - tj0
         if np.uint64(a) >= ulh or np.uint64(b) >= ulw:  # one test each: negative wraps
-            state[0] = n
+            state[0] = k
             state[1] = n_assigned
             out[0] = i
             out[1] = j
             return -1
         t = lt[np.uint64(a * lw + b)]
         cell = ((i & mask) << TILE_SHIFT) + (j & mask)
-        if spill and obstacle_threshold < z < ceiling_threshold:
-            dx = x - sx
-            dy = y - sy
-            R = math.sqrt(dx * dx + dy * dy)
-            if R > 0.0:
-                sl = max(HIT_SLACK[0], HIT_SLACK[1] * R) / R
-                i2 = int(math.floor((y + sl * dy) * inv_r + 0.5))
-                j2 = int(math.floor((x + sl * dx) * inv_r + 0.5))
-                if i2 != i or j2 != j:
-                    a2 = (i2 >> TILE_SHIFT) - ti0
-                    b2 = (j2 >> TILE_SHIFT) - tj0
-                    if np.uint64(a2) < ulh and np.uint64(b2) < ulw:
-                        t2 = lt[np.uint64(a2 * lw + b2)]
-                        if t2 >= 0:
-                            v2 = fl[np.uint64((t2 << (2 * TILE_SHIFT))
-                                              + ((i2 & mask) << TILE_SHIFT) + (j2 & mask))]
-                            if v2 != UNKNOWN_MM and v2 > obstacle_mm:
-                                continue
+        if short:
+            # an obstacle in the next cell along the line: this reading may be its face's
+            a2 = (i2 >> TILE_SHIFT) - ti0
+            b2 = (j2 >> TILE_SHIFT) - tj0
+            if np.uint64(a2) < ulh and np.uint64(b2) < ulw:
+                t2 = lt[np.uint64(a2 * lw + b2)]
+                if t2 >= 0:
+                    v2 = fl[np.uint64((t2 << (2 * TILE_SHIFT))
+                                      + ((i2 & mask) << TILE_SHIFT) + (j2 & mask))]
+                    if v2 != UNKNOWN_MM and v2 > obstacle_mm:
+                        continue
         if z < ceiling_threshold:
             mm = min(max(round(z * 1000.0), -32767.0), 32767.0)
             old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]
@@ -968,7 +986,7 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             old = UNKNOWN_MM
         if t < 0:
             if count[0] >= cap:
-                state[0] = n
+                state[0] = k
                 state[1] = n_assigned
                 out[0] = i
                 out[1] = j
@@ -987,7 +1005,7 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             if not classes or not _is_obstacle(fl[f], obstacle_mm, drop_mm):
                 sp[f] = stamp_value
         n_assigned += 1
-    state[0] = points.shape[0]
+    state[0] = n_pts
     state[1] = n_assigned
     return 0
 

@@ -99,6 +99,21 @@ LOW_HIT_BAND = 0.1
 MAX_POSITION = 1e8
 
 
+def _check_sensor_xy(sensor_xy: object, pose: Pose2D) -> tuple[float, float]:
+    """``sensor_xy`` as two finite floats (default: ``pose``'s position), else a ``ValueError``
+    naming it."""
+    if sensor_xy is None:
+        return (pose.x, pose.y)
+    try:
+        sx, sy = (float(v) for v in sensor_xy)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        raise ValueError(f"sensor_xy = {sensor_xy!r}: expected two numbers (x, y), metres in "
+                         "map") from None
+    if not (math.isfinite(sx) and math.isfinite(sy)):
+        raise ValueError(f"sensor_xy = {sensor_xy!r}: must be finite")
+    return (sx, sy)
+
+
 def check_pose(pose: object, name: str = "pose") -> Pose2D:
     """``pose`` if it is a :class:`Pose2D` within :data:`MAX_POSITION` of the origin, else a
     ``TypeError``/``ValueError`` naming it (a NaN or infinite pose cannot be built at all)."""
@@ -696,9 +711,12 @@ class GlobalElevationMap:
         A hit in the band less than :data:`LOW_HIT_BAND` above ``obstacle_threshold`` (a low
         step's top) marks its cell itself, the highest reading winning: the window's rows keep
         the nearest reading of their height, the step's face below the threshold, and lose
-        it. Between this plane and the previous one (a scan at most :data:`WEDGE_MAX_DT` s
-        before, at most :data:`WEDGE_MAX_GAP` away in azimuth, from within
-        :data:`WEDGE_MAX_MOVE` m) the unknown cells of the wedge out to the nearer of the two
+        it — unless range noise may have brought it short of the next cell and the beams above
+        it hit the same face higher (a wall's foot, which the window maps;
+        :func:`~baywindow.grids._kernels._tall_face`). Between this plane and the previous one
+        (a scan at most :data:`WEDGE_MAX_DT` s before, at most :data:`WEDGE_MAX_GAP` away in
+        azimuth, from within :data:`WEDGE_MAX_MOVE` m) the unknown cells of the wedge out to
+        the nearer of the two
         planes' reaches become free, stopped before any obstacle or drop inside it
         (:func:`~baywindow.grids._kernels.fan_wedge`); without stamps (all 0) no wedge is
         filled.
@@ -850,23 +868,20 @@ class GlobalElevationMap:
         carry their own positions): with ``clearing: window`` every global cell its readings
         reach forgets what it held and takes the largest of them — the omni grid is the newer
         belief for its area; with ``rays`` its readings are assigned as a window's are (the
-        fans clear what moved).
+        fans clear what moved), but without the short-reading rule above (its cells hold
+        readings from all round, not from one sensor position).
         """
         check_pose(pose)
         st = stamp_ticks(stamp)
         cfg = self.config
+        sensor = _check_sensor_xy(sensor_xy, pose)
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
             # base_link points: the kernel moves them into map (by pose, and up by base_height)
             pts = cast(np.ndarray, local_map.to_points(include_derived=True))
-            if sensor_xy is None:
-                sensor_xy = (pose.x, pose.y)
-            sx, sy = (float(v) for v in sensor_xy)
-            if not (math.isfinite(sx) and math.isfinite(sy)):
-                raise ValueError(f"sensor_xy = {sensor_xy!r}: must be finite")
             return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False, pose,
-                                cfg.base_height, (sx, sy) if cfg.clearing == "rays" else None)
+                                cfg.base_height, sensor if cfg.clearing == "rays" else None)
         elif isinstance(local_map, OmniMap):
             self.last_cleared = 0
             pts = local_map.to_points()
