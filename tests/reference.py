@@ -574,3 +574,283 @@ def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolu
         blocked |= inside & (hits != 0)
     limit = min(d, (dist[blocked] - margin).min()) if blocked.any() else d
     return inside & ~known & (dist < limit)
+
+
+# ----------------------------------------------------------------------------- fan_clear
+# The kernel's documented constants, restated (not imported: a change to the kernel's value
+# must show as a difference from the twin).
+HIT_SLACK = (0.02, 0.02)  # metres, fraction of the range
+PASS_BELOW = 0.03  # metres
+PASS_MIN_SQUARES = 3
+PASS_GROUP = 32
+TALL_FACE_BEAMS = 64
+_FINE = 0.1875  # the squares' sampling step, in steps (a 16th of a cell)
+
+
+def _walk(start, stop, step, inclusive=False):
+    """The distances ``start, start + step, …`` below ``stop`` (with ``inclusive``: up to it),
+    each one step added to the previous one, as a loop adds them (so that rounding is equal)."""
+    if not start < stop and not (inclusive and start == stop):
+        return np.empty(0)
+    n = int(np.ceil((stop - start) / step)) + 2
+    d = np.add.accumulate(np.concatenate([[start], np.full(n, step)]))
+    return d[d <= stop] if inclusive else d[d < stop]
+
+
+def _cells(x, y, c0, r0, inv_r, shape):
+    """``(row, col, fr, fc, inside)`` of the cells whose centres are nearest ``(x, y)``, in a
+    grid whose first cell is the map's cell ``(r0, c0)`` (``x / r`` binned as the map bins it)."""
+    fc = np.asarray(x) * inv_r - c0
+    fr = np.asarray(y) * inv_r - r0
+    col = np.floor(fc + 0.5).astype(np.int64)
+    row = np.floor(fr + 0.5).astype(np.int64)
+    inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+    return row, col, fr, fc, inside
+
+
+def hit_square(dr, dc):
+    """Bit of the 4 × 4 square of a cell holding offset ``(dr, dc)`` (cells) from its centre."""
+    sr = np.clip(np.trunc((np.asarray(dr) + 0.5) * 4.0), 0, 3).astype(np.int64)
+    sc = np.clip(np.trunc((np.asarray(dc) + 0.5) * 4.0), 0, 3).astype(np.int64)
+    return (1 << (4 * sr + sc)).astype(np.uint16)
+
+
+def _squares_crossed(ox, oy, u, ds, row, col, c0, r0, inv_r, shape):
+    """OR of the square bits of cell ``(row, col)`` that the points at distances ``ds`` along
+    direction ``u`` from ``(ox, oy)`` fall in (those outside the cell count for nothing)."""
+    r2, c2, fr, fc, _ = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r, shape)
+    mine = (r2 == row) & (c2 == col)
+    return int(np.bitwise_or.reduce(hit_square(fr[mine] - row, fc[mine] - col), initial=0))
+
+
+def tall_face(points, n, ranges, front, mark_below, resolution):
+    """Whether a neighbour of hit ``n`` in beam order (either way, at most TALL_FACE_BEAMS),
+    reached without leaving its half-plane or going more than half a cell off its range, is
+    ``mark_below`` high or more."""
+    for way in (-1, 1):
+        for k in range(n + way, n + way * (TALL_FACE_BEAMS + 1), way):
+            if not 0 <= k < len(points):
+                break
+            same_face = front[k] == front[n] and abs(ranges[k] - ranges[n]) <= 0.5 * resolution
+            if not same_face:  # (NaN ranges compare False: they end the walk)
+                break
+            if points[k, 2] >= mark_below:
+                return True
+    return False
+
+
+def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
+              obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
+              angle_increment, memory_ticks, mark_below=-np.inf):
+    """Expected ``(floor, stamp, hits, reach, count)`` after ``fan_clear`` of one vertical fan
+    (``points`` in ``map``, beam order) from the sensor at ``origin`` along the horizontal
+    unit ``direction``, over copies of the layers.
+
+    Written from the kernel's documented rules: (1) every hit in the band shadows its
+    half-plane from ``R − margin``, a drop hit from ``margin`` before its beam crossed the
+    floor; hits mark their square (if still in their cell HIT_SLACK farther on), refresh the
+    obstacle of their cell, and low ones mark their cell unless a short reading of a tall
+    face; (2) in beam order, drop beams mark the cells where they ran deeper than
+    ``drop_below``, and each pair of neighbouring floor hits not too far apart clears the
+    farther one's ray between them, up to the shadow; (3) the runs of beams that ended in the
+    band or above end the memory of the obstacles they went through at their top's height;
+    the reach is the far end of the cleared intervals contiguous from the sensor."""
+    floor, stamp, hits = floor.copy(), stamp.copy(), hits.copy()
+    shape = floor.shape
+    ox, oy, oz = (float(v) for v in origin)
+    fx, fy = (float(v) for v in direction)
+    sv, mem = int(stamp_value), int(memory_ticks)
+    inv_r = 1.0 / resolution
+    c0, r0 = float(round(x0 * inv_r)), float(round(y0 * inv_r))
+    thr_mm = round(obstacle_threshold * 1000.0)
+    drop_mm = round(drop_below * 1000.0)
+    step = resolution / 3.0
+
+    pts = np.asarray(points, dtype=np.float64)
+    dx, dy, z = pts[:, 0] - ox, pts[:, 1] - oy, pts[:, 2]
+    with np.errstate(invalid="ignore"):
+        ranges = np.sqrt(dx * dx + dy * dy)
+        front = dx * fx + dy * fy >= 0.0
+    valid = np.isfinite(ranges) & np.isfinite(z)
+    half = np.where(front, 0, 1)
+    in_band = valid & (z > obstacle_threshold) & (z < ceiling_threshold)
+    is_drop = valid & (z <= -drop_below)
+    is_floor = valid & (z > -drop_below) & (z <= obstacle_threshold)
+
+    # (1) shadows
+    shadow = [np.inf, np.inf]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        starts = np.where(in_band, ranges - margin,
+                          np.where(is_drop, ranges * oz / (oz - z) - margin if oz > 0 else 0.0,
+                                   np.inf))
+    for hp in (0, 1):
+        mine = (in_band | is_drop) & (half == hp)
+        if mine.any():
+            shadow[hp] = float(starts[mine].min())
+
+    # (1) the band's hits: squares, refreshed obstacles, low hits marking their cell
+    band = np.flatnonzero(in_band)
+    row, col, fr, fc, inside = _cells(pts[band, 0], pts[band, 1], c0, r0, inv_r, shape)
+    band, row, col, fr, fc = band[inside], row[inside], col[inside], fr[inside], fc[inside]
+    rb = ranges[band]
+    slack = np.maximum(HIT_SLACK[0], HIT_SLACK[1] * rb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2, c2, _, _, _ = _cells(pts[band, 0] + slack * dx[band] / rb,
+                                 pts[band, 1] + slack * dy[band] / rb, c0, r0, inv_r, shape)
+    sure = (rb > 0.0) & (r2 == row) & (c2 == col)
+    np.bitwise_or.at(hits, (row[sure], col[sure]), hit_square(fr[sure] - row[sure],
+                                                               fc[sure] - col[sure]))
+    before = floor[row, col].astype(np.int64)
+    obstacle = (before != UNKNOWN_MM) & (before > thr_mm)
+    stamp[row[obstacle], col[obstacle]] = sv
+    low = np.array([z[n] < mark_below and (s or not tall_face(pts, n, ranges, front,
+                                                                mark_below, resolution))
+                    for n, s in zip(band, sure, strict=True)], dtype=bool)
+    best = np.full(shape, np.iinfo(np.int64).min, dtype=np.int64)
+    np.maximum.at(best, (row[low], col[low]), np.round(z[band[low]] * 1000.0).astype(np.int64))
+    old = floor.astype(np.int64)
+    marked = (best > np.iinfo(np.int64).min) & (
+        (old == UNKNOWN_MM) | ((old > -drop_mm) & (old < best)))
+    floor[marked] = best[marked]
+    stamp[marked] = sv
+
+    # (2) drops and floor rays, in beam order (a later beam sees what an earlier one did)
+    count = 0
+    intervals = []  # (d0, d1, half-plane)
+    prev = None
+    for n in range(len(pts)):
+        if is_drop[n] and oz > 0.0:
+            count += _mark_drop(pts, n, ranges[n], ox, oy, oz, floor, stamp, c0, r0, inv_r,
+                                drop_below, step, sv)
+        if not is_floor[n]:
+            prev = None
+            continue
+        p, prev = prev, n
+        if p is None or half[p] != half[n]:
+            continue
+        far = n if ranges[n] >= ranges[p] else p
+        R = ranges[far]
+        near = ranges[p] + ranges[n] - R
+        spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
+        if R - near > resolution + 2.0 * spacing:
+            continue  # a gap in the floor hits: a drop no beam went into
+        d0, d1 = max(near - margin, 0.0), min(R - margin, shadow[half[n]])
+        count += _clear_ray(pts, far, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1,
+                            step, thr_mm, sv, mem)
+        if d1 > d0:
+            intervals.append((d0, d1, half[n]))
+
+    # (3) the pass-through of the runs of beams that ended in the band or above
+    high = valid & (z > obstacle_threshold)
+    n = 0
+    while n < len(pts):
+        if not high[n]:
+            n += 1
+            continue
+        m = n + 1
+        while m < len(pts) and m - n < PASS_GROUP and half[m] == half[n] and high[m]:
+            m += 1
+        _pass_through(pts, range(n, m), ranges, ox, oy, oz, floor, stamp, hits, c0, r0,
+                      inv_r, margin, step, thr_mm, obstacle_threshold, ceiling_threshold, sv,
+                      mem)
+        n = m
+
+    reach = np.zeros(2)
+    for hp in (0, 1):
+        far_end = 0.0
+        for d0, d1, h in sorted(intervals):
+            if h != hp:
+                continue
+            if d0 > far_end + resolution:
+                break
+            far_end = max(far_end, d1)
+        reach[hp] = far_end
+    return floor, stamp, hits, reach, count
+
+
+def _mark_drop(pts, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step, sv):
+    """Mark the cells where beam ``n`` ran deeper than ``drop_below`` under the floor with its
+    depth there, unless they hold an obstacle or a deeper drop; the changes made."""
+    if not R > 0.0:
+        return 0
+    u = ((pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R)
+    slope = (pts[n, 2] - oz) / R
+    ds = _walk((oz + drop_below) / -slope, R, step, inclusive=True)
+    row, col, _, _, inside = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r, floor.shape)
+    mm = np.maximum(np.round((oz + slope * ds) * 1000.0), -32767.0).astype(np.int64)
+    changes = 0
+    for i, j, v in zip(row[inside], col[inside], mm[inside], strict=True):
+        old = int(floor[i, j])
+        if old == UNKNOWN_MM or (old <= 0 and old > v):
+            floor[i, j], stamp[i, j] = v, sv
+            changes += 1
+    return changes
+
+
+def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, step, thr_mm,
+               sv, mem):
+    """Clear the cells along beam ``n``'s ray between ``d0`` and ``d1`` that a ray may clear:
+    unknown ones and obstacles unseen for more than ``mem`` ticks, through a hit square if
+    the cell has any, else through its central half. Returns the cells cleared."""
+    if not (R > 0.0 and d1 > d0):
+        return 0
+    u = ((pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R)
+    ds = _walk(step * np.floor(d0 / step) + 0.5 * step, d1, step)
+    row, col, fr, fc, inside = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r,
+                                      floor.shape)
+    cleared = set()
+    for d, i, j, a, b in zip(ds[inside], row[inside], col[inside], fr[inside], fc[inside],
+                             strict=True):
+        if (i, j) in cleared:
+            continue  # free now
+        v = int(floor[i, j])
+        unknown = v == UNKNOWN_MM
+        stale = v > thr_mm and (sv - int(stamp[i, j])) % 65536 > mem
+        if not (unknown or stale):
+            continue
+        if hits[i, j]:
+            e = _walk(max(d - step, d0), min(d + step, d1), step * _FINE)
+            if not int(hits[i, j]) & _squares_crossed(ox, oy, u, e, i, j, c0, r0, inv_r,
+                                                      floor.shape):
+                continue
+        elif abs(b - j) > 0.25 or abs(a - i) > 0.25:
+            continue
+        floor[i, j], stamp[i, j], hits[i, j] = 0, sv, 0
+        cleared.add((i, j))
+    return len(cleared)
+
+
+def _pass_through(pts, beams, ranges, ox, oy, oz, floor, stamp, hits, c0, r0, inv_r, margin,
+                  step, thr_mm, obstacle_threshold, ceiling_threshold, sv, mem):
+    """End the memory (stamp ``mem`` + 1 ticks back) of the obstacles along the farthest of
+    ``beams``' line, not hit in this scan and hit over PASS_MIN_SQUARES squares or more, that
+    one of the beams went through within the band, up to PASS_BELOW under their reading, in
+    a square they were hit in."""
+    beams = np.asarray(beams)
+    far = beams[np.argmax(ranges[beams])]
+    R = ranges[far]
+    if not R > 0.0:
+        return
+    u = ((pts[far, 0] - ox) / R, (pts[far, 1] - oy) / R)
+    ds = _walk(0.5 * step, R - margin, step)
+    row, col, _, _, inside = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r, floor.shape)
+    for d, i, j in zip(ds[inside], row[inside], col[inside], strict=True):
+        v = int(floor[i, j])
+        if v == UNKNOWN_MM or v <= thr_mm or stamp[i, j] == sv:
+            continue
+        if bin(int(hits[i, j])).count("1") < PASS_MIN_SQUARES:
+            continue
+        top = v * 0.001
+        crossed = 0
+        for k in beams:
+            Rk = ranges[k]
+            if not Rk > d + margin:
+                continue
+            e = _walk(max(d - step, 0.0), min(d + step, Rk - margin), step * _FINE)
+            ze = oz + (pts[k, 2] - oz) / Rk * e
+            at_top = ((ze > obstacle_threshold) & (ze < ceiling_threshold)
+                      & (ze >= top - PASS_BELOW) & (ze <= top))
+            crossed |= _squares_crossed(ox, oy, u, e[at_top], i, j, c0, r0, inv_r,
+                                        floor.shape)
+        if int(hits[i, j]) & crossed:
+            stamp[i, j] = (sv - mem - 1) % 65536
