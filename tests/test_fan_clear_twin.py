@@ -2,6 +2,7 @@
 reaches and the count, on vertical fans ray-cast in random scenes (walls, steps, a person, a
 table, a pit) over maps with random prior contents."""
 
+import functools
 import math
 
 import numpy as np
@@ -72,13 +73,15 @@ def _fan(rng, scene, ox, oy, oz, fx, fy):
     return np.ascontiguousarray(pts)
 
 
-def _prior(rng, shape, sv, mem):
+def _prior(rng, shape, sv, mem, line):
     """Random prior layers: unknown, free, floor readings, obstacles (0.15–0.95 m, some old,
-    some fresh, some stamped this tick), drops; hit bits over 1–10 squares in some cells."""
+    some fresh, some stamped this tick; more of them on the scan plane's ``line``, a bool
+    grid: people who were there), drops; hit bits over 1–10 squares in some cells."""
     floor = rng.choice(np.array([UNKNOWN_MM, 0, 20, -40, 150, 400, 800, -300], np.int16),
-                       size=shape, p=[0.5, 0.25, 0.04, 0.02, 0.04, 0.05, 0.06, 0.04])
+                       size=shape, p=[0.6, 0.15, 0.04, 0.02, 0.04, 0.05, 0.06, 0.04])
     obst = floor > 100
-    floor[obst] = rng.integers(150, 950, int(obst.sum()))
+    obst |= line & (rng.random(shape) < 0.4)
+    floor[obst] = rng.integers(120, 950, int(obst.sum()))
     age = np.where(rng.random(shape) < 0.5, rng.integers(0, mem + 1, shape),
                    rng.integers(mem + 1, 60000, shape))
     age[rng.random(shape) < 0.05] = 0
@@ -102,12 +105,16 @@ def _case(seed, res):
     fx, fy = math.cos(az), math.sin(az)
     pts = _fan(rng, _scene(rng, ox, oy, fx, fy), ox, oy, oz, fx, fy)
     sv, mem = int(rng.integers(0, 65536)), int(rng.integers(0, 100))
-    floor, stamp, hits = _prior(rng, shape, sv, mem)
+    i, j = np.indices(shape)
+    px, py = (round(x0 / res) + j) * res - ox, (round(y0 / res) + i) * res - oy
+    floor, stamp, hits = _prior(rng, shape, sv, mem, np.abs(px * fy - py * fx) < 0.6 * res)
     args = (x0, y0, res, THR, CEIL, DROP, 0.5 * res)
     return pts, (ox, oy, oz), (fx, fy), (floor, stamp, hits), args, sv, mem
 
 
+@functools.cache
 def _both(seed, res):
+    """The kernel's outputs and the twin's on case ``(seed, res)``, and the prior layers."""
     pts, o, f, layers, args, sv, mem = _case(seed, res)
     mark = THR + 0.1
     floor, stamp, hits = (a.copy() for a in layers)
@@ -125,17 +132,22 @@ def test_fan_clear_equals_its_twin(seed, res):
     for name, a, b in zip(("floor", "stamp", "hits", "reach"), got, want, strict=False):
         np.testing.assert_array_equal(a, b, err_msg=name)
     assert got[4] == want[4]
-    assert got[4] > 0 and (got[0] != layers[0]).any()  # not vacuous: the fan changed the map
+    # not vacuous: the fan changed the map and showed the floor free somewhere
+    assert any((a != b).any() for a, b in zip(got[:3], layers, strict=True))
+    assert got[3].max() > 0.0
 
 
 def test_the_random_fans_exercise_every_rule():
     """Over the seeds, the kernel's outputs show each rule at work (so the equality above
     compares something): drops marked, low hits marked, memories ended by a pass-through,
-    hit squares recorded, stale obstacles cleared, both half-planes reaching out."""
-    seen = dict.fromkeys(("drop", "low", "pass", "hit", "stale", "reach0", "reach1"), 0)
+    hit squares recorded, cells cleared (stale obstacles among them), both half-planes
+    reaching out."""
+    seen = dict.fromkeys(("cleared", "drop", "low", "pass", "hit", "stale", "reach0", "reach1"),
+                         0)
     for seed in range(20):
         for res in (0.1, 0.2):
             (floor, stamp, hits, reach, _), _, (f0, s0, h0), sv, mem = _both(seed, res)
+            seen["cleared"] += int(((floor == 0) & (f0 != 0)).sum())
             seen["drop"] += int(((floor <= -100) & (floor != f0)).sum())
             seen["low"] += int(((floor > 100) & (floor <= 200) & (floor != f0)).sum())
             seen["pass"] += int(((stamp == (sv - mem - 1) % 65536) & (stamp != s0)).sum())
