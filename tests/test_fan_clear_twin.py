@@ -35,7 +35,7 @@ def _box_across(rng, ox, oy, fx, fy, lo, hi, size):
 
 
 def _scene(rng, ox, oy, fx, fy):
-    """Boxes across the scan plane: a wall, a step, a person, a table at 0.7 m, a pit."""
+    """Boxes across the scan plane: a wall, a step, a person, a table at 0.7 m; a pit, a trench."""
     boxes, cyls, pits = [], [], []
     if rng.random() < 0.8:  # a wall
         x0, y0, x1, y1 = _box_across(rng, ox, oy, fx, fy, 2.0, 4.5, (0.05, 1.5))
@@ -54,6 +54,13 @@ def _scene(rng, ox, oy, fx, fy):
     if rng.random() < 0.5:  # a pit: drops
         pits.append((*_box_across(rng, ox, oy, fx, fy, 0.8, 3.0, (0.3, 1.0)),
                      rng.uniform(0.3, 1.2)))
+    if rng.random() < 0.6:  # a trench, so narrow that the beams cross it into its far wall
+        x0, y0, x1, y1 = _box_across(rng, ox, oy, fx, fy, 1.5, 4.0, (0.05, 0.25))
+        if rng.random() < 0.5:  # long across the plane
+            cx, cy, a = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0)
+            b = rng.uniform(0.5, 1.5)
+            x0, y0, x1, y1 = cx - a, cy - b, cx + a, cy + b
+        pits.append((x0, y0, x1, y1, rng.uniform(0.3, 1.2)))
     return Scene(np.array(boxes).reshape(-1, 6), np.array(cyls).reshape(-1, 5),
                  ceiling=2.5 if rng.random() < 0.5 else math.inf, pits=np.array(pits))
 
