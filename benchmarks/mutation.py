@@ -316,6 +316,16 @@ MUTANTS: list[dict] = [
          original="    occ[(occ == UNKNOWN) & between & ~near] = FREE",
          replacement="    occ[(occ == UNKNOWN) & between] = FREE",
          tests=[f"{T_CLEAR}::test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle"]),
+    dict(name="fan: a low hit short of a tall face marks its cell", file=KK,
+         original="            if h < mark_below and row >= 0 and (sure or not _tall_face(",
+         replacement="            if h < mark_below and row >= 0 and (True or not _tall_face(",
+         tests=[f"{T_CLEAR}::test_a_walls_low_hits_that_noise_brought_short_do_not_mark_the_"
+                "cell_before_it"]),
+    dict(name="integration: a short reading of the next cell's face written", file=KK,
+         original="    spill = math.isfinite(sx) and math.isfinite(sy) and classes",
+         replacement="    spill = False",
+         tests=[f"{T_CLEAR}::test_a_windows_short_reading_of_the_next_cells_face_writes_"
+                "nothing"]),
     # ------------------------------------------------------------ the window's field of view
     dict(name="field of view not pulled back a cell", file=BK,
          original="            reach[j] = max(near - resolution, 0.0)",

@@ -572,8 +572,9 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     half-plane is known empty only out to its first shadow. The
     beams that reached the floor (hits from ``−drop_below`` to ``obstacle_threshold`` high)
     passed over everything nearer, but show the floor only where they hit it: two neighbouring
-    floor hits (consecutive points of one half-plane) at ranges ``R₁ < R₂`` clear the farther
-    one's ray from ``R₁ − margin`` to ``R₂ − margin`` or to the half-plane's first shadow,
+    floor hits (consecutive points of one half-plane, no miss between them) at ranges
+    ``R₁ < R₂`` clear the farther one's ray from ``R₁ − margin`` to ``R₂ − margin`` or to the
+    half-plane's first shadow,
     whichever is nearer — if they lie no farther apart than a cell plus twice the plane's
     floor-hit spacing there (``R₂²·angle_increment / oz``). A wider gap between the floor hits
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
@@ -598,7 +599,10 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     (:func:`_pass_through`: a person who left; the next floor ray through them frees them).
     With ``reach`` (a float64 array of 2), each half-plane's **reach** is written to it: the
     far end of its cleared rays, contiguous from the sensor (gaps of up to a cell), 0 where
-    none (:func:`fan_wedge` fills between two planes out to it). Returns the cells changed.
+    none (:func:`fan_wedge` fills between two planes out to it). Returns the cell updates of
+    the rays and the drop marks — a drop's cell deepened by a later sample of its beam counts
+    again, and low-hit marks, refreshed stamps and hit bits are not counted: a measure of the
+    work done, not a count of distinct cells.
     """
     inv_r = 1.0 / resolution
     c0 = float(round(x0 * inv_r))  # the grid's first cell in the map's cell index

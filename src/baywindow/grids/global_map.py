@@ -682,7 +682,9 @@ class GlobalElevationMap:
     def clear_scan(self, points_base: np.ndarray, pose: Pose2D, sensor_xyz: object,
                    plane_azimuth: float, stamp: float = 0.0,
                    angle_increment: float = math.radians(360.0 / 1024.0)) -> int:
-        """Clear the floor cells one scan of a **vertical** fan shows free; return how many.
+        """Clear the floor cells one scan of a **vertical** fan shows free; return how many
+        cell updates that made (:func:`~baywindow.grids._kernels.fan_clear`'s count, and the
+        wedges' cells).
 
         Within the scan plane, a cell at horizontal distance ``d`` from the sensor is free when
         the beams show the whole obstacle band (floor to ``ceiling_threshold``) empty there: the
