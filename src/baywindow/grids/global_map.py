@@ -860,7 +860,7 @@ class GlobalElevationMap:
         next cell along its line from the sensor had it been :data:`~baywindow.grids._kernels.
         HIT_SLACK` longer (2σ of the URG's range noise), where that next cell holds an
         obstacle, writes nothing: it may be a short reading of that obstacle's face, and made
-        the cell before every face occupied (false-occupied 2.3 → 1.7 % at 10 cm and 3.0 → 1.6 %
+        the cell before every face occupied (false-occupied 2.3 → 1.7 % at 10 cm and 3.0 → 1.5 %
         at 20 cm in the office). The cost: a face that enters its cell by less than the slack
         is left to the readings that land past it, and the office's false-free rose 0.1 points
         (docs/experiments.md). ``sensor_xy`` is the sensor's position in ``map`` (default: the
