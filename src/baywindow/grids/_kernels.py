@@ -339,7 +339,9 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     cell, a step's edge); it is then forgotten. Any other cell only from its central half:
     off its centre a ray may pass beside an obstacle that fills the rest of the cell (tried:
     off-centre samples where no neighbour was occupied gave free recall 0.83 for false-free
-    2.2–3.3 % in the office, against 0.71 and 1.7 %). Returns the cells changed."""
+    2.2–3.3 % in the office, against 0.71 and 1.7 %). The samples are a third of a cell
+    apart, the first at the centre of the step that holds ``d0`` (up to half a step before
+    it). Returns the cells changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
     if not (R > 0.0 and d1 > d0):
@@ -426,8 +428,9 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
                   memory_ticks):
     """End the obstacle memory of the cells the beams of hits ``n0 … n1 − 1`` (one
     half-plane's consecutive beams that ended in the band or above it, ranges ``rng``) went
-    through, each up to ``margin`` before its end: each cell holding an obstacle that nothing
-    hit in this scan and that fan hits landed in over at least :data:`PASS_MIN_SQUARES`
+    through, each up to ``margin`` before its end: each cell holding an obstacle whose stamp
+    is not this scan's (nothing hit or marked it in this scan) and that fan hits landed in over
+    at least :data:`PASS_MIN_SQUARES`
     squares (``hits``), where a beam ran within the obstacle band at a height from
     :data:`PASS_BELOW` under the cell's highest reading up to it, through one of the squares
     the hits landed in. What the cell recorded stood there at that height: a beam through it
@@ -531,10 +534,10 @@ TALL_FACE_BEAMS = 64
 
 @njit(cache=True, inline="always")
 def _tall_face(points, n, n_points, R, ox, oy, fx, fy, mark_below, resolution):
-    """Whether hit ``n`` (range ``R``) lies on a face that stands higher than ``mark_below``:
+    """Whether hit ``n`` (range ``R``) lies on a face that stands as high as ``mark_below``:
     walking its neighbours in the scan (either way, at most :data:`TALL_FACE_BEAMS`) while
     they stay in its half-plane and within half a cell of its range (on the same face), one
-    hit higher than ``mark_below``. Such a hit is the window's to map (its rows keep the
+    hit at ``mark_below`` or higher. Such a hit is the window's to map (its rows keep the
     face), and range noise may have brought it short of the face's cell."""
     front = (points[n, 0] - ox) * fx + (points[n, 1] - oy) * fy >= 0.0
     for step in (-1, 1):
@@ -584,9 +587,10 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     :func:`hit_bit`: where in the cell something was hit, which :func:`_clear_ray` needs a ray
     through to clear it) — if it would still lie in that cell :data:`HIT_SLACK` farther along
     its beam (else it may be a short reading of the next cell's face) — and refreshes the stamp
-    of the obstacle its cell holds; a hit in the band
+    of the obstacle its cell holds (whatever the slack); a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
-    highest winning, as the integration does (a low step's top, which the window loses: its
+    highest winning and never over a drop, as the integration does (a low step's top, which
+    the window loses: its
     10 cm rows keep the nearest reading, the step's face below the threshold) — unless range
     noise may have brought it from the next cell (as for ``hits``) and its neighbouring beams
     hit the same face higher than ``mark_below`` (:func:`_tall_face`: a wall's or a desk's
