@@ -9,12 +9,9 @@ robots' paths are compared with the poses the recordings hold."""
 
 import asyncio
 import dataclasses
-import queue
-import re
 import signal
 import subprocess
 import sys
-import threading
 
 import numpy as np
 import pytest
@@ -31,7 +28,7 @@ from baywindow.io import load_map
 from baywindow.io.bag import write_bag
 from baywindow.sim.scene import closed_room
 from baywindow.sim.simulator import URG04LX, Path, Simulation
-from test_live_view import grid_cells, message_class, read_lines, watch
+from test_live_view import follow_live_view, grid_cells, message_class, watch
 
 CFG = Config.from_dict({"sensor": {"mount_z": 0.4}})
 T0 = 1.7e9 + 55.5
@@ -97,28 +94,9 @@ def test_batch_foxglove_serves_the_merged_map_and_the_paths_until_interrupted(tm
         [sys.executable, "-m", "baywindow.cli", "batch", *(r.path for r in recs), "--config",
          str(cfg), "--out", str(out), "--workers", "1", "--no-progress", "--foxglove",
          "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=read_lines, args=(proc.stderr, lines), daemon=True).start()
-    finished = threading.Event()
-    log = []
     try:
-        port = None
-        while port is None:
-            line = lines.get(timeout=180)  # hang guards, not timings: a loaded CI machine
-            log.append(line)
-            m = re.search(r"live view on ws://localhost:(\d+)", line)
-            port = int(m.group(1)) if m else None
-
-        def wait_final():
-            while True:
-                line = lines.get(timeout=180)
-                log.append(line)
-                if "serving the final maps" in line:
-                    finished.set()
-                    return
-
-        waiter = threading.Thread(target=wait_final, daemon=True)
-        waiter.start()
+        # hang guards, not timings: a loaded CI machine
+        port, finished, waiter, log = follow_live_view(proc, 180)
         # a viewer connected from the start: it sees merged maps while the batch runs (all
         # of them, or, on a machine where the batch outruns it, at least the final one)
         _info, channel, during = asyncio.run(watch(port, "/map/occupancy", finished, 180.0))

@@ -113,6 +113,36 @@ def read_lines(stream, out: queue.Queue) -> None:
         out.put(line)
 
 
+def follow_live_view(proc, timeout: float):
+    """Follow a ``--foxglove`` CLI run's stderr: wait for its ``live view on ws://…`` line,
+    then, on a thread, for ``serving the final maps``. Returns ``(port, finished, waiter,
+    log)``: the port, an event set at the final line, the waiting thread and the lines read
+    so far (for an assertion's message). ``timeout`` guards each line against a hang; it is
+    no timing."""
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=read_lines, args=(proc.stderr, lines), daemon=True).start()
+    finished = threading.Event()
+    log: list[str] = []
+    port = None
+    while port is None:
+        line = lines.get(timeout=timeout)
+        log.append(line)
+        m = re.search(r"live view on ws://localhost:(\d+)", line)
+        port = int(m.group(1)) if m else None
+
+    def wait_final():
+        while True:
+            line = lines.get(timeout=timeout)
+            log.append(line)
+            if "serving the final maps" in line:
+                finished.set()
+                return
+
+    waiter = threading.Thread(target=wait_final, daemon=True)
+    waiter.start()
+    return port, finished, waiter, log
+
+
 # ---------------------------------------------------------------------- the live view
 def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_a_late_viewer(
         tmp_path):
@@ -124,28 +154,9 @@ def test_replay_foxglove_serves_the_occupancy_as_it_builds_and_the_final_map_to_
         [sys.executable, "-m", "baywindow.cli", "replay", str(bag), "--config", str(cfg),
          "--out", str(out), "--no-progress", "--foxglove", "--port", "0", "--rate", "2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=read_lines, args=(proc.stderr, lines), daemon=True).start()
-    finished = threading.Event()
     try:
-        port = None
-        log = []
-        while port is None:
-            line = lines.get(timeout=120)  # a first run compiles the kernels
-            log.append(line)
-            m = re.search(r"live view on ws://localhost:(\d+)", line)
-            port = int(m.group(1)) if m else None
-
-        def wait_final():
-            while True:
-                line = lines.get(timeout=120)
-                log.append(line)
-                if "serving the final maps" in line:
-                    finished.set()
-                    return
-
-        waiter = threading.Thread(target=wait_final, daemon=True)
-        waiter.start()
+        # a first run compiles the kernels
+        port, finished, waiter, log = follow_live_view(proc, 120)
         # a viewer connected while the map builds: occupancy grids arrive during the run
         _info, channel, during = asyncio.run(watch(port, "/map/occupancy", finished, 60.0))
         waiter.join(60)

@@ -16,7 +16,8 @@ from numba import njit
 
 from .config import LocalMapConfig, unit_warning
 
-__all__ = ["PANE_NAMES", "Pane", "Pose2D", "bay_window_panes", "cells_per_side", "wrap_angle"]
+__all__ = ["PANE_NAMES", "Pane", "Pose2D", "bay_window_panes", "between_floats", "cells_per_side",
+           "compose_floats", "wrap_angle"]
 
 #: The panes in strip order: column index grows counter-clockwise seen from above.
 PANE_NAMES = ("right", "front", "left")
@@ -70,10 +71,7 @@ class Pose2D:
 
     def compose(self, other: Pose2D) -> Pose2D:
         """``self ∘ other``: apply ``other`` first, then ``self``."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return _derived(self.x + c * other.x - s * other.y,
-                        self.y + s * other.x + c * other.y,
-                        wrap_angle(self.yaw + other.yaw))
+        return _derived(*compose_floats(self, other))
 
     def inverse(self) -> Pose2D:
         """The inverse transform, so that ``p.compose(p.inverse())`` is the identity."""
@@ -84,7 +82,7 @@ class Pose2D:
     @staticmethod
     def between(pose_prev: Pose2D, pose_curr: Pose2D) -> Pose2D:
         """The relative motion ``prev⁻¹ ∘ curr``, expressed in the previous frame."""
-        return pose_prev.inverse().compose(pose_curr)
+        return _derived(*between_floats(pose_prev, pose_curr))
 
     def as_matrix(self) -> np.ndarray:
         """The 3 × 3 homogeneous matrix of the transform."""
@@ -108,6 +106,23 @@ class Pose2D:
         ``base_link`` is in the new one.
         """
         return self.inverse().transform_points(points)
+
+
+def compose_floats(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
+    """``a.compose(b)`` as ``(x, y, yaw)`` floats, without making a :class:`Pose2D` (the
+    Mapper's per-scan arithmetic); :meth:`Pose2D.compose` is built on it."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    return a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.yaw + b.yaw)
+
+
+def between_floats(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
+    """``Pose2D.between(a, b)`` (``a.inverse().compose(b)``) as floats, by the same
+    operations; :meth:`Pose2D.between` is built on it. Of checked poses (within 10⁸ m):
+    always finite."""
+    c, s = math.cos(a.yaw), math.sin(a.yaw)
+    ix, iy, iyaw = -(c * a.x + s * a.y), s * a.x - c * a.y, wrap_angle(-a.yaw)
+    c, s = math.cos(iyaw), math.sin(iyaw)
+    return ix + c * b.x - s * b.y, iy + s * b.x + c * b.y, wrap_angle(iyaw + b.yaw)
 
 
 def _derived(x: float, y: float, yaw: float) -> Pose2D:

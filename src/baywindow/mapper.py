@@ -14,7 +14,7 @@ from typing import cast
 import numpy as np
 
 from .config import Config
-from .geometry import Pose2D, wrap_angle
+from .geometry import Pose2D, between_floats, compose_floats
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from .grids._common import finite_xyz
 from .grids.bay_window import _checked_xyyaw
@@ -23,21 +23,6 @@ from .motion.planar import deskew as _deskew
 from .scan import LaserScan, beam_end_range, scan_points, scan_points_and_ends, scan_to_points
 
 __all__ = ["Mapper"]
-
-
-def _compose(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
-    """``a.compose(b)``'s floats, by the same operations, without making a Pose2D."""
-    c, s = math.cos(a.yaw), math.sin(a.yaw)
-    return a.x + c * b.x - s * b.y, a.y + s * b.x + c * b.y, wrap_angle(a.yaw + b.yaw)
-
-
-def _between(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
-    """``Pose2D.between(a, b)``'s floats (``a.inverse().compose(b)``), by the same
-    operations, without making a Pose2D. Of checked poses (within 10⁸ m): always finite."""
-    c, s = math.cos(a.yaw), math.sin(a.yaw)
-    ix, iy, iyaw = -(c * a.x + s * a.y), s * a.x - c * a.y, wrap_angle(-a.yaw)
-    c, s = math.cos(iyaw), math.sin(iyaw)
-    return ix + c * b.x - s * b.y, iy + s * b.x + c * b.y, wrap_angle(iyaw + b.yaw)
 
 
 class Mapper:
@@ -193,7 +178,7 @@ class Mapper:
             raise ValueError(f"scan stamp {scan.stamp!r} is before the previous one "
                              f"{self._last_stamp!r}")
         # the first beam's frame in the last one's (Pose2D.between's floats, no Pose2D made)
-        rel = _between(odom_last, odom_first)
+        rel = between_floats(odom_last, odom_first)
         # the beam ends only for the window's clearing by the fan (rays, not omni)
         points, ends = self._convert(scan, motor_angles, rel, self.rays and not self.omni)
         if map_pose is not None:
@@ -204,7 +189,7 @@ class Mapper:
             else:
                 ma = np.asarray(motor_angles, dtype=np.float64)
                 mid = float(ma[ma.size // 2]) if ma.size else 0.0
-            rx, ry, ryaw = _compose(self.map_from_odom, odom_last)  # the robot in map
+            rx, ry, ryaw = compose_floats(self.map_from_odom, odom_last)  # the robot in map
             inc = abs(scan.angle_increment)
             if (self._mount_ok and math.isfinite(mid) and 0.0 < inc < 0.1
                     and abs(rx) <= MAX_POSITION and abs(ry) <= MAX_POSITION):
@@ -221,7 +206,7 @@ class Mapper:
         else:
             bay = cast(SlidingBayWindowMap, self.local)
             if self.pose is not None:
-                bay._move(*_checked_xyyaw(*_between(self.pose, odom_last)))
+                bay._move(*_checked_xyyaw(*between_floats(self.pose, odom_last)))
             if self.rays:
                 # forget the window's readings this scan's beams passed (a person who left);
                 # beams without an echo passed everything within the sensor's range

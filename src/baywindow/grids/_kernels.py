@@ -857,7 +857,7 @@ def _supports(mm, v, obstacle_mm, drop_mm):
 
 @njit(cache=True)
 def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, limits, params,
-                 stamp_value, state, out):
+                 stamp_value, state, out, deferred):
     """:func:`global_assign` (without ``overwrite``: :func:`tiles_forget` first) on the global
     map's tiles, the same rule cell for cell (but for the sensor's short readings, below),
     resumable.
@@ -868,10 +868,11 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     as they are). ``(sx, sy)`` is the sensor's ``map`` position (NaN, or a frame of 5: none):
     a reading in the obstacle band (with classes) that :data:`HIT_SLACK` farther along its line
     from the sensor would lie in the next cell, where an obstacle stands, writes nothing — it
-    may be a short reading of that obstacle's face. Such readings are taken in a second pass,
-    after every other reading of the call, so that the obstacles those wrote count whatever
-    the points' order (among themselves, the order still decides); with the sensor the
-    result is so not :func:`global_assign`'s where that rule acts.
+    may be a short reading of that obstacle's face. Such readings are put off (their indices
+    in ``deferred``, int64, at least one a point; ``state[3]`` counts them) and taken after
+    every other reading of the call, so that the obstacles those wrote count whatever the
+    points' order (among themselves, the order still decides); with the sensor the result is
+    so not :func:`global_assign`'s where that rule acts.
 
     ``floor``, ``ceiling``, ``stamp`` are the tile pools, shape ``(T, 32, 32)``; ``keys`` and
     ``count`` record a new tile (:func:`~.tiles.new_tile`). ``lut[a, b]`` is the pool index of
@@ -881,10 +882,10 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     finite points beyond them are counted in ``state[2]``. ``params`` is ``(resolution,
     ceiling_threshold, ceiling_height, obstacle_threshold, drop_below)``.
 
-    Starts at step ``state[0]`` (point ``state[0]``, or with the sensor ``state[0] − N`` in
-    the second pass), with ``state[1]`` points assigned so far. Returns 0 with ``state[0]`` =
-    the number of points when all are done (``state[1]`` the points assigned), or −1 when the
-    step's point needs a tile beyond ``lut``, or a new tile and the pool is
+    Starts at step ``state[0]`` (point ``state[0]``, or from ``N`` on the put-off point
+    ``deferred[state[0] − N]``), with ``state[1]`` points assigned so far. Returns 0 with
+    ``state[0]`` = the number of points when all are done (``state[1]`` the points assigned),
+    or −1 when the step's point needs a tile beyond ``lut``, or a new tile and the pool is
     full: ``out[:2]`` is then its cell ``(i, j)``; the caller makes room and calls again."""
     inv_r = 1.0 / params[0]
     ceiling_threshold = params[1]
@@ -926,12 +927,20 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
     spill = math.isfinite(sx) and math.isfinite(sy) and classes
     n_pts = points.shape[0]
     n_assigned = state[1]
-    # with the sensor, two passes: first every reading but those in the band that noise may
-    # have brought short of the next cell, then those, which so see every obstacle the
-    # others wrote in this call whatever the points' order (state[0] counts on through both)
-    for k in range(state[0], 2 * n_pts if spill else n_pts):
+    # with the sensor, the readings in the band that noise may have brought short of the
+    # next cell are put off until every other reading is written, so that they see every
+    # obstacle of this call whatever the points' order (state[0] counts on through both)
+    k = state[0]
+    while True:
         late = k >= n_pts
-        n = k - n_pts if late else k
+        if not late:
+            n = k
+        elif k < n_pts + state[3]:
+            n = deferred[k - n_pts]
+        else:
+            break
+        cur = k
+        k += 1
         px = points[n, 0]
         py = points[n, 1]
         x = fc * px - fs * py + fx
@@ -955,15 +964,17 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
                 i2 = int(math.floor((y + sl * dy) * inv_r + 0.5))
                 j2 = int(math.floor((x + sl * dx) * inv_r + 0.5))
                 short = i2 != i or j2 != j
-        if short != late:
-            continue  # the other pass's
+        if short and not late:
+            deferred[state[3]] = n
+            state[3] += 1
+            continue
         if bounded and not (lo_i <= fi <= hi_i and lo_j <= fj <= hi_j):
             state[2] += 1
             continue
         a = (i >> TILE_SHIFT) - ti0
         b = (j >> TILE_SHIFT) - tj0
         if np.uint64(a) >= ulh or np.uint64(b) >= ulw:  # one test each: negative wraps
-            state[0] = k
+            state[0] = cur
             state[1] = n_assigned
             out[0] = i
             out[1] = j
@@ -994,7 +1005,7 @@ def tiles_assign(points, frame, floor, ceiling, stamp, keys, count, lut, lut0, l
             old = UNKNOWN_MM
         if t < 0:
             if count[0] >= cap:
-                state[0] = k
+                state[0] = cur
                 state[1] = n_assigned
                 out[0] = i
                 out[1] = j

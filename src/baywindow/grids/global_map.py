@@ -211,7 +211,8 @@ class GlobalElevationMap:
                                  dtype=np.float64) if b is not None
                         else np.array([-_NO_LIMIT, _NO_LIMIT, -_NO_LIMIT, _NO_LIMIT],
                                       dtype=np.float64))
-        self._state = np.zeros(3, dtype=np.int64)  # tiles_assign's resumable state
+        self._state = np.zeros(4, dtype=np.int64)  # tiles_assign's resumable state
+        self._deferred = np.empty(1024, dtype=np.int64)  # and the readings it puts off
         self._frame = np.zeros(7)  # and the pose it moves the points by, the sensor
         #: tiles_assign's params, with rays (True) and with the window's clearing (False)
         self._assign_params = {
@@ -936,11 +937,13 @@ class GlobalElevationMap:
         n0 = int(self._count[0])
         state = self._state
         state[:] = 0
+        if self._deferred.shape[0] < pts.shape[0]:
+            self._deferred = np.empty(2 * pts.shape[0], dtype=np.int64)
         out = self._bounds
         lut, org = self._dir, self._dir0
         while K.tiles_assign(pts, frame, self._floor_t, self._ceiling_t, self._stamp_t,
                              self._keys, self._count, lut, org, self._limits, params, st, state,
-                             out) < 0:
+                             out, self._deferred) < 0:
             # point state[0] needs a tile beyond lut, or a new tile and the pool is full
             ti, tj = int(out[0]) >> TILE_SHIFT, int(out[1]) >> TILE_SHIFT
             if self._count[0] >= self._keys.shape[0] and _lut_covers(lut, org, ti, tj, ti, tj):

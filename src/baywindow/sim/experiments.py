@@ -442,7 +442,7 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     ``octomap_``. ``duration`` shortens the run (the tests' short runs). ``on_scan(mapper,
     scan, motor_angles)`` is called right after each scan is mapped (see
     :func:`run_setting`)."""
-    from .navscore import Grid, nav_score, planes_of
+    from .navscore import Grid, mid_plane, nav_score, planes_along
     from .office import office
 
     world = office(seed)
@@ -465,7 +465,7 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     total = int(math.floor(dur / 0.1 + 1e-9))
     mount = np.array([cfg.sensor.mount_x, cfg.sensor.mount_y])
     sensor_poses, sensor_times = [], []
-    plane_t, plane_az = [], []
+    planes = []
     t0 = time.perf_counter()
     frame = None
     for k, frame in enumerate(sim.frames(dur)):
@@ -473,9 +473,7 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
         if on_scan is not None:
             on_scan(mapper, frame.scan, frame.motor_angles)
         # the scan plane, at its middle beam, from the true path (for the scoring's reference)
-        mid = frame.motor_angles.size // 2
-        plane_t.append(frame.scan.stamp + mid * frame.scan.time_increment)
-        plane_az.append(float(frame.motor_angles[mid]) if frame.motor_angles.size else 0.0)
+        planes.append(mid_plane(frame.scan, frame.motor_angles))
         if tree is not None:  # the very points the Mapper got, in map
             pm = frame.odom_last.transform_points(mapper.last_points)
             pm[:, 2] += gcfg.base_height
@@ -494,12 +492,8 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     g = mapper.global_map
     grid = Grid(g.x0 + np.arange(g.cols) * g.resolution, g.y0 + np.arange(g.rows) * g.resolution,
                 g.resolution)
-    pt = np.array(plane_t)
-    true_mid = world.path.pose(pt)
-    sensor_xy = np.column_stack([
-        true_mid[:, 0] + np.cos(true_mid[:, 2]) * mount[0] - np.sin(true_mid[:, 2]) * mount[1],
-        true_mid[:, 1] + np.sin(true_mid[:, 2]) * mount[0] + np.cos(true_mid[:, 2]) * mount[1]])
-    common = {"planes": planes_of(sensor_xy, true_mid[:, 2] + np.array(plane_az), pt),
+    pt, paz = np.array(planes).reshape(-1, 2).T
+    common = {"planes": planes_along(world.path, mount, pt, paz),
               "t_end": dur, "sensor_poses": np.array(sensor_poses),
               "sensor_times": np.array(sensor_times), "max_range": URG04LX().range_max,
               "half_fov": max(abs(lo), abs(hi)), "ceiling_threshold": gcfg.ceiling_threshold,

@@ -49,6 +49,7 @@ def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: flo
     """
     from .experiments import office_robot_config, sweep_limits
     from .large_building import long_drive
+    from .navscore import mid_plane
 
     cfg = office_robot_config() if config is None else config
     world = long_drive(seed)
@@ -59,16 +60,13 @@ def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: flo
     mount = np.array([cfg.sensor.mount_x, cfg.sensor.mount_y, 0.0])
     times: list[float] = []
     poses, stamps = [], []
-    plane_t, plane_az = [], []
+    planes = []
     last = None
     for k, f in enumerate(sim.frames(dur)):
         t0 = time.perf_counter()
         mapper.process(f.scan, f.motor_angles, f.odom_first, f.odom_last)
         times.append(time.perf_counter() - t0)
-        # the scan plane at its middle beam (the scoring's reference of what was swept)
-        mid = f.motor_angles.size // 2
-        plane_t.append(f.scan.stamp + mid * f.scan.time_increment)
-        plane_az.append(float(f.motor_angles[mid]) if f.motor_angles.size else 0.0)
+        planes.append(mid_plane(f.scan, f.motor_angles))  # the scoring's reference
         if k % 10 == 9:
             sx, sy = f.true_last.transform_points(mount[None, :])[0, :2]
             poses.append((sx, sy, f.true_last.yaw))
@@ -102,23 +100,18 @@ def run_long_drive(config: Config | None = None, seed: int = 0, *, duration: flo
     out["ratio"] = round(out["process_us_last_tenth"] / out["process_us_first_tenth"], 3)
     out["memory_ratio"] = round(held / max(g.nbytes, 1), 3)
     if score:
-        from .navscore import Grid, nav_score, planes_of
+        from .navscore import Grid, nav_score, planes_along
 
         box = g.extent
         grid = Grid(box.x0 + np.arange(box.cols) * box.resolution,
                     box.y0 + np.arange(box.rows) * box.resolution, box.resolution)
         lo, hi = sweep_limits(cfg)
         gc = cfg.global_map
-        pt = np.array(plane_t)
-        true_mid = world.path.pose(pt)
-        c, s_ = np.cos(true_mid[:, 2]), np.sin(true_mid[:, 2])
-        sensor_xy = np.column_stack([true_mid[:, 0] + c * mount[0] - s_ * mount[1],
-                                     true_mid[:, 1] + s_ * mount[0] + c * mount[1]])
+        pt, paz = np.array(planes).reshape(-1, 2).T
         out.update(nav_score(g.occupancy(box), grid, world.scene, t_end=dur,
                              sensor_poses=np.array(poses), sensor_times=np.array(stamps),
                              max_range=URG04LX().range_max, half_fov=max(abs(lo), abs(hi)),
                              ceiling_threshold=gc.ceiling_threshold,
                              obstacle_threshold=gc.obstacle_threshold, named=world.named,
-                             planes=planes_of(sensor_xy, true_mid[:, 2] + np.array(plane_az),
-                                              pt)))
+                             planes=planes_along(world.path, mount, pt, paz)))
     return out

@@ -49,8 +49,8 @@ from scipy import ndimage
 
 from .scene import Scene
 
-__all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "nav_score", "swept_visibility",
-           "visibility"]
+__all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "mid_plane", "nav_score", "planes_along",
+           "planes_of", "swept_visibility", "visibility"]
 
 #: The figures a table of navigation results shows, in order.
 FIGURES = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
@@ -153,6 +153,27 @@ def planes_of(xy: np.ndarray, azimuths: np.ndarray, times: np.ndarray,
         close = np.diff(t) <= max_gap
         nxt[:-1] = np.where(close, az[1:], az[:-1])
     return np.column_stack([xy, az, nxt, t])
+
+
+def mid_plane(scan, motor_angles: np.ndarray) -> tuple[float, float]:
+    """A scan's plane for :func:`planes_along`: the time of its middle beam and the motor
+    angle there (radians, 0 for a scan without angles)."""
+    mid = motor_angles.size // 2
+    return (scan.stamp + mid * scan.time_increment,
+            float(motor_angles[mid]) if motor_angles.size else 0.0)
+
+
+def planes_along(path, mount_xy: np.ndarray, times: np.ndarray,
+                 motor_angles: np.ndarray) -> np.ndarray:
+    """:func:`planes_of` for a run on ``path`` (a :class:`~baywindow.sim.Path`): the sensor at
+    ``mount_xy`` in ``base_link`` on the true poses at the planes' ``times``, each plane at
+    its motor angle from the heading (:func:`mid_plane` per scan)."""
+    t = np.asarray(times, dtype=np.float64)
+    p = path.pose(t)
+    c, s = np.cos(p[:, 2]), np.sin(p[:, 2])
+    xy = np.column_stack([p[:, 0] + c * mount_xy[0] - s * mount_xy[1],
+                          p[:, 1] + s * mount_xy[0] + c * mount_xy[1]])
+    return planes_of(xy, p[:, 2] + np.asarray(motor_angles, dtype=np.float64), t)
 
 
 def _near_path(grid: Grid, path_xy: np.ndarray, distance: float) -> np.ndarray:
