@@ -520,11 +520,15 @@ def deskew(points, beams, n_beams, dx0, dy0, dyaw0):
     return out
 
 
-def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
+def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap, wide=0.0, wide_run=3):
     """Mask ``(rows, 3, cols)`` of the window cells one vertical scan shows gone
     (``bay_clear_fan``): filled cells whose point lies within ``tol`` of the scan plane,
     between two beams (neighbours in in-plane angle, at most ``max_gap`` apart) that both
-    reached farther than it by more than ``margin``."""
+    reached farther than it by more than ``margin``; and, with ``wide``, the cells within
+    ``wide`` of the plane under such beams that lie in a run of at least ``wide_run``
+    neighbouring filled columns (one row, one pane; elevations within ``margin`` of the next)
+    holding, not at either end, one of the first kind no farther than ``margin`` from them
+    along the plane."""
     fx, fy = np.cos(azimuth), np.sin(azimuth)
     d = points - sensor
     s = d[:, 0] * fx + d[:, 1] * fy
@@ -532,12 +536,16 @@ def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
     rho = np.hypot(s, d[:, 2])
     order = np.argsort(th, kind="stable")
     ths, rhos = th[order], rho[order]
-    out = np.zeros(bay.flags.shape, dtype=bool)
-    filled = np.nonzero(bay.flags & 3)
+    strict = np.zeros(bay.flags.shape, dtype=bool)
+    near = np.zeros(bay.flags.shape, dtype=bool)
+    along = np.zeros(bay.flags.shape)
+    filled_mask = (bay.flags & 3) != 0
+    filled = np.nonzero(filled_mask)
     pts = bay_to_points(bay, 3)  # storage order, as np.nonzero gives the cells
     for (i, k, j), p in zip(zip(*filled, strict=True), pts, strict=True):
         q = p - sensor
-        if abs(q[0] * fy - q[1] * fx) > tol:
+        off = abs(q[0] * fy - q[1] * fx)
+        if off > max(tol, wide):
             continue
         sp = q[0] * fx + q[1] * fy
         t = np.arctan2(q[2], sp)
@@ -545,7 +553,34 @@ def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap):
         m = np.searchsorted(ths, t)
         if m <= 0 or m >= len(ths) or ths[m] - ths[m - 1] > max_gap:
             continue
-        out[i, k, j] = rhos[m - 1] > r + margin and rhos[m] > r + margin
+        passed = rhos[m - 1] > r + margin and rhos[m] > r + margin
+        along[i, k, j] = sp
+        if off <= tol:
+            strict[i, k, j] = passed
+        else:
+            near[i, k, j] = passed
+    out = strict.copy()
+    elev = bay.elevation_layer
+    rows, _, cols = bay.flags.shape
+    for i in range(rows):
+        for k in range(3):
+            runs: list[list[int]] = []
+            for j in range(cols):
+                if not filled_mask[i, k, j]:
+                    continue
+                if runs and runs[-1][-1] == j - 1 and \
+                        abs(float(elev[i, k, j]) - float(elev[i, k, j - 1])) <= margin:
+                    runs[-1].append(j)
+                else:
+                    runs.append([j])
+            for run in runs:
+                if len(run) < wide_run:
+                    continue
+                inner = [c for c in run[1:-1] if strict[i, k, c]]
+                for c in run:
+                    if near[i, k, c] and any(abs(along[i, k, c] - along[i, k, c2]) <= margin
+                                             for c2 in inner):
+                        out[i, k, c] = True
     return out
 
 

@@ -12,7 +12,7 @@ from hypothesis.extra.numpy import arrays
 import reference as ref
 from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
 from baywindow.grids import _kernels as K
-from baywindow.grids.bay_window import MAX_LOCAL_AGE
+from baywindow.grids.bay_window import MAX_LOCAL_AGE, WIDE_TOLERANCE
 from conftest import float_tol
 
 
@@ -520,22 +520,94 @@ def test_clear_by_scan_matches_reference(seed):
     kernel forgets are the reference's (and some are)."""
     rng = np.random.default_rng(seed)
     bay = SlidingBayWindowMap(LocalMapConfig())
-    bay.insert(rng.uniform([1.0, -3.0, -0.1], [4.5, 3.0, 1.8], (4000, 3)))
     sensor = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), 0.35])
     az = rng.uniform(-1.1, 1.1)
+    # scattered readings, and wide objects (people, boxes: 30-60 cm faces, square to their
+    # line of sight) standing across the plane's azimuth, a little to either side of it
+    slabs = []
+    for _ in range(6):
+        a = az + rng.uniform(-0.08, 0.08)
+        d, w = rng.uniform(1.2, 3.5), rng.uniform(0.3, 0.6)
+        lat = np.linspace(-0.5 * w, 0.5 * w, 24)
+        z = np.linspace(0.1, 1.6, 30)
+        L, Z = np.meshgrid(lat, z)
+        slabs.append(np.column_stack([d * math.cos(a) - L.ravel() * math.sin(a),
+                                      d * math.sin(a) + L.ravel() * math.cos(a), Z.ravel()]))
+    bay.insert(np.vstack([rng.uniform([1.0, -3.0, -0.1], [4.5, 3.0, 1.8], (4000, 3)), *slabs]))
     n_beams = int(math.radians(220.0) / _INC)
     fan = _vertical_fan(rng, sensor, az, rng.uniform(0.3, 5.5, n_beams))
     fan = fan[rng.random(n_beams) > 0.05]  # some beams without a point (gaps)
     tol, margin = rng.uniform(0.02, 0.06), rng.uniform(0.05, 0.15)
-    want = ref.bay_clear_fan(bay, fan, sensor, az, tol, margin, 2.5 * _INC)
+    wide, run = (0.0, 3) if seed == 0 else (rng.uniform(0.08, 0.3), int(rng.integers(2, 5)))
+    want = ref.bay_clear_fan(bay, fan, sensor, az, tol, margin, 2.5 * _INC, wide, run)
     filled = (bay.flags & 3) != 0
     n = bay.clear_by_scan(fan, sensor, az, tolerance=tol, margin=margin,
-                          angle_increment=_INC)
+                          angle_increment=_INC, wide=wide, wide_run=run)
     gone = filled & (bay.flags == 0)
     assert want.any()
     assert n == int(want.sum())
     np.testing.assert_array_equal(gone, want)
     assert np.isnan(bay.elevation_layer[gone]).all()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_wide_object_beside_the_plane_is_forgotten_a_pole_beside_it_is_kept(seed):
+    """A person (40 cm across, mostly to one side of a scan plane) and a 4 cm pole (12 cm to
+    the other side) were read 1.5-3 m out; the person left, the pole stands. The plane's beams now
+    reach the wall at 4.5 m, passing beside the pole. The person's readings within
+    ``WIDE_TOLERANCE`` of the plane go (the plane crossed the run they make), those beyond it
+    stay; every reading of the pole stays, as with the strict rule alone."""
+    rng = np.random.default_rng(seed)
+    sensor = np.array([0.0, 0.0, 0.35])
+    az = rng.uniform(-0.6, 0.6)
+    u = np.array([math.cos(az), math.sin(az)])
+    n = np.array([-u[1], u[0]])  # the plane's normal, horizontal
+    z = np.arange(0.15, 1.6, 0.05)
+
+    def column(d, lateral):
+        xy = d * u + lateral * n
+        return np.column_stack([np.full(z.size, xy[0]), np.full(z.size, xy[1]), z])
+
+    side = rng.choice([-1.0, 1.0])
+    d_person, d_pole = rng.uniform(1.5, 2.2), rng.uniform(2.5, 3.0)
+    # the person's face from 2 cm on one side of the plane to 38 cm on the other; the pole
+    # 12 cm off it on the first side (within the wide tolerance, outside the strict one)
+    person = np.vstack([column(d_person, side * lat) for lat in np.arange(-0.02, 0.38, 0.02)])
+    pole = column(d_pole, -side * 0.12)
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(np.vstack([person, pole]))
+    before = (bay.flags & 3) != 0
+    pole_cells = set()
+    for p in pole:
+        pole_cells.update((pn, r, c) for pn, r, c in bay.cells_of(p))
+    el = np.arange(-1.2, 1.2, _INC)
+    ranges = np.minimum(4.5 / np.maximum(np.cos(el), 1e-9), 5.5)
+    fan = sensor + np.column_stack([ranges * np.cos(el) * u[0], ranges * np.cos(el) * u[1],
+                                    ranges * np.sin(el)])
+    cleared = bay.clear_by_scan(fan, sensor, az, angle_increment=_INC)
+    gone = before & ((bay.flags & 3) == 0)
+    assert cleared == int(gone.sum()) > 0
+    names = {"front": 0, "left": 1, "right": 2}
+    for pn, r, c in pole_cells:
+        assert not gone[r, names[pn], c], "a reading of the standing pole was forgotten"
+    # the person's readings: gone within the wide tolerance of the plane, kept beyond it
+    pts = bay.to_points()
+    off = np.abs((pts[:, :2] - sensor[:2]) @ n)
+    near_person = np.abs((pts[:, :2] - sensor[:2]) @ u - d_person) < 0.15
+    assert not (near_person & (off < WIDE_TOLERANCE - 0.06)).any()
+    assert (near_person & (off > WIDE_TOLERANCE + 0.06)).any()
+    # without the rule, only the readings within half a cell go
+    bay2 = SlidingBayWindowMap(LocalMapConfig())
+    bay2.insert(np.vstack([person, pole]))
+    assert bay2.clear_by_scan(fan, sensor, az, angle_increment=_INC, wide=0.0) < cleared
+
+
+@pytest.mark.parametrize("bad", [{"wide": -0.1}, {"wide": math.nan}, {"wide": "0.2"},
+                                 {"wide_run": 1}, {"wide_run": 2.5}, {"wide_run": True}])
+def test_clear_by_scan_names_a_bad_wide_setting(bad):
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        bay.clear_by_scan(np.zeros((3, 3)), (0.0, 0.0, 0.3), 0.0, **bad)
 
 
 def test_a_reading_the_beams_passed_is_forgotten_one_they_stopped_at_is_kept():

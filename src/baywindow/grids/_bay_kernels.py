@@ -1131,7 +1131,8 @@ def _argsort_descending_run(a):
 
 
 @njit(cache=True)
-def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max_gap):
+def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max_gap,
+                  wide=0.0, wide_run=3):
     """Forget the readings of the window ``arrays`` (:class:`BayArrays`' fields) that one scan
     of a **vertical** fan shows gone: a reading within ``tol`` (metres, horizontally) of the
     scan plane through the sensor ``(ox, oy, oz)`` along ``(fx, fy)`` (both halves), between
@@ -1139,8 +1140,18 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
     apart) that both reached farther than the reading by more than ``margin`` metres: the
     beams passed where it was (a person who walked away). A nearer reading wins a window cell
     (:func:`bay_assign`), so a reading of what left is never overwritten by what stood behind
-    it; this is what forgets it. ``points[:n_points]`` are the scan's hits in base_link.
-    Returns the cells cleared."""
+    it; this is what forgets it.
+
+    With ``wide`` > ``tol`` (metres), a reading farther than ``tol`` from the plane but within
+    ``wide`` of it is forgotten too when its beams passed as above and it belongs to a **wide**
+    object the plane passed through: a run of at least ``wide_run`` filled cells of its row
+    and pane in neighbouring columns, each within ``margin`` of the next in elevation, that
+    holds, not at either end of the run, a reading the rule above forgets no farther than
+    ``margin`` from this one along the plane. Had that object still stood there, the plane
+    would have met it where it crossed the run; a thin object (a pole, in one or two columns)
+    makes no such run, and a static surface's reading the rule above forgets at the end of
+    its run (the plane passing a corner or an edge beside it) forgets nothing more.
+    ``points[:n_points]`` are the scan's hits in base_link. Returns the cells cleared."""
     bay = BayArrays(*arrays)
     elevation = bay.elevation
     flags = bay.flags
@@ -1159,7 +1170,13 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
         rho[n] = math.sqrt(s * s + dz * dz)
     order = _argsort_descending_run(th)
     ths = th[order]
-    n_clear = 0
+    reach = max(tol, wide)
+    # 0: kept, 1: forgotten (within tol), 2: passed, within wide of the plane (forgotten if
+    # its run is wide and holds a 1 inside it, near it along the plane; 3 while deciding)
+    mark = np.zeros(elevation.shape, dtype=np.uint8)
+    along = np.empty(elevation.shape)  # the marked readings' distance along the plane
+    n_strict = 0
+    n_wide = 0
     for i in range(rows):
         for k in range(3):
             for j in range(cols):
@@ -1168,7 +1185,8 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
                 x, y, z = cell_point(bay, i, k, j)
                 dx = x - ox
                 dy = y - oy
-                if abs(dx * fy - dy * fx) > tol:
+                off = abs(dx * fy - dy * fx)
+                if off > reach:
                     continue
                 s = dx * fx + dy * fy
                 dz = z - oz
@@ -1182,6 +1200,46 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
                 if ths[q] - ths[q - 1] > max_gap:
                     continue
                 if rho[a] > r + margin and rho[b] > r + margin:
+                    along[i, k, j] = s
+                    if off <= tol:
+                        mark[i, k, j] = 1
+                        n_strict += 1
+                    else:
+                        mark[i, k, j] = 2
+                        n_wide += 1
+    if n_wide and n_strict:
+        # the runs of neighbouring filled cells, row by row and pane by pane
+        for i in range(rows):
+            for k in range(3):
+                j = 0
+                while j < cols:
+                    if not flags[i, k, j] & FILLED:
+                        j += 1
+                        continue
+                    e = j + 1
+                    while (e < cols and flags[i, k, e] & FILLED
+                           and abs(elevation[i, k, e] - elevation[i, k, e - 1]) <= margin):
+                        e += 1
+                    if e - j >= wide_run:
+                        for c in range(j, e):
+                            if mark[i, k, c] != 2:
+                                continue
+                            for c2 in range(j + 1, e - 1):
+                                if mark[i, k, c2] == 1 and abs(along[i, k, c2]
+                                                               - along[i, k, c]) <= margin:
+                                    mark[i, k, c] = 3
+                                    break
+                        for c in range(j, e):
+                            if mark[i, k, c] == 3:
+                                mark[i, k, c] = 1
+                    j = e
+    n_clear = 0
+    if not n_strict and not n_wide:
+        return 0
+    for i in range(rows):
+        for k in range(3):
+            for j in range(cols):
+                if mark[i, k, j] == 1:
                     elevation[i, k, j] = np.nan
                     flags[i, k, j] = 0
                     if bay.has_residuals:

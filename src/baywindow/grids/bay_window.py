@@ -27,6 +27,12 @@ MAX_LOCAL_AGE = _STAMP_REBASE * LOCAL_STAMP_TICK
 #: Longest translation :meth:`SlidingBayWindowMap.move` takes, metres: no odometry step is
 #: that long; a longer one is a unit or overflow error, refused before it changes anything.
 MAX_MOVE = 1e8
+#: How far from a scan plane (metres) :meth:`SlidingBayWindowMap.clear_by_scan` forgets a
+#: reading of a wide object the plane passed through (see there).
+WIDE_TOLERANCE = 0.15
+#: The fewest neighbouring columns of one row that make an object wide for
+#: :meth:`SlidingBayWindowMap.clear_by_scan`: three 10 cm columns are wider than any pole.
+WIDE_RUN = 3
 _TWO_PI = 2.0 * math.pi
 
 
@@ -662,7 +668,8 @@ class SlidingBayWindowMap:
 
     def clear_by_scan(self, points: object, sensor_xyz: object, plane_azimuth: float, *,
                       tolerance: float | None = None, margin: float | None = None,
-                      angle_increment: float = math.radians(360.0 / 1024.0)) -> int:
+                      angle_increment: float = math.radians(360.0 / 1024.0),
+                      wide: float | None = None, wide_run: int = WIDE_RUN) -> int:
         """Forget the readings one scan of a **vertical** fan shows gone; return how many
         cells.
 
@@ -672,6 +679,19 @@ class SlidingBayWindowMap:
         person who walked away). A nearer reading wins a cell, so without this the reading of
         what left would stay until the window moved past it (and be integrated again and
         again).
+
+        A reading farther from the plane than ``tolerance`` but within ``wide`` of it (default
+        :data:`WIDE_TOLERANCE`), under beams that passed it as above, is forgotten too when it
+        belongs to a wide object the plane passed through: a run of at least ``wide_run``
+        filled cells of its row and pane in neighbouring columns, each within ``margin`` of
+        the next in elevation, holding inside it (not at an end) a reading the rule above
+        forgets, no farther than ``margin`` from this one along the plane. Had the object
+        still stood there, the plane would have met it; a thin one (a pole, in one or two
+        columns) makes no such run and keeps the strict rule, and a wall whose end reading
+        the plane passes beside (a corner, a door frame) keeps the rest. At the dissertation's
+        sweep speed the planes lie 20 cm apart 2 m out, so a person's readings are rarely all
+        within half a cell of one; without this rule the office's 20 cm map kept 0.97 % ghost
+        cells, with it 0.89 % (docs/experiments.md).
 
         Parameters
         ----------
@@ -686,6 +706,17 @@ class SlidingBayWindowMap:
         angle_increment : float
             The scan's angle between beams, radians: two beams farther apart than 2.5 of it
             (a beam without echo between them) show nothing.
+        wide : float, optional
+            Metres (default :data:`WIDE_TOLERANCE`; 0 turns the wide-object rule off).
+        wide_run : int
+            The fewest neighbouring columns that make an object wide (default
+            :data:`WIDE_RUN`).
+
+        Raises
+        ------
+        ValueError
+            If the sensor or the azimuth is not finite, ``wide`` is negative or not a number,
+            or ``wide_run`` is not an integer of at least 2.
         """
         pts = check_points(points)
         o = finite_xyz(sensor_xyz)
@@ -694,9 +725,14 @@ class SlidingBayWindowMap:
                              " expected a finite point and angle")
         tol = 0.5 * self.resolution if tolerance is None else float(tolerance)
         mg = self.resolution if margin is None else float(margin)
+        wd = WIDE_TOLERANCE if wide is None else wide
+        if isinstance(wd, bool) or not isinstance(wd, int | float) or not 0.0 <= wd < 1e3:
+            raise ValueError(f"wide = {wide!r}: expected metres, a finite number >= 0")
+        if isinstance(wide_run, bool) or not isinstance(wide_run, int) or wide_run < 2:
+            raise ValueError(f"wide_run = {wide_run!r}: expected an integer >= 2 (columns)")
         return int(K.bay_clear_fan(self._arrays(), pts, pts.shape[0], o[0], o[1], o[2],
                                    math.cos(plane_azimuth), math.sin(plane_azimuth), tol, mg,
-                                   2.5 * angle_increment))
+                                   2.5 * angle_increment, float(wd), int(wide_run)))
 
     def clear_older_than(self, now: float, max_age: float) -> int:
         """Forget readings (and derived cells) older than ``max_age`` seconds at time ``now``;
