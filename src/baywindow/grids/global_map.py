@@ -781,17 +781,28 @@ class GlobalElevationMap:
         a = pose_yaw + plane_azimuth
         ca, sa = math.cos(a), math.sin(a)
         r = self.resolution
-        # the wedges to the previous plane lie within the sensor's reach of it, so one box
-        # holds the fan and them: its layers are gathered and scattered back once
+        # one box holds the fan and the wedges to the previous plane: its layers are gathered
+        # and scattered back once
         prev = self._prev_fan
         if prev is not None and not self._wedge_follows(prev, o, a, stamp):
             prev = None
         if prev is not None:
-            reach_max = float(max(prev[3])) + r
             px, py = prev[0], prev[1]
-            b2 = self._box_of_finite(
-                (px - reach_max, px + reach_max, o[0] - reach_max, o[0] + reach_max),
-                (py - reach_max, py + reach_max, o[1] - reach_max, o[1] + reach_max), pad=0)
+            # each wedge is fan_wedge's triangle from the two sensor positions' midpoint along
+            # both planes' directions out to the nearer reach, at most the previous plane's:
+            # the triangles out to the previous reaches hold them, and two cells around their
+            # corners' bounds hold every cell fan_wedge tests (its own bounds, floored and
+            # ceiled in the box's frame). A wedge is filled only out to more than a cell
+            mx, my = 0.5 * (px + o[0]), 0.5 * (py + o[1])
+            pr0, pr1 = prev[3]
+            xs, ys = [mx], [my]
+            if pr0 > r:
+                xs += [mx + pr0 * prev[5], mx + pr0 * ca]
+                ys += [my + pr0 * prev[6], my + pr0 * sa]
+            if pr1 > r:
+                xs += [mx + pr1 * -prev[5], mx + pr1 * -ca]
+                ys += [my + pr1 * -prev[6], my + pr1 * -sa]
+            b2 = self._box_of_finite(tuple(xs), tuple(ys), pad=2)
             if b2 is not None:
                 i0, j0 = min(box[0], b2[0]), min(box[1], b2[1])
                 i1 = max(box[0] + box[2], b2[0] + b2[2]) - 1
