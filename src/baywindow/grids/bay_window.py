@@ -200,6 +200,9 @@ class SlidingBayWindowMap:
         self._work: K.MoveWork | None = None  # the transform's working arrays
         self._work_tuple: tuple | None = None  # and as the plain tuple bay_transform takes
         self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
+        # _filled_points' buffers: room for every cell (made on first use)
+        self._fill_out: np.ndarray | None = None
+        self._fill_stamps: np.ndarray | None = None
 
     def _arrays(self) -> tuple:
         """The window as the kernels take it: the fields of a
@@ -515,6 +518,19 @@ class SlidingBayWindowMap:
         n = K.bay_to_points(self._arrays(), which, mask, out, stamps)
         if return_stamps:
             return out[:n], self._stamp_seconds(stamps[:n])
+        return out[:n]
+
+    def _filled_points(self) -> np.ndarray:
+        """``to_points(include_derived=True)`` as a view of a buffer the window keeps (valid
+        until the next call; the integration's points): the same kernel, without counting
+        the cells first or allocating per call."""
+        out, stamps = self._fill_out, self._fill_stamps
+        n_cells = self.flags.size
+        if (out is None or stamps is None or out.shape[0] < n_cells
+                or stamps.dtype != self.stamp.dtype):
+            out = self._fill_out = np.empty((n_cells, 3), dtype=np.float64)
+            stamps = self._fill_stamps = np.empty(n_cells, dtype=self.stamp.dtype)
+        n = K.bay_to_points(self._arrays(), K.FILLED, self._all_panes, out, stamps)
         return out[:n]
 
     def move(self, delta: Pose2D) -> MoveStats:

@@ -788,21 +788,7 @@ class GlobalElevationMap:
             prev = None
         if prev is not None:
             px, py = prev[0], prev[1]
-            # each wedge is fan_wedge's triangle from the two sensor positions' midpoint along
-            # both planes' directions out to the nearer reach, at most the previous plane's:
-            # the triangles out to the previous reaches hold them, and two cells around their
-            # corners' bounds hold every cell fan_wedge tests (its own bounds, floored and
-            # ceiled in the box's frame). A wedge is filled only out to more than a cell
-            mx, my = 0.5 * (px + o[0]), 0.5 * (py + o[1])
-            pr0, pr1 = prev[3]
-            xs, ys = [mx], [my]
-            if pr0 > r:
-                xs += [mx + pr0 * prev[5], mx + pr0 * ca]
-                ys += [my + pr0 * prev[6], my + pr0 * sa]
-            if pr1 > r:
-                xs += [mx + pr1 * -prev[5], mx + pr1 * -ca]
-                ys += [my + pr1 * -prev[6], my + pr1 * -sa]
-            b2 = self._box_of_finite(tuple(xs), tuple(ys), pad=2)
+            b2 = self._wedge_box(prev, o, ca, sa)
             if b2 is not None:
                 i0, j0 = min(box[0], b2[0]), min(box[1], b2[1])
                 i1 = max(box[0] + box[2], b2[0] + b2[2]) - 1
@@ -833,6 +819,31 @@ class GlobalElevationMap:
         if new:
             self._index_new(n0)
         return int(n)
+
+    def _wedge_box(self, prev: tuple, o: tuple[float, float, float], ca: float, sa: float
+                   ) -> tuple[int, int, int, int] | None:
+        """The box (:meth:`_clip_box`) of every cell :func:`~baywindow.grids._kernels.fan_wedge`
+        may test between the previous plane ``prev`` (``_prev_fan``) and this one (sensor
+        ``o`` in map, direction ``(ca, sa)``).
+
+        Each wedge is fan_wedge's triangle from the two sensor positions' midpoint along both
+        planes' directions out to the nearer of their reaches, at most the previous plane's:
+        the triangles out to the previous reaches hold them, and two cells around their
+        corners' bounds hold every cell fan_wedge tests (its own bounds, floored and ceiled in
+        the box's frame). A wedge is filled only out to more than a cell. (The square of the
+        previous reach around both sensor positions holds them too, and made a box four times
+        the size: its gather and scatter cost more than the fan.)"""
+        r = self.resolution
+        mx, my = 0.5 * (prev[0] + o[0]), 0.5 * (prev[1] + o[1])
+        pr0, pr1 = prev[3]
+        xs, ys = [mx], [my]
+        if pr0 > r:
+            xs += [mx + pr0 * prev[5], mx + pr0 * ca]
+            ys += [my + pr0 * prev[6], my + pr0 * sa]
+        if pr1 > r:
+            xs += [mx + pr1 * -prev[5], mx + pr1 * -ca]
+            ys += [my + pr1 * -prev[6], my + pr1 * -sa]
+        return self._box_of_finite(tuple(xs), tuple(ys), pad=2)
 
     @staticmethod
     def _wedge_follows(prev: tuple, o: tuple[float, float, float], a: float,
@@ -894,8 +905,9 @@ class GlobalElevationMap:
                                  if cfg.clearing == "window" else 0)
             # base_link points: the kernel moves them into map (by pose, and up by base_height)
             pts = cast(np.ndarray, local_map.to_points(include_derived=True))
-            return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False, pose,
-                                cfg.base_height, sensor if cfg.clearing == "rays" else None)
+            return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False,
+                                (pose.x, pose.y, pose.yaw), cfg.base_height,
+                                sensor if cfg.clearing == "rays" else None)
         elif isinstance(local_map, OmniMap):
             self.last_cleared = 0
             pts = local_map.to_points()
@@ -906,6 +918,18 @@ class GlobalElevationMap:
             raise TypeError(f"local_map is a {type(local_map).__name__}: expected a "
                             "SlidingBayWindowMap or an OmniMap")
         return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, overwrite)
+
+    def _integrate_window(self, local_map: SlidingBayWindowMap, x: float, y: float,
+                          yaw: float, stamp: float, sensor: tuple[float, float]) -> int:
+        """:meth:`integrate` of a sliding bay window with ``clearing: rays`` on checked input
+        (the :class:`~baywindow.Mapper` calls it directly): the pose's finite floats within
+        :data:`MAX_POSITION`, the sensor's two finite floats in ``map``; ``stamp`` is
+        checked here. The same kernels on the same points, without the Pose2D and the
+        copies."""
+        st = stamp_ticks(stamp)
+        self.last_cleared = 0
+        return self._assign(local_map._filled_points(), st, False, (x, y, yaw),
+                            self.config.base_height, sensor)
 
     def assign_points(self, points_map: np.ndarray, stamp: float = 0.0, *,
                       overwrite: bool = False) -> int:
@@ -921,10 +945,11 @@ class GlobalElevationMap:
         return self._assign(pts, stamp_ticks(stamp), overwrite)
 
     def _assign(self, pts: np.ndarray, st: np.uint16, overwrite: bool,
-                pose: Pose2D | None = None, dz: float = 0.0,
+                pose: tuple[float, float, float] | None = None, dz: float = 0.0,
                 sensor: tuple[float, float] | None = None) -> int:
         """:meth:`assign_points` on checked points (C-contiguous float64, ``(N, 3)``): in
-        ``map``, or with ``pose`` in the frame it maps to ``map``; ``dz`` is added to their
+        ``map``, or with ``pose`` (``x, y, yaw``: a :class:`Pose2D`'s floats) in the frame it
+        maps to ``map``; ``dz`` is added to their
         heights (base_link's height above the floor); with ``sensor`` (its ``map`` position)
         an obstacle reading noise may have brought short of the next cell's obstacle writes
         nothing (:meth:`integrate`)."""
@@ -933,8 +958,8 @@ class GlobalElevationMap:
         if pose is None:
             frame[0], frame[1], frame[2], frame[3] = 1.0, 0.0, 0.0, 0.0
         else:
-            frame[0], frame[1] = math.cos(pose.yaw), math.sin(pose.yaw)
-            frame[2], frame[3] = pose.x, pose.y
+            frame[0], frame[1] = math.cos(pose[2]), math.sin(pose[2])
+            frame[2], frame[3] = pose[0], pose[1]
         frame[4] = dz
         frame[5], frame[6] = sensor if sensor is not None else (math.nan, math.nan)
         if overwrite:
@@ -947,7 +972,7 @@ class GlobalElevationMap:
                            np.array([ti0, tj0], dtype=np.int64), self._limits, params)
         n0 = int(self._count[0])
         state = self._state
-        state[:] = 0
+        state.fill(0)
         if self._deferred.shape[0] < pts.shape[0]:
             self._deferred = np.empty(2 * pts.shape[0], dtype=np.int64)
         out = self._bounds
@@ -963,7 +988,8 @@ class GlobalElevationMap:
                 lut, org = self._dir, self._dir0
             else:  # tiles far apart: a table over the rest's box, with room for all of it
                 rest = pts[int(state[0]):]
-                box = self._box_of(rest if pose is None else pose.transform_points(rest), pad=0)
+                box = self._box_of(rest if pose is None else Pose2D(*pose).transform_points(rest),
+                                   pad=0)
                 assert box is not None
                 lut, ti0, tj0 = self._lut(box, grow=False)
                 org = np.array([ti0, tj0], dtype=np.int64)
