@@ -25,7 +25,7 @@ import time
 from pathlib import Path as FsPath
 
 from baywindow import Mapper, Pose2D
-from baywindow.batch import Recording, map_recording, map_recordings
+from baywindow.batch import Recording, map_recording, map_recordings, merge_results
 from baywindow.io.bag import read_bag, write_bag
 from baywindow.sim.experiments import office_robot_config
 from baywindow.sim.scene import closed_room
@@ -79,20 +79,25 @@ def hour_bag(data: FsPath, seconds: float) -> FsPath:
     return bag
 
 
-def _warm(client) -> None:
-    """Every worker imports baywindow and maps a scan (numba's cached kernels loaded)."""
-    def warm() -> int:
-        import numpy as np
+#: Seconds of each of the two short recordings the fleet benchmark's warm-up maps.
+WARM_SECONDS = 5.0
 
-        from baywindow import LaserScan
 
-        m = Mapper(CFG)
-        scan = LaserScan(ranges=np.full(682, 2.0), angle_min=-2.09,
-                         angle_increment=0.00614, time_increment=9.77e-5)
-        m.process(scan, (0.0, 0.1), Pose2D(), Pose2D())
-        return m.scans
+def _warm(client, recs: list[Recording]) -> None:
+    """Every worker maps ``recs`` (short real recordings) as :func:`map_recordings` has it
+    map one — bag decoding, the scans, the integrations, the state it sends back — and this
+    process merges what they sent back and runs a whole :func:`map_recordings` of them: on a
+    cold numba cache every kernel a timed run uses is compiled here, not inside it (one blank
+    scan left the integration and the state to the first timed run: 20 s instead of 2.3)."""
+    def warm(recs: list[Recording]) -> list:
+        out = [map_recording(rec, CFG) for rec in recs]
+        assert all(r.ok for r in out), [r.error for r in out]
+        return out
 
-    client.run(warm)
+    for results in client.run(warm, recs).values():
+        assert merge_results(results) is not None
+    res = map_recordings(recs, CFG, client=client)
+    assert not res.skipped, res.lines()
 
 
 def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
@@ -111,6 +116,7 @@ def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
     from distributed import Client, LocalCluster
 
     recs = fleet_bags(data, n, seconds)
+    warm = fleet_bags(data, 2, WARM_SECONDS)
     out: dict = {"recordings": n, "seconds_each": seconds, "repeat": repeat}
     maps = {}
     with contextlib.ExitStack() as stack:
@@ -122,7 +128,7 @@ def bench_fleet(data: FsPath, n: int, seconds: float, repeat: int = 3) -> dict:
                 dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"}))
             clients[workers] = stack.enter_context(Client(lc))
             out[f"cluster_start_{workers}_s"] = round(time.perf_counter() - t0, 2)
-            _warm(clients[workers])
+            _warm(clients[workers], warm)
         runs: dict[int, list] = {1: [], 2: []}
         loads: list[float] = []
         for rep in range(repeat):
