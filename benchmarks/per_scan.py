@@ -99,6 +99,8 @@ def stages(cfg, frames, rounds: int) -> dict[str, float]:
     wrap(M, "_deskew", "de-skew")
     wrap(GlobalElevationMap, "_clear_scan", "global clear_scan (fan + wedges)")
     wrap(GlobalElevationMap, "integrate", "global integrate")
+    # the Mapper's own path into it (the public method is not called then)
+    wrap(GlobalElevationMap, "_integrate_window", "global integrate")
     wrap(SlidingBayWindowMap, "_move", "window move")
     wrap(SlidingBayWindowMap, "clear_by_scan", "window clear_by_scan")
     wrap(SlidingBayWindowMap, "insert", "window insert")
