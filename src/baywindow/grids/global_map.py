@@ -831,8 +831,9 @@ class GlobalElevationMap:
         the triangles out to the previous reaches hold them, and two cells around their
         corners' bounds hold every cell fan_wedge tests (its own bounds, floored and ceiled in
         the box's frame). A wedge is filled only out to more than a cell. (The square of the
-        previous reach around both sensor positions holds them too, and made a box four times
-        the size: its gather and scatter cost more than the fan.)"""
+        previous reach around both sensor positions holds them too, and made the box four
+        times the size, all of it gathered out of the tiles and scattered back: a median 7304
+        cells a scan against 1678 in the one-hour replay.)"""
         r = self.resolution
         mx, my = 0.5 * (prev[0] + o[0]), 0.5 * (prev[1] + o[1])
         pr0, pr1 = prev[3]
@@ -924,8 +925,8 @@ class GlobalElevationMap:
         """:meth:`integrate` of a sliding bay window with ``clearing: rays`` on checked input
         (the :class:`~baywindow.Mapper` calls it directly): the pose's finite floats within
         :data:`MAX_POSITION`, the sensor's two finite floats in ``map``; ``stamp`` is
-        checked here. The same kernels on the same points, without the Pose2D and the
-        copies."""
+        checked here. The same kernels on the same points, without a Pose2D and the
+        per-call arrays (:meth:`SlidingBayWindowMap._filled_points`)."""
         st = stamp_ticks(stamp)
         self.last_cleared = 0
         return self._assign(local_map._filled_points(), st, False, (x, y, yaw),
