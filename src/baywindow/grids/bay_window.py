@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar, cast
+from typing import ClassVar, NoReturn, cast
 
 import numpy as np
 
@@ -41,6 +41,19 @@ def _checked_motion(delta: object) -> tuple[float, float, float]:
 
 def _checked_xyyaw(dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
     """:func:`_checked_motion` of a motion given as three floats."""
+    if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dyaw)
+            and abs(dx) <= MAX_MOVE and abs(dy) <= MAX_MOVE):
+        _motion_error(dx, dy, dyaw)
+    # IEEE remainder is exact: 2π (the float) wraps to 0.0, not to a rounding crumb
+    dyaw = math.remainder(dyaw, _TWO_PI)
+    if dyaw == -math.pi:
+        dyaw = math.pi
+    return dx, dy, dyaw
+
+
+def _motion_error(dx: float, dy: float, dyaw: float) -> NoReturn:
+    """The ValueError of :func:`_checked_xyyaw` naming the first bad coordinate (of a motion
+    that has one)."""
     for name, v in (("x", dx), ("y", dy), ("yaw", dyaw)):
         if not math.isfinite(v):
             raise ValueError(f"delta.{name} = {v!r}: must be finite")
@@ -48,11 +61,7 @@ def _checked_xyyaw(dx: float, dy: float, dyaw: float) -> tuple[float, float, flo
         if abs(v) > MAX_MOVE:
             raise ValueError(f"delta.{name} = {v!r} m: a motion longer than {MAX_MOVE:g} m "
                              "between two moves is no odometry step (a unit error?)")
-    # IEEE remainder is exact: 2π (the float) wraps to 0.0, not to a rounding crumb
-    dyaw = math.remainder(dyaw, _TWO_PI)
-    if dyaw == -math.pi:
-        dyaw = math.pi
-    return dx, dy, dyaw
+    raise AssertionError(f"({dx!r}, {dy!r}, {dyaw!r}) is a good motion")
 
 
 @dataclass(frozen=True)
