@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar, cast
+from typing import ClassVar, NoReturn, cast
 
 import numpy as np
 
@@ -47,6 +47,19 @@ def _checked_motion(delta: object) -> tuple[float, float, float]:
 
 def _checked_xyyaw(dx: float, dy: float, dyaw: float) -> tuple[float, float, float]:
     """:func:`_checked_motion` of a motion given as three floats."""
+    if not (math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dyaw)
+            and abs(dx) <= MAX_MOVE and abs(dy) <= MAX_MOVE):
+        _motion_error(dx, dy, dyaw)
+    # IEEE remainder is exact: 2π (the float) wraps to 0.0, not to a rounding crumb
+    dyaw = math.remainder(dyaw, _TWO_PI)
+    if dyaw == -math.pi:
+        dyaw = math.pi
+    return dx, dy, dyaw
+
+
+def _motion_error(dx: float, dy: float, dyaw: float) -> NoReturn:
+    """The ValueError of :func:`_checked_xyyaw` naming the first bad coordinate (of a motion
+    that has one)."""
     for name, v in (("x", dx), ("y", dy), ("yaw", dyaw)):
         if not math.isfinite(v):
             raise ValueError(f"delta.{name} = {v!r}: must be finite")
@@ -54,11 +67,7 @@ def _checked_xyyaw(dx: float, dy: float, dyaw: float) -> tuple[float, float, flo
         if abs(v) > MAX_MOVE:
             raise ValueError(f"delta.{name} = {v!r} m: a motion longer than {MAX_MOVE:g} m "
                              "between two moves is no odometry step (a unit error?)")
-    # IEEE remainder is exact: 2π (the float) wraps to 0.0, not to a rounding crumb
-    dyaw = math.remainder(dyaw, _TWO_PI)
-    if dyaw == -math.pi:
-        dyaw = math.pi
-    return dx, dy, dyaw
+    raise AssertionError(f"({dx!r}, {dy!r}, {dyaw!r}) is a good motion")
 
 
 @dataclass(frozen=True)
@@ -206,6 +215,9 @@ class SlidingBayWindowMap:
         self._work: K.MoveWork | None = None  # the transform's working arrays
         self._work_tuple: tuple | None = None  # and as the plain tuple bay_transform takes
         self._one_tick = np.zeros(1, dtype=np.uint8)  # the kernels' stamp for a whole cloud
+        # _filled_points' buffers: room for every cell (made on first use)
+        self._fill_out: np.ndarray | None = None
+        self._fill_stamps: np.ndarray | None = None
 
     def _arrays(self) -> tuple:
         """The window as the kernels take it: the fields of a
@@ -521,6 +533,19 @@ class SlidingBayWindowMap:
         n = K.bay_to_points(self._arrays(), which, mask, out, stamps)
         if return_stamps:
             return out[:n], self._stamp_seconds(stamps[:n])
+        return out[:n]
+
+    def _filled_points(self) -> np.ndarray:
+        """``to_points(include_derived=True)`` as a view of a buffer the window keeps (valid
+        until the next call; the integration's points): the same kernel, without counting
+        the cells first or allocating per call."""
+        out, stamps = self._fill_out, self._fill_stamps
+        n_cells = self.flags.size
+        if (out is None or stamps is None or out.shape[0] < n_cells
+                or stamps.dtype != self.stamp.dtype):
+            out = self._fill_out = np.empty((n_cells, 3), dtype=np.float64)
+            stamps = self._fill_stamps = np.empty(n_cells, dtype=self.stamp.dtype)
+        n = K.bay_to_points(self._arrays(), K.FILLED, self._all_panes, out, stamps)
         return out[:n]
 
     def move(self, delta: Pose2D) -> MoveStats:
