@@ -586,10 +586,10 @@ def bay_clear_fan(bay, points, sensor, azimuth, tol, margin, max_gap, wide=0.0, 
 
 def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolution,
               hits=None):
-    """Mask of the cells ``fan_wedge`` clears: unknown cells whose centre lies inside the
-    triangle from the midpoint ``m`` of ``a`` and ``b`` to ``m + d·u`` and ``m + d·v``, nearer
-    ``m`` than the nearest obstacle or drop cell, or cell with ``hits``, inside it less
-    ``margin`` (and than ``d``)."""
+    """Mask of the cells ``fan_wedge`` fills (floor ``WEDGE_MM``): unknown cells whose centre
+    lies inside the triangle from the midpoint ``m`` of ``a`` and ``b`` to ``m + d·u`` and
+    ``m + d·v``, nearer ``m`` than the nearest obstacle or drop cell, or cell with ``hits``,
+    inside it less ``margin`` (and than ``d``)."""
     rows, cols = np.indices(floor.shape)
     x = (round(x0 / resolution) + cols) * resolution
     y = (round(y0 / resolution) + rows) * resolution
@@ -615,6 +615,8 @@ def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolu
 # The kernel's documented constants, restated (not imported: a change to the kernel's value
 # must show as a difference from the twin).
 HIT_SLACK = (0.02, 0.02)  # metres, fraction of the range
+WEDGE_MM = 1  # a wedge's fill: free, but no beam's evidence
+RETRACT_CELLS = 1  # the block around a hit in a fill that goes back to unknown
 PASS_BELOW = 0.03  # metres
 PASS_MIN_SQUARES = 3
 PASS_GROUP = 32
@@ -681,7 +683,8 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     (``points`` in ``map``, beam order) from the sensor at ``origin`` along the horizontal
     unit ``direction``, over copies of the layers.
 
-    Written from the kernel's documented rules: (1) every hit in the band shadows its
+    Written from the kernel's documented rules: (0) a band hit in a wedge's fill returns the
+    fill around it to unknown; (1) every hit in the band shadows its
     half-plane from ``R − margin``, a drop hit from ``margin`` before its beam crossed the
     floor; hits mark their square (if still in their cell HIT_SLACK farther on), refresh the
     obstacle of their cell, and low ones mark their cell unless a short reading of a tall
@@ -711,6 +714,19 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     in_band = valid & (z > obstacle_threshold) & (z < ceiling_threshold)
     is_drop = valid & (z <= -drop_below)
     is_floor = valid & (z > -drop_below) & (z <= obstacle_threshold)
+
+    # (0) a band hit in a wedge's fill: the fill in the block around it goes back to unknown,
+    # every such block found on the layers as they came in
+    with np.errstate(invalid="ignore"):
+        found = in_band & np.isfinite(pts[:, 0]) & np.isfinite(pts[:, 1])
+    fr0, fc0, _, _, ins0 = _cells(pts[found, 0], pts[found, 1], c0, r0, inv_r, shape)
+    wedge_cells = floor == WEDGE_MM
+    retract = np.zeros(shape, dtype=bool)
+    for i, j in zip(fr0[ins0], fc0[ins0], strict=True):
+        if wedge_cells[i, j]:
+            retract[max(i - RETRACT_CELLS, 0):i + RETRACT_CELLS + 1,
+                    max(j - RETRACT_CELLS, 0):j + RETRACT_CELLS + 1] = True
+    floor[retract & wedge_cells] = UNKNOWN_MM
 
     # (1) shadows
     shadow = [np.inf, np.inf]

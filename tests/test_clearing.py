@@ -333,7 +333,7 @@ def test_fan_wedge_matches_reference(seed):
     assert want.any()
     assert n == int(want.sum())
     np.testing.assert_array_equal(changed, want)
-    assert (floor[changed] == 0).all() and (stamp[changed] == 7).all()
+    assert (floor[changed] == K.WEDGE_MM).all() and (stamp[changed] == 7).all()
 
 
 def _two_planes(g, az0, az1, ranges, hits=((), ()), dt=0.1):
@@ -376,6 +376,47 @@ def test_no_wedge_across_an_obstacle_or_between_planes_far_apart_in_time():
     late = _gmap()
     _two_planes(late, 0.0, math.radians(5.4), np.arange(0.02, 3.5, 0.05), dt=2.0)
     assert occ_at(late, 2.5 * math.cos(a), 2.5 * math.sin(a)) == -1
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_person_the_wedge_filled_over_is_unknown_once_a_beam_finds_them(seed):
+    """A person stands 2-3 m out between two planes 5.4° (20-28 cm) apart that both passed
+    beside them to the floor: the wedge fills over the person. A later scan plane through the
+    gap hits them: the wedge's fill in the 3 × 3 block around each cell the hits landed in
+    goes back to unknown (the floor layer: no longer free under a person a beam met), while
+    what the rays themselves showed free (0 mm) stays free."""
+    rng = np.random.default_rng(seed)
+    g = _gmap()
+    a0 = rng.uniform(-0.5, 0.5)
+    a1 = a0 + math.radians(5.4)
+    mid = 0.5 * (a0 + a1) + rng.uniform(-0.01, 0.01)
+    q = rng.uniform(2.0, 3.0)
+    _two_planes(g, a0, a1, np.arange(0.02, 4.0, 0.05))
+    person = (q * math.cos(mid), q * math.sin(mid))
+    assert occ_at(g, *person) == 0  # filled over: the planes passed beside
+    assert layer_at(g, "floor_mm", *person) == K.WEDGE_MM
+    box = g.extent
+    before = g.layer("floor_mm", box)
+    # the next sweep's plane through the gap: floor out to the person, then their body
+    rows = [(r, 0.0) for r in np.arange(0.02, q - 0.1, 0.05)]
+    rows += [(q + rng.normal(0.0, 0.01), h) for h in np.arange(0.2, 1.6, 0.05)]
+    pts = np.array([(r * math.cos(mid), r * math.sin(mid), h) for r, h in rows])
+    g.clear_scan(pts, Pose2D(), (0.0, 0.0, SENSOR_Z), mid, stamp=3.0)
+    after = g.layer("floor_mm", box)
+    near = np.zeros(before.shape, dtype=bool)
+    cfg = g.config
+    for x, y, h in pts:
+        cell = g.cell_of(x, y)
+        if cfg.obstacle_threshold < h < cfg.ceiling_threshold and cell is not None:
+            i, j = cell[0] - box.row0, cell[1] - box.col0
+            if before[i, j] == K.WEDGE_MM:  # a hit in the fill
+                near[max(i - 1, 0):i + 2, max(j - 1, 0):j + 2] = True
+    taken_back = near & (before == K.WEDGE_MM)
+    assert taken_back.sum() >= 3
+    assert (after[taken_back] == K.UNKNOWN_MM).all()
+    # elsewhere the fill stays, and every cell a ray showed free stays free
+    assert (after[~near & (before == K.WEDGE_MM)] == K.WEDGE_MM).all()
+    assert (after[before == 0] == 0).all() and (before == 0).sum() > 20
 
 
 def test_a_low_steps_hits_mark_it_and_higher_hits_only_shadow():

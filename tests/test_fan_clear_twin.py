@@ -10,7 +10,7 @@ import pytest
 
 from baywindow.grids import _kernels as K
 from baywindow.sim.scene import Scene, person, table
-from reference import UNKNOWN_MM
+from reference import UNKNOWN_MM, WEDGE_MM
 from reference import fan_clear as twin_fan_clear
 
 THR, CEIL, DROP = 0.10, 1.0, 0.10  # the global map's defaults
@@ -81,11 +81,13 @@ def _fan(rng, scene, ox, oy, oz, fx, fy):
 
 
 def _prior(rng, shape, sv, mem, line):
-    """Random prior layers: unknown, free, floor readings, obstacles (0.15–0.95 m, some old,
-    some fresh, some stamped this tick; more of them on the scan plane's ``line``, a bool
-    grid: people who were there), drops; hit bits over 1–10 squares in some cells."""
-    floor = rng.choice(np.array([UNKNOWN_MM, 0, 20, -40, 150, 400, 800, -300], np.int16),
-                       size=shape, p=[0.6, 0.15, 0.04, 0.02, 0.04, 0.05, 0.06, 0.04])
+    """Random prior layers: unknown, free (by a ray, and a wedge's fill), floor readings,
+    obstacles (0.15–0.95 m, some old, some fresh, some stamped this tick; more of them on the
+    scan plane's ``line``, a bool grid: people who were there), drops; hit bits over 1–10
+    squares in some cells."""
+    floor = rng.choice(np.array([UNKNOWN_MM, 0, WEDGE_MM, 20, -40, 150, 400, 800, -300],
+                                np.int16),
+                       size=shape, p=[0.55, 0.12, 0.08, 0.04, 0.02, 0.04, 0.05, 0.06, 0.04])
     obst = floor > 100
     obst |= line & (rng.random(shape) < 0.4)
     floor[obst] = rng.integers(120, 950, int(obst.sum()))
@@ -147,10 +149,10 @@ def test_fan_clear_equals_its_twin(seed, res):
 def test_the_random_fans_exercise_every_rule():
     """Over the seeds, the kernel's outputs show each rule at work (so the equality above
     compares something): drops marked, low hits marked, memories ended by a pass-through,
-    hit squares recorded, cells cleared (stale obstacles among them), both half-planes
-    reaching out."""
-    seen = dict.fromkeys(("cleared", "drop", "low", "pass", "hit", "stale", "reach0", "reach1"),
-                         0)
+    hit squares recorded, cells cleared (stale obstacles among them), wedges' fills taken back,
+    both half-planes reaching out."""
+    seen = dict.fromkeys(("cleared", "drop", "low", "pass", "hit", "stale", "retracted",
+                          "reach0", "reach1"), 0)
     for seed in range(20):
         for res in (0.1, 0.2):
             (floor, stamp, hits, reach, _), _, (f0, s0, h0), sv, mem = _both(seed, res)
@@ -160,6 +162,7 @@ def test_the_random_fans_exercise_every_rule():
             seen["pass"] += int(((stamp == (sv - mem - 1) % 65536) & (stamp != s0)).sum())
             seen["hit"] += int(((hits & ~h0) != 0).sum())
             seen["stale"] += int(((f0 > 100) & (floor == 0)).sum())
+            seen["retracted"] += int(((f0 == WEDGE_MM) & (floor == UNKNOWN_MM)).sum())
             seen["reach0"] += int(reach[0] > 1.0)
             seen["reach1"] += int(reach[1] > 1.0)
     assert min(seen.values()) > 0, seen

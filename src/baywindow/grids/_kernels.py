@@ -390,6 +390,13 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
 #: fraction of the range — 2σ of the URG-04LX's range noise (±10 mm to 1 m, 1 % beyond); see
 #: :func:`fan_clear`.
 HIT_SLACK = (0.02, 0.02)
+#: The floor value (mm) :func:`fan_wedge` gives the cells it fills: free, as a ray's 0 mm is,
+#: but told apart from it — a fill between two scan planes, no beam's evidence — so that a
+#: beam that later finds an obstacle in it takes the fill back (:func:`fan_clear`).
+WEDGE_MM = 1
+#: How many cells around a hit that landed in a wedge's fill :func:`fan_clear` returns that
+#: fill to unknown (1: the 3 × 3 block).
+RETRACT_CELLS = 1
 
 
 @njit(cache=True, inline="always")
@@ -583,6 +590,13 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
     cleared; nor is the floor past a beam that hit anything else.
 
+    First, every hit in the band that landed in a cell a wedge filled (floor
+    :data:`WEDGE_MM`, :func:`fan_wedge`: free between two planes, no beam's evidence) shows
+    that something stood there between the planes: the wedges' fill within
+    :data:`RETRACT_CELLS` of each such cell goes back to unknown, for all of them before
+    anything else (office, 20 seeds: false-free 1.10 → 0.77 % at 10 cm and 1.47 → 1.30 % at
+    20 cm, free recall 0.905 → 0.900 and 0.907 → 0.903). A ray's free cells (0 mm) stay.
+
     Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint16,
     :func:`hit_bit`: where in the cell something was hit, which :func:`_clear_ray` needs a ray
     through to clear it) — if it would still lie in that cell :data:`HIT_SLACK` farther along
@@ -616,6 +630,31 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     shadow = np.full(2, math.inf)
     rng = np.empty(n_points)
     half = np.empty(n_points, dtype=np.int8)
+    # pass 0: a hit in the band that landed in a wedge's fill shows that fill wrong there (an
+    # obstacle stood between two planes, a person 24 cm across 28 cm between them): the
+    # fill around it goes back to unknown. The cells are found first, then unknown, so
+    # that the points' order does not matter
+    found_r = np.empty(n_points, dtype=np.int64)
+    found_c = np.empty(n_points, dtype=np.int64)
+    n_found = 0
+    for n in range(n_points):
+        h = points[n, 2]
+        if not (obstacle_threshold < h < ceiling_threshold and math.isfinite(points[n, 0])
+                and math.isfinite(points[n, 1])):
+            continue
+        row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
+                                        floor.shape[0], floor.shape[1])
+        if row >= 0 and floor[row, col] == WEDGE_MM:
+            found_r[n_found] = row
+            found_c[n_found] = col
+            n_found += 1
+    for q in range(n_found):
+        for i in range(max(found_r[q] - RETRACT_CELLS, 0),
+                       min(found_r[q] + RETRACT_CELLS + 1, floor.shape[0])):
+            for j in range(max(found_c[q] - RETRACT_CELLS, 0),
+                           min(found_c[q] + RETRACT_CELLS + 1, floor.shape[1])):
+                if floor[i, j] == WEDGE_MM:
+                    floor[i, j] = UNKNOWN_MM
     # pass 1: where each half-plane's first shadow begins
     for n in range(n_points):
         dx = points[n, 0] - ox
@@ -753,7 +792,8 @@ def fan_wedge(floor, stamp, hits, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx
     reached the cell yet): the planes passed beside it, and what lies behind it between them
     is not shown empty. Cells whose centre lies inside
     (cell ``(i, j)`` of the grids at the map's cell ``(round(y0/r) + i, round(x0/r) + j)``)
-    are tested; only unknown ones change: floor 0 mm (observed free), stamp
+    are tested; only unknown ones change: floor :data:`WEDGE_MM` (free, filled between two
+    planes: :func:`fan_clear` takes it back around a later hit in it), stamp
     ``stamp_value``. An obstacle cell stays what it is (a later reading of it wins over the
     free value). This fills the comb of unknown a sweep leaves between its scan planes, 5.4°
     apart at the dissertation's speed. Returns the cells changed.
@@ -798,7 +838,7 @@ def fan_wedge(floor, stamp, hits, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx
                     if (v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm)) or hits[i, j]:
                         limit = min(limit, dist - margin)
                 elif v == UNKNOWN_MM and dist < limit:
-                    floor[i, j] = 0
+                    floor[i, j] = WEDGE_MM
                     stamp[i, j] = stamp_value
                     n_set += 1
     return n_set
