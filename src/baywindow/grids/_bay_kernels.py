@@ -1130,6 +1130,24 @@ def _argsort_descending_run(a):
     return order
 
 
+@njit(cache=True, inline="always")
+def _passed(s, dz, ths, order, rho, n_points, margin, max_gap):
+    """``s`` if the two beams of a vertical fan (in-plane angles ``ths``, sorted, ``order``
+    into ``rho``) around the direction to a reading ``s`` along the plane and ``dz`` above the
+    sensor reached farther than it by more than ``margin``, no more than ``max_gap`` apart;
+    NaN otherwise."""
+    t = math.atan2(dz, s)
+    r = math.sqrt(s * s + dz * dz)
+    q = np.searchsorted(ths, t)
+    if q <= 0 or q >= n_points:
+        return np.nan
+    if ths[q] - ths[q - 1] > max_gap:
+        return np.nan
+    if rho[order[q - 1]] > r + margin and rho[order[q]] > r + margin:
+        return s
+    return np.nan
+
+
 @njit(cache=True)
 def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max_gap,
                   wide=0.0, wide_run=3):
@@ -1170,13 +1188,15 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
         rho[n] = math.sqrt(s * s + dz * dz)
     order = _argsort_descending_run(th)
     ths = th[order]
-    reach = max(tol, wide)
     # 0: kept, 1: forgotten (within tol), 2: passed, within wide of the plane (forgotten if
     # its run is wide and holds a 1 inside it, near it along the plane; 3 while deciding)
     mark = np.zeros(elevation.shape, dtype=np.uint8)
     along = np.empty(elevation.shape)  # the marked readings' distance along the plane
-    n_strict = 0
-    n_wide = 0
+    size = rows * 3 * cols
+    gone = np.empty(size, dtype=np.int64)  # flat indices of the cells to forget
+    cand = np.empty(size, dtype=np.int64)  # within wide, beyond tol: tested if need be
+    n_gone = 0
+    n_cand = 0
     for i in range(rows):
         for k in range(3):
             for j in range(cols):
@@ -1186,64 +1206,85 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
                 dx = x - ox
                 dy = y - oy
                 off = abs(dx * fy - dy * fx)
-                if off > reach:
+                if off > tol:
+                    if off <= wide:
+                        cand[n_cand] = (i * 3 + k) * cols + j
+                        n_cand += 1
                     continue
-                s = dx * fx + dy * fy
-                dz = z - oz
-                t = math.atan2(dz, s)
-                r = math.sqrt(s * s + dz * dz)
-                q = np.searchsorted(ths, t)
-                if q <= 0 or q >= n_points:
-                    continue
-                a = order[q - 1]
-                b = order[q]
-                if ths[q] - ths[q - 1] > max_gap:
-                    continue
-                if rho[a] > r + margin and rho[b] > r + margin:
+                s = _passed(dx * fx + dy * fy, z - oz, ths, order, rho, n_points, margin,
+                            max_gap)
+                if s == s:  # not NaN: the beams passed it
+                    mark[i, k, j] = 1
                     along[i, k, j] = s
-                    if off <= tol:
-                        mark[i, k, j] = 1
-                        n_strict += 1
-                    else:
-                        mark[i, k, j] = 2
-                        n_wide += 1
-    if n_wide and n_strict:
-        # the runs of neighbouring filled cells, row by row and pane by pane
-        for i in range(rows):
-            for k in range(3):
-                j = 0
-                while j < cols:
-                    if not flags[i, k, j] & FILLED:
-                        j += 1
+                    gone[n_gone] = (i * 3 + k) * cols + j
+                    n_gone += 1
+    if n_gone and n_cand:
+        # only rows (of one pane) where the strict rule forgot something can hold a wide
+        # object the plane passed through: their candidates get the beams' test
+        n_wide = 0
+        for q in range(n_cand):
+            f = cand[q]
+            j = f % cols
+            ik = f // cols
+            k = ik % 3
+            i = ik // 3
+            strict_here = False
+            for c in range(cols):
+                if mark[i, k, c] == 1:
+                    strict_here = True
+                    break
+            if not strict_here:
+                continue
+            x, y, z = cell_point(bay, i, k, j)
+            s = _passed((x - ox) * fx + (y - oy) * fy, z - oz, ths, order, rho, n_points,
+                        margin, max_gap)
+            if s == s:
+                mark[i, k, j] = 2
+                along[i, k, j] = s
+                n_wide += 1
+        if n_wide:
+            # the runs of neighbouring filled cells, in the rows that hold a candidate
+            for i in range(rows):
+                for k in range(3):
+                    has = False
+                    for c in range(cols):
+                        if mark[i, k, c] == 2:
+                            has = True
+                            break
+                    if not has:
                         continue
-                    e = j + 1
-                    while (e < cols and flags[i, k, e] & FILLED
-                           and abs(elevation[i, k, e] - elevation[i, k, e - 1]) <= margin):
-                        e += 1
-                    if e - j >= wide_run:
-                        for c in range(j, e):
-                            if mark[i, k, c] != 2:
-                                continue
-                            for c2 in range(j + 1, e - 1):
-                                if mark[i, k, c2] == 1 and abs(along[i, k, c2]
-                                                               - along[i, k, c]) <= margin:
-                                    mark[i, k, c] = 3
-                                    break
-                        for c in range(j, e):
-                            if mark[i, k, c] == 3:
-                                mark[i, k, c] = 1
-                    j = e
-    n_clear = 0
-    if not n_strict and not n_wide:
-        return 0
-    for i in range(rows):
-        for k in range(3):
-            for j in range(cols):
-                if mark[i, k, j] == 1:
-                    elevation[i, k, j] = np.nan
-                    flags[i, k, j] = 0
-                    if bay.has_residuals:
-                        bay.res_col[i, k, j] = 0
-                        bay.res_row[i, k, j] = 0
-                    n_clear += 1
-    return n_clear
+                    j = 0
+                    while j < cols:
+                        if not flags[i, k, j] & FILLED:
+                            j += 1
+                            continue
+                        e = j + 1
+                        while (e < cols and flags[i, k, e] & FILLED
+                               and abs(elevation[i, k, e] - elevation[i, k, e - 1]) <= margin):
+                            e += 1
+                        if e - j >= wide_run:
+                            for c in range(j, e):
+                                if mark[i, k, c] != 2:
+                                    continue
+                                for c2 in range(j + 1, e - 1):
+                                    if mark[i, k, c2] == 1 and abs(along[i, k, c2]
+                                                                   - along[i, k, c]) <= margin:
+                                        mark[i, k, c] = 3
+                                        break
+                            for c in range(j, e):
+                                if mark[i, k, c] == 3:
+                                    gone[n_gone] = (i * 3 + k) * cols + c
+                                    n_gone += 1
+                        j = e
+    for q in range(n_gone):
+        f = gone[q]
+        j = f % cols
+        ik = f // cols
+        k = ik % 3
+        i = ik // 3
+        elevation[i, k, j] = np.nan
+        flags[i, k, j] = 0
+        if bay.has_residuals:
+            bay.res_col[i, k, j] = 0
+            bay.res_row[i, k, j] = 0
+    return n_gone
