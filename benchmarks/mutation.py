@@ -326,6 +326,20 @@ MUTANTS: list[dict] = [
          replacement="    spill = False",
          tests=[f"{T_CLEAR}::test_a_windows_short_reading_of_the_next_cells_face_writes_"
                 "nothing"]),
+    dict(name="fan: a hit in a wedge's fill takes nothing back", file=KK,
+         original="        if row >= 0 and floor[row, col] == WEDGE_MM:",
+         replacement="        if False:",
+         tests=[f"{T_CLEAR}::test_a_person_the_wedge_filled_over_is_unknown_once_a_beam_"
+                "finds_them"]),
+    dict(name="window: a wide rule crossed at the run's end", file=BK,
+         original="                                for c2 in range(j + 1, e - 1):",
+         replacement="                                for c2 in range(j, e):",
+         tests=["tests/test_sim.py::test_every_target_is_met_on_the_short_runs"]),
+    dict(name="window: a wide object's readings kept beside the plane", file=BK,
+         original="    if n_gone and n_cand:",
+         replacement="    if False:",
+         tests=["tests/test_bay_window.py::test_a_wide_object_beside_the_plane_is_forgotten_"
+                "a_pole_beside_it_is_kept"]),
     # ------------------------------------------------------------ the window's field of view
     dict(name="field of view not pulled back a cell", file=BK,
          original="            reach[j] = max(near - resolution, 0.0)",

@@ -735,7 +735,8 @@ class SlidingBayWindowMap:
             Metres (default :data:`WIDE_TOLERANCE`; 0 turns the wide-object rule off).
         wide_run : int
             The fewest neighbouring columns that make an object wide (default
-            :data:`WIDE_RUN`).
+            :data:`WIDE_RUN`; 2 acts as 3, since the forgotten reading must lie inside the
+            run, not at its end).
 
         Raises
         ------
