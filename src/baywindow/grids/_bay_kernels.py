@@ -1131,6 +1131,22 @@ def _argsort_descending_run(a):
 
 
 @njit(cache=True, inline="always")
+def _unflat(f, cols):
+    """``(i, k, j)`` of the flat index ``(i·3 + k)·cols + j`` of a window cell."""
+    ik = f // cols
+    return ik // 3, ik % 3, f % cols
+
+
+@njit(cache=True, inline="always")
+def _row_holds(mark, i, k, value):
+    """Whether row ``i`` of pane ``k`` of ``mark`` holds ``value``."""
+    for c in range(mark.shape[2]):
+        if mark[i, k, c] == value:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
 def _passed(s, dz, ths, order, rho, n_points, margin, max_gap):
     """``s`` if the two beams of a vertical fan (in-plane angles ``ths``, sorted, ``order``
     into ``rho``) around the direction to a reading ``s`` along the plane and ``dz`` above the
@@ -1223,17 +1239,8 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
         # object the plane passed through: their candidates get the beams' test
         n_wide = 0
         for q in range(n_cand):
-            f = cand[q]
-            j = f % cols
-            ik = f // cols
-            k = ik % 3
-            i = ik // 3
-            strict_here = False
-            for c in range(cols):
-                if mark[i, k, c] == 1:
-                    strict_here = True
-                    break
-            if not strict_here:
+            i, k, j = _unflat(cand[q], cols)
+            if not _row_holds(mark, i, k, 1):
                 continue
             x, y, z = cell_point(bay, i, k, j)
             s = _passed((x - ox) * fx + (y - oy) * fy, z - oz, ths, order, rho, n_points,
@@ -1246,12 +1253,7 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
             # the runs of neighbouring filled cells, in the rows that hold a candidate
             for i in range(rows):
                 for k in range(3):
-                    has = False
-                    for c in range(cols):
-                        if mark[i, k, c] == 2:
-                            has = True
-                            break
-                    if not has:
+                    if not _row_holds(mark, i, k, 2):
                         continue
                     j = 0
                     while j < cols:
@@ -1277,11 +1279,7 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
                                     n_gone += 1
                         j = e
     for q in range(n_gone):
-        f = gone[q]
-        j = f % cols
-        ik = f // cols
-        k = ik % 3
-        i = ik // 3
+        i, k, j = _unflat(gone[q], cols)
         elevation[i, k, j] = np.nan
         flags[i, k, j] = 0
         if bay.has_residuals:
