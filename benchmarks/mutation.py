@@ -236,22 +236,24 @@ MUTANTS: list[dict] = [
          tests=[T_OMNI]),
     # ------------------------------------------------------------ the global map's assign
     dict(name="global assign: nearest the floor wins", file=KK,
-         original="            if (old == UNKNOWN_MM or abs(mm) > abs(old)",
-         replacement="            if (old == UNKNOWN_MM or abs(mm) < abs(old)",
+         original="        if z < ceiling_threshold:\n"
+                  "            if (old == UNKNOWN_MM or abs(mm) > abs(old)",
+         replacement="        if z < ceiling_threshold:\n"
+                     "            if (old == UNKNOWN_MM or abs(mm) < abs(old)",
          tests=[T_GLOBAL_B, f"{T_CLEAR}::test_the_reading_farthest_from_the_floor_wins_a_cell_so_drops_stay_occupied"]),  # noqa: E501
     dict(name="global assign: column rounds down", file=KK,
-         original="            continue\n"
-                  "        col = int(math.floor((x - x0) * inv_r + 0.5))\n"
-                  "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
-                  "        if row < 0",
-         replacement="            continue\n"
-                     "        col = int(math.floor((x - x0) * inv_r))\n"
-                     "        row = int(math.floor((y - y0) * inv_r + 0.5))\n"
-                     "        if row < 0",
-         tests=[T_GLOBAL_B]),
+         original="        fj = math.floor(x * inv_r + 0.5)\n"
+                  "        fi = math.floor(y * inv_r + 0.5)\n"
+                  "        i = int(fi)",
+         replacement="        fj = math.floor(x * inv_r)\n"
+                     "        fi = math.floor(y * inv_r + 0.5)\n"
+                     "        i = int(fi)",
+         tests=[f"{T_GLOBAL_B}::test_the_map_puts_each_point_in_the_cell_of_its_nearest_centre"]),
     dict(name="global assign: ceiling value sign", file=KK,
-         original="mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)",
-         replacement="mm = min(max(round((z - ceiling_height) * 1000.0), -32767.0), 32767.0)",
+         original="        elif t >= 0:\n"
+                  "            mm = min(max(round((ceiling_height - z) * 1000.0), -32767.0), 32767.0)",  # noqa: E501
+         replacement="        elif t >= 0:\n"
+                     "            mm = min(max(round((z - ceiling_height) * 1000.0), -32767.0), 32767.0)",  # noqa: E501
          tests=[T_GLOBAL_B, f"{T_GLOBAL}::test_ceiling_split_and_values"]),
     dict(name="global assign: overwrite ignored", file=KK,
          original="    if overwrite:\n        for n in range(n_points):",
@@ -262,8 +264,10 @@ MUTANTS: list[dict] = [
          replacement="        n_assigned += 1",
          tests=[T_GLOBAL_B]),
     dict(name="global assign: a floor reading makes an unknown cell free", file=KK,
-         original="            if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:",
-         replacement="            if False:",
+         original="            old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]\n"  # noqa: E501
+                  "            if old == UNKNOWN_MM and -drop_below < z <= obstacle_threshold:",
+         replacement="            old = UNKNOWN_MM if t < 0 else fl[np.uint64((t << (2 * TILE_SHIFT)) + cell)]\n"  # noqa: E501
+                     "            if False:",
          tests=[f"{T_CLEAR}::test_floor_readings_alone_do_not_make_a_cell_free"]),
     # ------------------------------------------------------------ free space: the fans' rays
     dict(name="fan: a hit in the band casts no shadow", file=KK,
@@ -273,22 +277,22 @@ MUTANTS: list[dict] = [
                      "            start = R + 100.0",
          tests=T_CLEAR_HAND),
     dict(name="fan: floor beams clear past the shadow", file=KK,
-         original="max(near - margin, 0.0), min(R - margin, shadow[hp]), step,",
-         replacement="max(near - margin, 0.0), R - margin, step,",
+         original="        d1 = min(R - margin, shadow[hp])",
+         replacement="        d1 = R - margin",
          tests=T_CLEAR_HAND),
     dict(name="fan: floor beams clear up to their hit", file=KK,
-         original="max(near - margin, 0.0), min(R - margin, shadow[hp]), step,",
-         replacement="max(near - margin, 0.0), min(R, shadow[hp]), step,",
+         original="        d1 = min(R - margin, shadow[hp])",
+         replacement="        d1 = min(R, shadow[hp])",
          tests=T_CLEAR_HAND),
     dict(name="fan: a ray clears a cell off its centre", file=KK,
-         original="        if abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",
-         replacement="        if abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",
+         original="        elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",  # noqa: E501
+         replacement="        elif abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",  # noqa: E501
          tests=T_CLEAR_HAND),
     dict(name="fan: a ray clears a drop", file=KK,
          original="        if not (v == UNKNOWN_MM or v > thr_mm):\n            continue\n"
-                  "        if abs(fc",
+                  "        if v != UNKNOWN_MM and (np.uint16",
          replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n            continue\n"  # noqa: E501
-                     "        if abs(fc",
+                     "        if v != UNKNOWN_MM and (np.uint16",
          tests=[f"{T_CLEAR}::test_a_ray_above_the_floor_never_clears_a_drop"]),
     dict(name="fan: no check of the gap between floor hits", file=KK,
          original="        if R - near > resolution + 2.0 * spacing:",
@@ -309,8 +313,8 @@ MUTANTS: list[dict] = [
          replacement="        if False:",
          tests=[f"{T_CLEAR}::test_a_drop_shadows_from_where_its_beam_went_under_the_floor"]),
     dict(name="occupancy: drops are free", file=GM,
-         original="                       | (f <= -round(self.config.drop_threshold * 1000.0)),",
-         replacement="                       | (f < -32767),",
+         original="    occ = np.where((f > obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE)",
+         replacement="    occ = np.where((f > obstacle_mm) | (f < -32767), OCCUPIED, FREE)",
          tests=[f"{T_CLEAR}::test_a_drop_shadows_from_where_its_beam_went_under_the_floor"]),
     dict(name="occupancy: the comb is bridged beside an obstacle", file=GM,
          original="    occ[(occ == UNKNOWN) & between & ~near] = FREE",

@@ -43,6 +43,32 @@ def test_a_point_goes_to_the_cell_of_the_nearest_centre(x, y, cell):
     assert floor[cell] == 250
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_the_map_puts_each_point_in_the_cell_of_its_nearest_centre(seed):
+    """The tiled map the Mapper writes (``GlobalElevationMap.assign_points``): points at random
+    offsets within random cells, some across tile edges and on both sides of the origin, each
+    in its own cell: each reading lands in the cell whose centre (``(j·r, i·r)``) is nearest,
+    with its height, and nowhere else."""
+    from baywindow.config import GlobalMapConfig
+    from baywindow.grids.global_map import GlobalElevationMap
+
+    rng = np.random.default_rng(seed)
+    g = GlobalElevationMap(GlobalMapConfig())
+    r = g.resolution
+    flat = rng.choice(120 * 120, size=40, replace=False)
+    cells = np.column_stack([flat // 120 - 60, flat % 120 - 60])  # (i, j)
+    off = rng.uniform(-0.45, 0.45, size=(40, 2))
+    x = (cells[:, 1] + off[:, 0]) * r
+    y = (cells[:, 0] + off[:, 1]) * r
+    z = rng.uniform(0.2, 0.8, 40)
+    g.assign_points(np.column_stack([x, y, z]))
+    box = g.extent
+    floor = g.layer("floor_mm", box)
+    assert np.count_nonzero(floor != U) == 40
+    for (i, j), h in zip(cells, z, strict=True):
+        assert floor[i - box.row0, j - box.col0] == round(h * 1000.0), (i, j)
+
+
 def test_points_off_the_grid_are_not_assigned():
     floor, ceiling, stamp = grids()
     n = assign([[1.0 - 0.11, 2.0, 0.2], [1.0 + 4.51 * 0.2, 2.0, 0.2], [np.nan, 2.0, 0.2]],

@@ -259,11 +259,17 @@ def test_occupancy_bridges_a_one_cell_comb_but_never_next_to_an_obstacle():
     f[r + 3, c - 1] = f[r + 3, c + 2] = 0  # a gap of two cells
     f[r - 3, c - 1] = f[r - 3, c + 1] = 0
     f[r - 4, c + 1] = 400                  # an obstacle by that gap
+    # an unknown cell inside seen floor, an obstacle at its corner: not bridged (no unknown
+    # around it, so the edge guard cannot be what keeps it unknown)
+    f[r + 6:r + 9, c + 4:c + 7] = 0
+    f[r + 7, c + 5] = K.UNKNOWN_MM
+    f[r + 6, c + 6] = 400
     g.write_layer("floor_mm", f)
     occ = g.occupancy()
     assert occ[r, c] == 0
     assert occ[r + 3, c] == -1 and occ[r + 3, c + 1] == -1
     assert occ[r - 3, c] == -1
+    assert occ[r + 7, c + 5] == -1
     # the positions' reading agrees with the grid's, bridging included
     ys, xs = np.mgrid[0:occ.shape[0], 0:occ.shape[1]]
     xy = np.column_stack([g.x0 + xs.ravel() * g.resolution, g.y0 + ys.ravel() * g.resolution])
