@@ -821,7 +821,8 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
 
 def _mark_drop(pts, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step, sv):
     """Mark the cells where beam ``n`` ran deeper than ``drop_below`` under the floor with its
-    depth there, unless they hold an obstacle or a deeper drop; the changes made."""
+    depth there, unless they hold a floor reading above 0 mm (a wedge's fill, WEDGE_MM, is
+    free like 0 mm) or a deeper drop; the changes made."""
     if not R > 0.0:
         return 0
     u = ((pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R)
@@ -832,7 +833,7 @@ def _mark_drop(pts, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, s
     changes = 0
     for i, j, v in zip(row[inside], col[inside], mm[inside], strict=True):
         old = int(floor[i, j])
-        if old == UNKNOWN_MM or (old <= 0 and old > v):
+        if old == UNKNOWN_MM or ((old <= 0 or old == WEDGE_MM) and old > v):
             floor[i, j], stamp[i, j] = v, sv
             changes += 1
     return changes

@@ -419,6 +419,30 @@ def test_a_person_the_wedge_filled_over_is_unknown_once_a_beam_finds_them(seed):
     assert (after[before == 0] == 0).all() and (before == 0).sum() > 20
 
 
+def test_a_drop_a_beam_finds_under_a_wedges_fill_is_marked():
+    """A trench 10 cm across, 2-3 m out, runs between two planes 5.4° (19-28 cm) apart
+    that both reach the floor beyond it: the wedge fills over it. A later plane along the
+    trench sends a beam over its near edge into it, to its far end's wall 22 cm under the
+    floor: the cells where that beam ran deeper than ``drop_threshold`` become drops, as
+    over a ray's free cells (a wedge's fill is no beam's evidence, let alone an obstacle)."""
+    g = _gmap()
+    a0, a1 = 0.0, math.radians(5.4)
+    mid = 0.5 * (a0 + a1)
+    _two_planes(g, a0, a1, np.arange(0.02, 3.5, 0.05))
+    for q in (2.6, 2.8):
+        assert layer_at(g, "floor_mm", q * math.cos(mid), q * math.sin(mid)) == K.WEDGE_MM
+    near, far = 2.0, 3.0
+    depth = SENSOR_Z - SENSOR_Z * far / near
+    rows = [(r, 0.0) for r in np.arange(0.02, near, 0.05)] + [(far, depth)]
+    pts = np.array([(r * math.cos(mid), r * math.sin(mid), h) for r, h in rows])
+    g.clear_scan(pts, Pose2D(), (0.0, 0.0, SENSOR_Z), mid, stamp=3.0)
+    # the beam is 10 cm under the floor from 2.44 m on
+    for q in (2.6, 2.8):
+        x, y = q * math.cos(mid), q * math.sin(mid)
+        assert layer_at(g, "floor_mm", x, y) <= -100, q
+        assert occ_at(g, x, y) == 100, q
+
+
 def test_a_low_steps_hits_mark_it_and_higher_hits_only_shadow():
     """A 12 cm step's top 2 m ahead (just over the 10 cm threshold): its hits mark the cell
     (the window loses them behind the floor readings in front); a person's knee at 0.5 m

@@ -507,7 +507,10 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
                stamp_value):
     """Along the beam of hit ``n`` (under the floor), mark every cell where the beam ran deeper
     than ``drop_below`` under the floor's plane as a drop: its floor takes the beam's depth
-    there unless it holds a deeper one. Returns the cells changed."""
+    there unless it holds a deeper one or a floor reading above the ground's (> 0 mm: what
+    the integration or a low hit wrote) — a wedge's fill (:data:`WEDGE_MM`) is free, no
+    beam's evidence, and takes the drop as a ray's free cell (0 mm) does. Returns the cells
+    changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
     h = points[n, 2]
@@ -526,7 +529,7 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
             continue
         mm = max(round(depth * 1000.0), -32767.0)
         v = floor[row, col]
-        if v != UNKNOWN_MM and (v > 0 or v <= mm):
+        if v != UNKNOWN_MM and ((v > 0 and v != WEDGE_MM) or v <= mm):
             continue  # an obstacle, or a deeper drop already
         floor[row, col] = np.int16(mm)
         stamp[row, col] = stamp_value
