@@ -159,8 +159,9 @@ class GlobalElevationMap:
     layer        dtype  meaning
     ============ ====== =======================================================================
     floor        int16  height above the floor of the reading farthest from the floor,
-                        millimetres (a drop is negative); 0 where cleared as observed-free;
-                        −32768 never observed
+                        millimetres (a drop is negative); 0 where a ray cleared it as
+                        observed-free, 1 (``WEDGE_MM``) where the wedge between two scan
+                        planes filled it as free (:meth:`clear_scan`); −32768 never observed
     ceiling      int16  ``ceiling_height − height`` of the lowest reading above
                         ``ceiling_threshold``, millimetres (larger = closer to the robot);
                         −32768 never observed
@@ -1184,7 +1185,8 @@ class GlobalElevationMap:
         Returns
         -------
         points_map : ndarray, shape (N, 3), float64
-            Floor cells first (``z`` = floor height, 0 for a cell cleared as free), then
+            Floor cells first (``z`` = floor height: 0 for a cell a ray cleared as free,
+            0.001 for one a wedge between two scan planes filled), then
             ceiling cells (``z = ceiling_height − value``), each in the order of
             :meth:`get_state`'s tiles, row-major inside a tile.
         """
