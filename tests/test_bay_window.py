@@ -11,6 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 import reference as ref
 from baywindow import LocalMapConfig, Pose2D, SlidingBayWindowMap
+from baywindow.geometry import PANE_NAMES
 from baywindow.grids import _kernels as K
 from baywindow.grids.bay_window import MAX_LOCAL_AGE, WIDE_TOLERANCE
 from conftest import float_tol
@@ -587,9 +588,9 @@ def test_a_wide_object_beside_the_plane_is_forgotten_a_pole_beside_it_is_kept(se
     cleared = bay.clear_by_scan(fan, sensor, az, angle_increment=_INC)
     gone = before & ((bay.flags & 3) == 0)
     assert cleared == int(gone.sum()) > 0
-    names = {"front": 0, "left": 1, "right": 2}
+    assert pole_cells and all(before[r, PANE_NAMES.index(pn), c] for pn, r, c in pole_cells)
     for pn, r, c in pole_cells:
-        assert not gone[r, names[pn], c], "a reading of the standing pole was forgotten"
+        assert not gone[r, PANE_NAMES.index(pn), c], "a reading of the standing pole was forgotten"
     # the person's readings: gone within the wide tolerance of the plane, kept beyond it
     pts = bay.to_points()
     off = np.abs((pts[:, :2] - sensor[:2]) @ n)
@@ -600,6 +601,35 @@ def test_a_wide_object_beside_the_plane_is_forgotten_a_pole_beside_it_is_kept(se
     bay2 = SlidingBayWindowMap(LocalMapConfig())
     bay2.insert(np.vstack([person, pole]))
     assert bay2.clear_by_scan(fan, sensor, az, angle_increment=_INC, wide=0.0) < cleared
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_a_wall_whose_end_the_plane_passes_beside_keeps_its_readings_beyond_the_end(side):
+    """A door frame: a wall 2.5 m ahead, square to the plane, ends 2 cm beside it; the plane's
+    beams pass the end, through the door, to the far wall at 4.5 m. The end column's readings
+    (2-3 cm off the plane) lie within half a cell of it and the beams passed them: the strict
+    rule forgets them. But they end the wall's run: the wall's next columns, 4-15 cm beside the
+    plane (within ``WIDE_TOLERANCE``, in the run), stay. Only a strict reading inside a run
+    shows a wide object gone."""
+    sensor = np.array([0.0, 0.0, 0.35])
+    z = np.arange(0.25, 1.5, 0.1)
+    wall = np.array([(2.5, side * lat, h) for lat in np.arange(0.02, 0.8, 0.01) for h in z])
+    bay = SlidingBayWindowMap(LocalMapConfig())
+    bay.insert(wall)
+    end = {c for p in wall[np.abs(wall[:, 1]) < 0.035] for c in bay.cells_of(p)}
+    rest = {c for p in wall[np.abs(wall[:, 1]) > 0.035] for c in bay.cells_of(p)}
+    assert end and rest and not end & rest
+    # the wall's next columns are within the wide tolerance of the plane, and in its run
+    pts = bay.to_points()
+    assert ((np.abs(pts[:, 1]) > 0.5 * bay.resolution)
+            & (np.abs(pts[:, 1]) < WIDE_TOLERANCE)).sum() >= z.size
+    el = np.arange(-1.2, 1.2, _INC)
+    ranges = np.minimum(4.5 / np.maximum(np.cos(el), 1e-9), 5.5)
+    fan = sensor + np.column_stack([ranges * np.cos(el), np.zeros(el.size), ranges * np.sin(el)])
+    cleared = bay.clear_by_scan(fan, sensor, 0.0, angle_increment=_INC)
+    kept = {(pn, r, c) for pn, r, c in end | rest if bay.flags[r, PANE_NAMES.index(pn), c] & 3}
+    assert cleared == len(end - kept) > 0  # the end's readings the beams passed went
+    assert rest <= kept, "a wall reading beyond the end of the wall's run was forgotten"
 
 
 @pytest.mark.parametrize("bad", [{"wide": -0.1}, {"wide": math.nan}, {"wide": "0.2"},
