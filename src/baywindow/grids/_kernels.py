@@ -598,7 +598,9 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     that something stood there between the planes: the wedges' fill within
     :data:`RETRACT_CELLS` of each such cell goes back to unknown, for all of them before
     anything else (office, 20 seeds: false-free 1.10 → 0.77 % at 10 cm and 1.47 → 1.30 % at
-    20 cm, free recall 0.905 → 0.900 and 0.907 → 0.903). A ray's free cells (0 mm) stay.
+    20 cm, free recall 0.905 → 0.900 and 0.907 → 0.903). A ray's free cells (0 mm) stay; a
+    fill a ray later crossed is still a fill (rays clear only unknown and obstacle cells), and
+    every band hit counts here, also one range noise may have brought short of the next cell.
 
     Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint16,
     :func:`hit_bit`: where in the cell something was hit, which :func:`_clear_ray` needs a ray

@@ -37,7 +37,10 @@ of them holds, or cells the others left empty). Where several recordings touched
 gives where the later one cleared the cell or saw an obstacle at least as far from the floor
 — but the sequence would keep an older, taller obstacle that the later one saw lower, and it
 would give a later floor reading to a cell the earlier one knew (the later recording alone
-drops a floor reading on an unknown cell). Where recordings overlap in time as well, there
+drops a floor reading on an unknown cell), and where the later one's beam hit something in a
+cell the earlier one's wedges filled, the sequence returns that fill's 3 × 3 block to unknown
+(:func:`~baywindow.grids._kernels.fan_clear`) — cells the later recording may not have
+touched otherwise, whose fill the merge keeps. Where recordings overlap in time as well, there
 is no "one after another": the cell's newest observation wins, whichever robot made it.
 
 Examples
