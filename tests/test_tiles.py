@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import reference as ref
@@ -77,6 +77,7 @@ def test_layers_read_back_what_was_written_against_a_dense_model(seed, res, far)
 
 @given(st.integers(0, 2**32 - 1), st.integers(1, 4000), st.booleans(),
        st.sampled_from([(0.0, 0.0), (-37.3, 12.9), (5e5, 4e6)]))
+@example(693, 3003, True, (0.0, 0.0))
 @settings(max_examples=40, deadline=None)
 def test_assigning_readings_anywhere_matches_the_dense_twin(seed, n, overwrite, where):
     """Readings over a 30 m × 20 m area around a random place (several tiles, seams, negative
@@ -96,11 +97,14 @@ def test_assigning_readings_anywhere_matches_the_dense_twin(seed, n, overwrite, 
     box = CellBox.around(cx - 15.5, cy - 10.5, cx + 15.5, cy + 10.5, res)
     exp_f, exp_c = ref.global_assign(pts[:half], box.shape, box.x0, box.y0, res, 1.0, 2.0,
                                      overwrite=overwrite, obstacle_threshold=0.1, drop_below=0.1)
+    # a tile is kept where something was seen: with overwrite, the second call may forget
+    # every cell of a tile the first one filled (hypothesis found it: seed 693, n 3003)
+    first = (exp_f != UNK) | (exp_c != UNK)
     exp_f, exp_c = ref.global_assign(pts[half:], box.shape, box.x0, box.y0, res, 1.0, 2.0,
                                      exp_f, exp_c, overwrite, 0.1, 0.1)
     assert np.array_equal(g.layer("floor_mm", box), exp_f)
     assert np.array_equal(g.layer("ceiling_mm", box), exp_c)
-    known = (exp_f != UNK) | (exp_c != UNK)
+    known = first | (exp_f != UNK) | (exp_c != UNK)
     rr, cc = np.nonzero(known)
     assert g.tiles == len(_tiles_touched(box.row0 + rr, box.col0 + cc))
 
