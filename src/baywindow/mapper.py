@@ -288,15 +288,13 @@ class Mapper:
         gm = self.global_map
         # the robot in map: map_pose's floats (Pose2D.compose's), no Pose2D made
         x, y, yaw = compose_floats(self.map_from_odom, self.pose)
+        c, s = math.cos(yaw), math.sin(yaw)
+        sensor = (x + c * mx - s * my, y + s * mx + c * my)
         if (type(self.local) is SlidingBayWindowMap and gm.config.clearing == "rays"
                 and self._mount_ok and math.isfinite(yaw)
                 and abs(x) <= MAX_POSITION and abs(y) <= MAX_POSITION):
             # what integrate would check holds (a NaN fails the comparisons): straight to it
-            c, s = math.cos(yaw), math.sin(yaw)
-            return gm._integrate_window(self.local, x, y, yaw,
-                                        st or 0.0, (x + c * mx - s * my, y + s * mx + c * my))
-        pose = self.map_pose  # the public method's checks, and their errors
+            return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor)
+        pose = self.map_pose  # the same floats; the public method's checks, and their errors
         assert pose is not None
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        sensor = (pose.x + c * mx - s * my, pose.y + s * mx + c * my)
         return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor)
