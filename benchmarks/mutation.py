@@ -335,6 +335,27 @@ MUTANTS: list[dict] = [
          replacement="        if False:",
          tests=[f"{T_CLEAR}::test_a_person_the_wedge_filled_over_is_unknown_once_a_beam_"
                 "finds_them"]),
+    dict(name="fan: no watch beside an obstacle passed", file=KK,
+         original="            if 0 <= r2 < rows and 0 <= c2 < cols and floor[r2, c2] == "
+                  "UNKNOWN_MM:\n                continue",
+         replacement="            if False:\n                continue",
+         tests=[f"{T_CLEAR}::test_a_ray_grazing_a_desks_corner_leaves_the_desks_unseen_side_"
+                "unknown"]),
+    dict(name="fan: the watch looks along the line, not beside it", file=KK,
+         original="        if abs(dc * uy - dr * ux) < abs(dc * ux + dr * uy):",
+         replacement="        if abs(dc * uy - dr * ux) > abs(dc * ux + dr * uy):",
+         tests=[f"{T_CLEAR}::test_a_ray_grazing_a_desks_corner_leaves_the_desks_unseen_side_"
+                "unknown"]),
+    dict(name="guard: one square along a side is enough", file=GM,
+         original="            shown &= ~faces | (crossed >= GUARD_SQUARES)",
+         replacement="            shown &= ~faces | (crossed >= 1)",
+         tests=[f"{T_CLEAR}::test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_"
+                "crossed"]),
+    dict(name="guard: the squares of sides facing free cells asked for too", file=GM,
+         original="            shown &= ~faces | (crossed >= GUARD_SQUARES)",
+         replacement="            shown &= crossed >= GUARD_SQUARES",
+         tests=[f"{T_CLEAR}::test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_"
+                "crossed"]),
     dict(name="window: a wide rule crossed at the run's end", file=BK,
          original="                                for c2 in range(j + 1, e - 1):",
          replacement="                                for c2 in range(j, e):",

@@ -605,8 +605,8 @@ def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolu
     dist = np.hypot(x - m[0], y - m[1])
     known = floor != UNKNOWN_MM
     blocked = inside & known & ((floor > obstacle_mm) | (floor <= -drop_mm))
-    if hits is not None:
-        blocked |= inside & (hits != 0)
+    if hits is not None:  # the cells fan hits landed in (the low half: where, not rays)
+        blocked |= inside & ((hits.astype(np.int64) & 0xFFFF) != 0)
     limit = min(d, (dist[blocked] - margin).min()) if blocked.any() else d
     return inside & ~known & (dist < limit)
 
@@ -621,6 +621,10 @@ PASS_BELOW = 0.03  # metres
 PASS_MIN_SQUARES = 3
 PASS_GROUP = 32
 TALL_FACE_BEAMS = 64
+WATCH_DISTANCE = 0.5  # metres a ray watches the side of an obstacle it passed beside
+FREE_SHIFT = 16  # the hits' high half: the squares rays crossed while the cell was free
+# the sides of a cell in the watch's order: (row offset, column offset)
+_SIDES4 = ((1, 0), (-1, 0), (0, 1), (0, -1))
 _FINE = 0.1875  # the squares' sampling step, in steps (a 16th of a cell)
 
 
@@ -727,6 +731,7 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
             retract[max(i - RETRACT_CELLS, 0):i + RETRACT_CELLS + 1,
                     max(j - RETRACT_CELLS, 0):j + RETRACT_CELLS + 1] = True
     floor[retract & wedge_cells] = UNKNOWN_MM
+    hits[retract & wedge_cells] &= 0xFFFF  # their rays' squares go with the fill
 
     # (1) shadows
     shadow = [np.inf, np.inf]
@@ -749,8 +754,11 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
         r2, c2, _, _, _ = _cells(pts[band, 0] + slack * dx[band] / rb,
                                  pts[band, 1] + slack * dy[band] / rb, c0, r0, inv_r, shape)
     sure = (rb > 0.0) & (r2 == row) & (c2 == col)
-    np.bitwise_or.at(hits, (row[sure], col[sure]), hit_square(fr[sure] - row[sure],
-                                                               fc[sure] - col[sure]))
+    # a sure hit marks its square, and that square is no longer shown empty
+    bits = np.zeros(shape, dtype=np.int64)
+    np.bitwise_or.at(bits, (row[sure], col[sure]),
+                     hit_square(fr[sure] - row[sure], fc[sure] - col[sure]).astype(np.int64))
+    hits[...] = (hits.astype(np.int64) | bits) & ~(bits << FREE_SHIFT) & 0xFFFFFFFF
     before = floor[row, col].astype(np.int64)
     obstacle = (before != UNKNOWN_MM) & (before > thr_mm)
     stamp[row[obstacle], col[obstacle]] = sv
@@ -765,7 +773,17 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     floor[marked] = best[marked]
     stamp[marked] = sv
 
-    # (2) drops and floor rays, in beam order (a later beam sees what an earlier one did)
+    # (2) each half-plane's watch along its farthest floor hit's line, on the layers as
+    # they stand now; then drops and floor rays, in beam order (a later beam sees what an
+    # earlier one did)
+    watch = {}
+    for hp in (0, 1):
+        mine = np.flatnonzero(is_floor & (half == hp))
+        watch[hp] = {}
+        if mine.size:
+            far = mine[np.argmax(ranges[mine])]
+            watch[hp] = _watch(pts, far, ranges[far], ox, oy, floor, c0, r0, inv_r, step,
+                               thr_mm)
     count = 0
     intervals = []  # (d0, d1, half-plane)
     prev = None
@@ -787,7 +805,7 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
             continue  # a gap in the floor hits: a drop no beam went into
         d0, d1 = max(near - margin, 0.0), min(R - margin, shadow[half[n]])
         count += _clear_ray(pts, far, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1,
-                            step, thr_mm, sv, mem)
+                            step, thr_mm, sv, mem, watch[half[n]])
         if d1 > d0:
             intervals.append((d0, d1, half[n]))
 
@@ -839,11 +857,41 @@ def _mark_drop(pts, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, s
     return changes
 
 
+def _watch(pts, n, R, ox, oy, floor, c0, r0, inv_r, step, thr_mm):
+    """The watch along hit ``n``'s line: ``{k: (dr, dc)}`` for the samples ``(k + ½)·step``
+    within WATCH_DISTANCE after the last one whose cell had, across the line, a side
+    neighbour holding an obstacle (the first such of the sides in _SIDES4's order)."""
+    out = {}
+    if not R > 0.0:
+        return out
+    ux, uy = (pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R
+    side, left = None, 0.0
+    for k in range(int(R / step) + 2):
+        d = (k + 0.5) * step
+        left -= step
+        i, j, _, _, inside = _cells(ox + d * ux, oy + d * uy, c0, r0, inv_r, floor.shape)
+        if inside:
+            for dr, dc in _SIDES4:
+                if abs(dc * uy - dr * ux) < abs(dc * ux + dr * uy):
+                    continue  # along the line
+                i2, j2 = int(i) + dr, int(j) + dc
+                if (0 <= i2 < floor.shape[0] and 0 <= j2 < floor.shape[1]
+                        and floor[i2, j2] != UNKNOWN_MM and floor[i2, j2] > thr_mm):
+                    side, left = (dr, dc), WATCH_DISTANCE
+                    break
+        if left > 0.0:
+            out[k] = side
+    return out
+
+
 def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, step, thr_mm,
-               sv, mem):
+               sv, mem, watch):
     """Clear the cells along beam ``n``'s ray between ``d0`` and ``d1`` that a ray may clear:
     unknown ones and obstacles unseen for more than ``mem`` ticks, through a hit square if
-    the cell has any, else through its central half. Returns the cells cleared."""
+    the cell has any, else through its central half — but none whose neighbour on the side
+    the ``watch`` names there is unknown. Every cell it crosses free (or clears) records the
+    squares of its samples and of the points a third of a step either side, within the ray's
+    part and the cell. Returns the cells cleared."""
     if not (R > 0.0 and d1 > d0):
         return 0
     u = ((pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R)
@@ -853,21 +901,35 @@ def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, ste
     cleared = set()
     for d, i, j, a, b in zip(ds[inside], row[inside], col[inside], fr[inside], fc[inside],
                              strict=True):
-        if (i, j) in cleared:
-            continue  # free now
+        side = watch.get(int(d / step))
+        if side is not None:
+            i2, j2 = i + side[0], j + side[1]
+            if (0 <= i2 < floor.shape[0] and 0 <= j2 < floor.shape[1]
+                    and floor[i2, j2] == UNKNOWN_MM):
+                continue  # beside the unknown, on the side of an obstacle passed
+        sq = int(hit_square(a - i, b - j))
+        for e in (d - step / 3.0, d + step / 3.0):
+            if d0 <= e < d1:
+                i3, j3, a3, b3, _ = _cells(ox + e * u[0], oy + e * u[1], c0, r0, inv_r,
+                                           floor.shape)
+                if i3 == i and j3 == j:
+                    sq |= int(hit_square(a3 - i, b3 - j))
         v = int(floor[i, j])
         unknown = v == UNKNOWN_MM
         stale = v > thr_mm and (sv - int(stamp[i, j])) % 65536 > mem
-        if not (unknown or stale):
+        if not (unknown or v > thr_mm):
+            hits[i, j] = int(hits[i, j]) | (sq << FREE_SHIFT)  # free: shown empty there
             continue
-        if hits[i, j]:
+        if not stale and not unknown:
+            continue
+        if int(hits[i, j]) & 0xFFFF:
             e = _walk(max(d - step, d0), min(d + step, d1), step * _FINE)
-            if not int(hits[i, j]) & _squares_crossed(ox, oy, u, e, i, j, c0, r0, inv_r,
-                                                      floor.shape):
+            if not int(hits[i, j]) & 0xFFFF & _squares_crossed(ox, oy, u, e, i, j, c0, r0,
+                                                               inv_r, floor.shape):
                 continue
         elif abs(b - j) > 0.25 or abs(a - i) > 0.25:
             continue
-        floor[i, j], stamp[i, j], hits[i, j] = 0, sv, 0
+        floor[i, j], stamp[i, j], hits[i, j] = 0, sv, sq << FREE_SHIFT
         cleared.add((i, j))
     return len(cleared)
 
@@ -890,7 +952,7 @@ def _pass_through(pts, beams, ranges, ox, oy, oz, floor, stamp, hits, c0, r0, in
         v = int(floor[i, j])
         if v == UNKNOWN_MM or v <= thr_mm or stamp[i, j] == sv:
             continue
-        if bin(int(hits[i, j])).count("1") < PASS_MIN_SQUARES:
+        if bin(int(hits[i, j]) & 0xFFFF).count("1") < PASS_MIN_SQUARES:
             continue
         top = v * 0.001
         crossed = 0

@@ -632,7 +632,8 @@ def test_a_hit_that_range_noise_may_have_brought_short_of_the_next_cell_pins_not
     _plane_through(g, x, 0.0, 1.0, hits=[(x, 0.5)])
     g.assign_points(np.array([[x, 0.0, 0.5]]), stamp=1.0)
     assert occ_at(g, 2.0, 0.0) == 100
-    assert (g.get_state().arrays["hit_tiles"] == 0).all()
+    # no cell keeps a hit (the low half; the high half holds the squares rays crossed)
+    assert (g.get_state().arrays["hit_tiles"] & 0xFFFF == 0).all()
     _plane_through(g, 2.0, 0.0, 10.0)
     assert occ_at(g, 2.0, 0.0) == 0
 
@@ -695,6 +696,10 @@ def test_a_beam_that_passes_where_a_person_stood_clears_them_at_once(seed):
     g.assign_points(np.array([[*person, 0.95], [px, py, 0.95], [dx, dy, 0.74],
                               [*table, 0.78]]), stamp=1.0)
     assert [occ_at(g, *c) for c in (person, pole, desk, table)] == [100] * 4
+    # the floor beside the person was seen free before they came (else a ray that passed
+    # beside the desk leaves the person's cell as it is, its watch: test below)
+    for side in (-0.1, 0.1):
+        _set(g, "floor_mm", person[0], person[1] + side, 0)
     # next scans: beams through each where it was hit, at the height of its top reading (the
     # desk: above it)
     for (x, y), z in (((px, py), 0.94), ((dx, dy), 0.85), (table, 0.6), (person, 0.94)):
@@ -737,3 +742,93 @@ def test_a_beam_over_a_chairs_seat_at_its_backs_height_never_makes_it_free(seed)
     _plane_through(g, cx, cy - 0.03, 5.0, hits=[_beam_through(cx, cy - 0.03, 0.88)])
     _plane_through(g, cx, cy - 0.03, 5.1)
     assert occ_at(g, cx, cy) == 0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_ray_grazing_a_desks_corner_leaves_the_desks_unseen_side_unknown(seed):
+    """A ray that passes a desk's front corner runs on along the desk's side, whose face it
+    cannot see: the desk enters the cells beside the ray by 1–2.5 cm (a random offset per
+    seed). The ray's watch leaves those cells unknown for WATCH_DISTANCE past the corner —
+    their neighbours towards the desk are unknown — while it clears the cells before the
+    corner and farther from the desk."""
+    rng = np.random.default_rng(seed)
+    g = _gmap()
+    front = 2.0 + rng.uniform(-0.04, 0.04)  # the desk's front face, x
+    top = 0.25 + rng.uniform(0.012, 0.024)  # its side, y: 1.2–2.4 cm into the row at 0.3
+    oy = 0.3 + rng.uniform(-0.015, 0.015)  # the ray's line, through that row's central half
+    # the desk's front face cells, mapped (as the window integrates them); its inside unknown
+    j_front = round(front / 0.1)
+    for yy in np.arange(-0.5, 0.21, 0.1):
+        _set(g, "floor_mm", j_front * 0.1, float(yy), 740)
+    _clear(g, _fan(np.arange(0.05, 4.0, 0.05), jitter=oy), oy=oy)
+    row = _row_states(g, y=0.3)
+    sliver = [round(x, 2) for x in np.arange(j_front * 0.1 + 0.1, j_front * 0.1 + 0.45, 0.1)]
+    assert all(row[x] == -1 for x in sliver), (front, top, oy, row)
+    # before the corner, and a row away from the desk, the ray clears as before
+    assert all(row[round(x, 2)] == 0 for x in np.arange(0.2, j_front * 0.1 - 0.15, 0.1)), row
+    assert all(occ_at(g, float(x), 0.5) != 0 for x in sliver)  # untouched: off the ray
+    # the desk truly enters every cell of the sliver row it spans
+    assert top - 0.25 > 0.01
+
+
+def test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_crossed():
+    """The occupancy's edge guard: a free cell beside an obstacle and the unknown becomes
+    unknown — unless rays crossed at least GUARD_SQUARES of the 4 squares along each of its
+    sides that does not face a free cell."""
+    from baywindow.grids.global_map import FREE, GUARD_SQUARES, OCCUPIED, UNKNOWN, _guard_edges
+
+    occ = np.full((5, 5), FREE, dtype=np.int8)
+    occ[2, 3] = OCCUPIED  # east of the centre cell
+    occ[1, 2] = UNKNOWN  # south of it (row − 1)
+    east = (1 << 3) | (1 << 7) | (1 << 11) | (1 << 15)
+    south = 0b1111
+    cases = {0: UNKNOWN, east: UNKNOWN, south: UNKNOWN, east | south: FREE,
+             # three of the four squares on each risky side are enough, two are not
+             (east & ~(1 << 15)) | (south & ~1): FREE if GUARD_SQUARES <= 3 else UNKNOWN,
+             (east & ~(1 << 15) & ~(1 << 11)) | south: UNKNOWN}
+    for squares, want in cases.items():
+        grid = occ.copy()
+        sq = np.zeros(occ.shape, dtype=np.uint16)
+        sq[2, 2] = squares
+        _guard_edges(grid, sq)
+        assert grid[2, 2] == want, (bin(squares), grid[2, 2])
+        grid = occ.copy()
+        _guard_edges(grid)  # without the squares: the guard as it always was
+        assert grid[2, 2] == UNKNOWN
+    # a one-cell gap between two obstacles stays unknown whatever the rays crossed
+    gap = np.full((5, 5), FREE, dtype=np.int8)
+    gap[2, 1] = gap[2, 3] = OCCUPIED
+    sq = np.full(gap.shape, 0xFFFF, dtype=np.uint16)
+    _guard_edges(gap, sq)
+    assert gap[2, 2] == UNKNOWN
+
+
+def test_the_squares_rays_crossed_survive_a_saved_state_and_an_old_state_loads(tmp_path):
+    """The hits layer (uint32) keeps where rays crossed a free cell in its high half: a map's
+    state holds it, a map rebuilt from the state reads the same occupancy, and a state from
+    before (uint16 hits) loads as those hits with no squares crossed."""
+    import dataclasses
+
+    g = _gmap()
+    for k, y in enumerate(np.arange(-0.3, 0.31, 0.02)):
+        _plane_through(g, 3.0, float(y), 1.0 + 0.1 * k, hits=[(3.0, 0.5)])
+    hits = g.layer("hits")
+    assert (hits >> 16).any() and (hits & 0xFFFF).any()
+    state = g.get_state()
+    assert state.arrays["hit_tiles"].dtype == np.uint32
+    back = GlobalElevationMap.from_state(state)
+    np.testing.assert_array_equal(back.layer("hits"), hits)
+    np.testing.assert_array_equal(back.occupancy(), g.occupancy())
+    old = dataclasses.replace(state, arrays={**state.arrays, "hit_tiles":
+                                             (state.arrays["hit_tiles"] & 0xFFFF)
+                                             .astype(np.uint16)})
+    was = GlobalElevationMap.from_state(old)
+    np.testing.assert_array_equal(was.layer("hits"), hits & 0xFFFF)
+    # without the squares the edge guard is as strict as it was: never more free cells
+    assert not ((was.occupancy() == 0) & (g.occupancy() != 0)).any()
+    # a copy made through the public layers reads the same occupancy
+    copy = GlobalElevationMap(g.config)
+    box = g.extent.grow(2).intersect(g.bound)
+    for name in ("floor_mm", "ceiling_mm", "stamp", "hits"):
+        copy.write_layer(name, g.layer(name, box), box)
+    np.testing.assert_array_equal(copy.occupancy(g.extent), g.occupancy())

@@ -95,11 +95,16 @@ def _prior(rng, shape, sv, mem, line):
                    rng.integers(mem + 1, 60000, shape))
     age[rng.random(shape) < 0.05] = 0
     stamp = np.where(floor != UNKNOWN_MM, (sv - age) % 65536, 0).astype(np.uint16)
-    hits = np.zeros(shape, dtype=np.uint16)
+    hits = np.zeros(shape, dtype=np.uint32)
     some = rng.random(shape) < np.where(obst, 0.7, 0.1)
     for i, j in zip(*np.nonzero(some), strict=True):
         bits = rng.choice(16, size=int(rng.integers(1, 11)), replace=False)
-        hits[i, j] = np.uint16(np.sum(1 << bits))
+        hits[i, j] = np.uint32(np.sum(1 << bits))
+    # the squares rays crossed, in the high half, in some free cells and fills
+    crossed = ((floor == 0) | (floor == WEDGE_MM) | (floor == 20)) & (rng.random(shape) < 0.5)
+    for i, j in zip(*np.nonzero(crossed), strict=True):
+        bits = rng.choice(16, size=int(rng.integers(1, 17)), replace=False)
+        hits[i, j] |= np.uint32(np.sum(1 << bits)) << np.uint32(16)
     return floor, stamp, hits
 
 
@@ -149,10 +154,11 @@ def test_fan_clear_equals_its_twin(seed, res):
 def test_the_random_fans_exercise_every_rule():
     """Over the seeds, the kernel's outputs show each rule at work (so the equality above
     compares something): drops marked, low hits marked, memories ended by a pass-through,
-    hit squares recorded, cells cleared (stale obstacles among them), wedges' fills taken back,
-    both half-planes reaching out."""
-    seen = dict.fromkeys(("cleared", "drop", "low", "pass", "hit", "stale", "retracted",
-                          "reach0", "reach1"), 0)
+    hit squares recorded, squares rays crossed recorded and taken back (by a hit there, or a
+    fill's retraction), cells cleared (stale obstacles among them), wedges' fills taken back,
+    both half-planes reaching out; and the watch left cells alone (below)."""
+    seen = dict.fromkeys(("cleared", "drop", "low", "pass", "hit", "crossed", "unmarked",
+                          "stale", "retracted", "reach0", "reach1"), 0)
     for seed in range(20):
         for res in (0.1, 0.2):
             (floor, stamp, hits, reach, _), _, (f0, s0, h0), sv, mem = _both(seed, res)
@@ -160,9 +166,31 @@ def test_the_random_fans_exercise_every_rule():
             seen["drop"] += int(((floor <= -100) & (floor != f0)).sum())
             seen["low"] += int(((floor > 100) & (floor <= 200) & (floor != f0)).sum())
             seen["pass"] += int(((stamp == (sv - mem - 1) % 65536) & (stamp != s0)).sum())
-            seen["hit"] += int(((hits & ~h0) != 0).sum())
+            seen["hit"] += int(((hits & ~h0 & 0xFFFF) != 0).sum())
+            seen["crossed"] += int((((hits & ~h0) >> 16) != 0).sum())
+            seen["unmarked"] += int(((h0 >> 16) & ~(hits >> 16) != 0).sum())
             seen["stale"] += int(((f0 > 100) & (floor == 0)).sum())
             seen["retracted"] += int(((f0 == WEDGE_MM) & (floor == UNKNOWN_MM)).sum())
             seen["reach0"] += int(reach[0] > 1.0)
             seen["reach1"] += int(reach[1] > 1.0)
     assert min(seen.values()) > 0, seen
+
+
+def test_the_watch_leaves_cells_beside_the_unknown_in_the_random_fans(monkeypatch):
+    """The watch mattered: on some of the random cases the twin without it (WATCH_DISTANCE 0)
+    clears cells the kernel, like the twin with it, leaves alone — and never the other way
+    round (the watch only ever leaves a cell as it was)."""
+    import reference
+
+    left_alone = 0
+    for seed in range(20):
+        for res in (0.1, 0.2):
+            (floor, *_), _, layers, sv, mem = _both(seed, res)
+            pts, o, f, _l, args, _sv, _mem = _case(seed, res)
+            monkeypatch.setattr(reference, "WATCH_DISTANCE", 0.0)
+            plain = twin_fan_clear(pts, o, f, *layers, *args, sv, INC, mem, THR + 0.1)[0]
+            monkeypatch.undo()
+            assert not ((floor == 0) & (plain != 0) & (layers[0] != 0)).any()
+            left_alone += int(((plain == 0) & (floor != 0)).sum())
+    assert left_alone > 0
+

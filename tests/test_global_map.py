@@ -112,7 +112,7 @@ def test_table5_bound_and_tiled_memory(res, cells):
     g.assign_points(np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.5)]))
     side = len({int(v) >> TILE_SHIFT for v in range(-(cells // 2), cells // 2 + 1)})
     assert g.tiles == side * side
-    assert g.nbytes == g.tiles * TILE * TILE * 8
+    assert g.nbytes == g.tiles * TILE * TILE * 10
     assert (g.occupancy() == 100).all()
     assert g.outside == 0
 

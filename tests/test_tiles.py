@@ -60,7 +60,7 @@ def test_layers_read_back_what_was_written_against_a_dense_model(seed, res, far)
             rr, cc = np.nonzero(held)
             ever |= _tiles_touched(base + r0 + rr, base - 40 + c0 + cc)
     assert g.tiles == len(ever)
-    assert g.nbytes == len(ever) * TILE * TILE * 8
+    assert g.nbytes == len(ever) * TILE * TILE * 10
     for _ in range(6):
         r0, c0 = rng.integers(0, n - 1, 2)
         h, w = rng.integers(1, n - max(r0, c0), 2)

@@ -326,9 +326,74 @@ def _grid_cell(x, y, c0, r0, inv_r, rows, cols):
     return row, col, fr, fc
 
 
+#: After a ray has passed beside an obstacle's cell (the side neighbour, across the ray, of a
+#: cell it crossed), for this distance (metres) it leaves every cell whose neighbour on that side
+#: is unknown as it was (:func:`_clear_ray`'s watch).
+WATCH_DISTANCE = 0.5
+#: The hits layer (uint32) keeps where fan hits landed in a cell in its low 16 bits
+#: (:func:`hit_bit`) and, in the 16 bits from here, where rays crossed the cell while it was
+#: free: the squares a ray has shown empty (:func:`_clear_ray`; the occupancy's edge guard
+#: reads them).
+FREE_SHIFT = 16
+
+
+# the 4 sides of a cell, as the watch's codes 1–4 name them: row and column offsets
+_SIDE_DR = (1, -1, 0, 0)
+_SIDE_DC = (0, 0, 1, -1)
+
+
+@njit(cache=True, inline="always")
+def _beside(floor, row, col, ux, uy, thr_mm):
+    """The side (code 1–4, :data:`_SIDE_DR`, :data:`_SIDE_DC`) of the first 4-neighbour of cell
+    ``(row, col)`` that lies beside a line of direction ``(ux, uy)`` (across it rather than
+    along it) and holds an obstacle; 0 for none."""
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    for q in range(4):
+        dr = _SIDE_DR[q]
+        dc = _SIDE_DC[q]
+        if abs(dc * uy - dr * ux) < abs(dc * ux + dr * uy):
+            continue  # along the line, not beside it
+        r2 = row + dr
+        c2 = col + dc
+        if 0 <= r2 < rows and 0 <= c2 < cols:
+            v = floor[r2, c2]
+            if v != UNKNOWN_MM and v > thr_mm:
+                return q + 1
+    return 0
+
+
+@njit(cache=True)
+def _watch_line(points, n, R, ox, oy, floor, c0, r0, inv_r, step, thr_mm, watch):
+    """The watch along the line of hit ``n`` (at horizontal range ``R``, from the sensor at
+    ``(ox, oy)``), into ``watch`` (int8): sample ``k`` (at ``(k + ½)·step``) gets the side
+    (:func:`_beside`) of the obstacle's cell the line last passed beside, if that was within
+    :data:`WATCH_DISTANCE` before it, else 0. Every other sample is 0."""
+    rows = floor.shape[0]
+    cols = floor.shape[1]
+    watch[:] = 0
+    if not R > 0.0:
+        return
+    ux = (points[n, 0] - ox) / R
+    uy = (points[n, 1] - oy) / R
+    side = 0
+    left = 0.0
+    for k in range(watch.size):
+        d = (k + 0.5) * step
+        left -= step
+        row, col, _fr, _fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
+        if row >= 0:
+            q = _beside(floor, row, col, ux, uy, thr_mm)
+            if q != 0:
+                side = q
+                left = WATCH_DISTANCE
+        if left > 0.0:
+            watch[k] = side
+
+
 @njit(cache=True)
 def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, thr_mm,
-               stamp_value, memory_ticks, hits):
+               stamp_value, memory_ticks, hits, watch):
     """Clear the cells along the ray of hit ``n`` from horizontal distance ``d0`` to ``d1``:
     unknown cells, and cells holding an obstacle that nothing has hit or asserted for more
     than ``memory_ticks`` stamp ticks (a person who left; an obstacle's cell that a ray crosses
@@ -349,20 +414,42 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     ux = (points[n, 0] - ox) / R
     uy = (points[n, 1] - oy) / R
     n_set = 0
-    d = step * math.floor(d0 / step) + 0.5 * step
+    first = step * math.floor(d0 / step) + 0.5 * step  # the first sample cleared
+    d = first
     while d < d1:
         row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
         here = d
         d += step
         if row < 0:
             continue
+        # the half-plane's watch at this distance (_watch_line): beside the unknown on the
+        # side of an obstacle the line passed, the cell is left as it is
+        w = int(here / step)
+        if w < watch.size and watch[w] != 0:
+            r2 = row + _SIDE_DR[watch[w] - 1]
+            c2 = col + _SIDE_DC[watch[w] - 1]
+            if 0 <= r2 < rows and 0 <= c2 < cols and floor[r2, c2] == UNKNOWN_MM:
+                continue
         v = floor[row, col]
+        # the squares the ray crosses here: at the sample and a third of a step either side
+        # (within the ray's part and the cell)
+        ar = fr - row
+        ac = fc - col
+        sq = np.uint32(hit_bit(ar, ac))
+        tr = uy * inv_r * step / 3.0
+        tc = ux * inv_r * step / 3.0
+        for q in (-1.0, 1.0):
+            e = here + q * step / 3.0
+            if d0 <= e < d1 and abs(ar + q * tr) <= 0.5 and abs(ac + q * tc) <= 0.5:
+                sq |= np.uint32(hit_bit(ar + q * tr, ac + q * tc))
         if not (v == UNKNOWN_MM or v > thr_mm):
+            # free (or a drop): the squares it crossed are shown empty
+            hits[row, col] = hits[row, col] | (sq << np.uint32(FREE_SHIFT))
             continue
         if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])
                                 <= memory_ticks):
             continue  # hit (or asserted by the window) too recently
-        h = hits[row, col]
+        h = hits[row, col] & np.uint32(0xFFFF)
         if h != 0:
             # the squares of the cell the ray crosses, sampled at a 16th of a cell around
             # this sample (the samples are a third of a cell apart)
@@ -381,7 +468,7 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
             continue
         floor[row, col] = 0
         stamp[row, col] = stamp_value
-        hits[row, col] = 0
+        hits[row, col] = sq << np.uint32(FREE_SHIFT)
         n_set += 1
     return n_set
 
@@ -422,7 +509,7 @@ PASS_GROUP = 32
 def _popcount16(v):
     """Set bits of a uint16."""
     c = 0
-    x = int(v)
+    x = np.int64(v)
     while x:
         x &= x - 1
         c += 1
@@ -473,7 +560,7 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
         if v == UNKNOWN_MM or v <= thr_mm or stamp[row, col] == stamp_value:
             continue
         hb = hits[row, col]
-        if _popcount16(hb) < PASS_MIN_SQUARES:
+        if _popcount16(hb & np.uint32(0xFFFF)) < PASS_MIN_SQUARES:
             continue  # hit over less of the cell than a thin pole covers
         top = v * 0.001
         crossed = np.uint16(0)
@@ -616,10 +703,13 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     foot, which the window maps; marked, its short readings made the cell before the face
     occupied). How a ray
     clears cells is :func:`_clear_ray`'s (an obstacle's cell only once nothing has hit it for
-    ``memory_ticks``); a cleared cell's floor becomes 0 mm (observed free), its stamp
-    ``stamp_value``. A beam that ended in the band or above it also ends the obstacle memory
-    of the cells it passed where their highest reading was, through where they were hit
-    (:func:`_pass_through`: a person who left; the next floor ray through them frees them).
+    ``memory_ticks``; none beside the unknown where its half-plane's line passed an obstacle's
+    cell within :data:`WATCH_DISTANCE` before: :func:`_watch_line`, along the line of the
+    half-plane's farthest floor hit, worked out before any ray clears); a cleared cell's
+    floor becomes 0 mm (observed free), its stamp ``stamp_value``. A beam that ended in the
+    band or above it also ends the obstacle memory of the cells it passed where their highest
+    reading was, through where they were hit (:func:`_pass_through`: a person who left; the
+    next floor ray through them frees them).
     With ``reach`` (a float64 array of 2), each half-plane's **reach** is written to it: the
     far end of its cleared rays, contiguous from the sensor (gaps of up to a cell), 0 where
     none (:func:`fan_wedge` fills between two planes out to it). Returns the cell updates of
@@ -660,6 +750,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                            min(found_c[q] + RETRACT_CELLS + 1, floor.shape[1])):
                 if floor[i, j] == WEDGE_MM:
                     floor[i, j] = UNKNOWN_MM
+                    hits[i, j] = hits[i, j] & np.uint32(0xFFFF)
     # pass 1: where each half-plane's first shadow begins
     for n in range(n_points):
         dx = points[n, 0] - ox
@@ -687,7 +778,10 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                                             points[n, 1] + slack * dy / R, c0, r0, inv_r,
                                             floor.shape[0], floor.shape[1])
                 if r2 == row and c2 == col:
-                    hits[row, col] |= hit_bit(fr - row, fc - col)
+                    hb_ = hit_bit(fr - row, fc - col)
+                    # hit there: that square is no longer shown empty
+                    hits[row, col] = ((hits[row, col] | hb_)
+                                      & ~(np.uint32(hb_) << np.uint32(FREE_SHIFT)))
                     sure = True
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
@@ -718,6 +812,23 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     iv1 = np.empty(n_points)
     ivh = np.empty(n_points, dtype=np.int8)
     n_iv = 0
+    # each half-plane's watch (_watch_line), along the line of its farthest floor hit: the
+    # floor rays of a half-plane lie on one line on the floor, a scan's de-skew apart
+    far_hit = np.full(2, -1, dtype=np.int64)
+    for n in range(n_points):
+        hp = half[n]
+        if hp >= 0 and -drop_below < points[n, 2] <= obstacle_threshold and (
+                far_hit[hp] < 0 or rng[n] > rng[far_hit[hp]]):
+            far_hit[hp] = n
+    n_watch = 1
+    for hp in range(2):
+        if far_hit[hp] >= 0:
+            n_watch = max(n_watch, int(rng[far_hit[hp]] / step) + 2)
+    watch = np.zeros((2, n_watch), dtype=np.int8)
+    for hp in range(2):
+        if far_hit[hp] >= 0:
+            _watch_line(points, far_hit[hp], rng[far_hit[hp]], ox, oy, floor, c0, r0, inv_r,
+                        step, thr_mm, watch[hp])
     prev = -1  # the previous hit, if it was a floor hit
     for n in range(n_points):
         hp = half[n]
@@ -744,7 +855,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
         d0 = max(near - margin, 0.0)
         d1 = min(R - margin, shadow[hp])
         n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, c0, r0, inv_r,
-                            d0, d1, step, thr_mm, stamp_value, memory_ticks, hits)
+                            d0, d1, step, thr_mm, stamp_value, memory_ticks, hits, watch[hp])
         if d1 > d0:
             iv0[n_iv] = d0
             iv1[n_iv] = d1
@@ -793,15 +904,17 @@ def fan_wedge(floor, stamp, hits, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx
     and the floor there (the sensor moves a few centimetres between two scans; one apex keeps
     the region a triangle where two would cross). It stops ``margin`` before the nearest cell
     inside it (from that apex) that holds an obstacle or a drop, or that fan hits landed in
-    (``hits`` nonzero, :func:`fan_clear`: something was hit there even if no reading of it
-    reached the cell yet): the planes passed beside it, and what lies behind it between them
+    (``hits``' low half nonzero, :func:`fan_clear`: something was hit there even if no reading
+    of it reached the cell yet): the planes passed beside it, and what lies behind it between them
     is not shown empty. Cells whose centre lies inside
     (cell ``(i, j)`` of the grids at the map's cell ``(round(y0/r) + i, round(x0/r) + j)``)
     are tested; only unknown ones change: floor :data:`WEDGE_MM` (free, filled between two
     planes: :func:`fan_clear` takes it back around a later hit in it), stamp
-    ``stamp_value``. An obstacle cell stays what it is (a later reading of it wins over the
-    free value). This fills the comb of unknown a sweep leaves between its scan planes, 5.4°
-    apart at the dissertation's speed. Returns the cells changed.
+    ``stamp_value``, and no squares rays crossed (``hits``' high half: those of an earlier
+    free spell are no evidence for the fill). An obstacle cell stays what it is (a later
+    reading of it wins over the free value). This fills the comb of unknown a sweep leaves
+    between its scan planes, 5.4° apart at the dissertation's speed. Returns the cells
+    changed.
     """
     rows = floor.shape[0]
     cols = floor.shape[1]
@@ -840,11 +953,13 @@ def fan_wedge(floor, stamp, hits, x0, y0, resolution, ax, ay, bx, by, ux, uy, vx
                 dist = math.sqrt((x - mx) ** 2 + (y - my) ** 2)
                 v = floor[i, j]
                 if pass_ == 0:
-                    if (v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm)) or hits[i, j]:
+                    if ((v != UNKNOWN_MM and (v > obstacle_mm or v <= -drop_mm))
+                            or (hits[i, j] & np.uint32(0xFFFF))):
                         limit = min(limit, dist - margin)
                 elif v == UNKNOWN_MM and dist < limit:
                     floor[i, j] = WEDGE_MM
                     stamp[i, j] = stamp_value
+                    hits[i, j] = hits[i, j] & np.uint32(0xFFFF)
                     n_set += 1
     return n_set
 
@@ -1237,10 +1352,10 @@ def clear_scan_tiles(pools, lut, where, points, fan, prev, stamp_value, memory_t
     st = np.uint16(stamp_value)
     floor = np.empty((h, w), dtype=np.int16)
     stamp = np.empty((h, w), dtype=np.uint16)
-    hits = np.empty((h, w), dtype=np.uint16)
+    hits = np.empty((h, w), dtype=np.uint32)
     gather(floor_t, lut, ti0, tj0, i0, j0, floor, UNKNOWN_MM)
     gather(stamp_t, lut, ti0, tj0, i0, j0, stamp, np.uint16(0))
-    gather(hits_t, lut, ti0, tj0, i0, j0, hits, np.uint16(0))
+    gather(hits_t, lut, ti0, tj0, i0, j0, hits, np.uint32(0))
     n = fan_clear(points, points.shape[0], ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, r,
                   thr, ceil_thr, drop, margin, st, a_inc, np.uint16(memory_ticks), reach, mark)
     has_prev, px, py, pux, puy, pr0, pr1, obstacle_mm, drop_mm = prev

@@ -54,15 +54,29 @@ def _bridge_combs(occ: np.ndarray) -> None:
     occ[(occ == UNKNOWN) & between & ~near] = FREE
 
 
-def _guard_edges(occ: np.ndarray) -> None:
+#: A free cell beside an obstacle and the unknown keeps free in the occupancy when rays crossed
+#: at least this many of the 4 squares (of 4 × 4, :func:`~baywindow.grids._kernels.hit_bit`)
+#: along each of its sides that does not face a free cell (:func:`_guard_edges`).
+GUARD_SQUARES = 3
+# the bits of the squares along each side of a cell (bit 4·row + column, row 0 towards −y):
+# (row offset, column offset of the neighbour across it, bits)
+_SIDES = ((-1, 0, (0, 1, 2, 3)), (1, 0, (12, 13, 14, 15)), (0, -1, (0, 4, 8, 12)),
+          (0, 1, (3, 7, 11, 15)))
+
+
+def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None) -> None:
     """In place: a free cell of ``occ`` that touches (of its 8 neighbours) both an occupied and
     an unknown cell, or that lies between two occupied ones (opposite neighbours, across or
-    diagonally), becomes unknown.
+    diagonally), becomes unknown — the first unless ``free_squares`` (the squares rays crossed
+    in each cell, uint16 of :func:`~baywindow.grids._kernels.hit_bit`'s bits, ``occ``'s shape)
+    shows at least :data:`GUARD_SQUARES` of the 4 squares along each side of it that does not
+    face a free cell crossed.
 
     The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
     of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest
     free, and a ray through that part clears the cell — while the obstacle's unseen side lies
-    in the unknown next to it. The second is a one-cell gap in a wall or between two
+    in the unknown next to it. Rays that crossed the cell along its edges towards what is not
+    free show that part empty too. The second is a one-cell gap in a wall or between two
     obstacles, too narrow to drive through, which a ray grazing both sides cleared. Free cells
     inside seen free space, and those along a wall seen from the open side, stay free. The grid
     is ``occ``'s last two axes (leading ones: a stack of grids).
@@ -79,7 +93,17 @@ def _guard_edges(occ: np.ndarray) -> None:
             near_unknown |= pu[..., dr:dr + rows, dc:dc + cols]
     between = ((po[..., 1:-1, :-2] & po[..., 1:-1, 2:]) | (po[..., :-2, 1:-1] & po[..., 2:, 1:-1])
                | (po[..., :-2, :-2] & po[..., 2:, 2:]) | (po[..., :-2, 2:] & po[..., 2:, :-2]))
-    occ[free & ((near_obst & near_unknown) | between)] = UNKNOWN
+    edge = near_obst & near_unknown
+    if free_squares is not None:
+        sq = free_squares.astype(np.int64)
+        pnf = _pad(~free)
+        shown = np.ones(occ.shape, dtype=bool)
+        for dr, dc, bits in _SIDES:
+            faces = pnf[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+            crossed = sum((sq >> b) & 1 for b in bits)
+            shown &= ~faces | (crossed >= GUARD_SQUARES)
+        edge &= ~shown
+    occ[free & (edge | between)] = UNKNOWN
 
 
 #: The fan's rays clear up to this many cells before each hit (and before a plane's shadow).
@@ -148,12 +172,12 @@ class GlobalElevationMap:
     ``(j·r, i·r)`` of ``map``, in an index that stays the same as the map grows
     (:meth:`cell_of`, :meth:`position_of`; the tiles and boxes are in
     :mod:`baywindow.grids.tiles`). Memory grows with the area seen: a tile of 32 × 32 cells,
-    8 KiB, is allocated the first time a cell of it becomes known. ``global_map.width`` and
+    10 KiB, is allocated the first time a cell of it becomes known. ``global_map.width`` and
     ``length``, if configured, bound the map to the cells centred within ``±width/2``,
     ``±length/2`` of the origin; readings beyond are counted in :attr:`outside` and warned
     about once.
 
-    Layers, per cell (8 bytes, as the dissertation's):
+    Layers, per cell (10 bytes; the dissertation's had 8):
 
     ============ ====== =======================================================================
     layer        dtype  meaning
@@ -166,8 +190,9 @@ class GlobalElevationMap:
                         ``ceiling_threshold``, millimetres (larger = closer to the robot);
                         −32768 never observed
     stamp        uint16 time of the last update, 0.1 s ticks modulo 6553.6 s
-    hits         uint16 where in the cell the fans hit something in the obstacle band: bit
-                        ``4·row + column`` of a 4 × 4 split of the cell
+    hits         uint32 low 16 bits: where in the cell the fans hit something in the
+                        obstacle band, bit ``4·row + column`` of a 4 × 4 split of the cell;
+                        high 16 bits: the squares rays crossed while the cell was free
                         (:meth:`clear_scan`); 0 none
     ============ ====== =======================================================================
 
@@ -230,9 +255,10 @@ class GlobalElevationMap:
         self._ceiling_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
         self._stamp_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
         #: where in each cell the fans' hits landed (4 × 4 squares, _kernels.hit_bit): what a
-        #: ray must pass through to clear the cell. Tiles are never freed, so a new tile's
-        #: entry is the pool's initial 0
-        self._hits_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
+        #: ray must pass through to clear the cell; in the high 16 bits (_kernels.FREE_SHIFT)
+        #: the squares rays crossed while it was free, which the occupancy's edge guard reads.
+        #: Tiles are never freed, so a new tile's entry is the pool's initial 0
+        self._hits_t = np.zeros((capacity, TILE, TILE), dtype=np.uint32)
         self._keys = np.zeros((capacity, 2), dtype=np.int64)
         self._count = np.zeros(1, dtype=np.int64)
         self._index: dict[tuple[int, int], int] = {}
@@ -398,9 +424,9 @@ class GlobalElevationMap:
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the layers in the allocated tiles: ``tiles × 32² × 8`` (floor, ceiling,
-        stamp and hits, 2 bytes each)."""
-        return self.tiles * TILE * TILE * 8
+        """Bytes of the layers in the allocated tiles: ``tiles × 32² × 10`` (floor, ceiling
+        and stamp, 2 bytes each, and hits, 4)."""
+        return self.tiles * TILE * TILE * 10
 
     @property
     def held_nbytes(self) -> int:
@@ -468,11 +494,25 @@ class GlobalElevationMap:
         ``c`` for cell ``(box.row0 + r, box.col0 + c)``.
 
         ``name``: ``floor_mm``, ``ceiling_mm`` (int16 mm, −32768 unknown), ``stamp`` (uint16
-        ticks), ``floor``, ``ceiling`` (float32 metres, NaN unknown), ``occupancy`` (int8
-        −1/0/100, as :meth:`occupancy`). Cells outside the bound read as unknown.
+        ticks), ``hits`` (uint32: where fans hit the cell, and where rays crossed it free; 0
+        none), ``floor``, ``ceiling`` (float32 metres, NaN unknown), ``occupancy`` (int8
+        −1/0/100, as :meth:`occupancy`). Cells outside the bound read as unknown (hits 0).
         """
         if name == "occupancy":
             return self.occupancy(box)
+        if name == "hits":
+            box = self._box(box)
+            out = np.zeros(box.shape, dtype=np.uint32)
+            if not box.empty and self.tiles:
+                lut, ti0, tj0 = self._lut(_t(box), False)
+                T.gather(self._hits_t, lut, ti0, tj0, box.row0, box.col0, out, np.uint32(0))
+            if self.bound is not None:
+                inside = box.intersect(self.bound)
+                keep = np.zeros(box.shape, dtype=bool)
+                keep[inside.row0 - box.row0:inside.row0 - box.row0 + inside.rows,
+                     inside.col0 - box.col0:inside.col0 - box.col0 + inside.cols] = True
+                out[~keep] = 0
+            return out
         if name not in _LAYER_NAMES:
             raise ValueError(f"layer {name!r}: expected one of {', '.join(_LAYER_NAMES)}, "
                              "occupancy")
@@ -495,11 +535,13 @@ class GlobalElevationMap:
         ``ceiling_mm`` (int16 mm, −32768 unknown) or ``stamp`` (uint16 ticks), an array of
         ``box.shape`` (for a map loaded from an image, a test's hand-made scene). Tiles are
         allocated where a cell becomes known or takes a stamp. The box must lie within the
-        configured bound."""
-        if name not in ("floor_mm", "ceiling_mm", "stamp"):
-            raise ValueError(f"layer {name!r}: expected floor_mm, ceiling_mm or stamp")
+        configured bound. ``hits`` (uint32, :meth:`layer`) goes only to tiles that exist:
+        write the floor first (a cell nothing is known of holds no hits)."""
+        if name not in ("floor_mm", "ceiling_mm", "stamp", "hits"):
+            raise ValueError(f"layer {name!r}: expected floor_mm, ceiling_mm, stamp or hits")
         box = self._box(box)
-        dtype = np.uint16 if name == "stamp" else np.int16
+        dtype: type[np.integer] = (np.uint16 if name == "stamp" else np.uint32
+                                   if name == "hits" else np.int16)
         v = np.asarray(values)
         if v.shape != box.shape:
             raise ValueError(f"values have shape {v.shape}: the box is {box.shape}")
@@ -513,6 +555,12 @@ class GlobalElevationMap:
         if self.bound is not None and box.intersect(self.bound) != box:
             raise ValueError(f"box {box} reaches beyond the configured bound {self.bound}")
         if box.empty:
+            return
+        if name == "hits":
+            if self.tiles:
+                lut, ti0, tj0 = self._lut(_t(box), False)
+                T.scatter_existing(self._hits_t, lut, ti0, tj0, box.row0, box.col0,
+                                   np.ascontiguousarray(v))
             return
         where, floor, ceil, stamp = self._gather(_t(box))
         assert ceil is not None
@@ -613,8 +661,17 @@ class GlobalElevationMap:
         wide = box.grow(2)  # the guard reads the bridged neighbours, which read theirs
         occ = _classify(self.layer("floor_mm", wide), self._obstacle_mm, self._drop_mm)
         _bridge_combs(occ)
-        _guard_edges(occ)
+        _guard_edges(occ, self._free_squares(wide))
         return occ[2:-2, 2:-2].copy()
+
+    def _free_squares(self, box: CellBox) -> np.ndarray:
+        """The squares rays crossed in each cell of ``box`` (the hits layer's high half,
+        uint16; 0 where no tile)."""
+        out = np.zeros(box.shape, dtype=np.uint32)
+        if not box.empty and self.tiles:
+            lut, ti0, tj0 = self._lut(_t(box), False)
+            T.gather(self._hits_t, lut, ti0, tj0, box.row0, box.col0, out, np.uint32(0))
+        return (out >> np.uint32(K.FREE_SHIFT)).astype(np.uint16)
 
     @property
     def _obstacle_mm(self) -> int:
@@ -654,14 +711,19 @@ class GlobalElevationMap:
         # guard of its own cell, exactly as occupancy() does over a grid
         f = np.stack([self._floor_at(i + di, j + dj) for di in range(-2, 3)
                       for dj in range(-2, 3)], axis=1).reshape(-1, 5, 5)
+        sq = np.stack([self._floor_at(i + di, j + dj, self._hits_t) for di in range(-2, 3)
+                       for dj in range(-2, 3)], axis=1).reshape(-1, 5, 5)
         occ = _classify(f, self._obstacle_mm, self._drop_mm)
         _bridge_combs(occ)
-        _guard_edges(occ)
+        _guard_edges(occ, (sq >> np.uint32(K.FREE_SHIFT)).astype(np.uint16))
         return occ[:, 2, 2].copy()
 
-    def _floor_at(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Floor mm at global cells ``(i, j)``; unknown where no tile or outside the bound."""
-        out = np.full(i.shape, K.UNKNOWN_MM, dtype=np.int16)
+    def _floor_at(self, i: np.ndarray, j: np.ndarray, pool: np.ndarray | None = None
+                  ) -> np.ndarray:
+        """Floor mm at global cells ``(i, j)``; unknown where no tile or outside the bound.
+        With ``pool`` (the hits tiles), that layer's values instead (0 where none)."""
+        out = (np.full(i.shape, K.UNKNOWN_MM, dtype=np.int16) if pool is None
+               else np.zeros(i.shape, dtype=pool.dtype))
         n = self.tiles
         if n == 0 or i.size == 0:
             return out
@@ -678,7 +740,8 @@ class GlobalElevationMap:
             hit &= ((i >= b.row0) & (i < b.row0 + b.rows) & (j >= b.col0)
                     & (j < b.col0 + b.cols))
         t = order[pos_c[hit]]
-        out[hit] = self._floor_t[t, i[hit] & (TILE - 1), j[hit] & (TILE - 1)]
+        src = self._floor_t if pool is None else pool
+        out[hit] = src[t, i[hit] & (TILE - 1), j[hit] & (TILE - 1)]
         return out
 
     def clear_scan(self, points_base: np.ndarray, pose: Pose2D, sensor_xyz: object,
@@ -1072,13 +1135,14 @@ class GlobalElevationMap:
     #: :meth:`layer`'s names: ``floor``, ``ceiling`` decoded (float32 metres, NaN unknown);
     #: ``floor_mm``, ``ceiling_mm``, ``stamp`` as stored; ``occupancy`` (:meth:`occupancy`).
     layer_names: ClassVar[tuple[str, ...]] = ("floor", "ceiling", "floor_mm", "ceiling_mm",
-                                              "stamp", "occupancy")
+                                              "stamp", "hits", "occupancy")
     #: The arrays of :meth:`get_state`: the tiles' keys ``(T, 2)`` (tile row, tile column) in
     #: ascending order, and their layers ``(T, 32, 32)``.
     STATE_ARRAYS = ("tile_keys", "floor_tiles", "ceiling_tiles", "stamp_tiles")
     #: Arrays of the state that may be absent (a map saved before they existed, or a merged
-    #: map): ``hit_tiles`` (T, 32, 32) uint16, where in each cell the fans' hits landed
-    #: (:meth:`clear_scan`); absent, all 0.
+    #: map): ``hit_tiles`` (T, 32, 32) uint32, where in each cell the fans' hits landed and
+    #: where rays crossed it free (:meth:`clear_scan`; uint16, from before the rays' squares
+    #: were kept, loads as the hits alone); absent, all 0.
     OPTIONAL_STATE_ARRAYS = ("hit_tiles",)
 
     def get_state(self) -> MapState:
@@ -1135,8 +1199,11 @@ class GlobalElevationMap:
         layers = [state.array(name, dt, (n, TILE, TILE)) for name, dt in
                   (("floor_tiles", np.int16), ("ceiling_tiles", np.int16),
                    ("stamp_tiles", np.uint16))]
-        hit_tiles = (state.array("hit_tiles", np.uint16, (n, TILE, TILE))
-                     if "hit_tiles" in state.arrays else None)
+        hit_tiles = None
+        if "hit_tiles" in state.arrays:
+            old = getattr(state.arrays["hit_tiles"], "dtype", None) == np.uint16
+            hit_tiles = state.array("hit_tiles", np.uint16 if old else np.uint32,
+                                    (n, TILE, TILE))
         seen = set()
         for k in keys.tolist():
             if tuple(k) in seen:
@@ -1251,7 +1318,7 @@ _MAX_SCRATCH = 4096 * 4096
 #: within MAX_POSITION is far inside).
 _NO_LIMIT = 1 << 62
 #: The tile directory's slots: at most this many, or this many per allocated tile (8 bytes
-#: each, against a tile's 8 KiB), whichever is more.
+#: each, against a tile's 10 KiB), whichever is more.
 _DIR_MIN_SLOTS = 1 << 14
 _DIR_PER_TILE = 16
 #: Most cells one read of a layer may cover (8192² cells: 400 m at 5 cm).

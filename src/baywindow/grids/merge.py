@@ -5,8 +5,8 @@ worker, :mod:`baywindow.batch`); the maps are then merged cell by cell through t
 contract state (:meth:`~baywindow.GlobalElevationMap.get_state`), never through private
 attributes. A cell of the global map keeps four values: the floor (int16 mm), the ceiling
 value (``ceiling_height − height``, int16 mm), one stamp (uint16 ticks of 0.1 s of absolute
-time, modulo 65536: they wrap every 6553.6 s) and the hits (uint16: where in the cell the fans
-hit something, which a ray must pass through to clear it).
+time, modulo 65536: they wrap every 6553.6 s) and the hits (uint32: where in the cell the fans
+hit something, which a ray must pass through to clear it, and where rays crossed it free).
 
 **One time base.** A map's stamps are taken to the absolute tick (``round(t / 0.1)``, no
 wrap) with the time of the recording's last scan, ``end``: a stamp stands for the latest
@@ -124,7 +124,7 @@ class StampedMap:
         Absolute stamp ticks (``round(t / 0.1)``), :data:`NEVER` for a cell never stamped.
     outside : dict of str to int
         Per source (recording), the readings beyond the configured bound.
-    hits : ndarray, shape (T, 32, 32), uint16
+    hits : ndarray, shape (T, 32, 32), uint32
         The hit layer as stored (``hit_tiles`` of the state; 0 where the state has none).
     """
 
@@ -133,7 +133,7 @@ class StampedMap:
                  hits: np.ndarray | None = None) -> None:
         n = keys.shape[0]
         if hits is None:
-            hits = np.zeros(floor.shape, dtype=np.uint16)
+            hits = np.zeros(floor.shape, dtype=np.uint32)
         if (keys.shape != (n, 2) or floor.shape != (n, TILE, TILE)
                 or ceiling.shape != floor.shape or ticks.shape != floor.shape
                 or hits.shape != floor.shape):
@@ -145,7 +145,7 @@ class StampedMap:
         self.floor = floor.astype(np.int16, copy=False)
         self.ceiling = ceiling.astype(np.int16, copy=False)
         self.ticks = ticks.astype(np.int64, copy=False)
-        self.hits = hits.astype(np.uint16, copy=False)
+        self.hits = hits.astype(np.uint32, copy=False)
         self.outside = dict(sorted(outside.items()))
 
     @classmethod
@@ -191,7 +191,7 @@ class StampedMap:
         floor = np.full((n, TILE, TILE), _UNK, dtype=np.int16)
         ceiling = np.full((n, TILE, TILE), _UNK, dtype=np.int16)
         ticks = np.full((n, TILE, TILE), NEVER, dtype=np.int64)
-        hits = np.zeros((n, TILE, TILE), dtype=np.uint16)
+        hits = np.zeros((n, TILE, TILE), dtype=np.uint32)
         at = np.searchsorted(codes, _codes(self.keys))
         floor[at], ceiling[at], ticks[at], hits[at] = (self.floor, self.ceiling, self.ticks,
                                                        self.hits)

@@ -389,16 +389,19 @@ class MapPublisher:
         # occupancy looks at each cell's 3 × 3 block), the raw ceiling; the rest is done on
         # a copy, in the worker
         box = global_map.extent
-        floor_mm = ceiling_mm = None
+        floor_mm = ceiling_mm = hits = None
         if any(k in want for k in ("floor", "occupancy", "map", "grid_map")):
             floor_mm = global_map.layer("floor_mm", box.grow(1))
+            # the occupancy's edge guard reads where rays crossed the cells
+            hits = global_map.layer("hits", box.grow(1))
         if "ceiling" in want or "grid_map" in want:
             ceiling_mm = global_map.layer("ceiling_mm", box)
         self._run("maps", partial(self._send_grids, global_map.config, box, floor_mm,
-                                  ceiling_mm, want, stamp), sync)
+                                  ceiling_mm, want, stamp, hits), sync)
 
     def _send_grids(self, config: Any, box: Any, floor_mm: np.ndarray | None,
-                    ceiling_mm: np.ndarray | None, want: list[str], stamp: float) -> None:
+                    ceiling_mm: np.ndarray | None, want: list[str], stamp: float,
+                    hits: np.ndarray | None = None) -> None:
         import dataclasses
 
         # a copy of the map over the box: the same thresholds, unbounded (what lay beyond a
@@ -406,6 +409,8 @@ class MapPublisher:
         copy = GlobalElevationMap(dataclasses.replace(config, width=None, length=None))
         if floor_mm is not None:
             copy.write_layer("floor_mm", floor_mm, box.grow(1))
+        if hits is not None:
+            copy.write_layer("hits", hits, box.grow(1))
         if ceiling_mm is not None:
             copy.write_layer("ceiling_mm", ceiling_mm, box)
         for layer in M.GRID_LAYERS:
