@@ -35,13 +35,19 @@ def random_map(rng, n_tiles=None, key_pool=None, cfg=CFG):
     floor = rng.choice(np.array([UNK, 0, 0, 120, -120, 300, -450, 80], dtype=np.int16), shape)
     ceiling = rng.choice(np.array([UNK, UNK, 200, 900, 1500], dtype=np.int16), shape)
     stamps = rng.choice(np.array([0, 1, 7, 65535, 40000, 3], dtype=np.uint16), shape)
-    hits = rng.choice(np.array([0, 0, 1, 0x8001, 0xFFFF], dtype=np.uint16), shape)
+    # the hits: where fans hit (low half) and where rays crossed the cell free (high half)
+    hits = rng.choice(np.array([0, 0, 1, 0x8001, 0xFFFF, 0x10000, 0x10001, 0xFFFF0000],
+                               dtype=np.uint32), shape)
     empty = rng.random(shape) < 0.3
     floor[empty], ceiling[empty], stamps[empty], hits[empty] = UNK, UNK, 0, 0
     arrays = {"tile_keys": keys, "floor_tiles": floor, "ceiling_tiles": ceiling,
               "stamp_tiles": stamps}
-    if rng.random() < 0.8:  # else a state without the optional hit layer (an older file)
+    u = rng.random()
+    if u < 0.6:
         arrays["hit_tiles"] = hits
+    elif u < 0.8:  # a state from before the rays' squares were kept: uint16, the hits alone
+        arrays["hit_tiles"] = (hits & 0xFFFF).astype(np.uint16)
+    # else a state without the optional hit layer (an older file)
     state = MapState(kind="global", config={"global_map": cfg.to_dict()},
                      scalars={"tile": TILE, "outside": int(rng.integers(0, 3))},
                      arrays=arrays)
@@ -85,7 +91,8 @@ def reference_merge(maps):
                     cells.setdefault((ti, tj, r, c), []).append((f, ce, tick, h))
     out = {}
     for key, obs in cells.items():
-        f, _, tick, h = max(obs, key=lambda o: (o[0] != UNK, o[2], abs(o[0]), o[0], o[3]))
+        f, _, tick, h = max(obs, key=lambda o: (o[0] != UNK, o[2], abs(o[0]), o[0],
+                                                o[3] & 0xFFFF, o[3] >> 16))
         out[key] = (f, max(o[1] for o in obs), tick, h)
     return out
 
@@ -105,6 +112,24 @@ def test_merge_is_the_documented_rule_cell_by_cell(seed):
                 got = (int(merged.floor[t, r, c]), int(merged.ceiling[t, r, c]),
                        int(merged.ticks[t, r, c]), int(merged.hits[t, r, c]))
                 assert got == ref[(ti, tj, r, c)], (ti, tj, r, c)
+
+
+def test_on_the_same_floor_and_tick_the_fans_hits_win_over_the_squares_rays_crossed():
+    """Two maps whose cell holds the same obstacle at the same tick: the merge keeps the one
+    whose fans hit the cell (the hits' low half, which a ray must pass through to clear it)
+    over one that only holds squares rays crossed while it was free (the high half), in
+    either order."""
+    box = CellBox.around(1.0, 1.0, 1.0, 1.0, CFG.map_resolution)
+    maps = []
+    for h in (0x0000FFFF, 0x00010000):
+        m = GlobalElevationMap(CFG)
+        m.write_layer("floor_mm", np.full(box.shape, 400, dtype=np.int16), box)
+        m.write_layer("stamp", np.full(box.shape, 7, dtype=np.uint16), box)
+        m.write_layer("hits", np.full(box.shape, h, dtype=np.uint32), box)
+        maps.append(m)
+    for order in ((0, 1), (1, 0)):
+        merged = merge_maps([(maps[k], 10.0) for k in order])
+        assert int(merged.layer("hits", box)[0, 0]) == 0xFFFF
 
 
 def test_a_map_round_trips_and_its_stamps_unwrap_near_its_end():

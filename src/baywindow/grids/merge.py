@@ -22,7 +22,9 @@ empty cell):
   (floor known, absolute stamp, ``|floor|``, floor): the **newest known floor wins**, a cell
   that knows only the ceiling never takes the floor of another map away; on the same tick
   the value farthest from the floor wins (as the map itself assigns readings), on the
-  same distance the larger, and on the same floor the larger hits;
+  same distance the larger, and on the same floor the larger hits — their low half (where
+  the fans hit) first, then the high half (where rays crossed the cell free): a tie never
+  trades the evidence of a hit for that of a ray;
 * the ceiling is the largest of the ceilings (the map's own rule: the lowest ceiling seen
   stays);
 * ``outside`` (readings beyond a configured bound) is the sum over the recordings, each
@@ -99,6 +101,15 @@ def absolute_ticks(ticks: np.ndarray, end: float) -> np.ndarray:
     end_tick = int(round(finite_time(end) / STAMP_TICK))
     t = np.asarray(ticks).astype(np.int64)
     return end_tick - np.mod(end_tick - t, STAMP_WRAP)
+
+
+def _hits_order(hits: np.ndarray) -> np.ndarray:
+    """The hits (uint32) as the merge orders them: the halves swapped, so that the low half
+    (where the fans hit, :func:`~baywindow.grids._kernels.hit_bit`) decides before the high
+    half (the squares rays crossed while the cell was free, ``FREE_SHIFT``). A bijection of
+    uint32: the order stays total."""
+    h = hits.astype(np.uint32, copy=False)
+    return (h << np.uint32(16)) | (h >> np.uint32(16))
 
 
 def _codes(keys: np.ndarray) -> np.ndarray:
@@ -226,9 +237,10 @@ class StampedMap:
             fb, cb, tb, hb = other._aligned(codes)
         ka, kb = fa != _UNK, fb != _UNK
         aa, ab = np.abs(fa.astype(np.int32)), np.abs(fb.astype(np.int32))
+        qa, qb = _hits_order(ha), _hits_order(hb)
         a_wins = (ka > kb) | ((ka == kb) & (
             (ta > tb) | ((ta == tb) & ((aa > ab) | ((aa == ab) & (
-                (fa > fb) | ((fa == fb) & (ha >= hb))))))))
+                (fa > fb) | ((fa == fb) & (qa >= qb))))))))
         outside = dict(self.outside)
         for src, n in other.outside.items():
             outside[src] = max(n, outside.get(src, 0))
