@@ -21,7 +21,7 @@ def _pools(rng, n_tiles, cap):
     floor = np.full((cap, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
     ceiling = np.full((cap, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
     stamp = np.zeros((cap, TILE, TILE), dtype=np.uint16)
-    hits = np.zeros((cap, TILE, TILE), dtype=np.uint16)
+    hits = np.zeros((cap, TILE, TILE), dtype=np.uint32)
     keys = np.zeros((cap, 2), dtype=np.int64)
     ti0, tj0 = int(rng.integers(-3, 3)), int(rng.integers(-3, 3))
     lut = np.full((3, 4), -1, dtype=np.int64)
@@ -34,8 +34,11 @@ def _pools(rng, n_tiles, cap):
                               size=(TILE, TILE), p=[0.6, 0.3, 0.04, 0.03, 0.02, 0.01])
         stamp[t] = np.where(floor[t] != K.UNKNOWN_MM,
                             rng.integers(1, 60000, (TILE, TILE)), 0).astype(np.uint16)
+        # where fans hit (low half) and, in some cells, the squares rays crossed (high half)
         hits[t] = np.where(rng.random((TILE, TILE)) < 0.05,
-                           rng.integers(1, 65535, (TILE, TILE)), 0).astype(np.uint16)
+                           rng.integers(1, 65535, (TILE, TILE)), 0).astype(np.uint32)
+        hits[t] |= np.where(rng.random((TILE, TILE)) < 0.3,
+                            rng.integers(1, 65535, (TILE, TILE)), 0).astype(np.uint32) << 16
     count = np.array([n_tiles], dtype=np.int64)
     return [floor, ceiling, stamp, hits, keys, count], lut, ti0, tj0
 
@@ -74,8 +77,8 @@ def _chain(pools, lut, where, pts, fan, prev, st, mem, reach):
     stamp = np.empty((h, w), dtype=np.uint16)
     T.gather_layers(floor_t, ceiling_t, stamp_t, lut, ti0, tj0, i0, j0, floor,
                     np.empty((0, 0), dtype=np.int16), stamp, K.UNKNOWN_MM, False)
-    hits = np.empty_like(stamp)
-    T.gather(hits_t, lut, ti0, tj0, i0, j0, hits, np.uint16(0))
+    hits = np.empty((h, w), dtype=np.uint32)
+    T.gather(hits_t, lut, ti0, tj0, i0, j0, hits, np.uint32(0))
     n = K.fan_clear(pts, pts.shape[0], ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, r, thr,
                     ceil, drop, margin, np.uint16(st), a_inc, np.uint16(mem), reach, mark)
     has_prev, px, py, pux, puy, pr0, pr1, obstacle_mm, drop_mm = prev
