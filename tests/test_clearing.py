@@ -803,6 +803,27 @@ def test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_crossed():
     assert gap[2, 2] == UNKNOWN
 
 
+def test_the_maps_occupancy_reads_the_squares_rays_crossed_from_the_hits_layer():
+    """occupancy() and occupancy_at() give the edge guard the hits' high half: a free cell
+    with an obstacle east and the unknown south stays free once the map's hits layer holds
+    the squares along those two sides (shifted by FREE_SHIFT), and is unknown without them or
+    with them in the low half (where fans hit, not where rays crossed)."""
+    g = _gmap()
+    box = CellBox(3, 4, 5, 5, g.resolution)
+    floor = np.zeros(box.shape, dtype=np.int16)
+    floor[2, 3] = 400  # east of the centre cell
+    floor[1, 2] = K.UNKNOWN_MM  # south of it
+    g.write_layer("floor_mm", floor, box)
+    x, y = (box.col0 + 2) * g.resolution, (box.row0 + 2) * g.resolution
+    east, south = (1 << 3) | (1 << 7) | (1 << 11) | (1 << 15), 0b1111
+    for squares, want in ((0, -1), ((east | south) << K.FREE_SHIFT, 0), (east | south, -1)):
+        hits = np.zeros(box.shape, dtype=np.uint32)
+        hits[2, 2] = squares
+        g.write_layer("hits", hits, box)
+        assert g.occupancy(box)[2, 2] == want, hex(squares)
+        assert occ_at(g, x, y) == want, hex(squares)
+
+
 def test_the_squares_rays_crossed_survive_a_saved_state_and_an_old_state_loads(tmp_path):
     """The hits layer (uint32) keeps where rays crossed a free cell in its high half: a map's
     state holds it, a map rebuilt from the state reads the same occupancy, and a state from

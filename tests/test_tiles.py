@@ -154,6 +154,10 @@ def _random_map(rng, clearing):
     f = rng.choice(np.array([UNK, 0, 0, 0, 500, -400, 50], dtype=np.int16), box.shape)
     f[rng.random(box.shape) < 0.3] = UNK
     g.write_layer("floor_mm", f, box)
+    # hits in both halves (the edge guard reads the high half: the squares rays crossed)
+    h = rng.integers(0, 1 << 32, box.shape, dtype=np.uint64).astype(np.uint32)
+    h[rng.random(box.shape) < 0.3] = 0
+    g.write_layer("hits", h, box)
     return g, box
 
 
