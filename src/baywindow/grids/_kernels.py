@@ -689,9 +689,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     fill a ray later crossed is still a fill (rays clear only unknown and obstacle cells), and
     every band hit counts here, also one range noise may have brought short of the next cell.
 
-    Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint16,
-    :func:`hit_bit`: where in the cell something was hit, which :func:`_clear_ray` needs a ray
-    through to clear it) — if it would still lie in that cell :data:`HIT_SLACK` farther along
+    Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint32,
+    the low half, :func:`hit_bit`: where in the cell something was hit, which
+    :func:`_clear_ray` needs a ray through to clear it; a sure hit also takes that square out
+    of the high half, :data:`FREE_SHIFT`) — if it would still lie in that cell
+    :data:`HIT_SLACK` farther along
     its beam (else it may be a short reading of the next cell's face) — and refreshes the stamp
     of the obstacle its cell holds (whatever the slack); a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the

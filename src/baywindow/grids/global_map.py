@@ -515,7 +515,7 @@ class GlobalElevationMap:
             return out
         if name not in _LAYER_NAMES:
             raise ValueError(f"layer {name!r}: expected one of {', '.join(_LAYER_NAMES)}, "
-                             "occupancy")
+                             "hits, occupancy")
         box = self._box(box)
         floor, ceil, stamp = self._dense(box)
         if self.bound is not None:
