@@ -329,10 +329,14 @@ def test_fan_wedge_matches_reference(seed):
     ys, xs = np.indices(floor.shape)
     floor[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = K.UNKNOWN_MM
     # a few cells the fans hit something in, no reading of it there yet
-    hits = np.where(rng.random(floor.shape) < 0.002, 1, 0).astype(np.uint16)
+    hits = np.where(rng.random(floor.shape) < 0.002, 1, 0).astype(np.uint32)
     hits[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = 0
+    # squares rays crossed (the high half) in many cells: no hit, they never stop the wedge,
+    # and a cell the wedge fills loses them
+    hits |= np.where(rng.random(floor.shape) < 0.3, rng.integers(1, 1 << 16, floor.shape),
+                     0).astype(np.uint32) << np.uint32(K.FREE_SHIFT)
     want = ref.fan_wedge(floor, a, b, u, v, d, r, 100, 100, x0, y0, r, hits)
-    before = floor.copy()
+    before, hits0 = floor.copy(), hits.copy()
     n = K.fan_wedge(floor, stamp, hits, x0, y0, r, a[0], a[1], b[0], b[1], u[0], u[1], v[0],
                     v[1], d, r, 100, 100, np.uint16(7))
     changed = floor != before
@@ -340,6 +344,9 @@ def test_fan_wedge_matches_reference(seed):
     assert n == int(want.sum())
     np.testing.assert_array_equal(changed, want)
     assert (floor[changed] == K.WEDGE_MM).all() and (stamp[changed] == 7).all()
+    np.testing.assert_array_equal(hits[changed], hits0[changed] & 0xFFFF)
+    np.testing.assert_array_equal(hits[~changed], hits0[~changed])
+    assert (hits0[changed] >> 16).any()  # the fill did take squares away
 
 
 def _two_planes(g, az0, az1, ranges, hits=((), ()), dt=0.1):
