@@ -84,7 +84,7 @@ def _prior(rng, shape, sv, mem, line):
     """Random prior layers: unknown, free (by a ray, and a wedge's fill), floor readings,
     obstacles (0.15–0.95 m, some old, some fresh, some stamped this tick; more of them on the
     scan plane's ``line``, a bool grid: people who were there), drops; hit bits over 1–10
-    squares in some cells."""
+    squares in some cells, and squares rays crossed (the high half) in others."""
     floor = rng.choice(np.array([UNKNOWN_MM, 0, WEDGE_MM, 20, -40, 150, 400, 800, -300],
                                 np.int16),
                        size=shape, p=[0.55, 0.12, 0.08, 0.04, 0.02, 0.04, 0.05, 0.06, 0.04])
@@ -100,8 +100,11 @@ def _prior(rng, shape, sv, mem, line):
     for i, j in zip(*np.nonzero(some), strict=True):
         bits = rng.choice(16, size=int(rng.integers(1, 11)), replace=False)
         hits[i, j] = np.uint32(np.sum(1 << bits))
-    # the squares rays crossed, in the high half, in some free cells and fills
-    crossed = ((floor == 0) | (floor == WEDGE_MM) | (floor == 20)) & (rng.random(shape) < 0.5)
+    # the squares rays crossed, in the high half, in some free cells and fills — and, left
+    # from a free spell before a reading made them so, in some obstacles' cells and drops
+    # (what reads the hits there must take the low half only)
+    crossed = (((floor == 0) | (floor == WEDGE_MM) | (floor == 20)) & (rng.random(shape) < 0.5)
+               | ((obst | (floor <= -40)) & (rng.random(shape) < 0.3)))
     for i, j in zip(*np.nonzero(crossed), strict=True):
         bits = rng.choice(16, size=int(rng.integers(1, 17)), replace=False)
         hits[i, j] |= np.uint32(np.sum(1 << bits)) << np.uint32(16)
