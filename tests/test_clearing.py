@@ -329,10 +329,14 @@ def test_fan_wedge_matches_reference(seed):
     ys, xs = np.indices(floor.shape)
     floor[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = K.UNKNOWN_MM
     # a few cells the fans hit something in, no reading of it there yet
-    hits = np.where(rng.random(floor.shape) < 0.002, 1, 0).astype(np.uint16)
+    hits = np.where(rng.random(floor.shape) < 0.002, 1, 0).astype(np.uint32)
     hits[np.hypot(x0 + xs * r - a[0], y0 + ys * r - a[1]) < 0.6] = 0
+    # squares rays crossed (the high half) in many cells: no hit, they never stop the wedge,
+    # and a cell the wedge fills loses them
+    hits |= np.where(rng.random(floor.shape) < 0.3, rng.integers(1, 1 << 16, floor.shape),
+                     0).astype(np.uint32) << np.uint32(K.FREE_SHIFT)
     want = ref.fan_wedge(floor, a, b, u, v, d, r, 100, 100, x0, y0, r, hits)
-    before = floor.copy()
+    before, hits0 = floor.copy(), hits.copy()
     n = K.fan_wedge(floor, stamp, hits, x0, y0, r, a[0], a[1], b[0], b[1], u[0], u[1], v[0],
                     v[1], d, r, 100, 100, np.uint16(7))
     changed = floor != before
@@ -340,6 +344,9 @@ def test_fan_wedge_matches_reference(seed):
     assert n == int(want.sum())
     np.testing.assert_array_equal(changed, want)
     assert (floor[changed] == K.WEDGE_MM).all() and (stamp[changed] == 7).all()
+    np.testing.assert_array_equal(hits[changed], hits0[changed] & 0xFFFF)
+    np.testing.assert_array_equal(hits[~changed], hits0[~changed])
+    assert (hits0[changed] >> 16).any()  # the fill did take squares away
 
 
 def _two_planes(g, az0, az1, ranges, hits=((), ()), dt=0.1):
@@ -801,6 +808,27 @@ def test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_crossed():
     sq = np.full(gap.shape, 0xFFFF, dtype=np.uint16)
     _guard_edges(gap, sq)
     assert gap[2, 2] == UNKNOWN
+
+
+def test_the_maps_occupancy_reads_the_squares_rays_crossed_from_the_hits_layer():
+    """occupancy() and occupancy_at() give the edge guard the hits' high half: a free cell
+    with an obstacle east and the unknown south stays free once the map's hits layer holds
+    the squares along those two sides (shifted by FREE_SHIFT), and is unknown without them or
+    with them in the low half (where fans hit, not where rays crossed)."""
+    g = _gmap()
+    box = CellBox(3, 4, 5, 5, g.resolution)
+    floor = np.zeros(box.shape, dtype=np.int16)
+    floor[2, 3] = 400  # east of the centre cell
+    floor[1, 2] = K.UNKNOWN_MM  # south of it
+    g.write_layer("floor_mm", floor, box)
+    x, y = (box.col0 + 2) * g.resolution, (box.row0 + 2) * g.resolution
+    east, south = (1 << 3) | (1 << 7) | (1 << 11) | (1 << 15), 0b1111
+    for squares, want in ((0, -1), ((east | south) << K.FREE_SHIFT, 0), (east | south, -1)):
+        hits = np.zeros(box.shape, dtype=np.uint32)
+        hits[2, 2] = squares
+        g.write_layer("hits", hits, box)
+        assert g.occupancy(box)[2, 2] == want, hex(squares)
+        assert occ_at(g, x, y) == want, hex(squares)
 
 
 def test_the_squares_rays_crossed_survive_a_saved_state_and_an_old_state_loads(tmp_path):
