@@ -289,10 +289,10 @@ MUTANTS: list[dict] = [
          replacement="        elif abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",  # noqa: E501
          tests=T_CLEAR_HAND),
     dict(name="fan: a ray clears a drop", file=KK,
-         original="        if not (v == UNKNOWN_MM or v > thr_mm):\n            continue\n"
-                  "        if v != UNKNOWN_MM and (np.uint16",
-         replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n            continue\n"  # noqa: E501
-                     "        if v != UNKNOWN_MM and (np.uint16",
+         original="        if not (v == UNKNOWN_MM or v > thr_mm):\n"
+                  "            # free (or a drop)",
+         replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n"
+                     "            # free (or a drop)",
          tests=[f"{T_CLEAR}::test_a_ray_above_the_floor_never_clears_a_drop"]),
     dict(name="fan: no check of the gap between floor hits", file=KK,
          original="        if R - near > resolution + 2.0 * spacing:",
@@ -347,13 +347,18 @@ MUTANTS: list[dict] = [
          tests=[f"{T_CLEAR}::test_a_ray_grazing_a_desks_corner_leaves_the_desks_unseen_side_"
                 "unknown"]),
     dict(name="guard: one square along a side is enough", file=GM,
-         original="            shown &= ~faces | (crossed >= GUARD_SQUARES)",
-         replacement="            shown &= ~faces | (crossed >= 1)",
+         original="            shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)",
+         replacement="            shown &= ~faces | ((crossed >= 1) & ~drop)",
          tests=[f"{T_CLEAR}::test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_"
                 "crossed"]),
     dict(name="guard: the squares of sides facing free cells asked for too", file=GM,
-         original="            shown &= ~faces | (crossed >= GUARD_SQUARES)",
-         replacement="            shown &= crossed >= GUARD_SQUARES",
+         original="            shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)",
+         replacement="            shown &= (crossed >= GUARD_SQUARES) & ~drop",
+         tests=[f"{T_CLEAR}::test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_"
+                "crossed"]),
+    dict(name="guard: the squares show a drop's side", file=GM,
+         original="            shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)",
+         replacement="            shown &= ~faces | (crossed >= GUARD_SQUARES)",
          tests=[f"{T_CLEAR}::test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_"
                 "crossed"]),
     dict(name="window: a wide rule crossed at the run's end", file=BK,

@@ -802,6 +802,15 @@ def test_the_edge_guard_keeps_free_a_cell_whose_risky_sides_rays_crossed():
         grid = occ.copy()
         _guard_edges(grid)  # without the squares: the guard as it always was
         assert grid[2, 2] == UNKNOWN
+    # a side facing a drop is never shown by the squares: a ray shows the band empty above
+    # the floor, not the floor there
+    drop = np.zeros(occ.shape, dtype=bool)
+    drop[2, 3] = True
+    grid = occ.copy()
+    sq = np.zeros(occ.shape, dtype=np.uint16)
+    sq[2, 2] = east | south
+    _guard_edges(grid, sq, drop)
+    assert grid[2, 2] == UNKNOWN
     # a one-cell gap between two obstacles stays unknown whatever the rays crossed
     gap = np.full((5, 5), FREE, dtype=np.int8)
     gap[2, 1] = gap[2, 3] = OCCUPIED
@@ -852,7 +861,7 @@ def test_the_squares_rays_crossed_survive_a_saved_state_and_an_old_state_loads(t
                                              .astype(np.uint16)})
     was = GlobalElevationMap.from_state(old)
     np.testing.assert_array_equal(was.layer("hits"), hits & 0xFFFF)
-    # without the squares the edge guard is as strict as it was: never more free cells
+    # without the squares rays crossed the guard frees no more cells than with them
     assert not ((was.occupancy() == 0) & (g.occupancy() != 0)).any()
     # a copy made through the public layers reads the same occupancy
     copy = GlobalElevationMap(g.config)

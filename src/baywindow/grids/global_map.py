@@ -62,15 +62,20 @@ GUARD_SQUARES = 3
 # (row offset, column offset of the neighbour across it, bits)
 _SIDES = ((-1, 0, (0, 1, 2, 3)), (1, 0, (12, 13, 14, 15)), (0, -1, (0, 4, 8, 12)),
           (0, 1, (3, 7, 11, 15)))
+# and the square in each corner, towards the diagonal neighbour
+_CORNERS = ((-1, -1, 0), (-1, 1, 3), (1, -1, 12), (1, 1, 15))
 
 
-def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None) -> None:
+def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
+                 drops: np.ndarray | None = None) -> None:
     """In place: a free cell of ``occ`` that touches (of its 8 neighbours) both an occupied and
     an unknown cell, or that lies between two occupied ones (opposite neighbours, across or
     diagonally), becomes unknown — the first unless ``free_squares`` (the squares rays crossed
     in each cell, uint16 of :func:`~baywindow.grids._kernels.hit_bit`'s bits, ``occ``'s shape)
     shows at least :data:`GUARD_SQUARES` of the 4 squares along each side of it that does not
-    face a free cell crossed.
+    face a free cell crossed, and the corner square towards each diagonal neighbour that is not
+    free. A side or corner facing a drop (``drops``, a mask of ``occ``'s shape) is never shown:
+    a ray shows the band empty, not the floor there.
 
     The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
     of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest
@@ -97,11 +102,13 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None) -> Non
     if free_squares is not None:
         sq = free_squares.astype(np.int64)
         pnf = _pad(~free)
+        pdrop = _pad(np.zeros(occ.shape, dtype=bool) if drops is None else drops)
         shown = np.ones(occ.shape, dtype=bool)
         for dr, dc, bits in _SIDES:
             faces = pnf[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+            drop = pdrop[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
             crossed = sum((sq >> b) & 1 for b in bits)
-            shown &= ~faces | (crossed >= GUARD_SQUARES)
+            shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)
         edge &= ~shown
     occ[free & (edge | between)] = UNKNOWN
 
@@ -659,9 +666,10 @@ class GlobalElevationMap:
         if self.config.clearing != "rays":
             return _classify(self.layer("floor_mm", box), self._obstacle_mm, self._drop_mm)
         wide = box.grow(2)  # the guard reads the bridged neighbours, which read theirs
-        occ = _classify(self.layer("floor_mm", wide), self._obstacle_mm, self._drop_mm)
+        floor = self.layer("floor_mm", wide)
+        occ = _classify(floor, self._obstacle_mm, self._drop_mm)
         _bridge_combs(occ)
-        _guard_edges(occ, self._free_squares(wide))
+        _guard_edges(occ, self._free_squares(wide), self._drops(floor))
         return occ[2:-2, 2:-2].copy()
 
     def _free_squares(self, box: CellBox) -> np.ndarray:
@@ -672,6 +680,11 @@ class GlobalElevationMap:
             lut, ti0, tj0 = self._lut(_t(box), False)
             T.gather(self._hits_t, lut, ti0, tj0, box.row0, box.col0, out, np.uint32(0))
         return (out >> np.uint32(K.FREE_SHIFT)).astype(np.uint16)
+
+    def _drops(self, floor_mm: np.ndarray) -> np.ndarray:
+        """Where the floor layer ``floor_mm`` holds a drop (``drop_threshold`` or more below
+        the floor)."""
+        return (floor_mm != K.UNKNOWN_MM) & (floor_mm <= -self._drop_mm)
 
     @property
     def _obstacle_mm(self) -> int:
@@ -715,7 +728,7 @@ class GlobalElevationMap:
                        for dj in range(-2, 3)], axis=1).reshape(-1, 5, 5)
         occ = _classify(f, self._obstacle_mm, self._drop_mm)
         _bridge_combs(occ)
-        _guard_edges(occ, (sq >> np.uint32(K.FREE_SHIFT)).astype(np.uint16))
+        _guard_edges(occ, (sq >> np.uint32(K.FREE_SHIFT)).astype(np.uint16), self._drops(f))
         return occ[:, 2, 2].copy()
 
     def _floor_at(self, i: np.ndarray, j: np.ndarray, pool: np.ndarray | None = None
