@@ -100,7 +100,7 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
                | (po[..., :-2, :-2] & po[..., 2:, 2:]) | (po[..., :-2, 2:] & po[..., 2:, :-2]))
     edge = near_obst & near_unknown
     if free_squares is not None:
-        sq = free_squares.astype(np.int64)
+        sq = free_squares.astype(np.uint16, copy=False)  # (2 bytes a cell: a map's bands)
         pnf = _pad(~free)
         pdrop = _pad(np.zeros(occ.shape, dtype=bool) if drops is None else drops)
         shown = np.ones(occ.shape, dtype=bool)
@@ -679,7 +679,8 @@ class GlobalElevationMap:
         if not box.empty and self.tiles:
             lut, ti0, tj0 = self._lut(_t(box), False)
             T.gather(self._hits_t, lut, ti0, tj0, box.row0, box.col0, out, np.uint32(0))
-        return (out >> np.uint32(K.FREE_SHIFT)).astype(np.uint16)
+        np.right_shift(out, np.uint32(K.FREE_SHIFT), out=out)
+        return out.astype(np.uint16)
 
     def _drops(self, floor_mm: np.ndarray) -> np.ndarray:
         """Where the floor layer ``floor_mm`` holds a drop (``drop_threshold`` or more below
