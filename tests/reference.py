@@ -751,13 +751,15 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     rb = ranges[band]
     slack = np.maximum(HIT_SLACK[0], HIT_SLACK[1] * rb)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r2, c2, _, _, _ = _cells(pts[band, 0] + slack * dx[band] / rb,
-                                 pts[band, 1] + slack * dy[band] / rb, c0, r0, inv_r, shape)
+        r2, c2, fr2, fc2, _ = _cells(pts[band, 0] + slack * dx[band] / rb,
+                                     pts[band, 1] + slack * dy[band] / rb, c0, r0, inv_r,
+                                     shape)
     sure = (rb > 0.0) & (r2 == row) & (c2 == col)
-    # a sure hit marks its square, and that square is no longer shown empty
+    # a sure hit marks its square — that of the reading moved on by the slack — and that
+    # square is no longer shown empty
     bits = np.zeros(shape, dtype=np.int64)
     np.bitwise_or.at(bits, (row[sure], col[sure]),
-                     hit_square(fr[sure] - row[sure], fc[sure] - col[sure]).astype(np.int64))
+                     hit_square(fr2[sure] - row[sure], fc2[sure] - col[sure]).astype(np.int64))
     hits[...] = (hits.astype(np.int64) | bits) & ~(bits << FREE_SHIFT) & 0xFFFFFFFF
     before = floor[row, col].astype(np.int64)
     obstacle = (before != UNKNOWN_MM) & (before > thr_mm)

@@ -630,6 +630,36 @@ def test_a_pole_hit_once_stays_until_a_ray_passes_where_it_was_hit(seed):
     assert occ_at(g, cx, cy) == 0
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_steps_short_face_readings_pin_the_face_not_the_floor_before_it(seed):
+    """A 0.18 m step whose face enters a 10 cm cell by about half of it, off the grid, hit
+    square-on by one plane with readings range noise brought 1–1.8 cm short (they land on the
+    floor before the face, inside the cell). A hit records the square its reading lies in
+    moved on by the slack, where the face is, so that later, long after the obstacle memory,
+    a floor ray running along the face a centimetre or two in front of it — through the
+    squares the short readings fell in, not through the face's — leaves the cell occupied
+    (it marked the reading's own square, and such a ray freed a step's edge in the office)."""
+    rng = np.random.default_rng(seed)
+    g = _gmap(obstacle_memory=1.0)
+    cx = 2.0 + rng.integers(-3, 4) * 0.1
+    cy = rng.integers(-3, 4) * 0.1 + rng.uniform(-0.02, 0.02)
+    face = cx - rng.uniform(0.003, 0.008)                 # the step covers x >= face
+    short = rng.uniform(0.010, 0.018, 7)
+    az = math.atan2(cy, face)
+    rf = math.hypot(face, cy)
+    hits = [(rf - u, h) for u, h in zip(short, np.linspace(0.11, 0.17, 7), strict=True)]
+    rows = [(q, 0.0) for q in np.arange(0.3, rf - 0.05, 0.05)] + hits
+    pts = np.array([(q * math.cos(az), q * math.sin(az), h) for q, h in rows])
+    g.clear_scan(pts, Pose2D(), (0.0, 0.0, SENSOR_Z), az, stamp=1.0)
+    g.assign_points(np.array([[cx + 0.03, cy, 0.18]]), stamp=1.0)   # the step's top
+    assert occ_at(g, cx, cy) == 100
+    # a floor ray along the face (+y), 1-2 cm in front of it, long after the memory
+    x = face - rng.uniform(0.010, 0.016)
+    floor = np.array([(x, cy - 1.5 + q, 0.0) for q in np.arange(0.3, 3.0, 0.05)])
+    g.clear_scan(floor, Pose2D(), (x, cy - 1.5, SENSOR_Z), math.pi / 2, stamp=10.0)
+    assert occ_at(g, cx, cy) == 100
+
+
 def test_a_hit_that_range_noise_may_have_brought_short_of_the_next_cell_pins_nothing():
     """A hit 1 cm before the edge of its cell, 2 m away (2σ of the URG's noise is 4 cm there):
     it may be a short reading of a face in the next cell, so its own cell keeps no hit and a
@@ -869,3 +899,24 @@ def test_the_squares_rays_crossed_survive_a_saved_state_and_an_old_state_loads(t
     for name in ("floor_mm", "ceiling_mm", "stamp", "hits"):
         copy.write_layer(name, g.layer(name, box), box)
     np.testing.assert_array_equal(copy.occupancy(g.extent), g.occupancy())
+
+
+@pytest.mark.parametrize(("res", "seed"), [(0.1, 1), (0.2, 2)])
+def test_the_office_map_beats_octomap_on_the_same_scans(res, seed):
+    """Issue 12's comparison on the office's short run (20 s: past the desks, the step, the pole
+    and the first person), scored against the scene's ground truth: on the very scans the
+    Mapper got, inserted into OctoMap per scan from the sensor's origin and projected as
+    octomap_server projects, baywindow marks fewer occupied cells free, finds more of the free
+    space near the path, overlaps the obstacles better and marks fewer free cells occupied. The
+    occupied-IoU target (≥ 0.80) holds on the short run too. (Ghost cells need the robot to
+    look again after a person left, which the short run does not reach: NaN in both.)"""
+    import octomap  # noqa: F401  (the test extra installs it: the comparison must run)
+
+    setting = next(s for s in scenario_settings("office") if s.name == f"{res * 100:g} cm")
+    m = run_office(setting, seed=seed, duration=20.0).metrics
+    assert "octomap_false_free" in m, sorted(m)
+    assert m["false_free"] < m["octomap_false_free"], m
+    assert m["free_recall"] > m["octomap_free_recall"], m
+    assert m["occupancy_iou"] > m["octomap_occupancy_iou"], m
+    assert m["false_occupied"] < m["octomap_false_occupied"], m
+    assert m["occupancy_iou"] >= 0.80, m

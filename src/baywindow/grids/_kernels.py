@@ -689,12 +689,16 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     fill a ray later crossed is still a fill (rays clear only unknown and obstacle cells), and
     every band hit counts here, also one range noise may have brought short of the next cell.
 
-    Every hit in the band sets its quarter-cell square's bit in its cell of ``hits`` (uint32,
+    Every hit in the band sets a quarter-cell square's bit in its cell of ``hits`` (uint32,
     the low half, :func:`hit_bit`: where in the cell something was hit, which
     :func:`_clear_ray` needs a ray through to clear it; a sure hit also takes that square out
     of the high half, :data:`FREE_SHIFT`) — if it would still lie in that cell
     :data:`HIT_SLACK` farther along
-    its beam (else it may be a short reading of the next cell's face) — and refreshes the stamp
+    its beam (else it may be a short reading of the next cell's face); the square is the one
+    of that moved-on position, where the face it hit lies within the noise (the reading's
+    own square put a face's short readings on the floor before it, where a floor ray grazing
+    the face then freed a step's edge: office, 20 seeds, false-free 0.56 → 0.52 % at 10 cm
+    and 1.11 → 1.07 % at 20 cm) — and refreshes the stamp
     of the obstacle its cell holds (whatever the slack); a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
     highest winning and never over a drop, as the integration does (a low step's top, which
@@ -768,7 +772,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
         if obstacle_threshold < h < ceiling_threshold:
             start = R - margin
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
-            row, col, fr, fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
+            row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
                                           floor.shape[0], floor.shape[1])
             sure = False
             if row >= 0 and R > 0.0:
@@ -776,11 +780,15 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                 # the range noise: moved on along its beam by HIT_SLACK (a short reading of a
                 # face in the next cell lands here too, and may not pin this cell)
                 slack = max(HIT_SLACK[0], HIT_SLACK[1] * R)
-                r2, c2, _a, _b = _grid_cell(points[n, 0] + slack * dx / R,
-                                            points[n, 1] + slack * dy / R, c0, r0, inv_r,
-                                            floor.shape[0], floor.shape[1])
+                r2, c2, fr2, fc2 = _grid_cell(points[n, 0] + slack * dx / R,
+                                              points[n, 1] + slack * dy / R, c0, r0, inv_r,
+                                              floor.shape[0], floor.shape[1])
                 if r2 == row and c2 == col:
-                    hb_ = hit_bit(fr - row, fc - col)
+                    # the square is the reading's moved on by the slack: the face it hit
+                    # lies there or beyond, within the noise (the reading's own square put
+                    # a face's short readings on the floor before it, where a floor ray
+                    # grazing the face then freed the cell: a step's edge in the office)
+                    hb_ = hit_bit(fr2 - row, fc2 - col)
                     # hit there: that square is no longer shown empty
                     hits[row, col] = ((hits[row, col] | hb_)
                                       & ~(np.uint32(hb_) << np.uint32(FREE_SHIFT)))
