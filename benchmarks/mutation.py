@@ -332,7 +332,7 @@ MUTANTS: list[dict] = [
                 "nothing"]),
     dict(name="fan: a hit marks its reading's own square, not the face's", file=KK,
          original="                    hb_ = hit_bit(fr2 - row, fc2 - col)",
-         replacement="                    hb_ = hit_bit(fr - row, fc - col)",
+         replacement="                    hb_ = hit_bit(_fr - row, _fc - col)",
          tests=[f"{T_CLEAR}::test_a_steps_short_face_readings_pin_the_face_not_the_floor_"
                 "before_it"]),
     dict(name="fan: a hit in a wedge's fill takes nothing back", file=KK,
