@@ -330,11 +330,10 @@ MUTANTS: list[dict] = [
          replacement="    spill = False",
          tests=[f"{T_CLEAR}::test_a_windows_short_reading_of_the_next_cells_face_writes_"
                 "nothing"]),
-    dict(name="fan: a hit marks its reading's own square, not the face's", file=KK,
+    dict(name="fan: a hit pins its reading's own square, not the one behind", file=KK,
          original="                    hb_ = hit_bit(fr2 - row, fc2 - col)",
          replacement="                    hb_ = hit_bit(_fr - row, _fc - col)",
-         tests=[f"{T_CLEAR}::test_a_steps_short_face_readings_pin_the_face_not_the_floor_"
-                "before_it"]),
+         tests=[f"{T_CLEAR}::test_a_steps_face_readings_pin_a_square_behind_the_face"]),
     dict(name="fan: a hit in a wedge's fill takes nothing back", file=KK,
          original="        if row >= 0 and floor[row, col] == WEDGE_MM:",
          replacement="        if False:",

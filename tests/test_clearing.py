@@ -631,14 +631,15 @@ def test_a_pole_hit_once_stays_until_a_ray_passes_where_it_was_hit(seed):
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_a_steps_short_face_readings_pin_the_face_not_the_floor_before_it(seed):
+def test_a_steps_face_readings_pin_a_square_behind_the_face(seed):
     """A 0.18 m step whose face enters a 10 cm cell by about half of it, off the grid, hit
-    square-on by one plane with readings range noise brought 1–1.8 cm short (they land on the
-    floor before the face, inside the cell). A hit records the square its reading lies in
-    moved on by the slack, where the face is, so that later, long after the obstacle memory,
-    a floor ray running along the face a centimetre or two in front of it — through the
-    squares the short readings fell in, not through the face's — leaves the cell occupied
-    (it marked the reading's own square, and such a ray freed a step's edge in the office)."""
+    square-on by one plane with readings range noise brought 1–1.8 cm short. A hit pins the
+    square of its reading moved on by the slack — the farthest the face may lie, inside the
+    step — so that later, long after the obstacle memory, a floor ray running along the face
+    a centimetre or two in front of it (through the square column that holds the face and
+    the readings) leaves the cell occupied. Pinning the reading's own square, such a ray
+    freed the cell, as it freed a step's edge in the office (with readings on the face, not
+    short, too: the square holds the face and the floor before it)."""
     rng = np.random.default_rng(seed)
     g = _gmap(obstacle_memory=1.0)
     cx = 2.0 + rng.integers(-3, 4) * 0.1

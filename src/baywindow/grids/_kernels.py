@@ -330,8 +330,9 @@ def _grid_cell(x, y, c0, r0, inv_r, rows, cols):
 #: cell it crossed), for this distance (metres) it leaves every cell whose neighbour on that side
 #: is unknown as it was (:func:`_clear_ray`'s watch).
 WATCH_DISTANCE = 0.5
-#: The hits layer (uint32) keeps where fan hits landed in a cell in its low 16 bits
-#: (:func:`hit_bit`) and, in the 16 bits from here, where rays crossed the cell while it was
+#: The hits layer (uint32) keeps the squares fan hits pinned in a cell in its low 16 bits
+#: (:func:`hit_bit`; each hit's position moved on by :data:`HIT_SLACK` along its beam, see
+#: :func:`fan_clear`) and, in the 16 bits from here, where rays crossed the cell while it was
 #: free: the squares a ray has shown empty (:func:`_clear_ray`; the occupancy's edge guard
 #: reads them).
 FREE_SHIFT = 16
@@ -398,9 +399,10 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     unknown cells, and cells holding an obstacle that nothing has hit or asserted for more
     than ``memory_ticks`` stamp ticks (a person who left; an obstacle's cell that a ray crosses
     beside it, in the part it leaves free, is hit again within a sweep) — never a drop: a beam
-    above the floor's plane does not show that the floor is back. A cell that fan hits landed
-    in (``hits``, :func:`hit_bit`) is cleared only by a ray through one of the quarter-cell
-    squares they landed in: through the rest the ray passed beside what was hit (a pole's
+    above the floor's plane does not show that the floor is back. A cell fan hits pinned
+    squares of (``hits``, :func:`hit_bit`; each at its hit moved on by :data:`HIT_SLACK`, at
+    or behind the face it hit, :func:`fan_clear`) is cleared only by a ray through one of
+    those quarter-cell squares: through the rest the ray passed beside what was hit (a pole's
     cell, a step's edge); it is then forgotten. Any other cell only from its central half:
     off its centre a ray may pass beside an obstacle that fills the rest of the cell (tried:
     off-centre samples where no neighbour was occupied gave free recall 0.83 for false-free
@@ -463,7 +465,7 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
                     crossed |= hit_bit(fr2 - row, fc2 - col)
                 e += step * 0.1875
             if not h & crossed:
-                continue  # beside where the hits landed
+                continue  # beside the squares the hits pinned
         elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:
             continue
         floor[row, col] = 0
@@ -498,7 +500,7 @@ def hit_bit(dr, dc):
 #: How far below a cell's highest reading (metres) a beam passing through it counts as having
 #: passed where that reading was (:func:`_pass_through`).
 PASS_BELOW = 0.03
-#: The fewest squares of a cell the fans' hits must have landed in for a beam passing through
+#: The fewest squares of a cell the fans' hits must have pinned for a beam passing through
 #: to clear it (:func:`_pass_through`): a thin pole's hits fill one or two.
 PASS_MIN_SQUARES = 3
 #: The most consecutive beams :func:`_pass_through` takes along one line on the floor.
@@ -523,11 +525,11 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
     """End the obstacle memory of the cells the beams of hits ``n0 … n1 − 1`` (one
     half-plane's consecutive beams that ended in the band or above it, ranges ``rng``) went
     through, each up to ``margin`` before its end: each cell holding an obstacle whose stamp
-    is not this scan's (nothing hit or marked it in this scan) and that fan hits landed in over
+    is not this scan's (nothing hit or marked it in this scan) and that fan hits pinned
     at least :data:`PASS_MIN_SQUARES`
     squares (``hits``), where a beam ran within the obstacle band at a height from
     :data:`PASS_BELOW` under the cell's highest reading up to it, through one of the squares
-    the hits landed in. What the cell recorded stood there at that height: a beam through it
+    the hits pinned. What the cell recorded stood there at that height: a beam through it
     would have stopped. Its stamp is set ``memory_ticks`` + 1 ticks back, and nothing else
     changes: the next floor ray through its hit squares frees it (:func:`_clear_ray`), unless
     the window asserts it again first. The hits record where, not at what height, the cell
@@ -695,10 +697,12 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     of the high half, :data:`FREE_SHIFT`) — if it would still lie in that cell
     :data:`HIT_SLACK` farther along
     its beam (else it may be a short reading of the next cell's face); the square is the one
-    of that moved-on position, where the face it hit lies within the noise (the reading's
-    own square put a face's short readings on the floor before it, where a floor ray grazing
-    the face then freed a step's edge: office, 20 seeds, false-free 0.56 → 0.52 % at 10 cm
-    and 1.11 → 1.07 % at 20 cm) — and refreshes the stamp
+    of that moved-on position, the farthest the face it hit may lie within the noise: behind
+    the face of a deep object, where a floor ray grazing the face does not pass (with the
+    reading's own square, which holds the face and the floor just before it, such a ray
+    freed a step's edge: office, 20 seeds, false-free 0.56 → 0.52 % at 10 cm and 1.11 →
+    1.07 % at 20 cm; a thin object's square lies behind it instead, where a ray passing
+    behind it frees the cell) — and refreshes the stamp
     of the obstacle its cell holds (whatever the slack); a hit in the band
     lower than ``mark_below`` (metres; default none) also marks its cell with its height, the
     highest winning and never over a drop, as the integration does (a low step's top, which
@@ -773,21 +777,23 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             start = R - margin
             # a hit refreshes the obstacle its cell holds: the cell is seen to be there still
             row, col, _fr, _fc = _grid_cell(points[n, 0], points[n, 1], c0, r0, inv_r,
-                                          floor.shape[0], floor.shape[1])
+                                            floor.shape[0], floor.shape[1])
             sure = False
             if row >= 0 and R > 0.0:
-                # a hit records where it landed only if its cell holds what it hit whatever
-                # the range noise: moved on along its beam by HIT_SLACK (a short reading of a
-                # face in the next cell lands here too, and may not pin this cell)
+                # a hit pins a square only if its cell holds what it hit whatever the range
+                # noise: moved on along its beam by HIT_SLACK (a short reading of a face in
+                # the next cell lands here too, and may not pin this cell)
                 slack = max(HIT_SLACK[0], HIT_SLACK[1] * R)
                 r2, c2, fr2, fc2 = _grid_cell(points[n, 0] + slack * dx / R,
                                               points[n, 1] + slack * dy / R, c0, r0, inv_r,
                                               floor.shape[0], floor.shape[1])
                 if r2 == row and c2 == col:
-                    # the square is the reading's moved on by the slack: the face it hit
-                    # lies there or beyond, within the noise (the reading's own square put
-                    # a face's short readings on the floor before it, where a floor ray
-                    # grazing the face then freed the cell: a step's edge in the office)
+                    # the square is the reading's moved on by the slack, the farthest the
+                    # face it hit may lie: inside a deep object it is behind the face, where
+                    # a floor ray grazing the face does not pass (the reading's own square
+                    # holds the face and the floor before it: such a ray freed a step's
+                    # edge in the office). A thin object's lies behind it, where a ray
+                    # passing behind the object frees the cell (docs/design.md)
                     hb_ = hit_bit(fr2 - row, fc2 - col)
                     # hit there: that square is no longer shown empty
                     hits[row, col] = ((hits[row, col] | hb_)

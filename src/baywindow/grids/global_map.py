@@ -261,7 +261,7 @@ class GlobalElevationMap:
         self._floor_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
         self._ceiling_t = np.full((capacity, TILE, TILE), K.UNKNOWN_MM, dtype=np.int16)
         self._stamp_t = np.zeros((capacity, TILE, TILE), dtype=np.uint16)
-        #: where in each cell the fans' hits landed (4 × 4 squares, _kernels.hit_bit): what a
+        #: the squares the fans' hits pinned in each cell (4 × 4, _kernels.hit_bit): what a
         #: ray must pass through to clear the cell; in the high 16 bits (_kernels.FREE_SHIFT)
         #: the squares rays crossed while it was free, which the occupancy's edge guard reads.
         #: Tiles are never freed, so a new tile's entry is the pool's initial 0
@@ -1154,7 +1154,7 @@ class GlobalElevationMap:
     #: ascending order, and their layers ``(T, 32, 32)``.
     STATE_ARRAYS = ("tile_keys", "floor_tiles", "ceiling_tiles", "stamp_tiles")
     #: Arrays of the state that may be absent (a map saved before they existed, or a merged
-    #: map): ``hit_tiles`` (T, 32, 32) uint32, where in each cell the fans' hits landed and
+    #: map): ``hit_tiles`` (T, 32, 32) uint32, the squares the fans' hits pinned in each cell and
     #: where rays crossed it free (:meth:`clear_scan`; uint16, from before the rays' squares
     #: were kept, loads as the hits alone); absent, all 0.
     OPTIONAL_STATE_ARRAYS = ("hit_tiles",)
