@@ -331,9 +331,14 @@ MUTANTS: list[dict] = [
          tests=[f"{T_CLEAR}::test_a_windows_short_reading_of_the_next_cells_face_writes_"
                 "nothing"]),
     dict(name="fan: a hit pins its reading's own square, not the one behind", file=KK,
-         original="                    hb_ = hit_bit(fr2 - row, fc2 - col)",
-         replacement="                    hb_ = hit_bit(_fr - row, _fc - col)",
+         original="                    hb_ = hit_bit(fr2 - frow, fc2 - fcol)",
+         replacement="                    hb_ = hit_bit(_fr - frow, _fc - fcol)",
          tests=[f"{T_CLEAR}::test_a_steps_face_readings_pin_a_square_behind_the_face"]),
+    dict(name="fan: a face's hits not averaged (one reading's slack)", file=KK,
+         original="FACE_RUN = 3",
+         replacement="FACE_RUN = 0",
+         tests=[f"{T_CLEAR}::test_a_face_read_by_several_beams_pins_its_cell_where_one_"
+                "reading_would_not"]),
     dict(name="fan: a hit in a wedge's fill takes nothing back", file=KK,
          original="        if row >= 0 and floor[row, col] == WEDGE_MM:",
          replacement="        if False:",

@@ -615,6 +615,8 @@ def fan_wedge(floor, a, b, u, v, d, margin, obstacle_mm, drop_mm, x0, y0, resolu
 # The kernel's documented constants, restated (not imported: a change to the kernel's value
 # must show as a difference from the twin).
 HIT_SLACK = (0.02, 0.02)  # metres, fraction of the range
+FACE_RUN = 3  # neighbouring band hits either side whose mean range is a face's
+FACE_SLACK_MIN = 0.01  # metres: the least slack of a face's mean range
 WEDGE_MM = 1  # a wedge's fill: free, but no beam's evidence
 RETRACT_CELLS = 1  # the block around a hit in a fill that goes back to unknown
 PASS_BELOW = 0.03  # metres
@@ -647,6 +649,20 @@ def _cells(x, y, c0, r0, inv_r, shape):
     row = np.floor(fr + 0.5).astype(np.int64)
     inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
     return row, col, fr, fc, inside
+
+
+def _run(n, pts, ranges, in_band, half, slack):
+    """The ranges of hit ``n`` and of the neighbouring band hits of its half-plane within
+    ``slack`` of its range, up to FACE_RUN beams either side, stopping at the first that is
+    not: ``n``'s first, then those before it (nearest first), then those after."""
+    got = [ranges[n]]
+    for sgn in (-1, 1):
+        for m in range(n + sgn, n + sgn * (FACE_RUN + 1), sgn):
+            if not (0 <= m < len(pts) and in_band[m] and half[m] == half[n]
+                    and abs(ranges[m] - ranges[n]) <= slack):
+                break
+            got.append(ranges[m])
+    return got
 
 
 def hit_square(dr, dc):
@@ -750,16 +766,43 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     band, row, col, fr, fc = band[inside], row[inside], col[inside], fr[inside], fc[inside]
     rb = ranges[band]
     slack = np.maximum(HIT_SLACK[0], HIT_SLACK[1] * rb)
+    # the face each hit read: the mean range of the run of neighbouring band hits of its
+    # half-plane within its slack of its range (FACE_RUN beams either side at most), the
+    # slack divided by the square root of their count
+    face = rb.copy()
+    count = np.ones(band.size)
+    for q, n in enumerate(band):
+        got = _run(n, pts, ranges, in_band, half, slack[q])
+        face[q] = sum(got) / len(got)
+        count[q] = len(got)
+    deep = slack
+    slack = np.maximum(deep / np.sqrt(count), FACE_SLACK_MIN)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r2, c2, fr2, fc2, _ = _cells(pts[band, 0] + slack * dx[band] / rb,
-                                     pts[band, 1] + slack * dy[band] / rb, c0, r0, inv_r,
-                                     shape)
-    sure = (rb > 0.0) & (r2 == row) & (c2 == col)
-    # a sure hit marks its square — that of the reading moved on by the slack — and that
-    # square is no longer shown empty
+        ex = ox + dx[band] / rb * face
+        ey = oy + dy[band] / rb * face
+        frow, fcol, ffr, ffc, fin = _cells(ex, ey, c0, r0, inv_r, shape)
+        r2, c2, _, _, _ = _cells(ex + slack * dx[band] / rb, ey + slack * dy[band] / rb,
+                                 c0, r0, inv_r, shape)
+        # the square pinned: one reading's slack behind the face, or where its beam leaves
+        # the face's cell if that comes first
+        vr, vc = dy[band] / rb * inv_r, dx[band] / rb * inv_r
+        ar, ac = ffr - frow, ffc - fcol
+        t = deep.copy()
+        t = np.where(vr > 0, np.minimum(t, (0.5 - ar) / vr), t)
+        t = np.where(vr < 0, np.minimum(t, (-0.5 - ar) / vr), t)
+        t = np.where(vc > 0, np.minimum(t, (0.5 - ac) / vc), t)
+        t = np.where(vc < 0, np.minimum(t, (-0.5 - ac) / vc), t)
+        fr2 = frow + ar + t * vr
+        fc2 = fcol + ac + t * vc
+    pinned = (rb > 0.0) & fin & (r2 == frow) & (c2 == fcol)
+    # a hit that mean pins pins the square of the face's position moved on by the slack, in
+    # the face's cell, and that square is no longer shown empty; it is sure of its own cell
+    # (for the low hits below) when that is the face's
+    sure = pinned & (frow == row) & (fcol == col)
     bits = np.zeros(shape, dtype=np.int64)
-    np.bitwise_or.at(bits, (row[sure], col[sure]),
-                     hit_square(fr2[sure] - row[sure], fc2[sure] - col[sure]).astype(np.int64))
+    np.bitwise_or.at(bits, (frow[pinned], fcol[pinned]),
+                     hit_square(fr2[pinned] - frow[pinned],
+                                fc2[pinned] - fcol[pinned]).astype(np.int64))
     hits[...] = (hits.astype(np.int64) | bits) & ~(bits << FREE_SHIFT) & 0xFFFFFFFF
     before = floor[row, col].astype(np.int64)
     obstacle = (before != UNKNOWN_MM) & (before > thr_mm)

@@ -661,6 +661,40 @@ def test_a_steps_face_readings_pin_a_square_behind_the_face(seed):
     assert occ_at(g, cx, cy) == 100
 
 
+def _face_then_grazing_ray(g, cx, cy, face, noise, t0=1.0, t1=10.0):
+    """A plane along +x at y = ``cy`` whose seven beams in the band hit a vertical face at x =
+    ``face`` (ranges off by ``noise``), its floor beams out to 5 cm before it; then, long after
+    the obstacle memory, a floor ray along +y at x = ``cx`` - 1 cm, its floor hits ending 10 cm
+    past ``cy`` (so that no comb bridging reaches the cell: what it shows is the ray's)."""
+    band = [(face + e, cy, h) for e, h in zip(noise, np.linspace(0.2, 0.8, 7), strict=True)]
+    floor = [(q, cy, 0.0) for q in np.arange(0.3, face - 0.05, 0.05)]
+    g.clear_scan(np.array(floor + band), Pose2D(), (0.0, cy, SENSOR_Z), 0.0, stamp=t0)
+    x = cx - 0.01
+    ray = np.array([(x, cy - 1.5 + q, 0.0) for q in np.arange(0.3, 1.6 + 1e-9, 0.05)])
+    g.clear_scan(ray, Pose2D(), (x, cy - 1.5, SENSOR_Z), math.pi / 2, stamp=t1)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_face_read_by_several_beams_pins_its_cell_where_one_reading_would_not(seed):
+    """A vertical face 2.5 m out entering a 10 cm cell by 2.3–3 cm, read by seven beams of
+    one plane to within 4 mm. One reading's slack there (5 cm, 2σ of the URG's noise) would
+    carry it into the next cell, so no single reading may pin this one; their mean range, its
+    slack a seventh as uncertain by √7, does, and a floor ray running along the face 3–4 cm
+    in front of it, through the cell's centre part, leaves the cell as it was (unknown: not
+    free). A face 5 mm past the cell's far edge pins the next cell instead, and the same ray
+    frees this one: the mean does not put a face into the cell before it."""
+    rng = np.random.default_rng(seed)
+    cx = 2.5 + rng.integers(-2, 3) * 0.1
+    cy = rng.integers(-3, 4) * 0.1
+    noise = rng.uniform(-0.004, 0.004, 7)
+    g = _gmap(obstacle_memory=1.0)
+    _face_then_grazing_ray(g, cx, cy, cx + rng.uniform(0.020, 0.027), noise)
+    assert occ_at(g, cx, cy) == -1
+    g = _gmap(obstacle_memory=1.0)
+    _face_then_grazing_ray(g, cx, cy, cx + 0.055, noise)
+    assert occ_at(g, cx, cy) == 0
+
+
 def test_a_hit_that_range_noise_may_have_brought_short_of_the_next_cell_pins_nothing():
     """A hit 1 cm before the edge of its cell, 2 m away (2σ of the URG's noise is 4 cm there):
     it may be a short reading of a face in the next cell, so its own cell keeps no hit and a

@@ -479,6 +479,13 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
 #: fraction of the range — 2σ of the URG-04LX's range noise (±10 mm to 1 m, 1 % beyond); see
 #: :func:`fan_clear`.
 HIT_SLACK = (0.02, 0.02)
+#: A band hit's face is placed at the mean horizontal range of the run of up to this many
+#: neighbouring band hits of its half-plane either side of it (consecutive beams, each within
+#: the hit's :data:`HIT_SLACK` of its range: a vertical face), and the slack that run's is
+#: divided by √k for its k hits, down to :data:`FACE_SLACK_MIN` (:func:`fan_clear`).
+FACE_RUN = 3
+#: The least slack of a face's mean range, metres (:data:`FACE_RUN`).
+FACE_SLACK_MIN = 0.01
 #: The floor value (mm) :func:`fan_wedge` gives the cells it fills: free, as a ray's 0 mm is,
 #: but told apart from it — a fill between two scan planes, no beam's evidence — so that a
 #: beam that later finds an obstacle in it takes the fill back (:func:`fan_clear`).
@@ -697,7 +704,15 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     of the high half, :data:`FREE_SHIFT`) — if it would still lie in that cell
     :data:`HIT_SLACK` farther along
     its beam (else it may be a short reading of the next cell's face); the square is the one
-    of that moved-on position, the farthest the face it hit may lie within the noise: behind
+    of that moved-on position, the farthest the face it hit may lie within the noise. The
+    face's position is the mean horizontal range of the run of neighbouring band hits of the
+    half-plane within the slack of the hit's range (up to :data:`FACE_RUN` beams either side:
+    a vertical face), and the slack is divided by √k for those k hits (no less than
+    :data:`FACE_SLACK_MIN`), so that a face read by several beams pins its own cell — the
+    next one when the reading is short of it — where one noisy reading would pin none (a
+    face entering its cell by less than the slack of one reading: office, 20 seeds,
+    false-free 0.52 → 0.49 % at 10 cm and 1.07 → 1.02 % at 20 cm, free recall unchanged,
+    ghosts 0.56 → 0.60 % and 0.80 → 0.88 %). The moved-on square lies behind
     the face of a deep object, where a floor ray grazing the face does not pass (with the
     reading's own square, which holds the face and the floor just before it, such a ray
     freed a step's edge: office, 20 seeds, false-free 0.56 → 0.52 % at 10 cm and 1.11 →
@@ -761,6 +776,14 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                 if floor[i, j] == WEDGE_MM:
                     floor[i, j] = UNKNOWN_MM
                     hits[i, j] = hits[i, j] & np.uint32(0xFFFF)
+    # every point's horizontal range and half-plane, for the faces' mean ranges in pass 1
+    rng_all = np.empty(n_points)
+    half_all = np.empty(n_points, dtype=np.int8)
+    for n in range(n_points):
+        ddx = points[n, 0] - ox
+        ddy = points[n, 1] - oy
+        rng_all[n] = math.sqrt(ddx * ddx + ddy * ddy)
+        half_all[n] = 0 if ddx * fx + ddy * fy >= 0.0 else 1
     # pass 1: where each half-plane's first shadow begins
     for n in range(n_points):
         dx = points[n, 0] - ox
@@ -784,21 +807,59 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                 # noise: moved on along its beam by HIT_SLACK (a short reading of a face in
                 # the next cell lands here too, and may not pin this cell)
                 slack = max(HIT_SLACK[0], HIT_SLACK[1] * R)
-                r2, c2, fr2, fc2 = _grid_cell(points[n, 0] + slack * dx / R,
-                                              points[n, 1] + slack * dy / R, c0, r0, inv_r,
-                                              floor.shape[0], floor.shape[1])
-                if r2 == row and c2 == col:
-                    # the square is the reading's moved on by the slack, the farthest the
-                    # face it hit may lie: inside a deep object it is behind the face, where
-                    # a floor ray grazing the face does not pass (the reading's own square
-                    # holds the face and the floor before it: such a ray freed a step's
-                    # edge in the office). A thin object's lies behind it, where a ray
-                    # passing behind the object frees the cell (docs/design.md)
-                    hb_ = hit_bit(fr2 - row, fc2 - col)
+                # the face: at the mean range of the run of neighbouring band hits at nearly
+                # this range (FACE_RUN), its slack divided by √k
+                total = R
+                k = 1
+                for sgn in (-1, 1):
+                    m = n + sgn
+                    while 0 <= m < n_points and abs(m - n) <= FACE_RUN:
+                        hm = points[m, 2]
+                        if not (obstacle_threshold < hm < ceiling_threshold
+                                and half_all[m] == half_all[n]
+                                and abs(rng_all[m] - R) <= slack):
+                            break
+                        total += rng_all[m]
+                        k += 1
+                        m += sgn
+                face = total / k
+                deep = slack
+                slack = max(slack / math.sqrt(k), FACE_SLACK_MIN)
+                ex = ox + dx / R * face
+                ey = oy + dy / R * face
+                frow, fcol, ffr, ffc = _grid_cell(ex, ey, c0, r0, inv_r, floor.shape[0],
+                                                  floor.shape[1])
+                r2, c2, _c, _d = _grid_cell(ex + slack * dx / R, ey + slack * dy / R, c0, r0,
+                                            inv_r, floor.shape[0], floor.shape[1])
+                if frow >= 0 and r2 == frow and c2 == fcol:
+                    # the square pinned: one reading's slack behind the face, or where the
+                    # beam leaves the cell if that comes first (in cells along the beam)
+                    vr = dy / R * inv_r
+                    vc = dx / R * inv_r
+                    t = deep
+                    ar = ffr - frow
+                    ac = ffc - fcol
+                    if vr > 0.0:
+                        t = min(t, (0.5 - ar) / vr)
+                    elif vr < 0.0:
+                        t = min(t, (-0.5 - ar) / vr)
+                    if vc > 0.0:
+                        t = min(t, (0.5 - ac) / vc)
+                    elif vc < 0.0:
+                        t = min(t, (-0.5 - ac) / vc)
+                    fr2 = frow + ar + t * vr
+                    fc2 = fcol + ac + t * vc
+                    # inside a deep object that square is behind the face, where a floor
+                    # ray grazing the face does not pass (the face's own square holds the
+                    # floor before it too: such a ray freed a step's edge in the office). A
+                    # thin object's lies behind it, where a ray passing behind the object
+                    # frees the cell (docs/design.md)
+                    hb_ = hit_bit(fr2 - frow, fc2 - fcol)
                     # hit there: that square is no longer shown empty
-                    hits[row, col] = ((hits[row, col] | hb_)
-                                      & ~(np.uint32(hb_) << np.uint32(FREE_SHIFT)))
-                    sure = True
+                    hits[frow, fcol] = ((hits[frow, fcol] | hb_)
+                                        & ~(np.uint32(hb_) << np.uint32(FREE_SHIFT)))
+                    # (the face's cell may be the next one, the reading short of it)
+                    sure = frow == row and fcol == col
             if row >= 0 and floor[row, col] != UNKNOWN_MM and floor[row, col] > thr_mm:
                 stamp[row, col] = stamp_value
             if h < mark_below and row >= 0 and (sure or not _tall_face(
