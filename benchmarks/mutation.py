@@ -339,6 +339,11 @@ MUTANTS: list[dict] = [
          replacement="FACE_RUN = 0",
          tests=[f"{T_CLEAR}::test_a_face_read_by_several_beams_pins_its_cell_where_one_"
                 "reading_would_not"]),
+    dict(name="fan: a hit pins its reading's cell, not its face's", file=KK,
+         original="                    hits[frow, fcol] = ((hits[frow, fcol] | hb_)",
+         replacement="                    hits[row, col] = ((hits[row, col] | hb_)",
+         tests=[f"{T_CLEAR}::test_a_short_reading_of_a_face_in_the_next_cell_pins_that_cell_"
+                "not_its_own"]),
     dict(name="fan: a hit in a wedge's fill takes nothing back", file=KK,
          original="        if row >= 0 and floor[row, col] == WEDGE_MM:",
          replacement="        if False:",

@@ -679,7 +679,7 @@ def test_a_face_read_by_several_beams_pins_its_cell_where_one_reading_would_not(
     """A vertical face 2.5 m out entering a 10 cm cell by 2.3–3 cm, read by seven beams of
     one plane to within 4 mm. One reading's slack there (5 cm, 2σ of the URG's noise) would
     carry it into the next cell, so no single reading may pin this one; their mean range, its
-    slack a seventh as uncertain by √7, does, and a floor ray running along the face 3–4 cm
+    slack divided by √7 (1.9 cm), does, and a floor ray running along the face 3–4 cm
     in front of it, through the cell's centre part, leaves the cell as it was (unknown: not
     free). A face 5 mm past the cell's far edge pins the next cell instead, and the same ray
     frees this one: the mean does not put a face into the cell before it."""
@@ -693,6 +693,25 @@ def test_a_face_read_by_several_beams_pins_its_cell_where_one_reading_would_not(
     g = _gmap(obstacle_memory=1.0)
     _face_then_grazing_ray(g, cx, cy, cx + 0.055, noise)
     assert occ_at(g, cx, cy) == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_short_reading_of_a_face_in_the_next_cell_pins_that_cell_not_its_own(seed):
+    """A vertical face 2.5 m out, 5 mm past the far edge of a 10 cm cell, read by seven beams,
+    one of them (mid-run) 1–1.6 cm short (2σ of the URG's noise there is 5 cm), so that it lands
+    in the cell before the face. Its run's mean range puts the face in the next cell, and it
+    is that cell the short reading pins (its low hit bits, where the beam meets the face), not
+    its own: the floor ray 6.5 cm in front of the face frees the cell before it (it is empty),
+    and the face's cell has the hit."""
+    rng = np.random.default_rng(seed)
+    cx = 2.5 + rng.integers(-2, 3) * 0.1
+    cy = rng.integers(-3, 4) * 0.1
+    noise = rng.uniform(-0.004, 0.004, 7)
+    noise[rng.integers(2, 5)] = -rng.uniform(0.010, 0.016)
+    g = _gmap(obstacle_memory=1.0)
+    _face_then_grazing_ray(g, cx, cy, cx + 0.055, noise)
+    assert occ_at(g, cx, cy) == 0
+    assert int(layer_at(g, "hits", cx + 0.1, cy)) & 0xFFFF
 
 
 def test_a_hit_that_range_noise_may_have_brought_short_of_the_next_cell_pins_nothing():

@@ -711,8 +711,8 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     :data:`FACE_SLACK_MIN`), so that a face read by several beams pins its own cell — the
     next one when the reading is short of it — where one noisy reading would pin none (a
     face entering its cell by less than the slack of one reading: office, 20 seeds,
-    false-free 0.52 → 0.49 % at 10 cm and 1.07 → 1.02 % at 20 cm, free recall unchanged,
-    ghosts 0.56 → 0.60 % and 0.80 → 0.88 %). The moved-on square lies behind
+    false-free 0.52 → 0.48 % at 10 cm and 1.07 → 1.02 % at 20 cm, free recall and ghosts
+    unchanged, false-occupied 1.53 → 1.50 % at 20 cm). The moved-on square lies behind
     the face of a deep object, where a floor ray grazing the face does not pass (with the
     reading's own square, which holds the face and the floor just before it, such a ray
     freed a step's edge: office, 20 seeds, false-free 0.56 → 0.52 % at 10 cm and 1.11 →
