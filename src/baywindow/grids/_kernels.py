@@ -833,7 +833,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                                             inv_r, floor.shape[0], floor.shape[1])
                 if frow >= 0 and r2 == frow and c2 == fcol:
                     # the square pinned: one reading's slack behind the face, or where the
-                    # beam leaves the cell if that comes first (in cells along the beam)
+                    # beam leaves the cell if that comes first (t in metres along the beam)
                     vr = dy / R * inv_r
                     vc = dx / R * inv_r
                     t = deep
