@@ -655,10 +655,15 @@ def test_a_steps_face_readings_pin_a_square_behind_the_face(seed):
     g.assign_points(np.array([[cx + 0.03, cy, 0.18]]), stamp=1.0)   # the step's top
     assert occ_at(g, cx, cy) == 100
     # a floor ray along the face (+y), 1-2 cm in front of it, long after the memory
-    x = face - rng.uniform(0.010, 0.016)
-    floor = np.array([(x, cy - 1.5 + q, 0.0) for q in np.arange(0.3, 3.0, 0.05)])
-    g.clear_scan(floor, Pose2D(), (x, cy - 1.5, SENSOR_Z), math.pi / 2, stamp=10.0)
+    _floor_ray_along_y(g, face - rng.uniform(0.010, 0.016), cy - 1.5, 3.0, stamp=10.0)
     assert occ_at(g, cx, cy) == 100
+
+
+def _floor_ray_along_y(g, x, y0, reach, stamp):
+    """A scan plane along +y from a sensor at ``(x, y0)`` whose floor beams hit every 5 cm
+    from 0.3 m out to ``reach`` (metres, not included)."""
+    floor = np.array([(x, y0 + q, 0.0) for q in np.arange(0.3, reach, 0.05)])
+    g.clear_scan(floor, Pose2D(), (x, y0, SENSOR_Z), math.pi / 2, stamp=stamp)
 
 
 def _face_then_grazing_ray(g, cx, cy, face, noise, t0=1.0, t1=10.0):
@@ -669,9 +674,7 @@ def _face_then_grazing_ray(g, cx, cy, face, noise, t0=1.0, t1=10.0):
     band = [(face + e, cy, h) for e, h in zip(noise, np.linspace(0.2, 0.8, 7), strict=True)]
     floor = [(q, cy, 0.0) for q in np.arange(0.3, face - 0.05, 0.05)]
     g.clear_scan(np.array(floor + band), Pose2D(), (0.0, cy, SENSOR_Z), 0.0, stamp=t0)
-    x = cx - 0.01
-    ray = np.array([(x, cy - 1.5 + q, 0.0) for q in np.arange(0.3, 1.6 + 1e-9, 0.05)])
-    g.clear_scan(ray, Pose2D(), (x, cy - 1.5, SENSOR_Z), math.pi / 2, stamp=t1)
+    _floor_ray_along_y(g, cx - 0.01, cy - 1.5, 1.6 + 1e-9, stamp=t1)
 
 
 @pytest.mark.parametrize("seed", range(4))

@@ -661,6 +661,18 @@ def _tall_face(points, n, n_points, R, ox, oy, fx, fy, mark_below, resolution):
     return False
 
 
+@njit(cache=True, inline="always")
+def _to_cell_edge(t, a, v):
+    """``t`` (metres along a line), or less: as far as the line, at offset ``a`` (cells,
+    within ±½) from a cell's centre along one axis and moving ``v`` cells a metre along it,
+    goes before it leaves the cell on that axis."""
+    if v > 0.0:
+        return min(t, (0.5 - a) / v)
+    if v < 0.0:
+        return min(t, (-0.5 - a) / v)
+    return t
+
+
 @njit(cache=True)
 def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, resolution,
               obstacle_threshold, ceiling_threshold, drop_below, margin, stamp_value,
@@ -776,23 +788,20 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                 if floor[i, j] == WEDGE_MM:
                     floor[i, j] = UNKNOWN_MM
                     hits[i, j] = hits[i, j] & np.uint32(0xFFFF)
-    # every point's horizontal range and half-plane, for the faces' mean ranges in pass 1
-    rng_all = np.empty(n_points)
-    half_all = np.empty(n_points, dtype=np.int8)
+    # every point's horizontal range and half-plane first: pass 1 reads its neighbours' for
+    # the faces' mean ranges (a non-finite point's half becomes -1 there; it breaks any run)
     for n in range(n_points):
-        ddx = points[n, 0] - ox
-        ddy = points[n, 1] - oy
-        rng_all[n] = math.sqrt(ddx * ddx + ddy * ddy)
-        half_all[n] = 0 if ddx * fx + ddy * fy >= 0.0 else 1
+        dx = points[n, 0] - ox
+        dy = points[n, 1] - oy
+        rng[n] = math.sqrt(dx * dx + dy * dy)
+        half[n] = 0 if dx * fx + dy * fy >= 0.0 else 1
     # pass 1: where each half-plane's first shadow begins
     for n in range(n_points):
         dx = points[n, 0] - ox
         dy = points[n, 1] - oy
         h = points[n, 2]
-        R = math.sqrt(dx * dx + dy * dy)
-        rng[n] = R
-        hp = 0 if dx * fx + dy * fy >= 0.0 else 1
-        half[n] = hp
+        R = rng[n]
+        hp = half[n]
         if not (math.isfinite(R) and math.isfinite(h)):
             half[n] = -1
             continue
@@ -816,10 +825,10 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                     while 0 <= m < n_points and abs(m - n) <= FACE_RUN:
                         hm = points[m, 2]
                         if not (obstacle_threshold < hm < ceiling_threshold
-                                and half_all[m] == half_all[n]
-                                and abs(rng_all[m] - R) <= slack):
+                                and half[m] == hp
+                                and abs(rng[m] - R) <= slack):
                             break
-                        total += rng_all[m]
+                        total += rng[m]
                         k += 1
                         m += sgn
                 face = total / k
@@ -836,17 +845,9 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                     # beam leaves the cell if that comes first (t in metres along the beam)
                     vr = dy / R * inv_r
                     vc = dx / R * inv_r
-                    t = deep
                     ar = ffr - frow
                     ac = ffc - fcol
-                    if vr > 0.0:
-                        t = min(t, (0.5 - ar) / vr)
-                    elif vr < 0.0:
-                        t = min(t, (-0.5 - ar) / vr)
-                    if vc > 0.0:
-                        t = min(t, (0.5 - ac) / vc)
-                    elif vc < 0.0:
-                        t = min(t, (-0.5 - ac) / vc)
+                    t = _to_cell_edge(_to_cell_edge(deep, ar, vr), ac, vc)
                     fr2 = frow + ar + t * vr
                     fc2 = fcol + ac + t * vc
                     # inside a deep object that square is behind the face, where a floor
