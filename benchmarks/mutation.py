@@ -284,6 +284,10 @@ MUTANTS: list[dict] = [
          original="        d1 = min(R - margin, shadow[hp])",
          replacement="        d1 = min(R, shadow[hp])",
          tests=T_CLEAR_HAND),
+    dict(name="fan: a floor run goes on into the other half-plane", file=KK,
+         original="            if (run_far >= 0 and hp == run_hp and d0 <= run_d1 + RUN_TOUCH",
+         replacement="            if (run_far >= 0 and d0 <= run_d1 + RUN_TOUCH",
+         tests=T_CLEAR_HAND),
     dict(name="fan: a ray clears a cell off its centre", file=KK,
          original="        elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",  # noqa: E501
          replacement="        elif abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",  # noqa: E501

@@ -832,8 +832,14 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     count = 0
     intervals = []  # (d0, d1, half-plane)
     prev = None
+    run = None  # [far, half-plane, d0, d1]: touching intervals, cleared as one ray
     for n in range(len(pts)):
         if is_drop[n] and oz > 0.0:
+            if run is not None:
+                count += _clear_ray(pts, run[0], ranges[run[0]], ox, oy, floor, stamp, hits,
+                                    c0, r0, inv_r, run[2], run[3], step, thr_mm, sv, mem,
+                                    watch[run[1]])
+                run = None
             count += _mark_drop(pts, n, ranges[n], ox, oy, oz, floor, stamp, c0, r0, inv_r,
                                 drop_below, step, sv)
         if not is_floor[n]:
@@ -849,10 +855,22 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
         if R - near > resolution + 2.0 * spacing:
             continue  # a gap in the floor hits: a drop no beam went into
         d0, d1 = max(near - margin, 0.0), min(R - margin, shadow[half[n]])
-        count += _clear_ray(pts, far, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1,
-                            step, thr_mm, sv, mem, watch[half[n]])
         if d1 > d0:
             intervals.append((d0, d1, half[n]))
+            if (run is not None and run[1] == half[n] and d0 <= run[3] + 1e-9
+                    and d1 >= run[2] - 1e-9):
+                run[2], run[3] = min(run[2], d0), max(run[3], d1)
+                if R > ranges[run[0]]:
+                    run[0] = far
+            else:
+                if run is not None:
+                    count += _clear_ray(pts, run[0], ranges[run[0]], ox, oy, floor, stamp,
+                                        hits, c0, r0, inv_r, run[2], run[3], step, thr_mm, sv,
+                                        mem, watch[run[1]])
+                run = [far, half[n], d0, d1]
+    if run is not None:
+        count += _clear_ray(pts, run[0], ranges[run[0]], ox, oy, floor, stamp, hits, c0, r0,
+                            inv_r, run[2], run[3], step, thr_mm, sv, mem, watch[run[1]])
 
     # (3) the pass-through of the runs of beams that ended in the band or above
     high = valid & (z > obstacle_threshold)

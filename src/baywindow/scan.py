@@ -160,7 +160,22 @@ def _scan_to_points(ranges, angle_min, angle_increment, range_min, range_max, mo
 
     The motor angle of beam ``i`` is ``motor[i]``, or with an empty ``motor`` it is
     ``motor0 + i·motor_step``. Linear angles advance by a rotation from beam to beam (four
-    products instead of a sine and a cosine), exact again every ``_RESYNC`` beams."""
+    products instead of a sine and a cosine), exact again every ``_RESYNC`` beams.
+
+    The mounting is a constant in each of the two compiled loops: read as a flag in one loop,
+    the loop ran about four times slower (22 against 6 µs for a 682-beam scan with linear
+    motor angles, 29 against 11 µs with per-beam ones; session 12)."""
+    if horizontal:
+        return _points_loop(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                            motor0, motor_step, mount, True, out, beam_out)
+    return _points_loop(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                        motor0, motor_step, mount, False, out, beam_out)
+
+
+@njit(cache=True, inline="always")
+def _points_loop(ranges, angle_min, angle_increment, range_min, range_max, motor, motor0,
+                 motor_step, mount, horizontal, out, beam_out):
+    """:func:`_scan_to_points`' loop, for one mounting (a literal ``horizontal``)."""
     n = ranges.shape[0]
     linear = motor.shape[0] == 0
     cdb, sdb = math.cos(angle_increment), math.sin(angle_increment)
@@ -191,7 +206,19 @@ def _scan_to_points_ends(ranges, angle_min, angle_increment, range_min, range_ma
     points. Returns ``(rows of out, rows of sel)``. Each row is bit for bit what
     :func:`_scan_to_points` writes for that beam at that range (the same angle recurrence).
     The caller makes sure ``range_min > 0`` (a range 0 then is never valid) and that ``far``
-    itself is valid."""
+    itself is valid. The mounting is a
+    constant in each compiled loop (as :func:`_scan_to_points`)."""
+    if horizontal:
+        return _ends_loop(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                          motor0, motor_step, mount, True, far, out, beam_out, sel)
+    return _ends_loop(ranges, angle_min, angle_increment, range_min, range_max, motor,
+                      motor0, motor_step, mount, False, far, out, beam_out, sel)
+
+
+@njit(cache=True, inline="always")
+def _ends_loop(ranges, angle_min, angle_increment, range_min, range_max, motor, motor0,
+               motor_step, mount, horizontal, far, out, beam_out, sel):
+    """:func:`_scan_to_points_ends`' loop, for one mounting (a literal ``horizontal``)."""
     n = ranges.shape[0]
     linear = motor.shape[0] == 0
     cdb, sdb = math.cos(angle_increment), math.sin(angle_increment)

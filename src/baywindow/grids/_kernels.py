@@ -475,6 +475,11 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     return n_set
 
 
+#: Two floor pairs' cleared intervals whose ends lie this close (metres) touch, and are cleared
+#: as one ray (:func:`fan_clear`): their ends are equal but for rounding.
+RUN_TOUCH = 1e-9
+
+
 #: How far a fan hit may lie short of the face it hit: the larger of a constant (metres) and a
 #: fraction of the range — 2σ of the URG-04LX's range noise (±10 mm to 1 m, 1 % beyond); see
 #: :func:`fan_clear`.
@@ -699,7 +704,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     whichever is nearer — if they lie no farther apart than a cell plus twice the plane's
     floor-hit spacing there (``R₂²·angle_increment / oz``). A wider gap between the floor hits
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
-    cleared; nor is the floor past a beam that hit anything else.
+    cleared; nor is the floor past a beam that hit anything else. The pairs' intervals of a
+    half-plane that overlap or touch, in beam order, are cleared as one ray along the line of
+    their farthest hit (session 12: near the sensor the pairs lie millimetres apart and each
+    sampled again the step the last one had; :func:`clear_scan_tiles` 70 → 47 µs a call on the
+    office stream, the office's figures within a cell of the old ones).
 
     First, every hit in the band that landed in a cell a wedge filled (floor
     :data:`WEDGE_MM`, :func:`fan_wedge`: free between two planes, no beam's evidence) shows
@@ -908,10 +917,23 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             _watch_line(points, far_hit[hp], rng[far_hit[hp]], ox, oy, floor, c0, r0, inv_r,
                         step, thr_mm, watch[hp])
     prev = -1  # the previous hit, if it was a floor hit
+    # the pairs' cleared intervals of a half-plane that overlap or touch, in beam order, are
+    # cleared as one ray, along the line of their farthest hit: the pairs near the sensor are
+    # millimetres apart, and each would sample again the step a third of a cell long that
+    # the last one did (the half-plane's floor rays lie on one line, a scan's de-skew apart)
+    run_far = -1
+    run_hp = -1
+    run_d0 = 0.0
+    run_d1 = 0.0
     for n in range(n_points):
         hp = half[n]
         h = points[n, 2]
         if hp >= 0 and h <= -drop_below and oz > 0.0:
+            if run_far >= 0:
+                n_set += _clear_ray(points, run_far, rng[run_far], ox, oy, floor, stamp, c0,
+                                    r0, inv_r, run_d0, run_d1, step, thr_mm, stamp_value,
+                                    memory_ticks, hits, watch[run_hp])
+                run_far = -1
             n_set += _mark_drop(points, n, rng[n], ox, oy, oz, floor, stamp, c0, r0, inv_r,
                                 drop_below, step, stamp_value)
         if hp < 0 or not (-drop_below < h <= obstacle_threshold):
@@ -932,13 +954,31 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             continue
         d0 = max(near - margin, 0.0)
         d1 = min(R - margin, shadow[hp])
-        n_set += _clear_ray(points, far, R, ox, oy, floor, stamp, c0, r0, inv_r,
-                            d0, d1, step, thr_mm, stamp_value, memory_ticks, hits, watch[hp])
         if d1 > d0:
             iv0[n_iv] = d0
             iv1[n_iv] = d1
             ivh[n_iv] = hp
             n_iv += 1
+            # (touching: equal but for the rounding of near, a sum less a range)
+            if (run_far >= 0 and hp == run_hp and d0 <= run_d1 + RUN_TOUCH
+                    and d1 >= run_d0 - RUN_TOUCH):
+                run_d0 = min(run_d0, d0)
+                run_d1 = max(run_d1, d1)
+                if R > rng[run_far]:
+                    run_far = far
+            else:
+                if run_far >= 0:
+                    n_set += _clear_ray(points, run_far, rng[run_far], ox, oy, floor, stamp,
+                                        c0, r0, inv_r, run_d0, run_d1, step, thr_mm,
+                                        stamp_value, memory_ticks, hits, watch[run_hp])
+                run_far = far
+                run_hp = hp
+                run_d0 = d0
+                run_d1 = d1
+    if run_far >= 0:
+        n_set += _clear_ray(points, run_far, rng[run_far], ox, oy, floor, stamp, c0, r0,
+                            inv_r, run_d0, run_d1, step, thr_mm, stamp_value, memory_ticks,
+                            hits, watch[run_hp])
     # pass 3: a beam that went on past where a cell's highest reading was, at that height
     # and through a square the fans hit it in, shows that reading gone (a person who left).
     # The beams of a run of up to PASS_GROUP consecutive ones of a half-plane that ended in
