@@ -57,6 +57,7 @@ T_GLOBAL_B = "tests/test_behaviour_global.py"
 GM = "src/baywindow/grids/global_map.py"
 T_CLEAR = "tests/test_clearing.py"
 T_CLEAR_HAND = [f"{T_CLEAR}::test_floor_beams_clear_their_ray_to_a_cell_before_the_hit",
+                f"{T_CLEAR}::test_both_halves_of_a_fan_clear_their_own_floor",
                 f"{T_CLEAR}::test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pass_under",
                 f"{T_CLEAR}::test_a_ray_clears_a_cell_only_through_its_central_half"]
 T_DROPS = [f"{T_CLEAR}::test_drop_offs_in_front_of_a_driving_robot_are_never_free"]

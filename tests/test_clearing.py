@@ -76,6 +76,29 @@ def test_floor_beams_clear_their_ray_to_a_cell_before_the_hit():
     assert occ_at(g, 2.0, 0.3) == -1
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_both_halves_of_a_fan_clear_their_own_floor(seed):
+    """A vertical fan in beam order: the forward half's floor hits from far to near (the beams
+    tilting down towards the nadir), then the backward half's from near to far. Each half clears
+    its own line out to a cell before its farthest floor hit, the nearer backward one too —
+    the two runs of touching intervals meet at the sensor and must not become one."""
+    rng = np.random.default_rng(seed)
+    step = rng.uniform(0.03, 0.06)
+    ahead, behind = rng.uniform(2.6, 3.4), rng.uniform(1.2, 1.8)
+    oy = rng.uniform(-0.02, 0.02)  # within the central half of the cells' row
+    forward = np.arange(0.02, ahead, step)[::-1]
+    backward = -np.arange(0.02, behind, step)
+    g = _gmap()
+    _clear(g, _fan(np.concatenate([forward, backward]), jitter=oy), oy=oy)
+    xs = np.round(np.arange(-2.5, 4.01, 0.1), 2)
+    states = _row_states(g, oy, xs)
+    far_f, far_b = forward[0], -backward[-1]
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= far_f - 0.2), states
+    assert all(states[x] == 0 for x in states if -(far_b - 0.2) <= x <= -0.1), states
+    assert all(states[x] == -1 for x in states if x >= far_f + 0.1 or x <= -(far_b + 0.1)), \
+        states
+
+
 def test_a_hit_in_the_band_shadows_what_lies_behind_it_even_when_floor_beams_pass_under():
     """A chair seat 45 cm up at 2 m: the beams under it reach the floor out to 4 m, but the band
     behind the seat's front is not shown empty — not cleared."""
