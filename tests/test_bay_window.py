@@ -666,3 +666,29 @@ def test_clear_by_scan_refuses_a_bad_sensor():
     bay = SlidingBayWindowMap(LocalMapConfig())
     with pytest.raises(ValueError, match="sensor_xyz"):
         bay.clear_by_scan(np.zeros((3, 3)), (0.0, math.nan, 0.3), 0.0)
+
+
+def test_the_pseudo_angle_orders_as_atan2_does():
+    """``bay_clear_fan`` sorts and searches its beams by a pseudo-angle instead of atan2: the
+    same order for random directions and for the corners atan2 defines (zeros of both signs,
+    infinities, the axes), and NaN for NaN."""
+    from numba import njit
+
+    from baywindow.grids._bay_kernels import _pseudo_angle
+
+    @njit
+    def pseudo(y, x):
+        out = np.empty(y.size)
+        for i in range(y.size):
+            out[i] = _pseudo_angle(y[i], x[i])
+        return out
+
+    rng = np.random.default_rng(7)
+    y, x = rng.normal(size=20000) * rng.choice([1e-6, 1.0, 1e6], 20000), rng.normal(size=20000)
+    order = np.argsort(np.arctan2(y, x), kind="stable")
+    assert np.all(np.diff(pseudo(y, x)[order]) > 0.0)
+    special = np.array([0.0, -0.0, 1.0, -1.0, 2.5, -3.0, np.inf, -np.inf, 1e-300, -1e-300])
+    ys, xs = (a.ravel() for a in np.meshgrid(special, special))
+    a, p = np.arctan2(ys, xs), pseudo(ys, xs)
+    assert np.array_equal(np.sign(a[:, None] - a[None, :]), np.sign(p[:, None] - p[None, :]))
+    assert np.isnan(pseudo(np.array([np.nan, 1.0]), np.array([1.0, np.nan]))).all()

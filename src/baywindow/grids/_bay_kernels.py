@@ -1147,17 +1147,44 @@ def _row_holds(mark, i, k, value):
 
 
 @njit(cache=True, inline="always")
-def _passed(s, dz, ths, order, rho, n_points, margin, max_gap):
-    """``s`` if the two beams of a vertical fan (in-plane angles ``ths``, sorted, ``order``
-    into ``rho``) around the direction to a reading ``s`` along the plane and ``dz`` above the
-    sensor reached farther than it by more than ``margin``, no more than ``max_gap`` apart;
+def _pseudo_angle(y, x):
+    """A number in (−2, 2] that grows with ``atan2(y, x)`` over (−π, π] (the same order, a
+    division where atan2 costs a series): ``y / (|x| + |y|)`` on the right half, mirrored
+    beyond ±π/2; the origin's signed zeros and the infinities as atan2 has them."""
+    r = abs(x) + abs(y)
+    if not 0.0 < r < math.inf:  # the origin, an infinite coordinate, NaN: as atan2 has them
+        if r != r:
+            return r
+        if r == math.inf:  # an infinity counts as 1, a finite coordinate beside it as 0
+            x = math.copysign(1.0 if math.isinf(x) else 0.0, x)
+            y = math.copysign(1.0 if math.isinf(y) else 0.0, y)
+            r = abs(x) + abs(y)
+        elif math.copysign(1.0, x) > 0.0:  # both zeros: atan2 gives ±0 or ±π
+            return y
+        else:
+            return 2.0 if math.copysign(1.0, y) > 0.0 else -2.0
+    p = y / r
+    if x >= 0.0:
+        return p
+    # (−0.0 below the negative x axis, as atan2 has it: −π there, π above)
+    return 2.0 - p if math.copysign(1.0, y) > 0.0 else -2.0 - p
+
+
+@njit(cache=True, inline="always")
+def _passed(s, dz, ths, order, rho, ss, dzs, n_points, margin, max_gap):
+    """``s`` if the two beams of a vertical fan (in-plane pseudo-angles ``ths``, sorted,
+    ``order`` into ``rho`` and into their along-plane and height offsets ``ss``, ``dzs``)
+    around the direction to a reading ``s`` along the plane and ``dz`` above the sensor
+    reached farther than it by more than ``margin``, no more than ``max_gap`` radians apart;
     NaN otherwise."""
-    t = math.atan2(dz, s)
+    t = _pseudo_angle(dz, s)
     r = math.sqrt(s * s + dz * dz)
     q = np.searchsorted(ths, t)
     if q <= 0 or q >= n_points:
         return np.nan
-    if ths[q] - ths[q - 1] > max_gap:
+    a = order[q - 1]
+    b = order[q]
+    if math.atan2(dzs[b], ss[b]) - math.atan2(dzs[a], ss[a]) > max_gap:
         return np.nan
     if rho[order[q - 1]] > r + margin and rho[order[q]] > r + margin:
         return s
@@ -1193,14 +1220,21 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
     cols = elevation.shape[2]
     if n_points < 2:
         return 0
+    # the beams' in-plane angles as pseudo-angles (their order, for the sort and the search;
+    # the true angles only for the two beams around a reading tested, _passed): an atan2 per
+    # beam was two thirds of this kernel's time
     th = np.empty(n_points)
     rho = np.empty(n_points)
+    ss = np.empty(n_points)
+    dzs = np.empty(n_points)
     for n in range(n_points):
         dx = points[n, 0] - ox
         dy = points[n, 1] - oy
         s = dx * fx + dy * fy
         dz = points[n, 2] - oz
-        th[n] = math.atan2(dz, s)
+        ss[n] = s
+        dzs[n] = dz
+        th[n] = _pseudo_angle(dz, s)
         rho[n] = math.sqrt(s * s + dz * dz)
     order = _argsort_descending_run(th)
     ths = th[order]
@@ -1227,8 +1261,8 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
                         cand[n_cand] = (i * 3 + k) * cols + j
                         n_cand += 1
                     continue
-                s = _passed(dx * fx + dy * fy, z - oz, ths, order, rho, n_points, margin,
-                            max_gap)
+                s = _passed(dx * fx + dy * fy, z - oz, ths, order, rho, ss, dzs, n_points,
+                            margin, max_gap)
                 if s == s:  # not NaN: the beams passed it
                     mark[i, k, j] = 1
                     along[i, k, j] = s
@@ -1243,8 +1277,8 @@ def bay_clear_fan(arrays, points, n_points, ox, oy, oz, fx, fy, tol, margin, max
             if not _row_holds(mark, i, k, 1):
                 continue
             x, y, z = cell_point(bay, i, k, j)
-            s = _passed((x - ox) * fx + (y - oy) * fy, z - oz, ths, order, rho, n_points,
-                        margin, max_gap)
+            s = _passed((x - ox) * fx + (y - oy) * fy, z - oz, ths, order, rho, ss, dzs,
+                        n_points, margin, max_gap)
             if s == s:
                 mark[i, k, j] = 2
                 along[i, k, j] = s
