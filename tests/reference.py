@@ -857,6 +857,7 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
         d0, d1 = max(near - margin, 0.0), min(R - margin, shadow[half[n]])
         if d1 > d0:
             intervals.append((d0, d1, half[n]))
+            # (touching within the kernel's RUN_TOUCH, 1 nm)
             if (run is not None and run[1] == half[n] and d0 <= run[3] + 1e-9
                     and d1 >= run[2] - 1e-9):
                 run[2], run[3] = min(run[2], d0), max(run[3], d1)
@@ -962,6 +963,7 @@ def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, ste
     row, col, fr, fc, inside = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r,
                                       floor.shape)
     cleared = set()
+    pending = (None, 0)  # the cell of the last sample and the squares crossed in it so far
     for d, i, j, a, b in zip(ds[inside], row[inside], col[inside], fr[inside], fc[inside],
                              strict=True):
         side = watch.get(int(d / step))
@@ -977,6 +979,7 @@ def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, ste
                                            floor.shape)
                 if i3 == i and j3 == j:
                     sq |= int(hit_square(a3 - i, b3 - j))
+        pending = ((i, j), (pending[1] if pending[0] == (i, j) else 0) | sq)
         v = int(floor[i, j])
         unknown = v == UNKNOWN_MM
         stale = v > thr_mm and (sv - int(stamp[i, j])) % 65536 > mem
@@ -992,7 +995,7 @@ def _clear_ray(pts, n, R, ox, oy, floor, stamp, hits, c0, r0, inv_r, d0, d1, ste
                 continue
         elif abs(b - j) > 0.25 or abs(a - i) > 0.25:
             continue
-        floor[i, j], stamp[i, j], hits[i, j] = 0, sv, sq << FREE_SHIFT
+        floor[i, j], stamp[i, j], hits[i, j] = 0, sv, pending[1] << FREE_SHIFT
         cleared.add((i, j))
     return len(cleared)
 

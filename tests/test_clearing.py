@@ -77,11 +77,13 @@ def test_floor_beams_clear_their_ray_to_a_cell_before_the_hit():
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_both_halves_of_a_fan_clear_their_own_floor(seed):
+@pytest.mark.parametrize("backward_first", [False, True])
+def test_both_halves_of_a_fan_clear_their_own_floor(seed, backward_first):
     """A vertical fan in beam order: the forward half's floor hits from far to near (the beams
-    tilting down towards the nadir), then the backward half's from near to far. Each half clears
-    its own line out to a cell before its farthest floor hit, the nearer backward one too —
-    the two runs of touching intervals meet at the sensor and must not become one."""
+    tilting down towards the nadir), then the backward half's from near to far (or the fan
+    the other way round). Each half clears its own line out to a cell before its farthest
+    floor hit, the nearer backward one too — the two runs of touching intervals meet at the
+    sensor and must not become one."""
     rng = np.random.default_rng(seed)
     step = rng.uniform(0.03, 0.06)
     ahead, behind = rng.uniform(2.6, 3.4), rng.uniform(1.2, 1.8)
@@ -89,7 +91,9 @@ def test_both_halves_of_a_fan_clear_their_own_floor(seed):
     forward = np.arange(0.02, ahead, step)[::-1]
     backward = -np.arange(0.02, behind, step)
     g = _gmap()
-    _clear(g, _fan(np.concatenate([forward, backward]), jitter=oy), oy=oy)
+    beams = np.concatenate([backward[::-1], forward[::-1]] if backward_first
+                           else [forward, backward])
+    _clear(g, _fan(beams, jitter=oy), oy=oy)
     xs = np.round(np.arange(-2.5, 4.01, 0.1), 2)
     states = _row_states(g, oy, xs)
     far_f, far_b = forward[0], -backward[-1]

@@ -418,6 +418,11 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
     n_set = 0
     first = step * math.floor(d0 / step) + 0.5 * step  # the first sample cleared
     d = first
+    # the squares this ray crossed in the cell of its last sample, before the sample that
+    # clears it (off its centre, beside its hits): a cleared cell starts with all of them
+    pend_row = -1
+    pend_col = -1
+    pend = np.uint32(0)
     while d < d1:
         row, col, fr, fc = _grid_cell(ox + d * ux, oy + d * uy, c0, r0, inv_r, rows, cols)
         here = d
@@ -444,6 +449,11 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
             e = here + q * step / 3.0
             if d0 <= e < d1 and abs(ar + q * tr) <= 0.5 and abs(ac + q * tc) <= 0.5:
                 sq |= np.uint32(hit_bit(ar + q * tr, ac + q * tc))
+        if row != pend_row or col != pend_col:
+            pend_row = row
+            pend_col = col
+            pend = np.uint32(0)
+        pend |= sq
         if not (v == UNKNOWN_MM or v > thr_mm):
             # free (or a drop): the squares it crossed are shown empty
             hits[row, col] = hits[row, col] | (sq << np.uint32(FREE_SHIFT))
@@ -470,7 +480,7 @@ def _clear_ray(points, n, R, ox, oy, floor, stamp, c0, r0, inv_r, d0, d1, step, 
             continue
         floor[row, col] = 0
         stamp[row, col] = stamp_value
-        hits[row, col] = sq << np.uint32(FREE_SHIFT)
+        hits[row, col] = pend << np.uint32(FREE_SHIFT)
         n_set += 1
     return n_set
 
@@ -708,7 +718,8 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     half-plane that overlap or touch, in beam order, are cleared as one ray along the line of
     their farthest hit (session 12: near the sensor the pairs lie millimetres apart and each
     sampled again the step the last one had; :func:`clear_scan_tiles` 70 → 47 µs a call on the
-    office stream, the office's figures within a cell of the old ones).
+    office stream; not bit for bit: the squares rays crossed differ, and 36 of the office's 40
+    runs changed, their means by less than 0.1 point, docs/experiments.md).
 
     First, every hit in the band that landed in a cell a wedge filled (floor
     :data:`WEDGE_MM`, :func:`fan_wedge`: free between two planes, no beam's evidence) shows
@@ -920,7 +931,10 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     # the pairs' cleared intervals of a half-plane that overlap or touch, in beam order, are
     # cleared as one ray, along the line of their farthest hit: the pairs near the sensor are
     # millimetres apart, and each would sample again the step a third of a cell long that
-    # the last one did (the half-plane's floor rays lie on one line, a scan's de-skew apart)
+    # the last one did (the half-plane's floor rays lie on one line, a scan's de-skew apart:
+    # in a 60 s office run at 10 cm, the floor hits lay a median 1-3 mm and at most 9.4 mm
+    # off their half-plane's farthest hit's line; the bound grows with the robot's sideways
+    # speed and turn rate times the scan's 0.1 s)
     run_far = -1
     run_hp = -1
     run_d0 = 0.0
