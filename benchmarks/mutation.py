@@ -289,6 +289,10 @@ MUTANTS: list[dict] = [
          original="            if (run_far >= 0 and hp == run_hp and d0 <= run_d1 + RUN_TOUCH",
          replacement="            if (run_far >= 0 and d0 <= run_d1 + RUN_TOUCH",
          tests=T_CLEAR_HAND),
+    dict(name="integration: the window's old readings folded in again", file=BAY,
+         original="        return min(max(tick, 0), _STAMP_TOP)",
+         replacement="        return 0",
+         tests=[f"{T_CLEAR}::test_a_window_reading_not_read_again_stops_keeping_what_left"]),
     dict(name="fan: a ray clears a cell off its centre", file=KK,
          original="        elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",  # noqa: E501
          replacement="        elif abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",  # noqa: E501

@@ -1004,3 +1004,62 @@ def test_the_office_map_beats_octomap_on_the_same_scans(res, seed):
     assert m["occupancy_iou"] > m["octomap_occupancy_iou"], m
     assert m["false_occupied"] < m["octomap_false_occupied"], m
     assert m["occupancy_iou"] >= 0.80, m
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_window_reading_not_read_again_stops_keeping_what_left(seed):
+    """A person hit by the fans and read by the window at 1 s walks away; the window keeps
+    their reading (nothing read the place again), as it does until the robot drives past.
+    Folded in at every integration, it kept their cell's obstacle memory fresh, so the floor
+    rays through where they were hit at 9 and 10 s found it too recent to clear. With the
+    integration's ``max_age`` (the Mapper's: one sweep there and back), a reading older than
+    that is not folded in again: the memory runs out and the rays free the cell. A wall the
+    fans hit and the window reads every scan stays either way."""
+    from baywindow import SlidingBayWindowMap
+
+    rng = np.random.default_rng(seed)
+    cy = rng.integers(-3, 4) * 0.1
+    person = (2.0, cy)
+    wall_x = 3.5 + rng.uniform(0.02, 0.08)
+    states = {}
+    for max_age in (None, 5.5):
+        g = _gmap(obstacle_memory=1.0)
+        bay = SlidingBayWindowMap(Config().local_map)
+        xs = person[0] - rng.uniform(0.0, 0.03, 4)
+        ys = person[1] + np.array([-0.035, -0.015, 0.005, 0.025]) + rng.uniform(0.0, 0.01, 4)
+        for x, y in zip(xs, ys, strict=True):
+            _plane_through(g, x, y, 1.0, hits=[(math.hypot(x, y), h) for h in (0.5, 0.95)])
+        bay.insert(np.array([[x, y, 0.95] for x, y in zip(xs, ys, strict=True)]), stamp=1.0)
+        for t in np.arange(1.0, 10.01, 0.5):
+            # the fans keep meeting the wall (the person gone, they see past where they stood)
+            _plane_through(g, wall_x, cy + 0.3, t, hits=[(math.hypot(wall_x, cy + 0.3), 0.5)])
+            bay.insert(np.array([[wall_x, cy + 0.3, 0.5]]), stamp=float(t))
+            g.integrate(bay, Pose2D(), stamp=float(t), max_age=max_age)
+            if t >= 9.0:
+                for x, y in zip(xs, ys, strict=True):
+                    _plane_through(g, x, y, float(t))
+        assert bay.read_count > 0  # the window still holds the person's reading
+        states[max_age] = (occ_at(g, *person), occ_at(g, wall_x, cy + 0.3))
+    assert states[None] == (100, 100), states
+    assert states[5.5] == (0, 100), states
+
+
+def test_the_mapper_folds_in_the_window_readings_of_one_sweep():
+    """The Mapper's ``window_max_age`` is one sweep there and back of the configured motor
+    (no shorter than two integration intervals); the omni map and the window's field of view
+    fold in everything."""
+    from baywindow.motion.sweep import SweepPattern, sweep_period
+
+    cfg = office_robot_config()
+    period = sweep_period(cfg)
+    sweep = SweepPattern(cfg)
+    lo, hi = sweep.limits
+    assert abs(sweep.angle(0.0) - lo) < 1e-9 and abs(sweep.angle(period) - lo) < 1e-6
+    assert abs(sweep.angle(0.5 * period) - hi) < 1e-6
+    assert Mapper(cfg).window_max_age == period
+    assert Mapper(cfg, integrate_every=4.0).window_max_age == 8.0
+    omni = Config.from_dict({"motor": {"mode": "OMNI"}})
+    window = Config.from_dict({"global_map": {"clearing": "window"}})
+    assert Mapper(omni).window_max_age is None and Mapper(window).window_max_age is None
+    with pytest.raises(ValueError, match="max_age"):
+        Mapper(cfg).global_map.integrate(Mapper(cfg).local, Pose2D(), max_age=-1.0)

@@ -85,8 +85,9 @@ def test_direct_integration_equals_the_public_one(monkeypatch):
         calls.append(1)
         return orig(self, *args)
 
-    def via_public(self, local_map, x, y, yaw, stamp, sensor):
-        return self.integrate(local_map, Pose2D(x, y, yaw), stamp=stamp, sensor_xy=sensor)
+    def via_public(self, local_map, x, y, yaw, stamp, sensor, max_age=None):
+        return self.integrate(local_map, Pose2D(x, y, yaw), stamp=stamp, sensor_xy=sensor,
+                              max_age=max_age)
 
     direct = Mapper(cfg)
     with monkeypatch.context() as mp:

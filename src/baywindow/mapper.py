@@ -20,6 +20,7 @@ from .grids._common import finite_xyz
 from .grids.bay_window import _checked_xyyaw
 from .grids.global_map import MAX_POSITION, check_pose
 from .motion.planar import deskew as _deskew
+from .motion.sweep import sweep_period
 from .scan import LaserScan, beam_end_range, scan_points, scan_points_and_ends, scan_to_points
 
 __all__ = ["Mapper"]
@@ -67,6 +68,11 @@ class Mapper:
         two local-map cells) or turns it by more (radians, default 2°) re-anchors the local map.
     reanchors : int
         How many corrections re-anchored the local map.
+    window_max_age : float or None
+        Seconds: the window's readings the integration folds in are at most this old — one
+        sweep there and back of the configured motor
+        (:func:`~baywindow.motion.sweep.sweep_period`), no less than two integration
+        intervals; None (all of them) for the omni map and ``clearing: window``.
     last_points : ndarray, shape (N, 3)
         The last scan's points in ``base_link`` at ``pose``, de-skewed, in beam order: what
         the maps were given.
@@ -95,6 +101,17 @@ class Mapper:
             self.global_map = GlobalElevationMap(dataclasses.replace(config.global_map,
                                                                      clearing="window"))
         self.integrate_every = float(integrate_every)
+        #: The window's readings folded into the global map at each integration: those at
+        #: most one sweep there and back old (seconds; :func:`~baywindow.motion.sweep.
+        #: sweep_period`, and never less than two integration intervals, so that every reading
+        #: is folded in at least once), None for all of them (the omni map, or ``clearing:
+        #: window``). An older one was not read again where the sweep passed since, and folding
+        #: it in again would keep what left (a person) in the global map's obstacle memory.
+        period = sweep_period(config)
+        self.window_max_age: float | None = (
+            max(period, 2.0 * self.integrate_every)
+            if self.rays and not self.omni and period > 0.0 and math.isfinite(period)
+            else None)
         self.pose: Pose2D | None = None
         self.map_from_odom = Pose2D()
         self.reanchor_distance = 2.0 * config.local_map.map_resolution
@@ -294,7 +311,11 @@ class Mapper:
                 and self._mount_ok and math.isfinite(yaw)
                 and abs(x) <= MAX_POSITION and abs(y) <= MAX_POSITION):
             # what integrate would check holds (a NaN fails the comparisons): straight to it
-            return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor)
+            return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor,
+                                        self.window_max_age)
         pose = self.map_pose  # the same floats; the public method's checks, and their errors
         assert pose is not None
+        if type(self.local) is SlidingBayWindowMap:
+            return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor,
+                                max_age=self.window_max_age)
         return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor)

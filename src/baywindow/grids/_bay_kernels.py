@@ -528,10 +528,11 @@ def _assign_run(bay, points, idx, n_idx, stamps, gate, floor_z, scratch, n_writt
 
 
 @njit(cache=True)
-def bay_to_points(arrays, which, pane_mask, out, stamp_out):
+def bay_to_points(arrays, which, pane_mask, out, stamp_out, min_stamp=0):
     """Turn every cell of the window ``arrays`` (:class:`BayArrays`' fields) whose flags meet
-    ``which`` (READ, DERIVED or both) in the selected panes back into a point in base_link;
-    writes ``out`` and ``stamp_out`` in storage order and returns the count."""
+    ``which`` (READ, DERIVED or both) in the selected panes, and whose stamp is at least
+    ``min_stamp`` (ticks), back into a point in base_link; writes ``out`` and ``stamp_out`` in
+    storage order and returns the count."""
     bay = BayArrays(*arrays)
     flags = bay.flags
     stamp = bay.stamp
@@ -543,7 +544,7 @@ def bay_to_points(arrays, which, pane_mask, out, stamp_out):
             if not pane_mask[k]:
                 continue
             for j in range(cols):
-                if not (flags[i, k, j] & which):
+                if not (flags[i, k, j] & which) or stamp[i, k, j] < min_stamp:
                     continue
                 x, y, z = cell_point(bay, i, k, j)
                 out[n, 0] = x

@@ -535,18 +535,27 @@ class SlidingBayWindowMap:
             return out[:n], self._stamp_seconds(stamps[:n])
         return out[:n]
 
-    def _filled_points(self) -> np.ndarray:
+    def _filled_points(self, min_tick: int = 0) -> np.ndarray:
         """``to_points(include_derived=True)`` as a view of a buffer the window keeps (valid
         until the next call; the integration's points): the same kernel, without counting
-        the cells first or allocating per call."""
+        the cells first or allocating per call. Only the cells stamped ``min_tick`` or later
+        (:meth:`_fresh_tick`)."""
         out, stamps = self._fill_out, self._fill_stamps
         n_cells = self.flags.size
         if (out is None or stamps is None or out.shape[0] < n_cells
                 or stamps.dtype != self.stamp.dtype):
             out = self._fill_out = np.empty((n_cells, 3), dtype=np.float64)
             stamps = self._fill_stamps = np.empty(n_cells, dtype=self.stamp.dtype)
-        n = K.bay_to_points(self._arrays(), K.FILLED, self._all_panes, out, stamps)
+        n = K.bay_to_points(self._arrays(), K.FILLED, self._all_panes, out, stamps, min_tick)
         return out[:n]
+
+    def _fresh_tick(self, now: float, max_age: float | None) -> int:
+        """The first stamp tick of a reading at most ``max_age`` seconds older than ``now``
+        (0: every reading; also with ``max_age`` None or before the first insert)."""
+        if max_age is None or self.stamp_epoch is None or not math.isfinite(max_age):
+            return 0
+        tick = math.floor((now - max_age - self.stamp_epoch) / LOCAL_STAMP_TICK)
+        return min(max(tick, 0), _STAMP_TOP)
 
     def move(self, delta: Pose2D) -> MoveStats:
         """Compensate the robot's motion ``delta``, expressed in the previous ``base_link``.

@@ -937,7 +937,8 @@ class GlobalElevationMap:
 
     # ------------------------------------------------------------------ integration
     def integrate(self, local_map: SlidingBayWindowMap | OmniMap, pose: Pose2D,
-                  stamp: float = 0.0, sensor_xy: tuple[float, float] | None = None) -> int:
+                  stamp: float = 0.0, sensor_xy: tuple[float, float] | None = None, *,
+                  max_age: float | None = None) -> int:
         """Fold a local map into the global maps; return the number of local points assigned.
 
         For a :class:`SlidingBayWindowMap` (pose = the robot's pose in ``map``): with
@@ -968,6 +969,15 @@ class GlobalElevationMap:
         (docs/experiments.md). ``sensor_xy`` is the sensor's position in ``map`` (default: the
         pose's); the :class:`~baywindow.Mapper` gives it.
 
+        With ``max_age`` (seconds; a window only), only the window's cells stamped at most
+        that long before ``stamp`` are folded in: an older reading was folded in when it was
+        read, and folding it in again would refresh the obstacle memory of what the sweep
+        has since passed without reading again (a person who left: the window keeps the
+        nearest reading of a cell until the robot drives past it). The
+        :class:`~baywindow.Mapper` gives one sweep there and back (:func:`~baywindow.motion.
+        sweep.sweep_period`), after which anything still standing in view has been read
+        again.
+
         For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
         carry their own positions): with ``clearing: window`` every global cell its readings
         reach forgets what it held and takes the largest of them — the omni grid is the newer
@@ -983,7 +993,12 @@ class GlobalElevationMap:
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
             # base_link points: the kernel moves them into map (by pose, and up by base_height)
-            pts = cast(np.ndarray, local_map.to_points(include_derived=True))
+            if max_age is not None:
+                if not max_age >= 0.0:
+                    raise ValueError(f"max_age = {max_age!r}: expected seconds, >= 0")
+                pts = local_map._filled_points(local_map._fresh_tick(stamp, max_age)).copy()
+            else:
+                pts = cast(np.ndarray, local_map.to_points(include_derived=True))
             return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False,
                                 (pose.x, pose.y, pose.yaw), cfg.base_height,
                                 sensor if cfg.clearing == "rays" else None)
@@ -999,16 +1014,17 @@ class GlobalElevationMap:
         return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, overwrite)
 
     def _integrate_window(self, local_map: SlidingBayWindowMap, x: float, y: float,
-                          yaw: float, stamp: float, sensor: tuple[float, float]) -> int:
+                          yaw: float, stamp: float, sensor: tuple[float, float],
+                          max_age: float | None = None) -> int:
         """:meth:`integrate` of a sliding bay window with ``clearing: rays`` on checked input
         (the :class:`~baywindow.Mapper` calls it directly): the pose's finite floats within
-        :data:`MAX_POSITION`, the sensor's two finite floats in ``map``; ``stamp`` is
-        checked here. The same kernels on the same points, without a Pose2D and the
-        per-call arrays (:meth:`SlidingBayWindowMap._filled_points`)."""
+        :data:`MAX_POSITION`, the sensor's two finite floats in ``map``, ``max_age`` None or
+        seconds ≥ 0; ``stamp`` is checked here. The same kernels on the same points, without
+        a Pose2D and the per-call arrays (:meth:`SlidingBayWindowMap._filled_points`)."""
         st = stamp_ticks(stamp)
         self.last_cleared = 0
-        return self._assign(local_map._filled_points(), st, False, (x, y, yaw),
-                            self.config.base_height, sensor)
+        return self._assign(local_map._filled_points(local_map._fresh_tick(stamp, max_age)),
+                            st, False, (x, y, yaw), self.config.base_height, sensor)
 
     def assign_points(self, points_map: np.ndarray, stamp: float = 0.0, *,
                       overwrite: bool = False) -> int:

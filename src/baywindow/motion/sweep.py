@@ -24,7 +24,7 @@ import numpy as np
 from ..config import Config
 from ..geometry import bay_window_panes
 
-__all__ = ["ProfileMotion", "SweepPattern", "sweep_limits"]
+__all__ = ["ProfileMotion", "SweepPattern", "sweep_limits", "sweep_period"]
 
 
 def sweep_limits(config: Config) -> tuple[float, float]:
@@ -44,6 +44,26 @@ def sweep_limits(config: Config) -> tuple[float, float]:
     if mode == "OMNI":
         return 0.0, 2.0 * math.pi
     return math.radians(config.motor.ang_min), math.radians(config.motor.ang_max)
+
+
+def sweep_period(config: Config) -> float:
+    """Seconds of one sweep there and back between the limits (:func:`sweep_limits`), at the
+    configured speed and acceleration (:class:`SweepPattern`'s profile moves): the longest a
+    place in the sweep's field of view waits to be scanned again. 0 for a motor that does
+    not move (equal limits).
+
+    Examples
+    --------
+    >>> from baywindow import Config
+    >>> round(sweep_period(Config()), 2)  # V_WINDOW's ±66°, 6.67 s a turn, 180°/s²
+    5.5
+    """
+    lo, hi = sweep_limits(config)
+    if not hi > lo:
+        return 0.0
+    move = ProfileMotion(lo, hi, 2.0 * math.pi / config.motor.turn_time,
+                         math.radians(config.motor.acceleration))
+    return 2.0 * move.duration
 
 
 @dataclass
