@@ -293,6 +293,11 @@ MUTANTS: list[dict] = [
          original="        return min(max(tick, 0), _STAMP_TOP)",
          replacement="        return 0",
          tests=[f"{T_CLEAR}::test_a_window_reading_not_read_again_stops_keeping_what_left"]),
+    dict(name="integration: a reading not yet folded in dropped by the horizon",
+         file="src/baywindow/mapper.py",
+         original="                   else max(age, st - prev + 2.0 * LOCAL_STAMP_TICK))",
+         replacement="                   else age)",
+         tests=[f"{T_CLEAR}::test_a_reading_is_folded_in_even_when_the_next_scan_comes_late"]),
     dict(name="fan: a ray clears a cell off its centre", file=KK,
          original="        elif abs(fc - col) > 0.25 or abs(fr - row) > 0.25:\n            continue",  # noqa: E501
          replacement="        elif abs(fc - col) > 0.5 or abs(fr - row) > 0.5:\n            continue",  # noqa: E501

@@ -1013,20 +1013,21 @@ def test_a_window_reading_not_read_again_stops_keeping_what_left(seed):
     Folded in at every integration, it kept their cell's obstacle memory fresh, so the floor
     rays through where they were hit at 9 and 10 s found it too recent to clear. With the
     integration's ``max_age`` (the Mapper's: one sweep there and back), a reading older than
-    that is not folded in again: the memory runs out and the rays free the cell. A wall the
-    fans hit and the window reads every scan stays either way."""
+    that is not folded in again: the memory runs out and the rays free the cell; one within
+    the horizon (9.5 s) still is, and keeps it. A wall the fans hit and the window reads every
+    scan stays either way."""
     from baywindow import SlidingBayWindowMap
 
     rng = np.random.default_rng(seed)
     cy = rng.integers(-3, 4) * 0.1
     person = (2.0, cy)
     wall_x = 3.5 + rng.uniform(0.02, 0.08)
+    xs = person[0] - rng.uniform(0.0, 0.03, 4)
+    ys = person[1] + np.array([-0.035, -0.015, 0.005, 0.025]) + rng.uniform(0.0, 0.01, 4)
     states = {}
-    for max_age in (None, 5.5):
+    for max_age in (None, 9.5, 5.5):
         g = _gmap(obstacle_memory=1.0)
         bay = SlidingBayWindowMap(Config().local_map)
-        xs = person[0] - rng.uniform(0.0, 0.03, 4)
-        ys = person[1] + np.array([-0.035, -0.015, 0.005, 0.025]) + rng.uniform(0.0, 0.01, 4)
         for x, y in zip(xs, ys, strict=True):
             _plane_through(g, x, y, 1.0, hits=[(math.hypot(x, y), h) for h in (0.5, 0.95)])
         bay.insert(np.array([[x, y, 0.95] for x, y in zip(xs, ys, strict=True)]), stamp=1.0)
@@ -1041,7 +1042,34 @@ def test_a_window_reading_not_read_again_stops_keeping_what_left(seed):
         assert bay.read_count > 0  # the window still holds the person's reading
         states[max_age] = (occ_at(g, *person), occ_at(g, wall_x, cy + 0.3))
     assert states[None] == (100, 100), states
+    assert states[9.5] == (100, 100), states
     assert states[5.5] == (0, 100), states
+
+
+def test_a_reading_is_folded_in_even_when_the_next_scan_comes_late():
+    """The horizon never drops a reading the integration has not folded in yet: a scan not
+    integrated (0.1 s after the last integration) whose next scan comes 10 s later is folded
+    in then, whatever its age, as without the horizon."""
+    from baywindow.scan import LaserScan
+
+    def scan(t, rng):
+        n = 682
+        return LaserScan(ranges=np.full(n, rng), angle_min=-2.0944,
+                         angle_increment=4.1888 / (n - 1), stamp=t, range_max=5.6)
+
+    xs, ys = np.meshgrid(np.arange(-1.0, 5.0, 0.05), np.arange(-4.0, 4.0, 0.05))
+    q = np.c_[xs.ravel(), ys.ravel()]
+    occupied = {}
+    for horizon in (True, False):
+        m = Mapper(Config())
+        assert m.window_max_age is not None
+        if not horizon:
+            m.window_max_age = None
+        for t, angle, r in ((0.0, -1.0, np.inf), (0.1, 0.0, 1.5), (10.0, -1.0, np.inf)):
+            m.process(scan(t, r), (angle, angle), Pose2D(), Pose2D())
+        occupied[horizon] = int((m.global_map.occupancy_at(q) == 100).sum())
+    assert occupied[False] > 10
+    assert occupied[True] == occupied[False], occupied
 
 
 def test_the_mapper_folds_in_the_window_readings_of_one_sweep():
@@ -1061,5 +1089,10 @@ def test_the_mapper_folds_in_the_window_readings_of_one_sweep():
     omni = Config.from_dict({"motor": {"mode": "OMNI"}})
     window = Config.from_dict({"global_map": {"clearing": "window"}})
     assert Mapper(omni).window_max_age is None and Mapper(window).window_max_age is None
-    with pytest.raises(ValueError, match="max_age"):
-        Mapper(cfg).global_map.integrate(Mapper(cfg).local, Pose2D(), max_age=-1.0)
+    m = Mapper(cfg)
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="max_age"):
+            m.global_map.integrate(m.local, Pose2D(), max_age=bad)
+    omni = Mapper(Config.from_dict({"motor": {"mode": "OMNI"}}))
+    with pytest.raises(ValueError, match="OmniMap"):
+        omni.global_map.integrate(omni.local, Pose2D(), max_age=5.0)

@@ -17,7 +17,7 @@ from .config import Config
 from .geometry import Pose2D, between_floats, compose_floats
 from .grids import GlobalElevationMap, OmniMap, SlidingBayWindowMap
 from .grids._common import finite_xyz
-from .grids.bay_window import _checked_xyyaw
+from .grids.bay_window import LOCAL_STAMP_TICK, _checked_xyyaw
 from .grids.global_map import MAX_POSITION, check_pose
 from .motion.planar import deskew as _deskew
 from .motion.sweep import sweep_period
@@ -103,10 +103,11 @@ class Mapper:
         self.integrate_every = float(integrate_every)
         #: The window's readings folded into the global map at each integration: those at
         #: most one sweep there and back old (seconds; :func:`~baywindow.motion.sweep.
-        #: sweep_period`, and never less than two integration intervals, so that every reading
-        #: is folded in at least once), None for all of them (the omni map, or ``clearing:
-        #: window``). An older one was not read again where the sweep passed since, and folding
-        #: it in again would keep what left (a person) in the global map's obstacle memory.
+        #: sweep_period`, never less than two integration intervals), and all those since the
+        #: last integration (:meth:`integrate`); None for all of them (the omni map, or
+        #: ``clearing: window``). An older one was not read again where the planes came back
+        #: to, and folding it in again would keep what left (a person) in the global map's
+        #: obstacle memory.
         period = sweep_period(config)
         self.window_max_age: float | None = (
             max(period, 2.0 * self.integrate_every)
@@ -300,7 +301,14 @@ class Mapper:
         if self.pose is None:
             return 0
         st = self._last_stamp if stamp is None else stamp
-        self._last_integration = st
+        prev, self._last_integration = self._last_integration, st
+        # the window's readings of one sweep, and all those since the last integration
+        # whatever their age (scans far apart: a reading is folded in at least once); the
+        # first integration takes everything
+        age = self.window_max_age
+        if age is not None:
+            age = (None if prev is None or st is None
+                   else max(age, st - prev + 2.0 * LOCAL_STAMP_TICK))
         mx, my = self._mount[0], self._mount[1]
         gm = self.global_map
         # the robot in map: map_pose's floats (Pose2D.compose's), no Pose2D made
@@ -311,11 +319,10 @@ class Mapper:
                 and self._mount_ok and math.isfinite(yaw)
                 and abs(x) <= MAX_POSITION and abs(y) <= MAX_POSITION):
             # what integrate would check holds (a NaN fails the comparisons): straight to it
-            return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor,
-                                        self.window_max_age)
+            return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor, age)
         pose = self.map_pose  # the same floats; the public method's checks, and their errors
         assert pose is not None
         if type(self.local) is SlidingBayWindowMap:
             return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor,
-                                max_age=self.window_max_age)
+                                max_age=age)
         return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor)

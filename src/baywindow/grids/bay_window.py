@@ -550,12 +550,14 @@ class SlidingBayWindowMap:
         return out[:n]
 
     def _fresh_tick(self, now: float, max_age: float | None) -> int:
-        """The first stamp tick of a reading at most ``max_age`` seconds older than ``now``
-        (0: every reading; also with ``max_age`` None or before the first insert)."""
+        """The first stamp tick of the readings at most ``max_age`` seconds older than ``now``
+        (stamps are rounded to the tick: up to 0.375 s more pass); 0, every reading, with
+        ``max_age`` None or not finite or before the first insert; past the last tick, none
+        (an integration long after the window's last reading)."""
         if max_age is None or self.stamp_epoch is None or not math.isfinite(max_age):
             return 0
         tick = math.floor((now - max_age - self.stamp_epoch) / LOCAL_STAMP_TICK)
-        return min(max(tick, 0), _STAMP_TOP)
+        return min(max(tick, 0), _STAMP_TOP + 1)
 
     def move(self, delta: Pose2D) -> MoveStats:
         """Compensate the robot's motion ``delta``, expressed in the previous ``base_link``.

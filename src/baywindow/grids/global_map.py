@@ -970,13 +970,13 @@ class GlobalElevationMap:
         pose's); the :class:`~baywindow.Mapper` gives it.
 
         With ``max_age`` (seconds; a window only), only the window's cells stamped at most
-        that long before ``stamp`` are folded in: an older reading was folded in when it was
-        read, and folding it in again would refresh the obstacle memory of what the sweep
-        has since passed without reading again (a person who left: the window keeps the
-        nearest reading of a cell until the robot drives past it). The
-        :class:`~baywindow.Mapper` gives one sweep there and back (:func:`~baywindow.motion.
-        sweep.sweep_period`), after which anything still standing in view has been read
-        again.
+        that long before ``stamp`` (to the window's 0.25 s ticks) are folded in: an older
+        reading was folded in when it was read, and folding it in again would refresh the
+        obstacle memory of what the sweep has since passed without reading again (a person
+        who left: the window keeps the nearest reading of a cell until the robot drives past
+        it). The :class:`~baywindow.Mapper` gives one sweep there and back
+        (:func:`~baywindow.motion.sweep.sweep_period`), after which the planes have come back
+        to every azimuth they swept, and at least the time since its last integration.
 
         For an :class:`OmniMap` (already in ``map`` axes; ``pose`` is checked but its cells
         carry their own positions): with ``clearing: window`` every global cell its readings
@@ -989,13 +989,17 @@ class GlobalElevationMap:
         st = stamp_ticks(stamp)
         cfg = self.config
         sensor = _check_sensor_xy(sensor_xy, pose)
+        if max_age is not None:
+            if not max_age >= 0.0:
+                raise ValueError(f"max_age = {max_age!r}: expected seconds, >= 0")
+            if not isinstance(local_map, SlidingBayWindowMap):
+                raise ValueError(f"max_age = {max_age!r} for a {type(local_map).__name__}: "
+                                 "only a SlidingBayWindowMap's readings are selected by age")
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
             # base_link points: the kernel moves them into map (by pose, and up by base_height)
             if max_age is not None:
-                if not max_age >= 0.0:
-                    raise ValueError(f"max_age = {max_age!r}: expected seconds, >= 0")
                 pts = local_map._filled_points(local_map._fresh_tick(stamp, max_age)).copy()
             else:
                 pts = cast(np.ndarray, local_map.to_points(include_derived=True))

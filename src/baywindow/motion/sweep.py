@@ -48,9 +48,8 @@ def sweep_limits(config: Config) -> tuple[float, float]:
 
 def sweep_period(config: Config) -> float:
     """Seconds of one sweep there and back between the limits (:func:`sweep_limits`), at the
-    configured speed and acceleration (:class:`SweepPattern`'s profile moves): the longest a
-    place in the sweep's field of view waits to be scanned again. 0 for a motor that does
-    not move (equal limits).
+    configured speed and acceleration (:attr:`SweepPattern.period`): the longest the sweep
+    takes to come back to a plane's azimuth.
 
     Examples
     --------
@@ -58,12 +57,7 @@ def sweep_period(config: Config) -> float:
     >>> round(sweep_period(Config()), 2)  # V_WINDOW's ±66°, 6.67 s a turn, 180°/s²
     5.5
     """
-    lo, hi = sweep_limits(config)
-    if not hi > lo:
-        return 0.0
-    move = ProfileMotion(lo, hi, 2.0 * math.pi / config.motor.turn_time,
-                         math.radians(config.motor.acceleration))
-    return 2.0 * move.duration
+    return SweepPattern(config).period
 
 
 @dataclass
