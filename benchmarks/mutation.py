@@ -290,7 +290,7 @@ MUTANTS: list[dict] = [
          replacement="            if (run_far >= 0 and d0 <= run_d1 + RUN_TOUCH",
          tests=T_CLEAR_HAND),
     dict(name="integration: the window's old readings folded in again", file=BAY,
-         original="        return min(max(tick, 0), _STAMP_TOP)",
+         original="        return min(max(tick, 0), _STAMP_TOP + 1)",
          replacement="        return 0",
          tests=[f"{T_CLEAR}::test_a_window_reading_not_read_again_stops_keeping_what_left"]),
     dict(name="integration: a reading not yet folded in dropped by the horizon",
