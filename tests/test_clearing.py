@@ -1096,3 +1096,24 @@ def test_the_mapper_folds_in_the_window_readings_of_one_sweep():
     omni = Mapper(Config.from_dict({"motor": {"mode": "OMNI"}}))
     with pytest.raises(ValueError, match="OmniMap"):
         omni.global_map.integrate(omni.local, Pose2D(), max_age=5.0)
+
+
+@pytest.mark.parametrize("res", [0.1, 0.2])
+def test_the_office_loop_meets_its_met_targets_over_five_seeds(res):
+    """Issue 12's targets over five seeds (0–4) of the whole office loop (71 s: the desks, the
+    steps, the poles, both people gone and looked at again), at 10 and 20 cm, without drift:
+    the means of free recall (≥ 0.90), occupied IoU (≥ 0.80), false-occupied (≤ 2 %) and ghost
+    cells (≤ 1 %) — the targets these runs meet. False-free (≤ 0.5 %) is not met over these
+    seeds (0.71 % and 1.51 %: docs/experiments.md, where the 20 seeds are) and is not
+    asserted here beyond staying under 2 %, four times its target."""
+    setting = next(s for s in scenario_settings("office") if s.name == f"{res * 100:g} cm")
+    runs = [run_office(setting, seed=seed, octomap=False).metrics for seed in range(5)]
+
+    def mean(k):
+        return float(np.nanmean([m[k] for m in runs]))
+
+    assert mean("free_recall") >= 0.90, [m["free_recall"] for m in runs]
+    assert mean("occupancy_iou") >= 0.80, [m["occupancy_iou"] for m in runs]
+    assert mean("false_occupied") <= 0.02, [m["false_occupied"] for m in runs]
+    assert mean("ghost_fraction") <= 0.01, [m["ghost_fraction"] for m in runs]
+    assert mean("false_free") <= 0.02, [m["false_free"] for m in runs]
