@@ -108,11 +108,9 @@ class Mapper:
         #: ``clearing: window``). An older one was not read again where the planes came back
         #: to, and folding it in again would keep what left (a person) in the global map's
         #: obstacle memory.
-        period = sweep_period(config)
         self.window_max_age: float | None = (
-            max(period, 2.0 * self.integrate_every)
-            if self.rays and not self.omni and period > 0.0 and math.isfinite(period)
-            else None)
+            max(sweep_period(config), 2.0 * self.integrate_every)
+            if self.rays and not self.omni else None)
         self.pose: Pose2D | None = None
         self.map_from_odom = Pose2D()
         self.reanchor_distance = 2.0 * config.local_map.map_resolution
@@ -322,7 +320,5 @@ class Mapper:
             return gm._integrate_window(self.local, x, y, yaw, st or 0.0, sensor, age)
         pose = self.map_pose  # the same floats; the public method's checks, and their errors
         assert pose is not None
-        if type(self.local) is SlidingBayWindowMap:
-            return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor,
-                                max_age=age)
-        return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor)
+        # (age is None but for the window)
+        return gm.integrate(self.local, pose, stamp=st or 0.0, sensor_xy=sensor, max_age=age)

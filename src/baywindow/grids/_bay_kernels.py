@@ -1187,7 +1187,7 @@ def _passed(s, dz, ths, order, rho, ss, dzs, n_points, margin, max_gap):
     b = order[q]
     if math.atan2(dzs[b], ss[b]) - math.atan2(dzs[a], ss[a]) > max_gap:
         return np.nan
-    if rho[order[q - 1]] > r + margin and rho[order[q]] > r + margin:
+    if rho[a] > r + margin and rho[b] > r + margin:
         return s
     return np.nan
 

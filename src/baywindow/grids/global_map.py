@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import sys
 import warnings
-from typing import ClassVar, cast
+from typing import ClassVar
 
 import numpy as np
 
@@ -998,12 +998,10 @@ class GlobalElevationMap:
         if isinstance(local_map, SlidingBayWindowMap):
             self.last_cleared = (self._clear_field_of_view(local_map, pose, st)
                                  if cfg.clearing == "window" else 0)
-            # base_link points: the kernel moves them into map (by pose, and up by base_height)
-            if max_age is not None:
-                pts = local_map._filled_points(local_map._fresh_tick(stamp, max_age)).copy()
-            else:
-                pts = cast(np.ndarray, local_map.to_points(include_derived=True))
-            return self._assign(np.ascontiguousarray(pts, dtype=np.float64), st, False,
+            # base_link points (the window's buffer: every filled cell, or those of max_age):
+            # the kernel moves them into map (by pose, and up by base_height)
+            pts = local_map._filled_points(local_map._fresh_tick(stamp, max_age))
+            return self._assign(pts, st, False,
                                 (pose.x, pose.y, pose.yaw), cfg.base_height,
                                 sensor if cfg.clearing == "rays" else None)
         elif isinstance(local_map, OmniMap):
