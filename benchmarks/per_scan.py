@@ -4,14 +4,17 @@ global cells), beside OctoMap's per-scan ``insertPointCloud`` of the same scans 
 Mapper got, in ``map``, from the sensor's origin, as ``run_office`` feeds it), and where the
 Mapper's time goes, stage by stage.
 
-    python benchmarks/per_scan.py [--seconds 20] [--rounds 5] [--no-stages] [--json FILE]
+    python benchmarks/per_scan.py [--seconds 20] [--rounds 5] [--no-stages] [--kernels]
+                                  [--json FILE]
 
 Each round maps the whole stream with a fresh Mapper (timing every call) and inserts it into
 a fresh OcTree (timing every call), turn about, so that a slow spell of the shared machine
 falls on both; the figures are the medians over all scans of all rounds, and the ratio of
 the two medians. CPU time (``time.process_time``) of the Mapper's rounds is printed beside.
 The stages are timed in a separate pass, each public method wrapped (a wrapper costs about
-0.3 µs a call, so the stages add up to a little more than the plain run).
+0.3 µs a call, so the stages add up to a little more than the plain run). ``--kernels`` times,
+in another pass, every call into a numba kernel (``@njit`` dispatchers of baywindow's modules):
+how much of a scan is compiled code and how much the Python around it.
 """
 
 from __future__ import annotations
@@ -123,11 +126,66 @@ def stages(cfg, frames, rounds: int) -> dict[str, float]:
     return {k: round(v / n * 1e6, 1) for k, v in best.items()}
 
 
+def kernels(cfg, frames, rounds: int) -> dict[str, float]:
+    """µs per scan inside the numba kernels that Python calls (the round with the least total):
+    every numba dispatcher in baywindow's modules wrapped, each call timed. What is left of a
+    scan's time is Python: the checks, the calls, the numba dispatch (arguments unboxed)."""
+    import sys
+
+    from numba.core.registry import CPUDispatcher
+
+    acc: dict[str, float] = collections.defaultdict(float)
+    calls: dict[str, int] = collections.defaultdict(int)
+    mods = [m for name, m in list(sys.modules.items())
+            if name.startswith("baywindow") and m is not None]
+    wrapped: dict[int, object] = {}
+    undo = []
+    for mod in mods:
+        for name, ob in list(vars(mod).items()):
+            if not isinstance(ob, CPUDispatcher):
+                continue
+            if id(ob) not in wrapped:
+                def w(*a, _f=ob, _n=ob.__name__, **k):
+                    t = time.perf_counter()
+                    r = _f(*a, **k)
+                    acc[_n] += time.perf_counter() - t
+                    calls[_n] += 1
+                    return r
+                wrapped[id(ob)] = w
+            undo.append((mod, name, ob))
+            setattr(mod, name, wrapped[id(ob)])
+    best: dict[str, float] | None = None
+    try:
+        for _ in range(rounds):
+            acc.clear()
+            calls.clear()
+            times, _, _ = map_round(cfg, frames)
+            row = {k: v for k, v in acc.items()}
+            row["total"] = sum(times)
+            row["calls"] = sum(calls.values())
+            if best is None or row["total"] < best["total"]:
+                best = row
+    finally:
+        for mod, name, ob in undo:
+            setattr(mod, name, ob)
+    assert best is not None
+    n = len(frames)
+    total, n_calls = best.pop("total"), best.pop("calls")
+    out = {k: round(v / n * 1e6, 1) for k, v in sorted(best.items(), key=lambda kv: -kv[1])}
+    inside = sum(best.values())
+    out["(all kernels)"] = round(inside / n * 1e6, 1)
+    out["(the Python around them)"] = round((total - inside) / n * 1e6, 1)
+    out["(kernel calls per scan)"] = round(n_calls / n, 2)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="of the office loop")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--no-stages", action="store_true")
+    ap.add_argument("--kernels", action="store_true",
+                    help="also the time inside the numba kernels, and the Python around them")
     ap.add_argument("--json")
     args = ap.parse_args()
     cfg, frames = stream(args.seconds)
@@ -166,6 +224,12 @@ def main() -> None:
         out["stages_us_per_scan"] = st = stages(cfg, frames, args.rounds)
         for k, v in sorted(st.items(), key=lambda kv: -kv[1]):
             print(f"  {k:48s} {v:7.1f} µs/scan")
+    if args.kernels:
+        out["kernels_us_per_scan"] = kt = kernels(cfg, frames, args.rounds)
+        print("  inside the numba kernels Python calls (each call timed; a wrapper costs "
+              "about 0.3 µs):")
+        for k, v in kt.items():
+            print(f"    {k:46s} {v:7.1f}" + ("" if k.startswith("(kernel calls") else " µs/scan"))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=1)
