@@ -411,6 +411,18 @@ MUTANTS: list[dict] = [
          original="                if n > 0 and (out[k, n - 1, 0] != 0.0 or out[k, n - 1, 1] != 0.0):",  # noqa: E501
          replacement="                if False:",
          tests=T_FOV),
+    # ------------------------------------------------------------ time stamps, hours in
+    dict(name="stamp ticks saturate instead of wrapping",
+         file="src/baywindow/grids/_common.py",
+         original="    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]",
+         replacement="    return _TICKS[min(int(round(finite_time(stamp) / STAMP_TICK)),"
+                     " STAMP_WRAP - 1)]",
+         tests=["tests/test_drive.py::test_a_clock_started_hours_ago_maps_as_one_started_at_zero"]),
+    dict(name="a Unix clock held in float32", file="src/baywindow/grids/_common.py",
+         original="    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]",
+         replacement="    return _TICKS[int(round(float(np.float32(finite_time(stamp)))"
+                     " / STAMP_TICK)) % STAMP_WRAP]",
+         tests=["tests/test_drive.py::test_a_clock_started_hours_ago_maps_as_one_started_at_zero"]),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is

@@ -2,6 +2,7 @@
 obstacle it passed — in the map, in its file, in the map-server export — and a run in
 UTM-sized coordinates maps what the same run maps at the origin, shifted."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,6 +12,8 @@ import yaml
 from baywindow import Config, Mapper, Pose2D
 from baywindow.grids.tiles import CellBox
 from baywindow.io import export_map_server, load_map, save_map
+from baywindow.sim.experiments import office_robot_config
+from baywindow.sim.office import office
 from baywindow.sim.scene import Scene
 from baywindow.sim.simulator import URG04LX, Path, Simulation
 
@@ -121,6 +124,41 @@ def test_utm_sized_coordinates_map_as_the_origin_does_shifted(shift):
     assert np.array_equal(a, b), f"{int((a != b).sum())} of {a.size} cells differ"
     assert there.extent == moved
 
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_a_clock_started_hours_ago_maps_as_one_started_at_zero(seed):
+    """A robot switched on long ago: 30 s of the office loop (a person walks through and
+    leaves, the sweep at the dissertation's speed), stamped from 0 and from later clocks —
+    6 540 s (the global map's 0.1 s stamp ticks wrap 13.6 s into the run), two wraps on, a
+    Unix time, a Unix time whose ticks wrap within the run (offsets in whole half seconds, so
+    that the 0.1 s global and 0.25 s window ticks fall alike). Every obstacle memory, wedge,
+    window horizon and refresh compares stamps: the floor layer and the occupancy come out
+    the same, cell for cell."""
+    cfg = office_robot_config()
+    world = office(seed)
+    sim = Simulation(world.scene, cfg, world.path, sensor=URG04LX(noise=0.01), seed=seed)
+    frames = list(sim.frames(30.0))
+
+    def run(offset):
+        mapper = Mapper(cfg, integrate_every=0.5)
+        for f in frames:
+            scan = dataclasses.replace(f.scan, stamp=f.scan.stamp + offset)
+            mapper.process(scan, f.motor_angles, f.odom_first, f.odom_last)
+        mapper.integrate()
+        return mapper.global_map
+
+    base = run(0.0)
+    box = base.extent
+    occ, floor = base.occupancy(box), base.layer("floor_mm", box)
+    assert (occ == 100).sum() > 100 and (occ == 0).sum() > 1000
+    # 6553.6 s of ticks wrap at 6553.6 s, 19 660.8 s and 1 700 003 840 s: within the run
+    for offset in (6540.0, 19648.5, 1.7e9, 1_700_003_825.0):
+        g = run(offset)
+        assert g.extent == box, offset
+        assert np.array_equal(g.layer("floor_mm", box), floor), offset
+        other = g.occupancy(box)
+        assert np.array_equal(other, occ), f"{offset}: {int((other != occ).sum())} cells differ"
 
 def test_a_100_m_map_at_5_cm_exports_within_its_tiles_and_one_image(tmp_path):
     """A 100 m × 100 m map at 5 cm (2 000 × 2 000 cells, 4 096 tiles, 25 MB of layers): the
