@@ -412,6 +412,13 @@ MUTANTS: list[dict] = [
          replacement="                if False:",
          tests=T_FOV),
     # ------------------------------------------------------------ time stamps, hours in
+    dict(name="an obstacle's age taken without the stamps' wrap", file=KK,
+         original="        if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])\n"
+                  "                                <= memory_ticks):",
+         replacement="        if v != UNKNOWN_MM and (int(stamp_value) - int(stamp[row, col])\n"
+                     "                                <= memory_ticks):",
+         tests=["tests/test_clearing.py::"
+                "test_an_obstacle_left_is_freed_after_its_memory_across_the_stamps_wrap"]),
     dict(name="stamp ticks saturate instead of wrapping",
          file="src/baywindow/grids/_common.py",
          original="    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]",

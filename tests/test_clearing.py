@@ -322,6 +322,24 @@ def test_a_gap_between_floor_hits_is_not_cleared():
     assert all(states[x] == 0 for x in states if 3.1 <= x <= 3.8), states
 
 
+
+@pytest.mark.parametrize("t1", [100.0, 6553.0, 1_700_003_839.0])
+@pytest.mark.parametrize("later, freed", [(6.0, True), (3.0, False)])
+def test_an_obstacle_left_is_freed_after_its_memory_across_the_stamps_wrap(t1, later, freed):
+    """A low obstacle hit at 2 m at ``t1``, then the same plane with it gone ``later`` seconds
+    on: its cell is freed once its 5 s obstacle memory has run out, and kept before — at 100 s,
+    and just before the stamp ticks (0.1 s, uint16) wrap at 6553.6 s and at a Unix time's
+    wrap (1 700 003 840 s), where the later tick is the smaller number."""
+    g = _gmap()
+    assert g.config.obstacle_memory == 5.0
+    sensor = (0.0, 0.0, SENSOR_Z)
+    floor = [(r, 0.0, 0.0) for r in np.arange(0.05, 4.0, 0.05)]
+    step = np.array([(r, 0.0, 0.0) for r in np.arange(0.05, 1.9, 0.05)] + [(2.0, 0.0, 0.15)])
+    g.clear_scan(step, Pose2D(0.0, 0.0, 0.0), sensor, 0.0, stamp=t1)
+    assert occ_at(g, 2.0, 0.0) == 100 and occ_at(g, 1.5, 0.0) == 0
+    g.clear_scan(np.array(floor), Pose2D(0.0, 0.0, 0.0), sensor, 0.0, stamp=t1 + later)
+    assert occ_at(g, 2.0, 0.0) == (0 if freed else 100), (t1, later)
+
 def test_a_ray_above_the_floor_never_clears_a_drop():
     """A drop marked 0.4 m deep: a later plane whose floor beams pass over it (the hole was
     seen; a beam above the floor's plane cannot show that the floor is back) leaves it."""
