@@ -38,6 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BK = "src/baywindow/grids/_bay_kernels.py"
 KK = "src/baywindow/grids/_kernels.py"
+EDGES = "tests/test_behaviour_edges.py::"
 BAY = "src/baywindow/grids/bay_window.py"
 PLANAR = "src/baywindow/motion/planar.py"
 OMNI = "src/baywindow/grids/omni.py"
@@ -411,6 +412,96 @@ MUTANTS: list[dict] = [
          original="                if n > 0 and (out[k, n - 1, 0] != 0.0 or out[k, n - 1, 1] != 0.0):",  # noqa: E501
          replacement="                if False:",
          tests=T_FOV),
+    # ------------------------------------------------------------ session 13's hunt
+    dict(name="occupancy: a floor at the obstacle threshold is occupied",
+         file="src/baywindow/grids/global_map.py",
+         original="    occ = np.where((f > obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE)",
+         replacement="    occ = np.where((f >= obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE)",
+         tests=[EDGES
+                + "test_a_floor_at_the_obstacle_threshold_is_free_as_the_fans_read_it"]),
+    dict(name="comb bridge: the anti-diagonal pair forgotten",
+         file="src/baywindow/grids/global_map.py",
+         original="               | (free[..., :-2, 2:] & free[..., 2:, :-2]))",
+         replacement="               )",
+         tests=[EDGES
+                + "test_a_lone_unknown_cell_between_two_free_ones_is_bridged_along_every_pair"]),
+    dict(name="edge guard: a gap between diagonal obstacles stays free",
+         file="src/baywindow/grids/global_map.py",
+         original="               | (po[..., :-2, :-2] & po[..., 2:, 2:])"
+                  " | (po[..., :-2, 2:] & po[..., 2:, :-2]))",
+         replacement="               )",
+         tests=[EDGES
+                + "test_a_one_cell_gap_between_two_obstacles_is_never_free"]),
+    dict(name="re-anchor: the window folded in at the new transform", file="src/baywindow/mapper.py",  # noqa: E501
+         original="        self.integrate()  # what the window holds, where it was seen (at the old"
+                  " transform)\n        self.map_from_odom = transform\n",
+         replacement="        self.map_from_odom = transform\n        self.integrate()  # what the"
+                     " window holds, where it was seen (at the old transform)\n",
+         tests=[EDGES
+                + "test_the_window_is_folded_in_where_it_was_seen_before_a_jump_moves_the_map"]),
+    dict(name="correct(): map_from_odom composed the wrong way round",
+         file="src/baywindow/mapper.py",
+         original="        return self._set_map_from_odom(map_pose.compose(self.pose.inverse()))",
+         replacement="        return self._set_map_from_odom(self.pose.inverse().compose(map_pose))",  # noqa: E501
+         tests=[EDGES
+                + "test_a_correction_puts_the_robot_where_the_localiser_says_wherever_odometry_is"]),  # noqa: E501
+    dict(name="re-anchor: the jump measured at odom's origin", file="src/baywindow/mapper.py",
+         original="        jump = Pose2D.between(old_t.compose(self.pose), transform.compose(self.pose))",  # noqa: E501
+         replacement="        jump = Pose2D.between(old_t, transform)",
+         tests=[EDGES
+                + "test_a_jump_is_measured_at_the_robot_not_at_odometrys_origin"]),
+    dict(name="map server read: negate ignored", file="src/baywindow/io/mapserver.py",
+         original="    p = img / 255.0 if negate else (255.0 - img) / 255.0",
+         replacement="    p = (255.0 - img) / 255.0",
+         tests=[EDGES
+                + "test_a_negated_map_server_pair_reads_as_the_plain_one"]),
+    dict(name="map server read: the configuration's resolution, not the pair's",
+         file="src/baywindow/io/mapserver.py",
+         original="    base.update(map_resolution=res)",
+         replacement="    base.update()",
+         tests=[EDGES
+                + "test_a_map_server_pair_of_another_resolution_reads_at_its_own"]),
+    dict(name="map server export: the extent's origin, not the box's",
+         file="src/baywindow/io/mapserver.py",
+         original='            "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,',
+         replacement='            "origin": [g.x0 - 0.5 * r, g.y0 - 0.5 * r, 0.0], "negate": 0,',
+         tests=[EDGES
+                + "test_a_sub_box_exports_with_its_own_origin"]),
+    dict(name="version-2 file: the origin's rows and columns swapped",
+         file="src/baywindow/io/mapfile.py",
+         original='        scalars = {"x0": -0.5 * (cols - 1) * r, "y0": -0.5 * (rows - 1) * r}',
+         replacement='        scalars = {"x0": -0.5 * (rows - 1) * r, "y0": -0.5 * (cols - 1) * r}',
+         tests=[EDGES
+                + "test_a_version_2_file_of_a_grid_longer_than_wide_loads"]),
+    dict(name="from_state forgets the readings beyond the bound",
+         file="src/baywindow/grids/global_map.py",
+         original="        m.outside = outside\n        return m",
+         replacement="        return m",
+         tests=[EDGES
+                + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
+    dict(name="merge: beyond the bound the largest source's count, not the sum",
+         file="src/baywindow/grids/merge.py",
+         original='"outside": int(sum(self.outside.values()))',
+         replacement='"outside": int(max(self.outside.values(), default=0))',
+         tests=[EDGES
+                + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
+    dict(name="merge: a recording's end tick truncated, not rounded",
+         file="src/baywindow/grids/merge.py",
+         original="    end_tick = int(round(finite_time(end) / STAMP_TICK))",
+         replacement="    end_tick = int(finite_time(end) / STAMP_TICK)",
+         tests=[EDGES
+                + "test_the_newer_floor_wins_a_merge_when_it_was_read_at_the_recordings_last_scan"]),  # noqa: E501
+    dict(name="wedge: the azimuth gap not wrapped", file="src/baywindow/grids/global_map.py",
+         original="        gap = abs(math.remainder(a - pa, 2.0 * math.pi))",
+         replacement="        gap = abs(a - pa)",
+         tests=[EDGES
+                + "test_two_planes_either_side_of_the_yaws_wrap_fill_the_wedge_between_them"]),
+    dict(name="omni with rays: the integration takes back what the fans cleared",
+         file="src/baywindow/grids/global_map.py",
+         original='            overwrite = cfg.clearing == "window"',
+         replacement="            overwrite = True",
+         tests=[EDGES
+                + "test_the_omni_maps_integration_keeps_what_the_fans_cleared"]),
     # ------------------------------------------------------------ time stamps, hours in
     dict(name="an obstacle's age taken without the stamps' wrap", file=KK,
          original="        if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])\n"
