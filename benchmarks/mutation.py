@@ -502,6 +502,31 @@ MUTANTS: list[dict] = [
          replacement="            overwrite = True",
          tests=[EDGES
                 + "test_the_omni_maps_integration_keeps_what_the_fans_cleared"]),
+    dict(name="merge_maps: every map under one source name", file="src/baywindow/grids/merge.py",
+         original="        s = StampedMap.of(m, end, source=str(k))",
+         replacement='        s = StampedMap.of(m, end, source="")',
+         tests=[EDGES
+                + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
+    dict(name="save_map puts .npz in place of another suffix", file="src/baywindow/io/mapfile.py",
+         original='        path = path.with_name(path.name + ".npz")',
+         replacement='        path = path.with_suffix(".npz")',
+         tests=[EDGES + "test_a_map_file_keeps_every_part_of_its_name"]),
+    dict(name="clear_older_than keeps a forgotten column's floor reach",
+         file="src/baywindow/grids/bay_window.py",
+         original="        self.floor_reach[~(self.flags & K.FILLED).any(axis=0)] = 0",
+         replacement="        pass",
+         tests=[EDGES + "test_readings_the_window_forgets_by_age_take_their_floor_reach_with_them"]),  # noqa: E501
+    dict(name="window: a scan's stamp tick truncated, not rounded",
+         file="src/baywindow/grids/bay_window.py",
+         original="            tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)",
+         replacement="            tick = math.floor((t - self.stamp_epoch) / LOCAL_STAMP_TICK)",
+         tests=[EDGES + "test_a_scans_stamp_in_the_window_is_its_nearest_tick"]),
+    dict(name="CellBox.around rounds half to even", file="src/baywindow/grids/tiles.py",
+         original="        c0 = math.floor(xmin * inv + 0.5)\n        c1 = math.floor(xmax * inv + 0.5)\n"  # noqa: E501
+                  "        r0 = math.floor(ymin * inv + 0.5)\n        r1 = math.floor(ymax * inv + 0.5)",  # noqa: E501
+         replacement="        c0 = round(xmin * inv)\n        c1 = round(xmax * inv)\n"
+                     "        r0 = round(ymin * inv)\n        r1 = round(ymax * inv)",
+         tests=[EDGES + "test_a_box_around_positions_holds_the_cells_that_hold_them"]),
     # ------------------------------------------------------------ time stamps, hours in
     dict(name="an obstacle's age taken without the stamps' wrap", file=KK,
          original="        if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])\n"

@@ -281,3 +281,71 @@ def test_the_omni_maps_integration_keeps_what_the_fans_cleared():
     integrated, fans_only = counts
     assert fans_only > 1000
     assert integrated >= 0.95 * fans_only, counts
+
+
+def test_a_map_file_keeps_every_part_of_its_name(tmp_path):
+    """``save_map`` adds ``.npz`` to a name that has another suffix rather than replacing it:
+    two days' maps named by their dates stay two files."""
+    a = GlobalElevationMap(Config().global_map)
+    a.assign_points(np.array([[1.0, 1.0, 0.5]]), stamp=1.0)
+    b = GlobalElevationMap(Config().global_map)
+    b.assign_points(np.array([[2.0, 1.0, 0.5]]), stamp=1.0)
+    pa = save_map(a, tmp_path / "office.2026-12-24")
+    pb = save_map(b, tmp_path / "office.2026-12-25")
+    assert (pa.name, pb.name) == ("office.2026-12-24.npz", "office.2026-12-25.npz")
+    assert maps_equal(load_map(pa), a) and maps_equal(load_map(pb), b)
+    assert save_map(a, tmp_path / "plain").name == "plain.npz"
+    assert save_map(a, tmp_path / "kept.npz").name == "kept.npz"
+
+
+# --------------------------------------------------------------------------- the window
+def test_readings_the_window_forgets_by_age_take_their_floor_reach_with_them():
+    """With ``floor_max_z`` the window keeps each column's farthest floor reading (for the
+    window's field of view); ``clear_older_than`` forgetting every reading forgets those
+    reaches too, and a field of view afterwards clears no farther than what is left."""
+    from baywindow import SlidingBayWindowMap
+    cfg = Config.from_dict({"global_map": {"clearing": "window"}})
+    bh = cfg.global_map.base_height
+    bay = SlidingBayWindowMap(cfg.local_map, floor_max_z=0.1 - bh)
+    X, Y = np.meshgrid(np.arange(0.5, 2.55, 0.05), np.arange(-0.6, 0.61, 0.05))
+    bay.insert(np.column_stack([X.ravel(), Y.ravel(), np.full(X.size, -bh)]), stamp=0.0)
+    assert bay.floor_reach.max() > 0
+    assert bay.clear_older_than(now=10.0, max_age=5.0) > 0
+    assert bay.read_count == 0 and bay.floor_reach.max() == 0
+    ys = np.arange(-0.6, 0.61, 0.05)
+    bay.insert(np.column_stack([np.full(ys.size, 0.8), ys, np.full(ys.size, -bh)]), stamp=10.0)
+    g = GlobalElevationMap(cfg.global_map)
+    g.integrate(bay, Pose2D(), stamp=10.0)
+    box = g.extent
+    occ = g.occupancy(box)
+    rows, cols = np.nonzero(occ == 0)
+    assert rows.size > 0  # the field of view cleared up to the new readings
+    reach = np.hypot(box.x0 + cols * g.resolution, box.y0 + rows * g.resolution)
+    assert reach.max() <= 0.8 + g.resolution, reach.max()
+
+
+def test_a_scans_stamp_in_the_window_is_its_nearest_tick():
+    """The window stores stamps in 0.25 s ticks: a reading at 0.2 s is stamped 0.25 s (the
+    nearest tick, not the one before), and is still within 5 s of 5.1 s."""
+    from baywindow import SlidingBayWindowMap
+    bay = SlidingBayWindowMap(Config().local_map)
+    bay.insert(np.array([[3.0, 0.0, 1.0]]), stamp=0.0)
+    bay.insert(np.array([[3.0, 0.5, 1.0]]), stamp=0.2)
+    _pts, secs = bay.to_points(return_stamps=True)
+    assert sorted(secs.tolist()) == pytest.approx([0.0, 0.25])
+    assert bay.clear_older_than(now=5.1, max_age=5.0) == 1  # only the reading at 0 s
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_box_around_positions_holds_the_cells_that_hold_them(seed):
+    """``CellBox.around`` and ``cell_of`` bin positions alike, on cell boundaries too (half
+    a cell from a centre): the box holds the cells of its corner positions, and no column or
+    row more."""
+    rng = np.random.default_rng(seed)
+    g = GlobalElevationMap(GlobalMapConfig(map_resolution=0.1))
+    for _ in range(200):
+        lo = np.round(rng.uniform(-5.0, 5.0, 2) * 20) / 20  # on multiples of half a cell
+        hi = lo + np.round(rng.uniform(0.0, 2.0, 2) * 20) / 20
+        b = CellBox.around(lo[0], lo[1], hi[0], hi[1], 0.1)
+        (i0, j0), (i1, j1) = g.cell_of(lo[0], lo[1]), g.cell_of(hi[0], hi[1])
+        assert (b.row0, b.col0, b.row0 + b.rows - 1, b.col0 + b.cols - 1) == (i0, j0, i1, j1)

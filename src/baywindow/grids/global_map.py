@@ -62,8 +62,6 @@ GUARD_SQUARES = 3
 # (row offset, column offset of the neighbour across it, bits)
 _SIDES = ((-1, 0, (0, 1, 2, 3)), (1, 0, (12, 13, 14, 15)), (0, -1, (0, 4, 8, 12)),
           (0, 1, (3, 7, 11, 15)))
-# and the square in each corner, towards the diagonal neighbour
-_CORNERS = ((-1, -1, 0), (-1, 1, 3), (1, -1, 12), (1, 1, 15))
 
 
 def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
@@ -73,9 +71,9 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
     diagonally), becomes unknown — the first unless ``free_squares`` (the squares rays crossed
     in each cell, uint16 of :func:`~baywindow.grids._kernels.hit_bit`'s bits, ``occ``'s shape)
     shows at least :data:`GUARD_SQUARES` of the 4 squares along each side of it that does not
-    face a free cell crossed, and the corner square towards each diagonal neighbour that is not
-    free. A side or corner facing a drop (``drops``, a mask of ``occ``'s shape) is never shown:
-    a ray shows the band empty, not the floor there.
+    face a free cell crossed (its corners are not asked: a cell whose obstacle and unknown
+    touch it only at its corners stays free). A side facing a drop (``drops``, a mask of
+    ``occ``'s shape) is never shown: a ray shows the band empty, not the floor there.
 
     The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
     of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest

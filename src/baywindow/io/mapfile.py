@@ -92,7 +92,9 @@ def save_map(m: object, path: str | os.PathLike[str]) -> Path:
             "scalars": state.scalars}
     path = Path(path)
     if path.suffix != ".npz":
-        path = path.with_suffix(".npz")
+        # added, not put in place of another suffix: "office.2026-12-25" must not become
+        # "office.npz" and overwrite another day's map
+        path = path.with_name(path.name + ".npz")
     tmp = path.with_name(path.name + ".tmp")
     try:
         # Any: savez_compressed's stub would match a ``**dict`` of arrays to its bool
