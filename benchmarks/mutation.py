@@ -527,6 +527,11 @@ MUTANTS: list[dict] = [
          replacement="        c0 = round(xmin * inv)\n        c1 = round(xmax * inv)\n"
                      "        r0 = round(ymin * inv)\n        r1 = round(ymax * inv)",
          tests=[EDGES + "test_a_box_around_positions_holds_the_cells_that_hold_them"]),
+    dict(name="batch: a map put on the time base of its first scan", file="src/baywindow/batch.py",
+         original="                piece = StampedMap.of(res.state, res.end, source=res.recording.path)",  # noqa: E501
+         replacement="                piece = StampedMap.of(res.state, res.start, source=res.recording.path)",  # noqa: E501
+         tests=["tests/test_batch.py::"
+                "test_where_two_recordings_saw_the_same_cells_the_later_ones_floor_wins"]),
     # ------------------------------------------------------------ time stamps, hours in
     dict(name="an obstacle's age taken without the stamps' wrap", file=KK,
          original="        if v != UNKNOWN_MM and (np.uint16(stamp_value - stamp[row, col])\n"

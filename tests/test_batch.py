@@ -123,6 +123,42 @@ def test_four_recordings_on_two_workers_merge_to_the_one_after_another_map(fleet
     assert local.get_state() == ref.get_state()
 
 
+
+def test_where_two_recordings_saw_the_same_cells_the_later_ones_floor_wins(cluster, tmp_path):
+    """Two robots in the same room, 3 000 s apart, one turning left and one right, the sensor
+    45 cm up (docs/batch.md: where several recordings saw the same cells, the newest floor
+    wins): on the cluster the merge puts each map's stamps on one time base from its
+    recording's last scan — a cell the first robot saw only at its first scan is older than
+    the second robot's — and every cell both maps know takes the later one's floor; the
+    merged map is the one merge_results makes on this process."""
+    from baywindow import GlobalElevationMap
+    from baywindow.sim.experiments import office_robot_config
+
+    cfg = office_robot_config()
+    recs = []
+    for k, start in enumerate((T0, T0 + 3000.0)):
+        path = Path([("forward", 0.4), ("turn", 0.7 * (-1) ** k)], speed=0.3, wait=0.3)
+        sim = Simulation(closed_room(), cfg, path, sensor=URG04LX(noise=0.01), seed=k)
+        fr = [(dataclasses.replace(f.scan, stamp=f.scan.stamp + start), f.motor_angles,
+               f.odom_first, f.odom_last) for f in sim.frames(2.5)]
+        bag = write_bag(tmp_path / f"same{k}.bag", fr, ros1=True,
+                        map_from_odom=[(start, Pose2D(0.5, -0.2, 0.1))])
+        recs.append(Recording(str(bag)))
+    res = map_recordings(recs, cfg, client=cluster)
+    assert not res.skipped, res.lines()
+    maps = [GlobalElevationMap.from_state(r.state) for r in res.results]
+    assert res.results[0].end < res.results[1].end
+    box = res.global_map.extent
+    known = [m.layer("floor_mm", box) != -32768 for m in maps]
+    both = known[0] & known[1]
+    assert both.sum() >= 0.5 * min(k.sum() for k in known), [int(k.sum()) for k in known]
+    merged = res.global_map.layer("floor_mm", box)
+    later = maps[1].layer("floor_mm", box)
+    assert np.array_equal(merged[both], later[both])
+    local = merge_results(map_recording(r, cfg) for r in recs[::-1])
+    assert res.global_map.get_state() == local.get_state()
+
+
 def test_a_truncated_recording_is_skipped_by_name_and_the_others_merge(fleet, tmp_path):
     _, recs = fleet
     cut = tmp_path / "c"
