@@ -42,6 +42,13 @@ EDGES = "tests/test_behaviour_edges.py::"
 BAY = "src/baywindow/grids/bay_window.py"
 PLANAR = "src/baywindow/motion/planar.py"
 OMNI = "src/baywindow/grids/omni.py"
+MAPPER = "src/baywindow/mapper.py"
+MERGE = "src/baywindow/grids/merge.py"
+COMMON = "src/baywindow/grids/_common.py"
+TILES = "src/baywindow/grids/tiles.py"
+MAPSERVER = "src/baywindow/io/mapserver.py"
+MAPFILE = "src/baywindow/io/mapfile.py"
+BATCH = "src/baywindow/batch.py"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -295,7 +302,7 @@ MUTANTS: list[dict] = [
          replacement="        return 0",
          tests=[f"{T_CLEAR}::test_a_window_reading_not_read_again_stops_keeping_what_left"]),
     dict(name="integration: a reading not yet folded in dropped by the horizon",
-         file="src/baywindow/mapper.py",
+         file=MAPPER,
          original="                   else max(age, st - prev + 2.0 * LOCAL_STAMP_TICK))",
          replacement="                   else age)",
          tests=[f"{T_CLEAR}::test_a_reading_is_folded_in_even_when_the_next_scan_comes_late"]),
@@ -414,25 +421,25 @@ MUTANTS: list[dict] = [
          tests=T_FOV),
     # ------------------------------------------------------------ session 13's hunt
     dict(name="occupancy: a floor at the obstacle threshold is occupied",
-         file="src/baywindow/grids/global_map.py",
+         file=GM,
          original="    occ = np.where((f > obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE)",
          replacement="    occ = np.where((f >= obstacle_mm) | (f <= -drop_mm), OCCUPIED, FREE)",
          tests=[EDGES
                 + "test_a_floor_at_the_obstacle_threshold_is_free_as_the_fans_read_it"]),
     dict(name="comb bridge: the anti-diagonal pair forgotten",
-         file="src/baywindow/grids/global_map.py",
+         file=GM,
          original="               | (free[..., :-2, 2:] & free[..., 2:, :-2]))",
          replacement="               )",
          tests=[EDGES
                 + "test_a_lone_unknown_cell_between_two_free_ones_is_bridged_along_every_pair"]),
     dict(name="edge guard: a gap between diagonal obstacles stays free",
-         file="src/baywindow/grids/global_map.py",
+         file=GM,
          original="               | (po[..., :-2, :-2] & po[..., 2:, 2:])"
                   " | (po[..., :-2, 2:] & po[..., 2:, :-2]))",
          replacement="               )",
          tests=[EDGES
                 + "test_a_one_cell_gap_between_two_obstacles_is_never_free"]),
-    dict(name="re-anchor: the window folded in at the new transform", file="src/baywindow/mapper.py",  # noqa: E501
+    dict(name="re-anchor: the window folded in at the new transform", file=MAPPER,
          original="        self.integrate()  # what the window holds, where it was seen (at the old"
                   " transform)\n        self.map_from_odom = transform\n",
          replacement="        self.map_from_odom = transform\n        self.integrate()  # what the"
@@ -440,94 +447,94 @@ MUTANTS: list[dict] = [
          tests=[EDGES
                 + "test_the_window_is_folded_in_where_it_was_seen_before_a_jump_moves_the_map"]),
     dict(name="correct(): map_from_odom composed the wrong way round",
-         file="src/baywindow/mapper.py",
+         file=MAPPER,
          original="        return self._set_map_from_odom(map_pose.compose(self.pose.inverse()))",
          replacement="        return self._set_map_from_odom(self.pose.inverse().compose(map_pose))",  # noqa: E501
          tests=[EDGES
                 + "test_a_correction_puts_the_robot_where_the_localiser_says_wherever_odometry_is"]),  # noqa: E501
-    dict(name="re-anchor: the jump measured at odom's origin", file="src/baywindow/mapper.py",
+    dict(name="re-anchor: the jump measured at odom's origin", file=MAPPER,
          original="        jump = Pose2D.between(old_t.compose(self.pose), transform.compose(self.pose))",  # noqa: E501
          replacement="        jump = Pose2D.between(old_t, transform)",
          tests=[EDGES
                 + "test_a_jump_is_measured_at_the_robot_not_at_odometrys_origin"]),
-    dict(name="map server read: negate ignored", file="src/baywindow/io/mapserver.py",
+    dict(name="map server read: negate ignored", file=MAPSERVER,
          original="    p = img / 255.0 if negate else (255.0 - img) / 255.0",
          replacement="    p = (255.0 - img) / 255.0",
          tests=[EDGES
                 + "test_a_negated_map_server_pair_reads_as_the_plain_one"]),
     dict(name="map server read: the configuration's resolution, not the pair's",
-         file="src/baywindow/io/mapserver.py",
+         file=MAPSERVER,
          original="    base.update(map_resolution=res)",
          replacement="    base.update()",
          tests=[EDGES
                 + "test_a_map_server_pair_of_another_resolution_reads_at_its_own"]),
     dict(name="map server export: the extent's origin, not the box's",
-         file="src/baywindow/io/mapserver.py",
+         file=MAPSERVER,
          original='            "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,',
          replacement='            "origin": [g.x0 - 0.5 * r, g.y0 - 0.5 * r, 0.0], "negate": 0,',
          tests=[EDGES
                 + "test_a_sub_box_exports_with_its_own_origin"]),
     dict(name="version-2 file: the origin's rows and columns swapped",
-         file="src/baywindow/io/mapfile.py",
+         file=MAPFILE,
          original='        scalars = {"x0": -0.5 * (cols - 1) * r, "y0": -0.5 * (rows - 1) * r}',
          replacement='        scalars = {"x0": -0.5 * (rows - 1) * r, "y0": -0.5 * (cols - 1) * r}',
          tests=[EDGES
                 + "test_a_version_2_file_of_a_grid_longer_than_wide_loads"]),
     dict(name="from_state forgets the readings beyond the bound",
-         file="src/baywindow/grids/global_map.py",
+         file=GM,
          original="        m.outside = outside\n        return m",
          replacement="        return m",
          tests=[EDGES
                 + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
     dict(name="merge: beyond the bound the largest source's count, not the sum",
-         file="src/baywindow/grids/merge.py",
+         file=MERGE,
          original='"outside": int(sum(self.outside.values()))',
          replacement='"outside": int(max(self.outside.values(), default=0))',
          tests=[EDGES
                 + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
     dict(name="merge: a recording's end tick truncated, not rounded",
-         file="src/baywindow/grids/merge.py",
+         file=MERGE,
          original="    end_tick = int(round(finite_time(end) / STAMP_TICK))",
          replacement="    end_tick = int(finite_time(end) / STAMP_TICK)",
          tests=[EDGES
                 + "test_the_newer_floor_wins_a_merge_when_it_was_read_at_the_recordings_last_scan"]),  # noqa: E501
-    dict(name="wedge: the azimuth gap not wrapped", file="src/baywindow/grids/global_map.py",
+    dict(name="wedge: the azimuth gap not wrapped", file=GM,
          original="        gap = abs(math.remainder(a - pa, 2.0 * math.pi))",
          replacement="        gap = abs(a - pa)",
          tests=[EDGES
                 + "test_two_planes_either_side_of_the_yaws_wrap_fill_the_wedge_between_them"]),
     dict(name="omni with rays: the integration takes back what the fans cleared",
-         file="src/baywindow/grids/global_map.py",
+         file=GM,
          original='            overwrite = cfg.clearing == "window"',
          replacement="            overwrite = True",
          tests=[EDGES
                 + "test_the_omni_maps_integration_keeps_what_the_fans_cleared"]),
-    dict(name="merge_maps: every map under one source name", file="src/baywindow/grids/merge.py",
+    dict(name="merge_maps: every map under one source name", file=MERGE,
          original="        s = StampedMap.of(m, end, source=str(k))",
          replacement='        s = StampedMap.of(m, end, source="")',
          tests=[EDGES
                 + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
-    dict(name="save_map puts .npz in place of another suffix", file="src/baywindow/io/mapfile.py",
+    dict(name="save_map puts .npz in place of another suffix", file=MAPFILE,
          original='        path = path.with_name(path.name + ".npz")',
          replacement='        path = path.with_suffix(".npz")',
          tests=[EDGES + "test_a_map_file_keeps_every_part_of_its_name"]),
     dict(name="clear_older_than keeps a forgotten column's floor reach",
-         file="src/baywindow/grids/bay_window.py",
+         file=BAY,
          original="        self.floor_reach[~(self.flags & K.FILLED).any(axis=0)] = 0",
          replacement="        pass",
          tests=[EDGES + "test_readings_the_window_forgets_by_age_take_their_floor_reach_with_them"]),  # noqa: E501
     dict(name="window: a scan's stamp tick truncated, not rounded",
-         file="src/baywindow/grids/bay_window.py",
+         file=BAY,
          original="            tick = round((t - self.stamp_epoch) / LOCAL_STAMP_TICK)",
          replacement="            tick = math.floor((t - self.stamp_epoch) / LOCAL_STAMP_TICK)",
          tests=[EDGES + "test_a_scans_stamp_in_the_window_is_its_nearest_tick"]),
-    dict(name="CellBox.around rounds half to even", file="src/baywindow/grids/tiles.py",
+    dict(name="CellBox.around rounds half to even", file=TILES,
          original="        c0 = math.floor(xmin * inv + 0.5)\n        c1 = math.floor(xmax * inv + 0.5)\n"  # noqa: E501
                   "        r0 = math.floor(ymin * inv + 0.5)\n        r1 = math.floor(ymax * inv + 0.5)",  # noqa: E501
          replacement="        c0 = round(xmin * inv)\n        c1 = round(xmax * inv)\n"
                      "        r0 = round(ymin * inv)\n        r1 = round(ymax * inv)",
          tests=[EDGES + "test_a_box_around_positions_holds_the_cells_that_hold_them"]),
-    dict(name="batch: a map put on the time base of its first scan", file="src/baywindow/batch.py",
+    dict(name="batch: a map put on the time base of its first scan", file=BATCH,
          original="                piece = StampedMap.of(res.state, res.end, source=res.recording.path)",  # noqa: E501
          replacement="                piece = StampedMap.of(res.state, res.start, source=res.recording.path)",  # noqa: E501
          tests=["tests/test_batch.py::"
@@ -541,12 +548,12 @@ MUTANTS: list[dict] = [
          tests=["tests/test_clearing.py::"
                 "test_an_obstacle_left_is_freed_after_its_memory_across_the_stamps_wrap"]),
     dict(name="stamp ticks saturate instead of wrapping",
-         file="src/baywindow/grids/_common.py",
+         file=COMMON,
          original="    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]",
          replacement="    return _TICKS[min(int(round(finite_time(stamp) / STAMP_TICK)),"
                      " STAMP_WRAP - 1)]",
          tests=["tests/test_drive.py::test_a_clock_started_hours_ago_maps_as_one_started_at_zero"]),
-    dict(name="a Unix clock held in float32", file="src/baywindow/grids/_common.py",
+    dict(name="a Unix clock held in float32", file=COMMON,
          original="    return _TICKS[int(round(finite_time(stamp) / STAMP_TICK)) % STAMP_WRAP]",
          replacement="    return _TICKS[int(round(float(np.float32(finite_time(stamp)))"
                      " / STAMP_TICK)) % STAMP_WRAP]",

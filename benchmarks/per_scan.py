@@ -79,23 +79,52 @@ def octomap_round(octomap, res: float, clouds) -> list[float]:
     return times
 
 
+def _timer(f, acc: dict, label: str, calls: dict | None = None):
+    """``f`` with each call's time added to ``acc[label]`` (and counted in ``calls``)."""
+    def w(*a, **k):
+        t = time.perf_counter()
+        r = f(*a, **k)
+        acc[label] += time.perf_counter() - t
+        if calls is not None:
+            calls[label] += 1
+        return r
+    return w
+
+
+def _best_round(cfg, frames, rounds: int, undo: list, acc: dict, calls: dict) -> dict:
+    """``rounds`` mapping rounds with the wrappers in place; the round with the least total
+    (``acc``'s times, ``"total"`` and ``"calls"``). ``undo`` (owner, name, original) puts every
+    wrapped attribute back afterwards, whatever happens."""
+    best: dict[str, float] | None = None
+    try:
+        for _ in range(rounds):
+            acc.clear()
+            calls.clear()
+            times, _, _ = map_round(cfg, frames)
+            row = dict(acc)
+            row["total"] = sum(times)
+            row["calls"] = sum(calls.values())
+            if best is None or row["total"] < best["total"]:
+                best = row
+    finally:
+        for owner, name, f in reversed(undo):
+            setattr(owner, name, f)
+    assert best is not None
+    return best
+
+
 def stages(cfg, frames, rounds: int) -> dict[str, float]:
     """µs per scan in each stage (the round with the least total), by wrapping the methods."""
     import baywindow.mapper as M
 
     acc: dict[str, float] = collections.defaultdict(float)
+    calls: dict[str, int] = collections.defaultdict(int)
     undo = []
 
     def wrap(owner, name, label):
         f = getattr(owner, name)
         undo.append((owner, name, f))
-
-        def w(*a, **k):
-            t = time.perf_counter()
-            r = f(*a, **k)
-            acc[label] += time.perf_counter() - t
-            return r
-        setattr(owner, name, w)
+        setattr(owner, name, _timer(f, acc, label))
 
     wrap(M, "scan_points_and_ends", "scan conversion + beam ends")
     wrap(M, "scan_points", "scan conversion")
@@ -107,21 +136,10 @@ def stages(cfg, frames, rounds: int) -> dict[str, float]:
     wrap(SlidingBayWindowMap, "_move", "window move")
     wrap(SlidingBayWindowMap, "clear_by_scan", "window clear_by_scan")
     wrap(SlidingBayWindowMap, "insert", "window insert")
-    best: dict[str, float] | None = None
-    try:
-        for _ in range(rounds):
-            acc.clear()
-            times, _, _ = map_round(cfg, frames)
-            row = dict(acc)
-            row["total"] = sum(times)
-            if best is None or row["total"] < best["total"]:
-                best = row
-    finally:
-        for owner, name, f in reversed(undo):
-            setattr(owner, name, f)
-    assert best is not None
+    best = _best_round(cfg, frames, rounds, undo, acc, calls)
+    best.pop("calls")
     n = len(frames)
-    inner = sum(v for k, v in best.items() if k != "total" and not k.startswith("  "))
+    inner = sum(v for k, v in best.items() if k != "total")
     best["Mapper.process itself (poses, checks, calls)"] = best["total"] - inner
     return {k: round(v / n * 1e6, 1) for k, v in best.items()}
 
@@ -136,39 +154,17 @@ def kernels(cfg, frames, rounds: int) -> dict[str, float]:
 
     acc: dict[str, float] = collections.defaultdict(float)
     calls: dict[str, int] = collections.defaultdict(int)
-    mods = [m for name, m in list(sys.modules.items())
-            if name.startswith("baywindow") and m is not None]
     wrapped: dict[int, object] = {}
     undo = []
-    for mod in mods:
+    for mod in [m for name, m in list(sys.modules.items())
+                if name.startswith("baywindow") and m is not None]:
         for name, ob in list(vars(mod).items()):
-            if not isinstance(ob, CPUDispatcher):
-                continue
-            if id(ob) not in wrapped:
-                def w(*a, _f=ob, _n=ob.__name__, **k):
-                    t = time.perf_counter()
-                    r = _f(*a, **k)
-                    acc[_n] += time.perf_counter() - t
-                    calls[_n] += 1
-                    return r
-                wrapped[id(ob)] = w
-            undo.append((mod, name, ob))
-            setattr(mod, name, wrapped[id(ob)])
-    best: dict[str, float] | None = None
-    try:
-        for _ in range(rounds):
-            acc.clear()
-            calls.clear()
-            times, _, _ = map_round(cfg, frames)
-            row = {k: v for k, v in acc.items()}
-            row["total"] = sum(times)
-            row["calls"] = sum(calls.values())
-            if best is None or row["total"] < best["total"]:
-                best = row
-    finally:
-        for mod, name, ob in undo:
-            setattr(mod, name, ob)
-    assert best is not None
+            if isinstance(ob, CPUDispatcher):
+                if id(ob) not in wrapped:  # one wrapper however many modules import it
+                    wrapped[id(ob)] = _timer(ob, acc, ob.__name__, calls)
+                undo.append((mod, name, ob))
+                setattr(mod, name, wrapped[id(ob)])
+    best = _best_round(cfg, frames, rounds, undo, acc, calls)
     n = len(frames)
     total, n_calls = best.pop("total"), best.pop("calls")
     out = {k: round(v / n * 1e6, 1) for k, v in sorted(best.items(), key=lambda kv: -kv[1])}

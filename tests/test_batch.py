@@ -36,9 +36,9 @@ PLACES = [Pose2D(0.0, 0.0, 0.0), Pose2D(45.0, 6.0, 1.0), Pose2D(-38.0, -30.0, -2
           Pose2D(9.0, -47.0, 3.0)]
 
 
-def frames(seed, start, seconds=2.5):
+def frames(seed, start, seconds=2.5, cfg=CFG):
     path = Path([("forward", 0.4), ("turn", 0.7 * (-1) ** seed)], speed=0.3, wait=0.3)
-    sim = Simulation(closed_room(), CFG, path, sensor=URG04LX(noise=0.01), seed=seed)
+    sim = Simulation(closed_room(), cfg, path, sensor=URG04LX(noise=0.01), seed=seed)
     return [(dataclasses.replace(f.scan, stamp=f.scan.stamp + start), f.motor_angles,
              f.odom_first, f.odom_last) for f in sim.frames(seconds)]
 
@@ -137,11 +137,7 @@ def test_where_two_recordings_saw_the_same_cells_the_later_ones_floor_wins(clust
     cfg = office_robot_config()
     recs = []
     for k, start in enumerate((T0, T0 + 3000.0)):
-        path = Path([("forward", 0.4), ("turn", 0.7 * (-1) ** k)], speed=0.3, wait=0.3)
-        sim = Simulation(closed_room(), cfg, path, sensor=URG04LX(noise=0.01), seed=k)
-        fr = [(dataclasses.replace(f.scan, stamp=f.scan.stamp + start), f.motor_angles,
-               f.odom_first, f.odom_last) for f in sim.frames(2.5)]
-        bag = write_bag(tmp_path / f"same{k}.bag", fr, ros1=True,
+        bag = write_bag(tmp_path / f"same{k}.bag", frames(k, start, cfg=cfg), ros1=True,
                         map_from_odom=[(start, Pose2D(0.5, -0.2, 0.1))])
         recs.append(Recording(str(bag)))
     res = map_recordings(recs, cfg, client=cluster)

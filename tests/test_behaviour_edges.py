@@ -80,13 +80,17 @@ def test_a_one_cell_gap_between_two_obstacles_is_never_free(pair):
 
 
 # --------------------------------------------------------------------------- pose corrections
-def _room_frames(seconds):
-    """A room with a box 2 m ahead; the office robot drives 10 cm forward, noise-free."""
+def _room():
+    """A room with a box 2 m ahead of the origin."""
     boxes = _walls(-1.5, -3.0, 9.0, 3.0, 2.4)
     boxes.append((2.0, -0.3, 0.0, 2.4, 0.3, 0.8))
+    return Scene(np.array(boxes), name="room")
+
+
+def _room_frames(seconds):
+    """The room; the office robot drives 10 cm forward, noise-free."""
     cfg = office_robot_config()
-    sim = Simulation(Scene(np.array(boxes), name="room"), cfg,
-                     Path([("forward", 0.1)], speed=0.3, wait=1.0),
+    sim = Simulation(_room(), cfg, Path([("forward", 0.1)], speed=0.3, wait=1.0),
                      sensor=URG04LX(noise=0.0), seed=0)
     return cfg, list(sim.frames(seconds))
 
@@ -265,10 +269,8 @@ def test_the_omni_maps_integration_keeps_what_the_fans_cleared():
     grids in must not take back the free space the scans' fans showed — the map integrated
     as it goes holds as many free cells as the fans alone cleared, give or take the cells
     the readings mark."""
-    boxes = _walls(-1.5, -3.0, 9.0, 3.0, 2.4)
-    boxes.append((2.0, -0.3, 0.0, 2.4, 0.3, 0.8))
     cfg = office_robot_config(motor={"mode": "OMNI"})
-    sim = Simulation(Scene(np.array(boxes)), cfg, Path([("forward", 1.0)], speed=0.3, wait=1.0),
+    sim = Simulation(_room(), cfg, Path([("forward", 1.0)], speed=0.3, wait=1.0),
                      sensor=URG04LX(noise=0.01), seed=0)
     frames = list(sim.frames(6.0))
     counts = []
