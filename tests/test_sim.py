@@ -1,6 +1,7 @@
 """The simulator (ray caster, sweep, sensor, robot, odometry), the Mapper and short runs of
 every scenario scored against ground truth."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -116,6 +117,23 @@ def test_where_the_sweep_starts_sets_the_scan_planes_of_every_later_sweep():
     run_office(setting, seed=2, octomap=False, duration=1.0,
                on_scan=lambda m, scan, ang: seen.append(ang[0]))
     assert seen[0] == pytest.approx(lo + office(2).sweep_phase * (hi - lo), abs=1e-9)
+
+
+def test_an_office_run_drives_the_path_it_is_given():
+    """run_office(path=) drives that path: twice as fast, the robot is twice as far along the
+    office's first leg after 6 s (2 s standing, then 4 s driving)."""
+    from baywindow.sim.experiments import run_office
+    from baywindow.sim.office import office
+
+    setting = next(s for s in scenario_settings("office") if s.name == "10 cm")
+    own = office(3).path
+    fast = dataclasses.replace(own, speed=2.0 * own.speed)
+    slow_run = run_office(setting, seed=3, octomap=False, duration=6.0)
+    fast_run = run_office(setting, seed=3, octomap=False, duration=6.0, path=fast)
+    start = own.start
+    assert slow_run.true_pose.x - start.x == pytest.approx(4.0 * own.speed, abs=0.03)
+    assert fast_run.true_pose.x - start.x == pytest.approx(8.0 * own.speed, abs=0.03)
+    assert fast_run.true_pose.y == pytest.approx(start.y, abs=1e-9)
 
 
 def test_path_by_hand():

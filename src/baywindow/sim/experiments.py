@@ -24,6 +24,7 @@ its scene, maps with the real :class:`~baywindow.Mapper`, and scores the result:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -433,7 +434,8 @@ def _octomap_occupancy(tree, grid, cfg) -> np.ndarray:
 
 def run_office(setting: Setting, progress: Callable[[int, int], None] | None = None,
                seed: int = 0, *, octomap: bool = True, duration: float | None = None,
-               on_scan: Callable[[Mapper, Any, Any], None] | None = None) -> Result:
+               on_scan: Callable[[Mapper, Any, Any], None] | None = None,
+               path: Path | None = None) -> Result:
     """Drive the office loop of ``seed`` (:func:`~baywindow.sim.office.office`), map it with the
     real :class:`~baywindow.Mapper` and, when ``octomap-python`` is installed and ``octomap``
     is true, with OctoMap's per-scan ``insertPointCloud`` from the sensor origin on the same
@@ -441,11 +443,15 @@ def run_office(setting: Setting, progress: Callable[[int, int], None] | None = N
     :func:`~baywindow.sim.navscore.nav_score`; OctoMap's figures carry the prefix
     ``octomap_``. ``duration`` shortens the run (the tests' short runs). ``on_scan(mapper,
     scan, motor_angles)`` is called right after each scan is mapped (see
-    :func:`run_setting`)."""
+    :func:`run_setting`). ``path`` drives the robot instead of the office's own loop of this
+    seed, which starts at the seed's offset: ``dataclasses.replace(office(seed).path,
+    speed=0.5)`` drives that loop twice as fast (``benchmarks/envelope.py``)."""
     from .navscore import Grid, mid_plane, nav_score, planes_along
     from .office import office
 
     world = office(seed)
+    if path is not None:
+        world = dataclasses.replace(world, path=path)
     cfg = setting.config
     gcfg = cfg.global_map
     lo, hi = sweep_limits(cfg)
