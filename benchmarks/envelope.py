@@ -18,18 +18,20 @@ import math
 import time
 from concurrent.futures import ProcessPoolExecutor
 
-#: name: (speed m/s, turn rate rad/s, sensor above the floor m, seconds a motor turn)
+#: name: (speed m/s, turn rate rad/s, sensor above the floor m, seconds a motor turn,
+#: sensor ahead of base_link m)
 VARIANTS = {
-    "as tuned": (0.25, 0.5, 0.45, 6.67),
-    "0.5 m/s": (0.5, 0.5, 0.45, 6.67),
-    "0.75 m/s": (0.75, 0.5, 0.45, 6.67),
-    "1 rad/s turns": (0.25, 1.0, 0.45, 6.67),
-    "sensor 30 cm up": (0.25, 0.5, 0.30, 6.67),
-    "sensor 50 cm up": (0.25, 0.5, 0.50, 6.67),
-    "0.5 m/s, 3.33 s a turn": (0.5, 0.5, 0.45, 3.335),
+    "as tuned": (0.25, 0.5, 0.45, 6.67, 0.0),
+    "0.5 m/s": (0.5, 0.5, 0.45, 6.67, 0.0),
+    "0.75 m/s": (0.75, 0.5, 0.45, 6.67, 0.0),
+    "1 rad/s turns": (0.25, 1.0, 0.45, 6.67, 0.0),
+    "sensor 30 cm up": (0.25, 0.5, 0.30, 6.67, 0.0),
+    "sensor 50 cm up": (0.25, 0.5, 0.50, 6.67, 0.0),
+    "sensor 20 cm ahead": (0.25, 0.5, 0.45, 6.67, 0.2),
+    "0.5 m/s, 3.33 s a turn": (0.5, 0.5, 0.45, 3.335, 0.0),
 }
-FIGURES = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
-           "ghost_fraction")
+FIGURES = ("false_free", "false_free_alone", "free_recall", "occupancy_iou", "false_occupied",
+           "unknown_fraction", "ghost_fraction")
 
 
 def run_one(job: tuple[str, float, int]) -> tuple[str, float, int, dict]:
@@ -38,11 +40,11 @@ def run_one(job: tuple[str, float, int]) -> tuple[str, float, int, dict]:
     from baywindow.sim.experiments import office_robot_config, run_office, scenario_settings
     from baywindow.sim.office import office
 
-    speed, turn_rate, height, turn_time = VARIANTS[name]
+    speed, turn_rate, height, turn_time, ahead = VARIANTS[name]
     base = office_robot_config()
     mount_z = round(height - base.global_map.base_height, 9)  # 0.45 - 0.1 is not 0.35
     cfg = office_robot_config(global_map={"map_resolution": res},
-                              sensor={"mount_z": mount_z},
+                              sensor={"mount_z": mount_z, "mount_x": ahead},
                               motor={"mode": "V_WINDOW", "turn_time": turn_time})
     setting = next(s for s in scenario_settings("office") if s.name == f"{res * 100:g} cm")
     setting = dataclasses.replace(setting, config=cfg)
@@ -58,9 +60,9 @@ def _mean(rows: list[dict], key: str) -> float:
 
 def table(out: list[tuple[str, float, int, dict]], seeds: int) -> str:
     """The means of every variant and resolution as a markdown table."""
-    lines = [f"| variant | cells | false-free | free recall | occupied IoU | false-occupied | "
-             f"unknown | ghosts | false-free cells by kind ({seeds} runs) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [f"| variant | cells | false-free | of it alone | free recall | occupied IoU | "
+             f"false-occupied | unknown | ghosts | false-free cells by kind ({seeds} runs) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for name in VARIANTS:
         for res in sorted({o[1] for o in out}):
             rows = [o[3] for o in out if o[0] == name and o[1] == res]
@@ -72,7 +74,8 @@ def table(out: list[tuple[str, float, int, dict]], seeds: int) -> str:
             top = ", ".join(f"{k} {v}" for k, v in kinds.most_common(3) if v)
             f = {k: _mean(rows, k) for k in FIGURES}
             lines.append(f"| {name} | {res * 100:g} cm | {100 * f['false_free']:.2f} % | "
-                         f"{f['free_recall']:.3f} | {f['occupancy_iou']:.3f} | "
+                         f"{100 * f['false_free_alone']:.2f} % | {f['free_recall']:.3f} | "
+                         f"{f['occupancy_iou']:.3f} | "
                          f"{100 * f['false_occupied']:.2f} % | "
                          f"{100 * f['unknown_fraction']:.1f} % | "
                          f"{100 * f['ghost_fraction']:.2f} % | {top} |")

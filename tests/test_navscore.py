@@ -52,3 +52,34 @@ def test_planes_of_links_consecutive_scans_only():
     assert planes[:, 3].tolist() == [0.2, 0.2, 0.3]   # the third scan came 0.9 s later
     with pytest.raises(ValueError, match="one of each per scan"):
         planes_of(np.zeros((2, 2)), np.zeros(3), np.zeros(3))
+
+
+def test_false_free_alone_counts_only_the_cells_no_inflation_covers():
+    """Two of a box's cells marked free: one beside a cell the map marks occupied (inside any
+    costmap's inflation), one with nothing occupied around it (a planner drives into it)."""
+    from baywindow.sim.navscore import nav_score
+    from baywindow.sim.scene import Scene
+
+    grid = _grid()
+    scene = Scene(boxes=np.array([(1.05, -0.15, 0.0, 1.45, 0.15, 0.5)]))
+    X, Y = np.meshgrid(grid.xs, grid.ys)
+    occ = np.full(X.shape, -1, dtype=np.int8)
+    occ[(X < 1.0 + 1e-6) & (np.abs(Y) < 0.55) & (X > 0.15)] = 0   # the floor before the box
+    occ[(np.abs(Y - 0.2) < 1e-6) & (X > 1.0) & (X < 1.5)] = 0     # and beside it
+    box = (X > 1.05) & (X < 1.45) & (np.abs(Y) < 0.15)
+    occ[box & (np.abs(X - 1.1) < 1e-6)] = 100                     # its front column
+    beside_hit = (np.abs(X - 1.1) < 1e-6) & (np.abs(Y - 0.1) < 1e-6)
+    alone = (np.abs(X - 1.3) < 1e-6) & (np.abs(Y - 0.1) < 1e-6)
+    occ[beside_hit] = 0
+    occ[alone] = 0
+    kw = {"t_end": 0.0, "sensor_poses": np.array([(0.0, 0.0, 0.0)]),
+          "sensor_times": np.array([0.0]), "max_range": 4.0, "half_fov": math.radians(60),
+          "ceiling_threshold": 1.0, "obstacle_threshold": 0.1}
+    m = nav_score(occ, grid, scene, **kw)
+    assert m["false_free_cells"] == 2
+    assert m["false_free_alone"] == pytest.approx(m["false_free"] / 2, abs=1e-5)
+    assert m["false_free_alone"] > 0
+    # with an occupied cell beside it, the second is inside the inflation too
+    occ[(np.abs(X - 1.4) < 1e-6) & (np.abs(Y - 0.1) < 1e-6)] = 100
+    m2 = nav_score(occ, grid, scene, **kw)
+    assert m2["false_free_alone"] == 0 and m2["false_free_cells"] == 2

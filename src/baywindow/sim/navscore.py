@@ -10,6 +10,11 @@ knows, so baywindow's grid and OctoMap's projection are scored by one function:
     between ``obstacle_threshold`` and ``ceiling_threshold``) enters its square by more than
     :data:`GRAZE` — a face that only grazes a cell within the range noise may leave it either
     way. "Could have seen": the cell borders a cell of ``visible`` (below).
+``false_free_alone``
+    Of the same cells, the fraction the map marks free with no cell marked occupied in the
+    3 × 3 block around them: the false-free cells that inflating the map's obstacles by even
+    one cell, as any costmap does for the robot's footprint, does not cover. A planner drives
+    into these; the others lie at an obstacle's edge, inside its inflation.
 ``false_free_objects``
     Per kind of named object (desk, step, pole, pillar, ...): how many of its truly occupied
     cells the map marks free. A planner drives into any one of them.
@@ -53,8 +58,8 @@ __all__ = ["FIGURES", "GRAZE", "NEAR", "Grid", "mid_plane", "nav_score", "planes
            "planes_of", "swept_visibility", "visibility"]
 
 #: The figures a table of navigation results shows, in order.
-FIGURES = ("false_free", "free_recall", "occupancy_iou", "false_occupied", "unknown_fraction",
-           "ghost_fraction")
+FIGURES = ("false_free", "false_free_alone", "free_recall", "occupancy_iou", "false_occupied",
+           "unknown_fraction", "ghost_fraction")
 
 #: An obstacle that enters a cell by less than this (metres) may leave it free or occupied.
 GRAZE = 0.01
@@ -221,6 +226,10 @@ def nav_score(occ: np.ndarray, grid: Grid, scene: Scene, *, t_end: float,
     out["false_free"] = round(float((free & seeable_solid).sum() / n_solid), 5) \
         if n_solid else float("nan")
     out["false_free_cells"] = int((free & seeable_solid).sum())
+    beside = ndimage.binary_dilation(mapped, structure=np.ones((3, 3), dtype=bool))
+    alone = free & seeable_solid & ~beside
+    out["false_free_alone"] = round(float(alone.sum() / n_solid), 5) if n_solid \
+        else float("nan")
     out["free_recall"] = round(float((free & visible_free).sum() / max(1, visible_free.sum())),
                                4)
     union = ((mapped | centre) & known).sum()
