@@ -44,7 +44,7 @@ def _rosbags_messages(bag):
 
     with AnyReader([bag]) as reader:
         want = [c for c in reader.connections]
-        return [(c.topic, bytes(raw)) for c, _ns, raw in reader.messages(connections=want)]
+        return [(c.topic, ns, bytes(raw)) for c, ns, raw in reader.messages(connections=want)]
 
 
 def test_mcap_messages_are_rosbags_messages(bags):
@@ -53,16 +53,16 @@ def test_mcap_messages_are_rosbags_messages(bags):
 
     for bag in bags:
         ref = _rosbags_messages(bag)
-        topics = {t for t, _ in ref}
+        topics = {t for t, _ns, _r in ref}
         assert {"/scan", "/joint_states"} <= topics and ("/tf" in topics) == (bag != bags[0])
         got = _mcap_messages(bag, topics)
-        assert got is not None and [(t, bytes(r)) for t, r in got] == ref
+        assert got is not None and [(t, ns, bytes(r)) for t, ns, r in got] == ref
         some = {"/scan", "/tf"}
-        assert [(t, bytes(r)) for t, r in _mcap_messages(bag, some)] == [
+        assert [(t, ns, bytes(r)) for t, ns, r in _mcap_messages(bag, some)] == [
             m for m in ref if m[0] in some]
         # the storage file alone, as replay takes a bare .mcap too
         alone = _mcap_messages(next(bag.glob("*.mcap")), topics)
-        assert [(t, bytes(r)) for t, r in alone] == ref
+        assert [(t, ns, bytes(r)) for t, ns, r in alone] == ref
 
 
 def _replay(bag):
@@ -121,7 +121,7 @@ def test_cdr_decoders_are_the_generic_ones(bags):
 
     seen = set()
     for bag in bags:
-        for topic, raw in _rosbags_messages(bag):
+        for topic, _ns, raw in _rosbags_messages(bag):
             kind = kinds[topic]
             seen.add(kind)
             cases = [raw, raw[:-1], raw[:-5], raw + b"\0", raw + b"\0" * 4, raw[:len(raw) // 2]]

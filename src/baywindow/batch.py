@@ -272,7 +272,8 @@ def map_recording(recording: Recording, config: Config | None = None, *,
         frames = read_bag(recording.path, scan_topic=recording.scan_topic,
                           joint_topic=recording.joint_topic, joint_name=recording.joint_name,
                           odom_topic=recording.odom_topic, standing=recording.standing,
-                          report=report, map_poses=True)
+                          report=report, map_poses=True,
+                          mount=(cfg.sensor.mount_x, cfg.sensor.mount_y, cfg.sensor.mount_z))
         held: list[tuple[Any, ...]] = []  # scans before the first map → odom (no initial pose)
         placed_tf = placed_pose = False
         first = last = None

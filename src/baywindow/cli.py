@@ -484,13 +484,17 @@ def _replay(args: argparse.Namespace) -> int:
     with _live_view(args) as view:
         on_scan = _on_scan(view, args)
         try:
+            sensor = config.sensor
             frames = read_bag(args.bag, scan_topic=args.scan_topic,
                               joint_topic=args.joint_topic, joint_name=args.joint_name,
                               odom_topic=args.odom_topic, standing=args.standing,
-                              report=report, map_poses=True)
+                              report=report, map_poses=True,
+                              mount=(sensor.mount_x, sensor.mount_y, sensor.mount_z))
             first = True
             for scan, motor, o0, o1, map_pose in frames:
                 if first:
+                    for w in report.warnings:  # known before the first frame: say it now
+                        print(f"warning: {w}", file=sys.stderr, flush=True)
                     _compile_note()
                     first = False
                 mapper.process(scan, motor, o0, o1, map_pose=map_pose)
@@ -503,7 +507,7 @@ def _replay(args: argparse.Namespace) -> int:
             bar.close()
         mapper.integrate()
         written = _write_outputs(mapper, out, f"replay of {Path(args.bag).name}")
-        print("\n".join(report.lines()))
+        print("\n".join(report.lines(warnings=False)))
         print(f"wrote {len(written)} files to {out}/", flush=True)
         _serve_final(view, mapper, args)
     return 0

@@ -6,7 +6,8 @@ publishes: the scans as ``sensor_msgs/LaserScan`` on ``/scan``, the sweep motor'
 beam of every scan) and the odometry as ``nav_msgs/Odometry`` on ``/odom`` (same instants).
 Replay reads ROS 1 (``.bag``) and ROS 2 bags (sqlite3 or MCAP storage, a bag folder or a bare
 ``.mcap``/``.db3`` file) alike, with configurable topic names, and takes
-the odometry from ``/tf`` (``odom → base_link``) when no odometry topic is there. A motor joint
+the odometry from ``/tf`` and ``/tf_static`` (the chain ``odom → … → base_link``) when the
+odometry topic holds none. A motor joint
 that is not in the bag is an error that lists the joints the bag has (a robot's
 ``/joint_states`` usually lists its wheels first), and so is missing odometry unless the robot
 is declared standing. Stamps that go backwards and gaps are reported, not fatal.
@@ -377,7 +378,8 @@ def _fast_odom(raw: bytes, ros1: bool) -> tuple[float, float, float, float, floa
     return stamp, px, py, qz, qw
 
 
-def _fast_tf(raw: bytes, ros1: bool) -> list[tuple[str, str, float, float, float, float, float]]:
+def _fast_tf(raw: bytes, ros1: bool) -> list[tuple[Any, ...]]:
+    """``(parent, child, stamp, tx, ty, tz, qx, qy, qz, qw)`` per transform of a TFMessage."""
     pos = _al(_start(raw, ros1), 4, ros1)
     (count,) = _u32(raw, pos)
     pos += 4
@@ -393,9 +395,9 @@ def _fast_tf(raw: bytes, ros1: bool) -> list[tuple[str, str, float, float, float
         parent, pos = _string(raw, pos, ros1)
         child, pos = _string(raw, pos, ros1)
         pos = _al(pos, 8, ros1)
-        tx, ty, _tz, _qx, _qy, qz, qw = _F64X7.unpack_from(raw, pos)
+        tx, ty, tz, qx, qy, qz, qw = _F64X7.unpack_from(raw, pos)
         pos += 56
-        out.append((parent, child, _join(sec, nsec), tx, ty, qz, qw))
+        out.append((parent, child, _join(sec, nsec), tx, ty, tz, qx, qy, qz, qw))
     _end(raw, pos, ros1)
     return out
 
@@ -416,7 +418,8 @@ def _slow(msg: Any, topic_kind: str) -> Any:
                 msg.pose.pose.position.x, msg.pose.pose.position.y, q.z, q.w)
     return [(tf.header.frame_id, tf.child_frame_id,
              _join(tf.header.stamp.sec, tf.header.stamp.nanosec), tf.transform.translation.x,
-             tf.transform.translation.y, tf.transform.rotation.z, tf.transform.rotation.w)
+             tf.transform.translation.y, tf.transform.translation.z, tf.transform.rotation.x,
+             tf.transform.rotation.y, tf.transform.rotation.z, tf.transform.rotation.w)
             for tf in msg.transforms]
 
 
@@ -538,8 +541,16 @@ class BagReport:
     odometry_from: str = ""
     #: how many ``map → odom`` transforms were found on ``/tf`` (localiser corrections)
     corrections: int = 0
+    #: what in the bag may make the map wrong, each a sentence (stamps replaced, beams
+    #: untimed, a sensor mount that disagrees with ``/tf``)
+    warnings: list[str] = field(default_factory=list)
+    #: the scans' frame's origin in ``base_link`` by ``/tf_static`` and ``/tf`` (metres), or
+    #: None where the bag does not say
+    laser_in_base: tuple[float, float, float] | None = None
 
-    def lines(self) -> list[str]:
+    def lines(self, warnings: bool = True) -> list[str]:
+        """The report as lines of text; with ``warnings`` the warnings too (``baywindow
+        replay`` prints them on stderr instead)."""
         out = [f"{self.path}: {self.scans} scans, odometry from {self.odometry_from}"]
         if self.corrections:
             out.append(f"  {self.corrections} map → odom transforms on /tf: the maps are in map")
@@ -551,13 +562,199 @@ class BagReport:
             out.append(f"  … and {len(self.gaps) - 5} more gaps")
         for m in self.missing:
             out.append(f"  {m}")
+        if warnings:
+            out.extend(f"  warning: {w}" for w in self.warnings)
         return out
+
+
+#: The decoder each topic kind of :func:`read_bag` takes (``/tf_static`` is a TFMessage).
+_DECODER = {"scan": "scan", "joints": "joints", "odom": "odom", "tf": "tf", "tf_static": "tf"}
+#: How far (metres, on any axis) the laser frame of a bag's ``/tf`` may lie from the
+#: configuration's sensor mount before :func:`read_bag` warns.
+MOUNT_TOLERANCE = 0.03
+
+
+def _yaw3(qx: float, qy: float, qz: float, qw: float) -> float:
+    """The yaw of a unit quaternion (the rotation about z of its z-y-x angles); a rotation
+    about z alone as :func:`_yaw` gives it, to the bit."""
+    if qx == 0.0 and qy == 0.0:
+        return _yaw(qz, qw)
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def _rotate(q: tuple[float, float, float, float], v: tuple[float, float, float]
+            ) -> tuple[float, float, float]:
+    """``v`` rotated by the unit quaternion ``q = (x, y, z, w)``."""
+    x, y, z, w = q
+    # v + 2w(u × v) + 2u × (u × v), u = (x, y, z)
+    cx = y * v[2] - z * v[1]
+    cy = z * v[0] - x * v[2]
+    cz = x * v[1] - y * v[0]
+    return (v[0] + 2.0 * (w * cx + y * cz - z * cy),
+            v[1] + 2.0 * (w * cy + z * cx - x * cz),
+            v[2] + 2.0 * (w * cz + x * cy - y * cx))
+
+
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]
+          ) -> tuple[float, float, float, float]:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def _scan_frame(raw: bytes, deserialize: Callable[[bytes], Any]) -> str:
+    """The frame_id of a scan message ('' where it does not decode)."""
+    try:
+        return str(deserialize(raw).header.frame_id).lstrip("/")
+    except Exception:
+        return ""
+
+
+class _TfTree:
+    """The transforms of a bag's ``/tf`` and ``/tf_static``, by child frame: a static one's
+    value, and a moving one's samples — all of them where the edge may carry the odometry
+    (its parent ``odom`` or its child ``base_link``), else its first and whether it ever
+    changed (a robot's joints publish at 50 Hz; an hour of them is not kept)."""
+
+    def __init__(self) -> None:
+        self.parent: dict[str, str] = {}
+        self.static: dict[str, tuple[float, ...]] = {}
+        self.samples: dict[str, list[tuple[float, tuple[float, ...]]]] = {}
+        self.moves: dict[str, bool] = {}
+
+    def add(self, parent: str, child: str, stamp: float, value: tuple[float, ...],
+            static: bool) -> None:
+        if self.parent.setdefault(child, parent) != parent:
+            return  # a second parent: TF has one per frame, the first stands
+        if static:
+            self.static[child] = value
+            return
+        got = self.samples.get(child)
+        if got is None:
+            self.samples[child] = [(stamp, value)]
+            self.moves[child] = False
+        elif parent == "odom" or child == "base_link":
+            got.append((stamp, value))
+        elif not self.moves[child] and value != got[0][1]:
+            self.moves[child] = True
+
+    def frames(self) -> str:
+        return ", ".join(f"{p} → {c}" for c, p in sorted(self.parent.items(),
+                                                         key=lambda e: (e[1], e[0])))
+
+    def chain(self, top: str, frame: str) -> list[tuple[str, str]] | None:
+        """The edges ``(parent, child)`` from ``top`` down to ``frame``, or None."""
+        edges: list[tuple[str, str]] = []
+        f = frame
+        while f != top:
+            p = self.parent.get(f)
+            if p is None or len(edges) > 64:
+                return None
+            edges.append((p, f))
+            f = p
+        return edges[::-1]
+
+    def _value(self, child: str) -> tuple[float, ...]:
+        if child in self.static:
+            return self.static[child]
+        return self.samples[child][0][1]
+
+    def _moving(self, child: str) -> bool:
+        if child in self.static:
+            return False
+        got = self.samples[child]
+        return self.moves.get(child, False) or any(v != got[0][1] for _t, v in got[1:])
+
+    def planar_track(self, chain: list[tuple[str, str]]
+                     ) -> tuple[list[float], list[tuple[float, float, float]]]:
+        """The pose of the chain's last frame in its first, ``(x, y, yaw)``, at every sample
+        of the chain's one moving edge (the others composed as they stand). ValueError if
+        more than one edge moves, or one moves that was not kept."""
+        moving = [c for _p, c in chain if self._moving(c)]
+        if len(moving) > 1:
+            raise ValueError(f"odom → base_link on /tf passes {len(moving)} moving transforms "
+                             f"({', '.join(moving)}); replay composes one")
+        if moving and len(self.samples[moving[0]]) < 2:
+            raise ValueError(f"the transform to {moving[0]} on /tf moves but is not on the "
+                             "odometry's ends; replay takes odom → … → base_link with the "
+                             "moving transform next to odom or to base_link")
+        first = chain[0][1]
+        track = (self.samples[moving[0]] if moving
+                 else [(self.samples[first][0][0] if first in self.samples else 0.0, ())])
+        out_t, out_v = [], []
+        for t, moved in track:
+            x = y = yaw = 0.0
+            for k, (_p, c) in enumerate(chain):
+                tx, ty, _tz, qx, qy, qz, qw = moved if moving and c == moving[0] \
+                    else self._value(c)
+                if k == 0:  # (one edge: its values as they are, as replay always took them)
+                    x, y, yaw = tx, ty, _yaw3(qx, qy, qz, qw)
+                    continue
+                cy, sy = math.cos(yaw), math.sin(yaw)
+                x, y = x + cy * tx - sy * ty, y + sy * tx + cy * ty
+                yaw = wrap_angle(yaw + _yaw3(qx, qy, qz, qw))
+            out_t.append(t)
+            out_v.append((x, y, yaw))
+        return out_t, out_v
+
+    def position(self, chain: list[tuple[str, str]]) -> tuple[float, float, float]:
+        """The origin of the chain's last frame in its first (3-D, each edge as it first
+        stood)."""
+        q = (0.0, 0.0, 0.0, 1.0)
+        p = (0.0, 0.0, 0.0)
+        for _parent, c in chain:
+            tx, ty, tz, qx, qy, qz, qw = self._value(c)
+            r = _rotate(q, (tx, ty, tz))
+            p = (p[0] + r[0], p[1] + r[1], p[2] + r[2])
+            q = _qmul(q, (qx, qy, qz, qw))
+        return p
+
+
+def _check_mount(rep: BagReport, tf: _TfTree, frame: str,
+                 mount: tuple[float, float, float]) -> None:
+    """Warn where the bag's ``/tf`` puts the scans' frame away from the configured mount."""
+    chain = tf.chain("base_link", frame)
+    if not chain:
+        return
+    pos = tf.position(chain)
+    rep.laser_in_base = pos
+    if max(abs(a - b) for a, b in zip(pos, mount, strict=True)) > MOUNT_TOLERANCE:
+        f = ", ".join(f"{v:.3f}" for v in pos)
+        c = ", ".join(f"{v:.3f}" for v in mount)
+        rep.warnings.append(
+            f"/tf puts the scans' frame {frame!r} at ({f}) m in base_link, the "
+            f"configuration's sensor mount is ({c}) m: every point is off by the difference "
+            "(a wrong mount_z makes the floor an obstacle); set sensor.mount_x/y/z")
+
+
+def _joint_clock(rep: BagReport, topic: str, stamps: list[float], received: list[float],
+                 scan_stamps: list[float], scan_received: list[float]) -> list[float]:
+    """The motor samples' times: their header stamps, or where those are 0 or on another clock
+    than the scans' (no sample within a second of the scans' span) the bag's receive times,
+    less the scans' median delay from their stamps to their receipt (with a warning)."""
+    if not stamps or not scan_stamps:
+        return stamps
+    lo, hi = min(scan_stamps), max(scan_stamps)
+    zero = all(t == 0.0 for t in stamps)
+    if not zero and max(stamps) >= lo - 1.0 and min(stamps) <= hi + 1.0:
+        return stamps
+    delay = float(np.median(np.asarray(scan_received) - np.asarray(scan_stamps)))
+    why = ("are 0 (unstamped)" if zero else
+           f"lie outside the scans' times ({min(stamps):.3f}–{max(stamps):.3f} s against "
+           f"{lo:.3f}–{hi:.3f} s)")
+    rep.warnings.append(
+        f"the {topic} messages' header stamps {why}: the motor angles are timed by when the "
+        f"bag received them, less the scans' median delay ({delay:.3f} s); the motor "
+        "driver's jitter is in the map")
+    return [t - delay for t in received]
 
 
 def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
              joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
              odom_topic: str = "/odom", standing: bool = False,
-             report: BagReport | None = None, map_poses: bool = False
+             report: BagReport | None = None, map_poses: bool = False,
+             mount: tuple[float, float, float] | None = None
              ) -> Iterator[tuple[Any, ...]]:
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
@@ -568,8 +765,16 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
 
     The motor angle is the position of the joint ``joint_name`` in the ``JointState``
     messages on ``joint_topic`` that list it (other messages, a wheel publisher's, are skipped).
-    The odometry comes from ``odom_topic``, or ``odom → base_link`` on ``/tf`` without it; with
-    ``standing`` a bag without odometry is mapped as a robot standing still. With
+    The odometry comes from ``odom_topic``, or, where that holds no messages, from the chain of
+    transforms ``odom → … → base_link`` on ``/tf`` and ``/tf_static`` (``odom → base_footprint
+    → base_link``, one of them moving); with ``standing`` a bag without odometry is mapped as a
+    robot standing still. Messages a real stack records that would map silently wrong are
+    mended where the bag holds what it takes, each with a line in ``report.warnings``: motor
+    angles whose ``JointState`` stamps are 0 or on another clock than the scans' are timed by
+    when the bag received them (less the scans' median delay); a scan with ``time_increment``
+    0 has its beams timed as a spinning mirror's, ``scan_time · angle_increment / 2π``. With
+    ``mount`` (the configuration's sensor position in ``base_link``, metres) a laser frame that
+    ``/tf`` puts more than :data:`MOUNT_TOLERANCE` away from it is a warning too. With
     ``map_poses`` every frame has a fifth item, the robot's pose in ``map`` at the last beam
     for :meth:`~baywindow.Mapper.process`'s ``map_pose``: the latest ``map → odom`` on ``/tf``
     at or before it composed with the odometry (a localiser's correction holds until the
@@ -602,7 +807,8 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         conns = {c.topic: c for c in reader.connections}
         expected = {scan_topic: "sensor_msgs/msg/LaserScan",
                     joint_topic: "sensor_msgs/msg/JointState",
-                    odom_topic: "nav_msgs/msg/Odometry", "/tf": "tf2_msgs/msg/TFMessage"}
+                    odom_topic: "nav_msgs/msg/Odometry", "/tf": "tf2_msgs/msg/TFMessage",
+                    "/tf_static": "tf2_msgs/msg/TFMessage"}
         for topic, msgtype in expected.items():
             if topic in conns and conns[topic].msgtype != msgtype:
                 raise BagError(f"{path}: topic {topic} is {conns[topic].msgtype}, expected "
@@ -615,38 +821,47 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                            f"(topics: {', '.join(sorted(conns)) or 'none'}); give "
                            "--joint-topic")
         joints_t, joints_v, odom_t, odom_v, scans = [], [], [], [], []
+        joints_r: list[float] = []  # the JointStates' receive times
+        scans_r: list[float] = []  # and the scans'
+        frame_id: str | None = None
+        tf = _TfTree()
         corr_t: list[float] = []
         corr_v: list[Pose2D] = []
         joints_seen: dict[str, None] = {}
-        want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf") if t in conns]
+        want = [conns[t] for t in (scan_topic, joint_topic, odom_topic, "/tf", "/tf_static")
+                if t in conns]
         ros1 = not reader.is2
         # (a topic named twice is read as the first of scan, joints, odom, /tf)
-        kinds = {"/tf": "tf", odom_topic: "odom", joint_topic: "joints", scan_topic: "scan"}
+        kinds = {"/tf_static": "tf_static", "/tf": "tf", odom_topic: "odom",
+                 joint_topic: "joints", scan_topic: "scan"}
         # per topic: its kind, its fast decoder and rosbags' deserializer (made once, not per
         # message: the per-message Python work is what a long replay's decoding costs)
         # a decoder of the bytes alone, per kind
         fast_of = ({k: functools.partial(f, ros1=True) for k, f in _FAST.items()} if ros1
                    else _FAST_CDR)
-        how = {c.topic: (kinds[c.topic], fast_of[kinds[c.topic]],
+        how = {c.topic: (kinds[c.topic], fast_of[_DECODER[kinds[c.topic]]],
                          functools.partial(reader.deserialize, typ=c.msgtype)) for c in want}
         last_names: list[str] | None = None
         k_joint = -1
         direct = _mcap_messages(path, {c.topic for c in want}) if reader.is2 else None
         # not one plain MCAP file: rosbags reads the messages
-        source: Iterable[tuple[str, bytes]] = (
+        source: Iterable[tuple[str, int, bytes]] = (
             direct if direct is not None
-            else ((c.topic, raw) for c, _ns, raw in reader.messages(connections=want)))
-        for topic, raw in source:
+            else ((c.topic, ns, raw) for c, ns, raw in reader.messages(connections=want)))
+        for topic, recv_ns, raw in source:
             kind, fast, deserialize = how[topic]
             try:
                 try:
                     msg = fast(raw)
                 except (_Mismatch, struct.error, ValueError, UnicodeDecodeError):
-                    msg = decode_message(raw, kind, ros1, deserialize)
+                    msg = decode_message(raw, _DECODER[kind], ros1, deserialize)
             except Exception as exc:
                 raise BagError(f"{path}: a {topic} message does not decode: {exc}") from None
             if kind == "scan":
                 scans.append(msg)
+                scans_r.append(recv_ns * 1e-9)
+                if frame_id is None:
+                    frame_id = _scan_frame(raw, deserialize)
             elif kind == "joints":
                 stamp, names, position = msg
                 if names != last_names:  # most publishers name the same joints every time
@@ -655,21 +870,23 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                     last_names = names
                 if k_joint >= 0 and len(position) > k_joint:
                     joints_t.append(stamp)
+                    joints_r.append(recv_ns * 1e-9)
                     joints_v.append(float(position[k_joint]))
             elif kind == "odom":
                 stamp, px, py, qz, qw = msg
                 odom_t.append(stamp)
                 odom_v.append((px, py, _yaw(qz, qw)))
             else:
-                for parent, child, stamp, tx, ty, qz, qw in msg:
+                for parent, child, stamp, tx, ty, tz, qx, qy, qz, qw in msg:
                     parent = parent.lstrip("/")
                     child = child.lstrip("/")
-                    if parent == "map" and child == "odom":
+                    if kind == "tf" and parent == "map" and child == "odom":
                         corr_t.append(stamp)
-                        corr_v.append(Pose2D(float(tx), float(ty), wrap_angle(_yaw(qz, qw))))
-                    elif child == "base_link" and odom_topic not in conns:
-                        odom_t.append(stamp)
-                        odom_v.append((tx, ty, _yaw(qz, qw)))
+                        corr_v.append(Pose2D(float(tx), float(ty),
+                                             wrap_angle(_yaw3(qx, qy, qz, qw))))
+                    else:
+                        tf.add(parent, child, stamp, (tx, ty, tz, qx, qy, qz, qw),
+                               kind == "tf_static")
     finally:
         if collecting:
             gc.enable()
@@ -681,31 +898,64 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         raise BagError(f"{path}: no joint {joint_name!r} on {joint_topic} (joints in the bag: "
                        f"{have}); give the sweep motor's joint with --joint-name")
     if odom_t:
-        rep.odometry_from = odom_topic if odom_topic in conns else "/tf (odom → base_link)"
-    elif standing:
-        rep.odometry_from = "nowhere: the robot is taken as standing still (--standing)"
+        rep.odometry_from = odom_topic
     else:
-        raise BagError(f"{path}: no odometry: no {odom_topic} and no odom → base_link on /tf "
-                       f"(topics: {', '.join(sorted(conns))}); give --odom-topic, or "
-                       "--standing if the robot stood still")
+        chain = tf.chain("odom", "base_link")
+        if chain is not None:
+            try:
+                odom_t, odom_v = tf.planar_track(chain)
+            except ValueError as exc:
+                raise BagError(f"{path}: {exc}; give --odom-topic") from None
+            rep.odometry_from = "/tf (" + " → ".join(["odom", *(c for _p, c in chain)]) + ")"
+    if not odom_t:
+        if standing:
+            rep.odometry_from = "nowhere: the robot is taken as standing still (--standing)"
+        else:
+            held = "holds no messages" if odom_topic in conns else "is not in the bag"
+            raise BagError(f"{path}: no odometry: {odom_topic} {held}, and /tf has no chain "
+                           f"odom → … → base_link (frames on /tf: {tf.frames() or 'none'}; "
+                           f"topics: {', '.join(sorted(conns))}); give --odom-topic, or "
+                           "--standing if the robot stood still")
+    if mount is not None and frame_id:
+        _check_mount(rep, tf, frame_id, mount)
+    joints_t = _joint_clock(rep, joint_topic, joints_t, joints_r,
+                            [rec[0] for rec in scans], scans_r)
     jt, jv = _sorted(joints_t, joints_v)
     ot, ov = _sorted(odom_t, odom_v)
     order = sorted(range(len(corr_t)), key=lambda k: corr_t[k])
     corr_t = [corr_t[k] for k in order]
     corr_v = [corr_v[k] for k in order]
     rep.corrections = len(corr_t)
-    kept = []  # the scans in order, with the first and last beam's times
+    kept = []  # the scans in order, with the first and last beam's times and time increment
     last = None
+    derived = untimed = 0
     for rec in scans:
-        stamp, ranges, _amin, _ainc, t_inc, scan_time = rec[:6]
+        stamp, ranges, _amin, ainc, t_inc, scan_time = rec[:6]
         if last is not None and stamp < last:
             rep.backwards += 1
             continue
         scan_time = float(scan_time)
+        t_inc = float(t_inc)
+        if t_inc == 0.0 and len(ranges) > 1:
+            # a driver that leaves it 0: a spinning mirror turns 2π in scan_time
+            if scan_time > 0.0 and math.isfinite(scan_time) and float(ainc) != 0.0:
+                t_inc = scan_time * abs(float(ainc)) / (2.0 * math.pi)
+                derived += 1
+            else:
+                untimed += 1
         if last is not None and scan_time > 0 and stamp - last > 2.5 * scan_time:
             rep.gaps.append((last, stamp - last))
         last = stamp
-        kept.append((rec, stamp, _t(stamp + (len(ranges) - 1) * float(t_inc))))
+        kept.append((rec, stamp, _t(stamp + (len(ranges) - 1) * t_inc), t_inc))
+    if derived:
+        rep.warnings.append(
+            f"time_increment is 0 in {derived} scans: their beams are timed as a spinning "
+            "mirror's, scan_time · angle_increment / 2π")
+    if untimed:
+        rep.warnings.append(
+            f"time_increment and scan_time are 0 in {untimed} scans: each of them is mapped as "
+            "taken at one instant, with one motor angle (a sweeping sensor's scan is smeared); "
+            "fill time_increment in the driver")
     t0s = np.array([k[1] for k in kept], dtype=np.float64)
     t1s = np.array([k[2] for k in kept], dtype=np.float64)
     times = np.concatenate([t0s, t1s])
@@ -730,10 +980,10 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     else:
         poses = [Pose2D()] * times.size
     m = len(kept)
-    for n, (rec, stamp, t1) in enumerate(kept):
-        _stamp, ranges, angle_min, angle_inc, t_inc, scan_time, range_min, range_max = rec
+    for n, (rec, stamp, t1, t_inc) in enumerate(kept):
+        _stamp, ranges, angle_min, angle_inc, _t_inc, scan_time, range_min, range_max = rec
         scan = LaserScan(ranges=np.asarray(ranges, dtype=np.float64), angle_min=float(angle_min),
-                         angle_increment=float(angle_inc), time_increment=float(t_inc),
+                         angle_increment=float(angle_inc), time_increment=t_inc,
                          range_min=float(range_min), range_max=float(range_max), stamp=stamp,
                          scan_time=float(scan_time))
         motor = (motors[n], motors[m + n])
@@ -754,14 +1004,15 @@ _HIQ = struct.Struct("<HIQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")
 
 
-def _mcap_messages(path: Path, topics: set[str]) -> list[tuple[str, bytes]] | None:
+def _mcap_messages(path: Path, topics: set[str]) -> list[tuple[str, int, bytes]] | None:
     """The messages on ``topics`` of a ROS 2 bag stored as one MCAP file with uncompressed
     chunks (rosbags' writers' default), read straight from the file's bytes: ``(topic,
-    raw)`` in the order rosbags' reader yields them (by log time; a tie in the order of the
-    file). rosbags' reader costs about 40 µs a URG scan's messages in Python objects per
-    message; this, a few. None for anything else (a ROS 1 bag or sqlite3, compressed or
-    unchunked MCAP, a topic on two channels, a chunk whose CRC does not match, a record that
-    does not parse): rosbags then reads the bag as before, and reports what is wrong."""
+    log time in ns, raw)`` in the order rosbags' reader yields them (by log time; a tie in
+    the order of the file). rosbags' reader costs about 40 µs a URG scan's messages in
+    Python objects per message; this, a few. None for anything else (a ROS 1 bag or
+    sqlite3, compressed or unchunked MCAP, a topic on two channels, a chunk whose CRC does
+    not match, a record that does not parse): rosbags then reads the bag as before, and
+    reports what is wrong."""
     import mmap
     import zlib
 
@@ -777,7 +1028,7 @@ def _mcap_messages(path: Path, topics: set[str]) -> list[tuple[str, bytes]] | No
 
 
 def _mcap_parse(mm: Any, topics: set[str], crc32: Callable[[Any], int]
-                ) -> list[tuple[str, bytes]] | None:
+                ) -> list[tuple[str, int, bytes]] | None:
     """:func:`_mcap_messages` on the mapped file."""
     size = len(mm)
     if mm[:8] != _MCAP_MAGIC:
@@ -837,7 +1088,7 @@ def _mcap_parse(mm: Any, topics: set[str], crc32: Callable[[Any], int]
     if any(list(channels.values()).count(t) > 1 for t in topics):
         return None
     msgs.sort(key=lambda m: m[0])  # stable: ties keep the file's order, as rosbags'
-    return [(t, raw) for _lt, t, raw in msgs]
+    return [(t, lt, raw) for lt, t, raw in msgs]
 
 
 def _brackets(t: np.ndarray, times: np.ndarray, exact_within: float = 1e-6
