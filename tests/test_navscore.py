@@ -79,7 +79,7 @@ def test_false_free_alone_counts_only_the_cells_no_inflation_covers():
     assert m["false_free_cells"] == 2
     assert m["false_free_alone"] == pytest.approx(m["false_free"] / 2, abs=1e-5)
     assert m["false_free_alone"] > 0
-    # with an occupied cell beside it, the second is inside the inflation too
-    occ[(np.abs(X - 1.4) < 1e-6) & (np.abs(Y - 0.1) < 1e-6)] = 100
+    # with an occupied cell diagonally beside it, the second is inside the inflation too
+    occ[(np.abs(X - 1.4) < 1e-6) & (np.abs(Y - 0.0) < 1e-6)] = 100
     m2 = nav_score(occ, grid, scene, **kw)
     assert m2["false_free_alone"] == 0 and m2["false_free_cells"] == 2

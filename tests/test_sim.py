@@ -119,9 +119,11 @@ def test_where_the_sweep_starts_sets_the_scan_planes_of_every_later_sweep():
     assert seen[0] == pytest.approx(lo + office(2).sweep_phase * (hi - lo), abs=1e-9)
 
 
-def test_an_office_run_drives_the_path_it_is_given():
-    """run_office(path=) drives that path: twice as fast, the robot is twice as far along the
-    office's first leg after 6 s (2 s standing, then 4 s driving)."""
+def test_an_office_run_drives_the_path_it_is_given(monkeypatch):
+    """run_office(path=) drives that path and scores against it: twice as fast, the robot is
+    twice as far along the office's first leg after 6 s (2 s standing, then 4 s driving),
+    and the scoring's planes are placed along the path driven."""
+    from baywindow.sim import navscore
     from baywindow.sim.experiments import run_office
     from baywindow.sim.office import office
 
@@ -129,7 +131,12 @@ def test_an_office_run_drives_the_path_it_is_given():
     own = office(3).path
     fast = dataclasses.replace(own, speed=2.0 * own.speed)
     slow_run = run_office(setting, seed=3, octomap=False, duration=6.0)
+    scored = []
+    real = navscore.planes_along
+    monkeypatch.setattr(navscore, "planes_along",
+                        lambda path, *a, **k: scored.append(path) or real(path, *a, **k))
     fast_run = run_office(setting, seed=3, octomap=False, duration=6.0, path=fast)
+    assert scored == [fast]
     start = own.start
     assert slow_run.true_pose.x - start.x == pytest.approx(4.0 * own.speed, abs=0.03)
     assert fast_run.true_pose.x - start.x == pytest.approx(8.0 * own.speed, abs=0.03)

@@ -12,9 +12,9 @@ knows, so baywindow's grid and OctoMap's projection are scored by one function:
     way. "Could have seen": the cell borders a cell of ``visible`` (below).
 ``false_free_alone``
     Of the same cells, the fraction the map marks free with no cell marked occupied in the
-    3 × 3 block around them: the false-free cells that inflating the map's obstacles by even
-    one cell, as any costmap does for the robot's footprint, does not cover. A planner drives
-    into these; the others lie at an obstacle's edge, inside its inflation.
+    3 × 3 block around them: a costmap that inflates the map's obstacles by at least a cell
+    keeps the robot's centre off the other false-free cells, not off these (the robot's body
+    may still reach into the others, by up to a cell).
 ``false_free_objects``
     Per kind of named object (desk, step, pole, pillar, ...): how many of its truly occupied
     cells the map marks free. A planner drives into any one of them.
