@@ -49,6 +49,8 @@ TILES = "src/baywindow/grids/tiles.py"
 MAPSERVER = "src/baywindow/io/mapserver.py"
 MAPFILE = "src/baywindow/io/mapfile.py"
 BATCH = "src/baywindow/batch.py"
+BAG = "src/baywindow/io/bag.py"
+OUTSIDER = "tests/test_outsider_replay.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -558,6 +560,28 @@ MUTANTS: list[dict] = [
          replacement="    return _TICKS[int(round(float(np.float32(finite_time(stamp)))"
                      " / STAMP_TICK)) % STAMP_WRAP]",
          tests=["tests/test_drive.py::test_a_clock_started_hours_ago_maps_as_one_started_at_zero"]),
+    # ------------------------------------------------ replay of bags as real stacks record
+    dict(name="replay takes the chain's last transform for the odometry", file=BAG,
+         original="            for k, (_p, c) in enumerate(chain):",
+         replacement="            for k, (_p, c) in enumerate(chain[-1:]):",
+         tests=[OUTSIDER + "test_tf_chain_through_base_footprint"]),
+    dict(name="an empty odometry topic does not fall back to /tf", file=BAG,
+         original="    if odom_t:\n        rep.odometry_from = odom_topic\n    else:",
+         replacement="    if odom_t or odom_topic in conns:\n"
+                     "        rep.odometry_from = odom_topic\n    else:",
+         tests=[OUTSIDER + "test_empty_odom_topic_with_tf"]),
+    dict(name="unstamped motor angles kept as they are", file=BAG,
+         original="    if not zero and max(stamps) >= lo - 1.0 and min(stamps) <= hi + 1.0:",
+         replacement="    if True:",
+         tests=[OUTSIDER + "test_unstamped_joint_states_are_timed_by_receipt"]),
+    dict(name="a time_increment of 0 kept", file=BAG,
+         original="                t_inc = scan_time * abs(float(ainc)) / (2.0 * math.pi)",
+         replacement="                t_inc = 0.0",
+         tests=[OUTSIDER + "test_time_increment_zero_is_timed_from_scan_time"]),
+    dict(name="the mount is not checked against /tf", file=BAG,
+         original="    if mount is not None and frame_id:",
+         replacement="    if False:",
+         tests=[OUTSIDER + "test_mount_disagreeing_with_tf_static_is_a_warning"]),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is
