@@ -199,16 +199,18 @@ def test_a_manifest_lists_recordings_and_names_what_is_wrong(tmp_path):
     (tmp_path / "m.yaml").write_text(
         "recordings:\n  - path: robot1/run.mcap\n    initial_pose: [1.5, -2, 0.25]\n"
         "    topics: {scan: /front/scan, odom: /wheel/odom}\n    joint: tilt\n"
+        "    base_frame: base_footprint\n"
         "  - /abs/amcl.bag\n  - path: r3\n    standing: true\n")
     recs = load_manifest(tmp_path / "m.yaml")
     assert recs[0] == Recording(str(tmp_path / "robot1" / "run.mcap"), Pose2D(1.5, -2.0, 0.25),
                                 scan_topic="/front/scan", odom_topic="/wheel/odom",
-                                joint_name="tilt")
+                                joint_name="tilt", base_frame="base_footprint")
     assert recs[1] == Recording("/abs/amcl.bag") and recs[2].standing
     for text, why in (("recordings:\n  - path: a\n    pose: [1, 2, 3]\n", "unknown key 'pose'"),
                       ("recordings:\n  - path: a\n    initial_pose: [1, 2]\n", "initial_pose"),
                       ("recordings:\n  - path: a\n    topics: {laser: /s}\n", "'laser'"),
                       ("recordings:\n  - initial_pose: [0, 0, 0]\n", "'path' is missing"),
+                      ("recordings:\n  - path: a\n    base_frame: 3\n", "base_frame = 3"),
                       ("robots: []\n", "one key 'recordings'"), ("[1, 2\n", "cannot read")):
         (tmp_path / "bad.yaml").write_text(text)
         with pytest.raises(ManifestError, match=r"bad\.yaml") as exc:

@@ -548,3 +548,16 @@ def test_mount_disagreeing_with_tf_static_is_a_warning(standing, tmp_path, capsy
                "--no-progress"])
     cap = capsys.readouterr()
     assert rc == 0 and "mount" not in cap.err, cap.err
+
+
+def test_the_robots_frame_on_tf_can_be_named(driving, tmp_path, capsys):
+    """--base-frame: the chain is taken to the frame named (odom → base_footprint here), and
+    a frame the bag does not have is an error that names it and lists the bag's frames."""
+    bag = write_bag(tmp_path / "bag", driving, odom=False, tf=True, footprint=True)
+    rc, out, err = replay(bag, tmp_path / "o", capsys, "--base-frame", "base_footprint")
+    assert rc == 0, err
+    assert "odometry from /tf (odom → base_footprint)" in out, out
+    assert_right(score(tmp_path / "o"), "--base-frame base_footprint")
+    rc, _out, err = replay(bag, tmp_path / "o2", capsys, "--base-frame", "chassis")
+    assert rc == 2
+    assert "odom → … → chassis" in err and "odom → base_footprint" in err, err

@@ -68,6 +68,8 @@ class Recording:
         (without the odometry topic, ``odom → base_link`` on ``/tf``).
     joint_name : str
         The sweep motor's joint in the ``JointState`` messages.
+    base_frame : str
+        The robot's frame on ``/tf`` (``base_footprint`` on a tree without ``base_link``).
     standing : bool
         The robot stood still: map a recording without odometry.
     """
@@ -78,6 +80,7 @@ class Recording:
     joint_topic: str = "/joint_states"
     odom_topic: str = "/odom"
     joint_name: str = MOTOR_JOINT
+    base_frame: str = "base_link"
     standing: bool = False
 
     @property
@@ -87,7 +90,7 @@ class Recording:
 
 
 #: The keys a manifest entry may have, and ``topics``' keys.
-MANIFEST_KEYS = ("path", "initial_pose", "topics", "joint", "standing")
+MANIFEST_KEYS = ("path", "initial_pose", "topics", "joint", "base_frame", "standing")
 TOPIC_KEYS = {"scan": "scan_topic", "joints": "joint_topic", "odom": "odom_topic"}
 
 
@@ -102,6 +105,7 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
                                                   # at the first scan (odometry-only bags)
             topics: {scan: /scan, joints: /joint_states, odom: /odom}   # each optional
             joint: sweep_motor                                          # optional
+            base_frame: base_link                                       # optional
           - path: robot2/amcl-run.bag             # placed by map → odom on /tf
 
     Raises
@@ -122,7 +126,7 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
     if not isinstance(data, dict) or set(data) != {"recordings"} or not isinstance(
             data["recordings"], list):
         raise ManifestError(f"manifest {p}: expected one key 'recordings' holding a list of "
-                            "entries (path, initial_pose, topics, joint, standing)")
+                            "entries (path, initial_pose, topics, joint, base_frame, standing)")
     out = []
     for k, entry in enumerate(data["recordings"]):
         where = f"manifest {p}, recording {k + 1}"
@@ -162,6 +166,11 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
                 raise ManifestError(f"{where}: joint = {entry['joint']!r}: expected a joint "
                                     "name")
             kw["joint_name"] = entry["joint"]
+        if "base_frame" in entry:
+            if not isinstance(entry["base_frame"], str) or not entry["base_frame"]:
+                raise ManifestError(f"{where}: base_frame = {entry['base_frame']!r}: expected "
+                                    "a frame name")
+            kw["base_frame"] = entry["base_frame"]
         if "standing" in entry:
             if not isinstance(entry["standing"], bool):
                 raise ManifestError(f"{where}: standing = {entry['standing']!r}: expected "
@@ -273,7 +282,8 @@ def map_recording(recording: Recording, config: Config | None = None, *,
                           joint_topic=recording.joint_topic, joint_name=recording.joint_name,
                           odom_topic=recording.odom_topic, standing=recording.standing,
                           report=report, map_poses=True,
-                          mount=(cfg.sensor.mount_x, cfg.sensor.mount_y, cfg.sensor.mount_z))
+                          mount=(cfg.sensor.mount_x, cfg.sensor.mount_y, cfg.sensor.mount_z),
+                          base_frame=recording.base_frame)
         held: list[tuple[Any, ...]] = []  # scans before the first map → odom (no initial pose)
         placed_tf = placed_pose = False
         first = last = None

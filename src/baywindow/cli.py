@@ -489,7 +489,8 @@ def _replay(args: argparse.Namespace) -> int:
                               joint_topic=args.joint_topic, joint_name=args.joint_name,
                               odom_topic=args.odom_topic, standing=args.standing,
                               report=report, map_poses=True,
-                              mount=(sensor.mount_x, sensor.mount_y, sensor.mount_z))
+                              mount=(sensor.mount_x, sensor.mount_y, sensor.mount_z),
+                              base_frame=args.base_frame)
             first = True
             for scan, motor, o0, o1, map_pose in frames:
                 if first:
@@ -528,7 +529,8 @@ def _batch(args: argparse.Namespace) -> int:
     for bag in args.bag:  # a bag the manifest lists already is read as the manifest says
         if os.path.realpath(bag) not in listed:
             recs.append(Recording(bag, scan_topic=args.scan_topic, joint_topic=args.joint_topic,
-                                  odom_topic=args.odom_topic, joint_name=args.joint_name))
+                                  odom_topic=args.odom_topic, joint_name=args.joint_name,
+                                  base_frame=args.base_frame))
             listed.add(os.path.realpath(bag))
     if not recs:
         raise CliError("no recordings", "give bags, or --manifest FILE")
@@ -912,7 +914,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="the sweep motor's joint in those messages (an error lists the bag's "
                         "joints when it is not there)")
     p.add_argument("--odom-topic", default="/odom",
-                   help="nav_msgs/Odometry topic; without it, odom → base_link on /tf")
+                   help="nav_msgs/Odometry topic; without it, odom → … → base_link on /tf")
+    p.add_argument("--base-frame", default="base_link",
+                   help="the robot's frame on /tf (base_footprint on a tree without "
+                        "base_link)")
     p.add_argument("--standing", action="store_true",
                    help="the robot stood still: map a bag that has no odometry")
     p.add_argument("--integrate-every", type=float, default=None,
@@ -947,7 +952,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="sensor_msgs/JointState topic with the sweep motor's angle")
     p.add_argument("--joint-name", default="sweep_motor", help="the sweep motor's joint")
     p.add_argument("--odom-topic", default="/odom",
-                   help="nav_msgs/Odometry topic; without it, odom → base_link on /tf")
+                   help="nav_msgs/Odometry topic; without it, odom → … → base_link on /tf")
+    p.add_argument("--base-frame", default="base_link",
+                   help="the robot's frame on /tf (base_footprint on a tree without "
+                        "base_link)")
     p.add_argument("--integrate-every", type=float, default=None,
                    help="seconds between integrations into the global map (default: the "
                         "configuration's, 0.5)")

@@ -614,10 +614,11 @@ def _scan_frame(raw: bytes, deserialize: Callable[[bytes], Any]) -> str:
 class _TfTree:
     """The transforms of a bag's ``/tf`` and ``/tf_static``, by child frame: a static one's
     value, and a moving one's samples — all of them where the edge may carry the odometry
-    (its parent ``odom`` or its child ``base_link``), else its first and whether it ever
-    changed (a robot's joints publish at 50 Hz; an hour of them is not kept)."""
+    (its parent ``odom`` or its child the robot's ``base`` frame), else its first and whether
+    it ever changed (a robot's joints publish at 50 Hz; an hour of them is not kept)."""
 
-    def __init__(self) -> None:
+    def __init__(self, base: str = "base_link") -> None:
+        self.base = base
         self.parent: dict[str, str] = {}
         self.static: dict[str, tuple[float, ...]] = {}
         self.samples: dict[str, list[tuple[float, tuple[float, ...]]]] = {}
@@ -634,7 +635,7 @@ class _TfTree:
         if got is None:
             self.samples[child] = [(stamp, value)]
             self.moves[child] = False
-        elif parent == "odom" or child == "base_link":
+        elif parent == "odom" or child == self.base:
             got.append((stamp, value))
         elif not self.moves[child] and value != got[0][1]:
             self.moves[child] = True
@@ -673,12 +674,12 @@ class _TfTree:
         more than one edge moves, or one moves that was not kept."""
         moving = [c for _p, c in chain if self._moving(c)]
         if len(moving) > 1:
-            raise ValueError(f"odom → base_link on /tf passes {len(moving)} moving transforms "
-                             f"({', '.join(moving)}); replay composes one")
+            raise ValueError(f"odom → {self.base} on /tf passes {len(moving)} moving "
+                             f"transforms ({', '.join(moving)}); replay composes one")
         if moving and len(self.samples[moving[0]]) < 2:
             raise ValueError(f"the transform to {moving[0]} on /tf moves but is not on the "
-                             "odometry's ends; replay takes odom → … → base_link with the "
-                             "moving transform next to odom or to base_link")
+                             f"odometry's ends; replay takes odom → … → {self.base} with the "
+                             f"moving transform next to odom or to {self.base}")
         first = chain[0][1]
         track = (self.samples[moving[0]] if moving
                  else [(self.samples[first][0][0] if first in self.samples else 0.0, ())])
@@ -714,7 +715,7 @@ class _TfTree:
 def _check_mount(rep: BagReport, tf: _TfTree, frame: str,
                  mount: tuple[float, float, float]) -> None:
     """Warn where the bag's ``/tf`` puts the scans' frame away from the configured mount."""
-    chain = tf.chain("base_link", frame)
+    chain = tf.chain(tf.base, frame)
     if not chain:
         return
     pos = tf.position(chain)
@@ -723,7 +724,7 @@ def _check_mount(rep: BagReport, tf: _TfTree, frame: str,
         f = ", ".join(f"{v:.3f}" for v in pos)
         c = ", ".join(f"{v:.3f}" for v in mount)
         rep.warnings.append(
-            f"/tf puts the scans' frame {frame!r} at ({f}) m in base_link, the "
+            f"/tf puts the scans' frame {frame!r} at ({f}) m in {tf.base}, the "
             f"configuration's sensor mount is ({c}) m: every point is off by the difference "
             "(a wrong mount_z makes the floor an obstacle); set sensor.mount_x/y/z")
 
@@ -754,7 +755,7 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
              joint_topic: str = "/joint_states", joint_name: str = MOTOR_JOINT,
              odom_topic: str = "/odom", standing: bool = False,
              report: BagReport | None = None, map_poses: bool = False,
-             mount: tuple[float, float, float] | None = None
+             mount: tuple[float, float, float] | None = None, base_frame: str = "base_link"
              ) -> Iterator[tuple[Any, ...]]:
     """The frames of a ROS 1 or ROS 2 bag, ready for :meth:`baywindow.Mapper.process`:
     ``(scan, (motor_first, motor_last), odom_first, odom_last)``, the motor angle and the
@@ -774,7 +775,9 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     when the bag received them (less the scans' median delay); a scan with ``time_increment``
     0 has its beams timed as a spinning mirror's, ``scan_time · angle_increment / 2π``. With
     ``mount`` (the configuration's sensor position in ``base_link``, metres) a laser frame that
-    ``/tf`` puts more than :data:`MOUNT_TOLERANCE` away from it is a warning too. With
+    ``/tf`` puts more than :data:`MOUNT_TOLERANCE` away from it is a warning too.
+    ``base_frame`` names the robot's frame in the bag's ``/tf`` (the Mapper's base_link:
+    ``base_footprint`` on a robot whose tree has no ``base_link``). With
     ``map_poses`` every frame has a fifth item, the robot's pose in ``map`` at the last beam
     for :meth:`~baywindow.Mapper.process`'s ``map_pose``: the latest ``map → odom`` on ``/tf``
     at or before it composed with the odometry (a localiser's correction holds until the
@@ -824,7 +827,7 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         joints_r: list[float] = []  # the JointStates' receive times
         scans_r: list[float] = []  # and the scans'
         frame_id: str | None = None
-        tf = _TfTree()
+        tf = _TfTree(base_frame)
         corr_t: list[float] = []
         corr_v: list[Pose2D] = []
         joints_seen: dict[str, None] = {}
@@ -900,7 +903,7 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     if odom_t:
         rep.odometry_from = odom_topic
     else:
-        chain = tf.chain("odom", "base_link")
+        chain = tf.chain("odom", base_frame)
         if chain is not None:
             try:
                 odom_t, odom_v = tf.planar_track(chain)
@@ -913,9 +916,9 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
         else:
             held = "holds no messages" if odom_topic in conns else "is not in the bag"
             raise BagError(f"{path}: no odometry: {odom_topic} {held}, and /tf has no chain "
-                           f"odom → … → base_link (frames on /tf: {tf.frames() or 'none'}; "
-                           f"topics: {', '.join(sorted(conns))}); give --odom-topic, or "
-                           "--standing if the robot stood still")
+                           f"odom → … → {base_frame} (frames on /tf: {tf.frames() or 'none'}; "
+                           f"topics: {', '.join(sorted(conns))}); give --odom-topic, "
+                           "--base-frame, or --standing if the robot stood still")
     if mount is not None and frame_id:
         _check_mount(rep, tf, frame_id, mount)
     joints_t = _joint_clock(rep, joint_topic, joints_t, joints_r,
