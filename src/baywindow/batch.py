@@ -65,7 +65,8 @@ class Recording:
         odometry only; a ``map → odom`` on ``/tf`` overrides it from its time on.
     scan_topic, joint_topic, odom_topic : str
         ``sensor_msgs/LaserScan``, ``sensor_msgs/JointState``, ``nav_msgs/Odometry`` topics
-        (without the odometry topic, ``odom → base_link`` on ``/tf``).
+        (where the odometry topic holds none, the chain ``odom → … → base_frame`` on
+        ``/tf`` and ``/tf_static``).
     joint_name : str
         The sweep motor's joint in the ``JointState`` messages.
     base_frame : str
