@@ -90,24 +90,28 @@ def _transform(fm: Any, stamp: Any, parent: str, child: str, xyz: tuple[float, f
 
 
 def frame_transforms(map_from_odom: Pose2D, odom_pose: Pose2D, sensor: SensorConfig,
-                     motor_angle: float, stamp: float) -> Any:
-    """``map → odom → base_link → laser`` as one ``foxglove.FrameTransforms``."""
+                     motor_angle: float, stamp: float, base_height: float = 0.0) -> Any:
+    """``map → odom → base_link → laser`` as one ``foxglove.FrameTransforms``. ``map`` and
+    ``odom`` lie on the floor, where the grids are; ``base_link`` stands ``base_height``
+    metres above it (``global_map.base_height``), so that the points in ``base_link`` and
+    ``laser`` meet the floor layer at its heights."""
     fm = _fm()
     ts = timestamp(stamp)
     m, o = map_from_odom, odom_pose
     return fm.FrameTransforms(transforms=[
         _transform(fm, ts, "map", "odom", (m.x, m.y, 0.0), _yaw_q(m.yaw)),
-        _transform(fm, ts, "odom", "base_link", (o.x, o.y, 0.0), _yaw_q(o.yaw)),
+        _transform(fm, ts, "odom", "base_link", (o.x, o.y, base_height), _yaw_q(o.yaw)),
         _transform(fm, ts, "base_link", "laser", (sensor.mount_x, sensor.mount_y,
                                                    sensor.mount_z),
                    laser_rotation(sensor, motor_angle))])
 
 
-def pose_in_map(map_pose: Pose2D, stamp: float) -> Any:
-    """The robot's pose in ``map`` as a ``foxglove.PoseInFrame``."""
+def pose_in_map(map_pose: Pose2D, stamp: float, base_height: float = 0.0) -> Any:
+    """The robot's pose (``base_link``, ``base_height`` metres above the floor) in ``map`` as
+    a ``foxglove.PoseInFrame``."""
     fm = _fm()
     return fm.PoseInFrame(timestamp=timestamp(stamp), frame_id="map", pose=fm.Pose(
-        position=fm.Vector3(x=map_pose.x, y=map_pose.y, z=0.0),
+        position=fm.Vector3(x=map_pose.x, y=map_pose.y, z=base_height),
         orientation=_quat(_yaw_q(map_pose.yaw))))
 
 
@@ -132,9 +136,10 @@ def _cloud(fm: Any, stamp: float, frame: str, names: tuple[str, ...],
                          data=np.ascontiguousarray(columns, dtype="<f4").tobytes())
 
 
-def scan_cloud(scan: LaserScan) -> Any:
+def scan_cloud(scan: LaserScan, stamp: float | None = None) -> Any:
     """The scan's valid beams as a ``foxglove.PointCloud`` in ``laser`` (``x = ρ cos β``,
-    ``y = ρ sin β``, ``z = 0``; fields ``x, y, z, range`` float32), stamped at its first beam."""
+    ``y = ρ sin β``, ``z = 0``; fields ``x, y, z, range`` float32), stamped ``stamp`` (the
+    publisher's: the scan's last beam, as its ``/tf``) or at its first beam."""
     fm = _fm()
     ok = scan.valid
     rho = scan.ranges[ok]
@@ -144,7 +149,8 @@ def scan_cloud(scan: LaserScan) -> Any:
     cols[:, 1] = rho * np.sin(beta)
     cols[:, 2] = 0.0
     cols[:, 3] = rho
-    return _cloud(fm, scan.stamp, "laser", ("x", "y", "z", "range"), cols)
+    return _cloud(fm, scan.stamp if stamp is None else stamp, "laser", ("x", "y", "z", "range"),
+                  cols)
 
 
 def cells_cloud(points: np.ndarray, elevation: np.ndarray, stamp: float) -> Any:

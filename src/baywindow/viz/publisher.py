@@ -105,6 +105,16 @@ def _check_rate(name: str, value: float | None) -> float:
     return float(value)
 
 
+
+def _last_beam(scan: Any) -> float:
+    """The time of a scan's last beam (its stamp is the first's): the Mapper's pose and
+    window after the scan are that beam's."""
+    n = len(scan.ranges)
+    dt = float(scan.time_increment)
+    if n > 1 and dt > 0.0 and math.isfinite(dt):
+        return float(scan.stamp) + (n - 1) * dt
+    return float(scan.stamp)
+
 class MapPublisher:
     """Publishes the mapping state on Foxglove channels of a ``foxglove.Context``.
 
@@ -175,6 +185,7 @@ class MapPublisher:
         self._next_due = -math.inf
         #: the latest scan's inputs for the worker, and the last it sent (threaded)
         self._scan_now: tuple[Any, ...] | None = None
+        self._base_height = 0.0
         self._scan_sent: tuple[Any, ...] | None = None
         self._worker = (_Worker(min(max(self.periods["scan"], 0.01), 0.1), self._tick)
                         if threaded else None)
@@ -231,7 +242,9 @@ class MapPublisher:
         due it reads them (copies of the few arrays the listened-to channels need). The
         worker wakes on its own clock, so handing over costs no wake-up; it builds and
         sends the messages. Without a worker everything is built and sent here."""
-        stamp = self.last_stamp = scan.stamp
+        # the Mapper's pose and its window are the scan's last beam's: so is every message
+        stamp = self.last_stamp = _last_beam(scan)
+        self._base_height = float(mapper.config.global_map.base_height)
         now = time.monotonic() if self._wall else stamp
         latest = self._scan_now = (mapper.map_from_odom, mapper.pose, mapper.config.sensor,
                                    motor_angles, scan, stamp)
@@ -319,12 +332,13 @@ class MapPublisher:
 
         if want("tf"):
             angle = _mid_angle(motor_angles)
-            self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp),
-                      stamp)
+            self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp,
+                                               self._base_height), stamp)
         if want("pose"):
-            self._log("pose", M.pose_in_map(map_from_odom.compose(pose), stamp), stamp)
+            self._log("pose", M.pose_in_map(map_from_odom.compose(pose), stamp,
+                                            self._base_height), stamp)
         if want("scan"):
-            self._log("scan", M.scan_cloud(scan), stamp)
+            self._log("scan", M.scan_cloud(scan, stamp), stamp)
         if want("scan_points"):
             from .. import ros
 
