@@ -50,6 +50,9 @@ MAPSERVER = "src/baywindow/io/mapserver.py"
 MAPFILE = "src/baywindow/io/mapfile.py"
 BATCH = "src/baywindow/batch.py"
 BAG = "src/baywindow/io/bag.py"
+PUBLISHER = "src/baywindow/viz/publisher.py"
+MESSAGES = "src/baywindow/viz/messages.py"
+OUTPUTS = "tests/test_outsider_outputs.py::"
 OUTSIDER = "tests/test_outsider_replay.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
@@ -582,6 +585,14 @@ MUTANTS: list[dict] = [
          original='        chain = tf.chain("odom", base_frame)',
          replacement='        chain = tf.chain("odom", "base_link")',
          tests=[OUTSIDER + "test_the_robots_frame_on_tf_can_be_named"]),
+    dict(name="live view: a scan's messages at its first beam's stamp", file=PUBLISHER,
+         original="        stamp = self.last_stamp = _last_beam(scan)",
+         replacement="        stamp = self.last_stamp = scan.stamp",
+         tests=[OUTPUTS + "test_pose_is_the_pose_at_its_stamp"]),
+    dict(name="live view: base_link on the floor in map", file=MESSAGES,
+         original='"odom", "base_link", (o.x, o.y, base_height)',
+         replacement='"odom", "base_link", (o.x, o.y, 0.0)',
+         tests=[OUTPUTS + "test_floor_layer_matches_the_points_in_map"]),
     dict(name="the mount is not checked against /tf", file=BAG,
          original="    if mount is not None and frame_id:",
          replacement="    if False:",
