@@ -66,16 +66,23 @@ def test_the_lasers_position_goes_through_rotated_frames():
 @pytest.mark.parametrize("offset", [0.0, 1.7e9])
 def test_motor_stamps_on_another_clock_are_timed_by_receipt(offset):
     """Motor stamps 0 (unstamped), or on a clock 1.7e9 s away from the scans': the receive
-    times less the scans' median delay; stamps on the scans' clock stay as they are."""
+    times less the scans' median delay from their last beam to their receipt (5 ms here:
+    a scan's 66.5 ms of beams are not a motor sample's delay); stamps on the scans' clock
+    stay as they are."""
     scans = [100.0 + 0.1 * k for k in range(20)]
-    scans_r = [t + 0.25 for t in scans]
-    joints_r = [100.0 + 0.02 * k + 0.25 for k in range(100)]
-    joints = [0.0] * 100 if offset == 0.0 else [t + offset for t in joints_r]
+    ends = [t + 0.0665 for t in scans]
+    scans_r = [t + 0.005 for t in ends]
+    true = [100.0 + 0.02 * k for k in range(100)]
+    joints_r = [t + 0.005 for t in true]
+    joints = [0.0] * 100 if offset == 0.0 else [t + offset for t in true]
     rep = BagReport("b")
-    got = _joint_clock(rep, "/joint_states", joints, joints_r, scans, scans_r)
-    assert got == pytest.approx([100.0 + 0.02 * k for k in range(100)], abs=1e-9)
+    got = _joint_clock(rep, "/joint_states", joints, joints_r, scans, ends, scans_r)
+    assert got == pytest.approx(true, abs=1e-9)
     assert len(rep.warnings) == 1 and "/joint_states" in rep.warnings[0]
+    # a bag whose receive times are its stamps (a synthetic one's): no negative delay
     rep = BagReport("b")
-    own = [100.0 + 0.02 * k for k in range(100)]
-    assert _joint_clock(rep, "/joint_states", own, joints_r, scans, scans_r) == own
+    got = _joint_clock(rep, "/joint_states", [0.0] * 100, true, scans, ends, scans)
+    assert got == pytest.approx(true, abs=1e-9)
+    rep = BagReport("b")
+    assert _joint_clock(rep, "/joint_states", true, joints_r, scans, ends, scans_r) == true
     assert rep.warnings == []

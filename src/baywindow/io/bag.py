@@ -729,18 +729,70 @@ def _check_mount(rep: BagReport, tf: _TfTree, frame: str,
             "(a wrong mount_z makes the floor an obstacle); set sensor.mount_x/y/z")
 
 
+#: A sweep motor turns slower than this (rad/s): a faster joint's positions are degrees.
+MAX_MOTOR_RATE = 2.0 * math.pi
+
+
+def _check_degrees(rep: BagReport, topic: str, joint: str, times: np.ndarray,
+                   values: np.ndarray) -> None:
+    """Warn, for this bag, where the motor joint turns faster than :data:`MAX_MOTOR_RATE`
+    between samples less than a second apart: a sweep's positions in degrees."""
+    dt = np.diff(times)
+    ok = (dt > 1e-4) & (dt < 1.0)
+    if not ok.any():
+        return
+    rate = float(np.max(np.abs(np.diff(values))[ok] / dt[ok]))
+    if rate > MAX_MOTOR_RATE:
+        span = float(np.max(np.abs(values)))
+        rep.warnings.append(
+            f"the joint {joint!r} on {topic} turns at up to {rate:.3g} a second and reaches "
+            f"±{span:.6g}: as radians that is {rate / (2.0 * math.pi):.3g} turns a second; its "
+            "positions look like degrees (radians are expected), and the map is wrong")
+
+
+#: A step between two motor samples this close to a whole turn (radians) is the joint's
+#: wrap, not a motion: a sweep motor turns far less between two samples.
+WRAP_SLACK = 0.5
+
+
+def _unwrap_turns(values: np.ndarray) -> np.ndarray:
+    """Motor positions with the whole turns taken out of the steps that are a wrap (within
+    :data:`WRAP_SLACK` of ±2π: a joint reported within [0, 2π) or (−π, π]); other steps, a
+    degrees track's among them, as they are. The same array where nothing wraps."""
+    d = np.diff(values)
+    wrap = np.abs(np.abs(d) - 2.0 * math.pi) < WRAP_SLACK
+    if not wrap.any():
+        return values
+    fix = np.concatenate([[0.0], np.cumsum(np.where(wrap, -2.0 * math.pi * np.sign(d), 0.0))])
+    return values + fix
+
+
+def _last_beam(rec: Sequence[Any]) -> float:
+    """A decoded scan's last beam's time: its stamp (the first beam's) and its beams' span,
+    ``time_increment`` or, where that is 0, a spinning mirror's (:func:`read_bag`)."""
+    stamp, ranges, _amin, ainc, t_inc, scan_time = rec[:6]
+    t_inc = float(t_inc)
+    if t_inc == 0.0 and float(scan_time) > 0.0 and math.isfinite(float(scan_time)):
+        t_inc = float(scan_time) * abs(float(ainc)) / (2.0 * math.pi)
+    return float(stamp) + max(len(ranges) - 1, 0) * t_inc
+
+
 def _joint_clock(rep: BagReport, topic: str, stamps: list[float], received: list[float],
-                 scan_stamps: list[float], scan_received: list[float]) -> list[float]:
+                 scan_stamps: list[float], scan_ends: list[float],
+                 scan_received: list[float]) -> list[float]:
     """The motor samples' times: their header stamps, or where those are 0 or on another clock
     than the scans' (no sample within a second of the scans' span) the bag's receive times,
-    less the scans' median delay from their stamps to their receipt (with a warning)."""
+    less the scans' median delay from their last beam (``scan_ends``) to their receipt — a
+    motor sample, like a scan's last beam, is sent when it is measured (with a warning)."""
     if not stamps or not scan_stamps:
         return stamps
     lo, hi = min(scan_stamps), max(scan_stamps)
     zero = all(t == 0.0 for t in stamps)
     if not zero and max(stamps) >= lo - 1.0 and min(stamps) <= hi + 1.0:
         return stamps
-    delay = float(np.median(np.asarray(scan_received) - np.asarray(scan_stamps)))
+    # (no less than 0: a recorder receives a scan after its last beam; a bag whose receive
+    # times are the stamps themselves, a synthetic one's, gives less)
+    delay = max(float(np.median(np.asarray(scan_received) - np.asarray(scan_ends))), 0.0)
     why = ("are 0 (unstamped)" if zero else
            f"lie outside the scans' times ({min(stamps):.3f}–{max(stamps):.3f} s against "
            f"{lo:.3f}–{hi:.3f} s)")
@@ -917,13 +969,21 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
             held = "holds no messages" if odom_topic in conns else "is not in the bag"
             raise BagError(f"{path}: no odometry: {odom_topic} {held}, and /tf has no chain "
                            f"odom → … → {base_frame} (frames on /tf: {tf.frames() or 'none'}; "
-                           f"topics: {', '.join(sorted(conns))}); give --odom-topic, "
-                           "--base-frame, or --standing if the robot stood still")
+                           f"topics: {', '.join(sorted(conns))}); give --odom-topic, or "
+                           "--standing if the robot stood still (--base-frame: a robot frame "
+                           "other than base_link)")
     if mount is not None and frame_id:
         _check_mount(rep, tf, frame_id, mount)
     joints_t = _joint_clock(rep, joint_topic, joints_t, joints_r,
-                            [rec[0] for rec in scans], scans_r)
+                            [rec[0] for rec in scans], [_last_beam(rec) for rec in scans],
+                            scans_r)
     jt, jv = _sorted(joints_t, joints_v)
+    if jv.size > 1:
+        # a joint reported within [0, 2π) or (−π, π] jumps by a turn at the wrap: unwrapped,
+        # the motor angle is interpolated across it the short way (positions as they are
+        # where no step passes π)
+        jv = _unwrap_turns(jv)
+        _check_degrees(rep, joint_topic, joint_name, jt, jv)
     ot, ov = _sorted(odom_t, odom_v)
     order = sorted(range(len(corr_t)), key=lambda k: corr_t[k])
     corr_t = [corr_t[k] for k in order]
@@ -970,6 +1030,14 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                   for t, a, b in zip(times.tolist(), ja.tolist(), jb.tolist(), strict=True)]
     else:
         motors = [0.0] * times.size
+    n_scans = len(kept)
+    for n in range(n_scans):
+        # each scan's two angles taken within a turn of (−π, π], together: an unwrapped
+        # continuous joint turns on past 2π, which is no degrees (trigonometry takes both)
+        k = round(motors[n] / (2.0 * math.pi))
+        if k:
+            motors[n] -= 2.0 * math.pi * k
+            motors[n_scans + n] -= 2.0 * math.pi * k
     track_t = [float(t) for t in ot]
     if len(ot):
         oa, ob = _brackets(times, ot)
@@ -1023,6 +1091,10 @@ def _mcap_messages(path: Path, topics: set[str]) -> list[tuple[str, int, bytes]]
              else [path] if path.suffix == ".mcap" else [])
     if len(files) != 1:
         return None
+    meta = path / "metadata.yaml"
+    if path.is_dir() and meta.is_file() and "compression_mode: message" in meta.read_text(
+            encoding="utf-8", errors="replace").lower():
+        return None  # rosbag2 compressed every message: rosbags decompresses them
     try:
         with open(files[0], "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             return _mcap_parse(mm, topics, zlib.crc32)
