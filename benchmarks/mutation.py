@@ -53,6 +53,7 @@ BAG = "src/baywindow/io/bag.py"
 PUBLISHER = "src/baywindow/viz/publisher.py"
 MESSAGES = "src/baywindow/viz/messages.py"
 OUTPUTS = "tests/test_outsider_outputs.py::"
+OUTSIDER2 = "tests/test_outsider_replay2.py::"
 OUTSIDER = "tests/test_outsider_replay.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
@@ -585,6 +586,29 @@ MUTANTS: list[dict] = [
          original='        chain = tf.chain("odom", base_frame)',
          replacement='        chain = tf.chain("odom", "base_link")',
          tests=[OUTSIDER + "test_the_robots_frame_on_tf_can_be_named"]),
+    dict(name="a joint's wrap interpolated through pi", file=BAG,
+         original="        jv = _unwrap_turns(jv)",
+         replacement="        pass",
+         tests=[OUTSIDER2 + "test_motor_positions_wrapped_to_0_2pi"]),
+    dict(name="a continuous joint's angles left turns away from (-pi, pi]", file=BAG,
+         original="        if k:\n            motors[n] -= 2.0 * math.pi * k",
+         replacement="        if False:\n            motors[n] -= 2.0 * math.pi * k",
+         tests=[OUTSIDER2 + "test_continuous_motor_after_two_turns_is_not_called_degrees"]),
+    dict(name="a bag in degrees not said", file=BAG,
+         original="    if rate > MAX_MOTOR_RATE:",
+         replacement="    if False:",
+         tests=[OUTSIDER2 + "test_motor_in_degrees_warns_for_every_bag"]),
+    dict(name="unstamped motor angles less the scans' delay from their first beam", file=BAG,
+         original="                            [rec[0] for rec in scans], [_last_beam(rec) for "
+                  "rec in scans],",
+         replacement="                            [rec[0] for rec in scans], [rec[0] for rec in "
+                     "scans],",
+         tests=[OUTSIDER2 + "test_joint_clock_far_off_with_true_receive_times"]),
+    dict(name="per-message compressed MCAP read by the fast path", file=BAG,
+         original="        return None  # rosbag2 compressed every message: rosbags decompresses "
+                  "them",
+         replacement="        pass",
+         tests=[OUTSIDER2 + "test_mcap_with_per_message_compression"]),
     dict(name="live view: a scan's messages at its first beam's stamp", file=PUBLISHER,
          original="        stamp = self.last_stamp = _last_beam(scan)",
          replacement="        stamp = self.last_stamp = scan.stamp",
