@@ -767,14 +767,21 @@ def _unwrap_turns(values: np.ndarray) -> np.ndarray:
     return values + fix
 
 
-def _last_beam(rec: Sequence[Any]) -> float:
-    """A decoded scan's last beam's time: its stamp (the first beam's) and its beams' span,
-    ``time_increment`` or, where that is 0, a spinning mirror's (:func:`read_bag`)."""
-    stamp, ranges, _amin, ainc, t_inc, scan_time = rec[:6]
+def _beam_step(ainc: float, t_inc: float, scan_time: float) -> float:
+    """A scan's time from beam to beam: its ``time_increment``, or where a driver left that 0
+    a spinning mirror's, which turns 2π in ``scan_time`` (0 where that is 0 too)."""
     t_inc = float(t_inc)
-    if t_inc == 0.0 and float(scan_time) > 0.0 and math.isfinite(float(scan_time)):
-        t_inc = float(scan_time) * abs(float(ainc)) / (2.0 * math.pi)
-    return float(stamp) + max(len(ranges) - 1, 0) * t_inc
+    scan_time = float(scan_time)
+    if t_inc == 0.0 and scan_time > 0.0 and math.isfinite(scan_time):
+        return scan_time * abs(float(ainc)) / (2.0 * math.pi)
+    return t_inc
+
+
+def _last_beam(rec: Sequence[Any]) -> float:
+    """A decoded scan's last beam's time: its stamp (the first beam's) and its beams' span
+    (:func:`_beam_step`)."""
+    stamp, ranges, _amin, ainc, t_inc, scan_time = rec[:6]
+    return float(stamp) + max(len(ranges) - 1, 0) * _beam_step(ainc, t_inc, scan_time)
 
 
 def _joint_clock(rep: BagReport, topic: str, stamps: list[float], received: list[float],
@@ -824,8 +831,11 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
     robot standing still. Messages a real stack records that would map silently wrong are
     mended where the bag holds what it takes, each with a line in ``report.warnings``: motor
     angles whose ``JointState`` stamps are 0 or on another clock than the scans' are timed by
-    when the bag received them (less the scans' median delay); a scan with ``time_increment``
-    0 has its beams timed as a spinning mirror's, ``scan_time · angle_increment / 2π``. With
+    when the bag received them (less the scans' median delay from their last beam); a scan
+    with ``time_increment`` 0 has its beams timed as a spinning mirror's, ``scan_time ·
+    angle_increment / 2π``; a joint reported within [0, 2π) or (−π, π] is unwrapped
+    (:func:`_unwrap_turns`), and one that turns faster than :data:`MAX_MOTOR_RATE` is a
+    warning (degrees). With
     ``mount`` (the configuration's sensor position in ``base_link``, metres) a laser frame that
     ``/tf`` puts more than :data:`MOUNT_TOLERANCE` away from it is a warning too.
     ``base_frame`` names the robot's frame in the bag's ``/tf`` (the Mapper's base_link:
@@ -998,11 +1008,10 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
             rep.backwards += 1
             continue
         scan_time = float(scan_time)
-        t_inc = float(t_inc)
-        if t_inc == 0.0 and len(ranges) > 1:
-            # a driver that leaves it 0: a spinning mirror turns 2π in scan_time
-            if scan_time > 0.0 and math.isfinite(scan_time) and float(ainc) != 0.0:
-                t_inc = scan_time * abs(float(ainc)) / (2.0 * math.pi)
+        given = float(t_inc)
+        t_inc = _beam_step(ainc, given, scan_time)
+        if given == 0.0 and len(ranges) > 1:  # a driver that leaves it 0
+            if t_inc > 0.0:
                 derived += 1
             else:
                 untimed += 1
