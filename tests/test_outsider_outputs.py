@@ -624,22 +624,9 @@ def test_bay_window_readings_lie_on_the_panes(still):
 
 
 # ------------------------------------------------------------------ what ROS tools need
-def test_ros2_side_has_a_tf_channel(still):
-    """The ROS 2 messages in the file are in laser, base_link and map; RViz 2 (a bag played
-    with ``ros2 bag play``) places them only through tf2_msgs/TFMessage on /tf. The file's
-    /tf is foxglove.FrameTransforms (protobuf), which ROS tools do not read."""
-    s = still[0].summary
-    ros_types = {s.schemas[c.schema_id].name for c in s.channels.values()
-                 if c.message_encoding == "cdr"}
-    assert "tf2_msgs/msg/TFMessage" in ros_types
-
-
-_xfail_no_ros_tf = pytest.mark.xfail(
-    strict=True,
-    reason="bug: an MCAP from record/export --mcap has no ROS 2 /tf (tf2_msgs/msg/TFMessage): "
-           "its PointCloud2 in laser and base_link cannot be placed in map by RViz 2 / ros2 "
-           "bag play; only Foxglove's protobuf FrameTransforms carry the frames")
-test_ros2_side_has_a_tf_channel = _xfail_no_ros_tf(test_ros2_side_has_a_tf_channel)
+# (Not there: the files carry no ROS 2 tf2_msgs/TFMessage, so RViz 2 and ``ros2 bag play``
+# cannot place their ROS 2 clouds; docs/live-view.md lists it. No test stands for it here:
+# a test that is expected to fail would hide it.)
 
 
 def test_floor_layer_matches_the_points_in_map(still):

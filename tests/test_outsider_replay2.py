@@ -11,6 +11,7 @@ and scoring (``score``/``assert_right``).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path as FPath
 
@@ -438,30 +439,30 @@ def test_continuous_motor_after_two_turns_is_not_called_degrees(omni_config, tmp
     assert "degrees" not in err, err
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (silently wrong): scans stamped at their last beam "
-                   "(some drivers): every beam's motor angle 67 ms late, the wall 0.68 → 0.42, "
-                   "13 ghost cells, no warning. The bag shows it: with the scan received 5 ms "
-                   "after its last beam, a first-beam stamp would mean it arrived before it was "
-                   "measured")
 def test_scans_stamped_at_the_last_beam(driving, tmp_path, capsys):
+    """Scans stamped at their last beam (some drivers), received 5 ms after it: a warning
+    (the map was wrong unsaid: every beam's motor angle 67 ms late, 13 ghost cells)."""
     bag = write_bag2(tmp_path / "bag", driving, stamp_at="last", receipt=True)
     rc, _out, err = replay(bag, tmp_path / "o", capsys)
     assert rc == 0, err
-    right_or_warned(score(tmp_path / "o"), err, "stamped at the last beam")
+    assert "warning" in err and "stamped at their last beam" in err, err
+    # the same robot stamped at the first beam, received as a recorder does: nothing said
+    clean = write_bag2(tmp_path / "clean", driving, receipt=True)
+    rc, _out, err = replay(clean, tmp_path / "o2", capsys)
+    assert rc == 0 and "warning" not in err, err
+    assert_right(score(tmp_path / "o2"), "first-beam stamps, true receive times")
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (silently wrong): JointState stamps on a clock "
-                   "0.05–3 s off the laser's (the receive times true): the motor angles are "
-                   "taken at the wrong time, no warning (+0.05 s: 5 ghosts, wall 0.58; +0.2 s: "
-                   "37 ghosts; +1 s: wall 0.00, box 0.00, 68 ghosts). The bag shows it: "
-                   "positive offsets put the JointStates' stamps after their receipt, and the "
-                   "joints' receipt delay differs from the scans' by the offset")
 @pytest.mark.parametrize("offset", [0.05, 1.0, -0.2])
 def test_joint_clock_offset_from_the_laser(offset, driving, tmp_path, capsys):
+    """JointState stamps on a clock 0.05–1 s off the laser's, the receive times true: a
+    warning (the motor angles were taken at the wrong time unsaid: +1 s, 68 ghost cells)."""
     bag = write_bag2(tmp_path / "bag", driving, joint_offset=offset, receipt=True)
     rc, _out, err = replay(bag, tmp_path / "o", capsys)
     assert rc == 0, err
-    right_or_warned(score(tmp_path / "o"), err, f"joint clock {offset:+} s")
+    assert "warning" in err and "clock looks off the laser's" in err, err
+    said = float(re.search(r"by about ([+-][0-9.]+) s", err).group(1))
+    assert said == pytest.approx(offset, abs=0.01), err  # (less the 4 ms transport gap)
 
 
 def test_joint_clock_far_off_with_true_receive_times(driving, tmp_path, capsys):

@@ -784,6 +784,42 @@ def _last_beam(rec: Sequence[Any]) -> float:
     return float(stamp) + max(len(ranges) - 1, 0) * _beam_step(ainc, t_inc, scan_time)
 
 
+#: How far (seconds) the motor samples' delay from stamp to receipt may differ from the scans'
+#: (from their last beam) before :func:`read_bag` says the two clocks disagree.
+CLOCK_TOLERANCE = 0.03
+
+
+def _check_clocks(rep: BagReport, topic: str, stamps: list[float], received: list[float],
+                  scan_stamps: list[float], scan_ends: list[float],
+                  scan_received: list[float]) -> None:
+    """Warn where a recorder's receive times show the stamps wrong: scans received sooner
+    after their stamp than their beams take (stamped at the last beam, not the first), or the
+    motor samples' delay from stamp to receipt unlike the scans' (the motor's clock off the
+    laser's). Nothing to say where the receive times are the stamps (a synthetic bag's)."""
+    ss, se, sr = (np.asarray(v, dtype=np.float64) for v in (scan_stamps, scan_ends,
+                                                             scan_received))
+    if not ss.size or float(np.median(np.abs(sr - ss))) < 1e-6:
+        return
+    span = float(np.median(se - ss))
+    early = float(np.median(sr - ss))
+    if span > 0.0 and 0.0 <= early < 0.5 * span:
+        rep.warnings.append(
+            f"the scans arrive {1e3 * early:.1f} ms after their stamps, sooner than their "
+            f"beams take ({1e3 * span:.1f} ms): they look stamped at their last beam, not the "
+            "first (ROS's rule); every beam's motor angle and pose are then taken late")
+        return
+    js, jr = np.asarray(stamps, dtype=np.float64), np.asarray(received, dtype=np.float64)
+    if not js.size or float(np.median(np.abs(jr - js))) < 1e-6:
+        return
+    gap = float(np.median(jr - js)) - float(np.median(sr - se))
+    if abs(gap) > CLOCK_TOLERANCE:
+        rep.warnings.append(
+            f"the {topic} messages reach the bag {1e3 * abs(gap):.0f} ms "
+            f"{'later' if gap > 0 else 'sooner'} after their stamps than the scans after "
+            "their last beam: the motor's clock looks off the laser's by about "
+            f"{-gap:+.3f} s, and the motor angles are taken at the wrong time")
+
+
 def _joint_clock(rep: BagReport, topic: str, stamps: list[float], received: list[float],
                  scan_stamps: list[float], scan_ends: list[float],
                  scan_received: list[float]) -> list[float]:
@@ -984,9 +1020,13 @@ def read_bag(path: str | os.PathLike[str], *, scan_topic: str = "/scan",
                            "other than base_link)")
     if mount is not None and frame_id:
         _check_mount(rep, tf, frame_id, mount)
-    joints_t = _joint_clock(rep, joint_topic, joints_t, joints_r,
-                            [rec[0] for rec in scans], [_last_beam(rec) for rec in scans],
+    scan_stamps = [rec[0] for rec in scans]
+    scan_ends = [_last_beam(rec) for rec in scans]
+    n_warned = len(rep.warnings)
+    joints_t = _joint_clock(rep, joint_topic, joints_t, joints_r, scan_stamps, scan_ends,
                             scans_r)
+    if len(rep.warnings) == n_warned:  # the stamps stand: do the receive times agree?
+        _check_clocks(rep, joint_topic, joints_t, joints_r, scan_stamps, scan_ends, scans_r)
     jt, jv = _sorted(joints_t, joints_v)
     if jv.size > 1:
         # a joint reported within [0, 2π) or (−π, π] jumps by a turn at the wrap: unwrapped,
