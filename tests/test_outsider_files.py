@@ -951,22 +951,33 @@ def test_map_file_foreign_metadata(tmp_path, maps, change, words):
     assert str(p) in str(ei.value)
 
 
-def test_map_file_every_flipped_byte(tmp_path, maps):
-    # BUG: of the single-byte flips of a small global map file, ~30 % raise zlib.error,
+@pytest.mark.parametrize("which", ["small", "sim"])
+def test_map_file_every_flipped_byte(tmp_path, maps, which):
+    # BUG: of the single-byte flips of a small global map file, ~30 % raised zlib.error,
     # NotImplementedError ("zip file version") or tokenize.TokenError from deep inside
-    # zipfile/numpy instead of MapFileError. None loads a different map (zip CRCs).
+    # zipfile/numpy instead of MapFileError.
+    # BUG: a flip in the zip's central directory of a map with hits (the simulated one) can
+    # hide the last member, hit_tiles.npy; it is optional, so the map loads without its hits,
+    # silently different (3 occupancy cells of 1107 in a demo map).
     from baywindow.io import MapFileError, load_map, maps_equal, save_map
 
-    g = _global(0.1)
-    rng = np.random.default_rng(0)
-    g.assign_points(np.column_stack([rng.uniform(-3, 3, 200), rng.uniform(-3, 3, 200),
-                                     rng.uniform(0, 0.5, 200)]))
+    if which == "small":
+        g = _global(0.1)
+        rng = np.random.default_rng(0)
+        g.assign_points(np.column_stack([rng.uniform(-3, 3, 200), rng.uniform(-3, 3, 200),
+                                         rng.uniform(0, 0.5, 200)]))
+    else:
+        g = maps["global"]
     good = save_map(g, tmp_path / "g.npz")
     raw = good.read_bytes()
+    cd = raw.rfind(b"PK\x05\x06")  # the central directory and its end: every byte
+    cd_off = int.from_bytes(raw[cd + 16:cd + 20], "little")
+    step = 3 if which == "small" else 11
+    positions = sorted(set(range(0, cd_off, step)) | set(range(cd_off, len(raw))))
     escaped = {}
     wrong = []
     p = tmp_path / "flip.npz"
-    for pos in range(0, len(raw), 3):
+    for pos in positions:
         b = bytearray(raw)
         b[pos] ^= 0xFF
         p.write_bytes(bytes(b))

@@ -17,7 +17,10 @@ from __future__ import annotations
 
 import json
 import os
+import struct
+import tokenize
 import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -131,6 +134,21 @@ def _v2_state(meta: dict[str, Any], arrays: dict[str, np.ndarray],
     return MapState(kind, config, scalars, arrays)
 
 
+def _zip_entries(path: Path) -> int | None:
+    """The member count in the end record of the zip archive at ``path`` (None if there is
+    no plain end record: a ZIP64 archive, or none found)."""
+    with open(path, "rb") as fh:
+        fh.seek(0, os.SEEK_END)
+        size = fh.tell()
+        fh.seek(max(0, size - 22 - 65535))
+        tail = fh.read()
+    at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or at + 22 > len(tail):
+        return None
+    total = int.from_bytes(tail[at + 10:at + 12], "little")
+    return None if total == 0xFFFF else total
+
+
 def load_map(path: str | os.PathLike[str]) -> object:
     """Load a map saved by :func:`save_map` (format version 3, or 2).
 
@@ -157,8 +175,19 @@ def load_map(path: str | os.PathLike[str]) -> object:
             data = {k: npz[k] for k in npz.files}
     except FileNotFoundError:
         raise fail("no such file") from None
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
-        raise fail(f"not a readable map file (truncated or not an npz archive: {exc})") from None
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, zlib.error, NotImplementedError,
+            SyntaxError, tokenize.TokenError, struct.error, UnicodeDecodeError) as exc:
+        # a damaged archive fails wherever zipfile, zlib or numpy's header parser meets it:
+        # a bad deflate stream (zlib.error), a mangled version field (NotImplementedError),
+        # a mangled .npy header (TokenError, SyntaxError), before the member's CRC is checked
+        raise fail(f"not a readable map file (truncated, damaged or not an npz archive: "
+                   f"{type(exc).__name__}: {exc})") from None
+    listed = _zip_entries(path)
+    if listed is not None and listed != len(data):
+        # a damaged central directory can end zipfile's listing early without an error,
+        # hiding members; an optional array hidden so would load as a different map
+        raise fail(f"damaged: the archive's directory lists {listed} members, "
+                   f"{len(data)} could be read")
     if _META not in data:
         raise fail("not a baywindow map file (no metadata)")
     try:
