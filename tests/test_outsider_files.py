@@ -473,8 +473,9 @@ def test_map_server_stem_with_a_dot_keeps_its_name(tmp_path):
 
 @pytest.mark.parametrize("blocked", ["pgm", "yaml"])
 def test_map_server_failed_write_leaves_no_partial_files(tmp_path, blocked):
-    # BUG: a target that cannot be replaced (a folder of that name) leaves m.<ext>.tmp behind,
-    # and when the YAML fails the new PGM is already in place: half a pair.
+    # BUG: when the YAML cannot be written (here a folder m.yaml) the new PGM is already in
+    # place: half a pair. (Found too, fixed on outsider-files: a target that could not be
+    # replaced left m.<ext>.tmp behind.)
     from baywindow.io import write_map_server
 
     (tmp_path / f"m.{blocked}").mkdir()
@@ -790,7 +791,8 @@ def test_pointcloud_bad_input_and_path(tmp_path):
 
 
 def test_pointcloud_failed_write_leaves_no_tmp(tmp_path):
-    # BUG: a target that cannot be replaced (a folder named a.pcd) leaves a.pcd.tmp behind.
+    # BUG (fixed on outsider-files): a target that cannot be replaced (a folder named a.pcd)
+    # left a.pcd.tmp behind.
     from baywindow.io import write_pcd
 
     (tmp_path / "a.pcd").mkdir()

@@ -33,8 +33,11 @@ def _atomic_write(path: Path, data: bytes) -> None:
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:  # a write or rename that failed leaves no temporary file behind
+        tmp.unlink(missing_ok=True)
 
 
 def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[float, float],

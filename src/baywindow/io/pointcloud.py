@@ -49,8 +49,11 @@ def _atomic(path: Path, data: bytes) -> Path:
     if not path.parent.is_dir():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:  # a write or rename that failed leaves no temporary file behind
+        tmp.unlink(missing_ok=True)
     return path
 
 
