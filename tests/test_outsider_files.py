@@ -113,7 +113,8 @@ class RosMap:
         return out
 
     def centres(self, r, c):
-        return self.ox + (np.asarray(c) + 0.5) * self.res, self.oy + (np.asarray(r) + 0.5) * self.res
+        return (self.ox + (np.asarray(c) + 0.5) * self.res,
+                self.oy + (np.asarray(r) + 0.5) * self.res)
 
     def near_border(self, x, y, frac=0.02):
         """Points within ``frac`` of a cell of a cell border (ambiguous binning)."""
@@ -154,7 +155,7 @@ def read_pcd(path: Path):
     assert points == width * height
     assert len(header["VIEWPOINT"]) == 7
     names, formats = [], []
-    for f, s, t, c in zip(fields, header["SIZE"], header["TYPE"], header["COUNT"]):
+    for f, s, t, c in zip(fields, header["SIZE"], header["TYPE"], header["COUNT"], strict=False):
         assert int(c) == 1
         names.append(f)
         formats.append("<" + _PCD_TYPES[(t, int(s))])
@@ -440,7 +441,7 @@ def test_write_map_server_rejects_bad_resolution_or_origin(tmp_path, res, origin
     # without a word; map_server cannot load it (read_map_server itself rejects it).
     from baywindow.io import write_map_server
 
-    with pytest.raises(ValueError, match="resolution|origin"):
+    with pytest.raises(ValueError, match=r"resolution|origin"):
         write_map_server(np.zeros((2, 2), np.int8), res, origin, tmp_path / "m")
     assert list(tmp_path.iterdir()) == []
 
@@ -465,7 +466,7 @@ def test_map_server_stem_with_a_dot_keeps_its_name(tmp_path):
 
     occ = np.zeros((2, 2), np.int8)
     write_map_server(occ, 0.1, (0, 0), tmp_path / "office.2026-12-24")
-    pgm, yml = write_map_server(occ, 0.1, (0, 0), tmp_path / "office.2026-12-25")
+    _pgm, _yml = write_map_server(occ, 0.1, (0, 0), tmp_path / "office.2026-12-25")
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "office.2026-12-24.pgm", "office.2026-12-24.yaml",
         "office.2026-12-25.pgm", "office.2026-12-25.yaml"]
@@ -527,7 +528,7 @@ def test_read_map_server_rotated_origin_is_not_silently_ignored(tmp_path):
 
     y = _pair(tmp_path, "m", b"P5\n3 2\n255\n", [0, 254, 205, 254, 0, 254],
               origin=[-0.05, -0.05, 1.5707963])
-    with pytest.raises(MapServerError, match="yaw|rotat|origin"):
+    with pytest.raises(MapServerError, match=r"yaw|rotat|origin"):
         read_map_server(y)
 
 
@@ -598,7 +599,7 @@ def _cli(*args, cwd=None):
 
 @pytest.fixture(scope="module")
 def exported(sim):
-    mapper, d, _ = sim
+    _mapper, d, _ = sim
     r = _cli("export", d / "global_map.npz", "--pcd", d / "g.pcd", "--ply", d / "g.ply",
              "--map-server", d / "g_occ")
     assert r.returncode == 0, r.stderr
@@ -691,9 +692,9 @@ def test_global_pcd_and_ply_are_the_cells_in_map(sim, exported):
     assert len(pcd) >= len(rr)  # floor cells (and the ceiling's, if the CLI writes both)
     res = g.resolution
     cells = {(int(round((ext.y0 + i * res) * 100)), int(round((ext.x0 + j * res) * 100))):
-             float(floor[i, j]) for i, j in zip(rr, cc)}
+             float(floor[i, j]) for i, j in zip(rr, cc, strict=False)}
     got = {}
-    for x, y, z in zip(pcd["x"], pcd["y"], pcd["z"]):
+    for x, y, z in zip(pcd["x"], pcd["y"], pcd["z"], strict=False):
         got[(int(round(float(y) * 100)), int(round(float(x) * 100)))] = float(z)
     assert set(cells) <= set(got)
     for k, z in cells.items():
@@ -710,9 +711,9 @@ def test_global_pcd_and_ply_are_the_cells_in_map(sim, exported):
 def test_local_pcd_is_in_base_link_and_lands_on_the_scene(sim, exported):
     """The bay window's cloud is in base_link (its docstring): moved by the robot's pose and
     its height above the floor, its points lie on the floor, the wall or the box."""
-    mapper, _, config = sim
+    _mapper, _, config = sim
     header, pcd = read_pcd(exported / "l.pcd")
-    fmt, _, ply = read_ply(exported / "l.ply")
+    _fmt, _, ply = read_ply(exported / "l.ply")
     assert len(pcd) == len(ply["vertex"]) > 100
     x, y, z = (pcd[k].astype(np.float64) for k in ("x", "y", "z"))
     # base_link points → map, z above the floor
@@ -761,7 +762,7 @@ def test_pcd_ply_header_consistency_random(tmp_path):
         for i, k in enumerate("xyz"):
             assert np.array_equal(data[k], pts[:, i].astype(np.float32))
         assert np.array_equal(data["intensity"], vals.astype(np.float32))
-        fmt, _, el = read_ply(write_ply(tmp_path / f"p{n}.ply", pts, vals, field="intensity"))
+        _fmt, _, el = read_ply(write_ply(tmp_path / f"p{n}.ply", pts, vals, field="intensity"))
         v = el["vertex"]
         assert v.dtype.names == ("x", "y", "z", "intensity")
         assert np.array_equal(v["intensity"], vals.astype(np.float32))
@@ -817,7 +818,7 @@ def test_omni_pcd_in_map(tmp_path):
                          np.full(400, 0.3)])
     assert om.insert(p, pose) > 0
     pts, vals = map_points(om, "floor")
-    h, data = read_pcd(write_pcd(tmp_path / "o.pcd", pts, vals))
+    _h, data = read_pcd(write_pcd(tmp_path / "o.pcd", pts, vals))
     x, y, z = (data[k].astype(np.float64) for k in "xyz")
     ax, ay = pose.x + math.cos(pose.yaw) * 1.0, pose.y + math.sin(pose.yaw) * 1.0
     res = cfg.local_map.map_resolution
@@ -987,7 +988,7 @@ def test_map_file_every_flipped_byte(tmp_path, maps, which):
             m = load_map(p)
         except MapFileError:
             continue
-        except Exception as exc:  # noqa: BLE001 - what escapes is the finding
+        except Exception as exc:
             escaped.setdefault(type(exc).__name__, pos)
             continue
         if not maps_equal(m, g):
