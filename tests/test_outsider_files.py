@@ -17,7 +17,7 @@ The truth comes from scenes built here: readings assigned at known map coordinat
 grid, several random offsets, negative coordinates and maps 50–200 m from the origin), and a
 simulated wall and box seen by a robot standing 145 m from the origin.
 
-Tests that show a real bug are marked ``# BUG:`` (they fail on purpose; no xfail).
+Tests of what was a real bug say so (``(was a BUG)``, each fixed in the commit that changed it).
 """
 
 from __future__ import annotations
@@ -437,7 +437,7 @@ def test_map_server_missing_folder_is_a_clear_error(tmp_path):
                                          (-0.1, (0.0, 0.0)), (0.1, (math.nan, 0.0)),
                                          (0.1, (0.0, math.inf))])
 def test_write_map_server_rejects_bad_resolution_or_origin(tmp_path, res, origin):
-    # BUG: write_map_server writes a pair with resolution .nan / 0 / -0.1 or origin .nan/.inf
+    # (was a BUG) write_map_server writes a pair with resolution .nan / 0 / -0.1 or origin .nan/.inf
     # without a word; map_server cannot load it (read_map_server itself rejects it).
     from baywindow.io import write_map_server
 
@@ -446,21 +446,39 @@ def test_write_map_server_rejects_bad_resolution_or_origin(tmp_path, res, origin
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("occ", [np.full((2, 2), 50, np.int8), np.full((2, 2), 99, np.int8),
-                                 np.full((2, 2), np.nan), np.zeros((0, 3), np.int8)],
-                         ids=["50", "99", "nan-float", "no-rows"])
+@pytest.mark.parametrize("occ", [np.full((2, 2), np.nan), np.zeros((0, 3), np.int8),
+                                 np.full((2, 2), 101, np.int16), np.full((2, 2), -2, np.int8),
+                                 np.full((2, 2), 50.5)],
+                         ids=["nan-float", "no-rows", "101", "-2", "non-integer"])
 def test_write_map_server_rejects_values_it_does_not_encode(tmp_path, occ):
-    # BUG: values other than -1/0/100 (a ROS probability 50 or 99, a float NaN grid) are
-    # written as unknown (205) silently (ROS map_saver would write 99 as occupied); an empty
-    # (0-row) grid is written as a 3x0 PGM that map_server cannot load.
+    # (was a BUG: a float NaN grid was written as unknown (205) silently; an empty (0-row)
+    # grid was written as a 3x0 PGM that map_server cannot load.) Nothing is written.
     from baywindow.io import write_map_server
 
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="occupancy"):
         write_map_server(occ, 0.1, (0.0, 0.0), tmp_path / "m")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_write_map_server_thresholds_percentages_as_map_saver_does(tmp_path):
+    # (was a BUG: 50 and 99, a ROS OccupancyGrid's percentages, were written as unknown; ROS
+    # map_saver writes 99 as occupied.) map_saver's trinary rule with the pair's own
+    # thresholds (occupied from 65 %, free up to 10 %), so that reading the pair with those
+    # thresholds gives back the classes written.
+    from baywindow.io import write_map_server
+
+    occ = np.array([[-1, 0, 10, 11, 50], [64, 65, 99, 100, 0]], dtype=np.int8)
+    pgm, yml = write_map_server(occ, 0.1, (0.0, 0.0), tmp_path / "m")
+    img = read_pgm(pgm)[::-1]  # back to rows along +y
+    assert img.tolist() == [[205, 254, 254, 205, 205], [205, 0, 0, 0, 254]]
+    meta = yaml.safe_load(yml.read_text())
+    p = (255 - img) / 255.0
+    assert ((p > meta["occupied_thresh"]) == (occ >= 65)).all()
+    assert ((p < meta["free_thresh"]) == ((occ >= 0) & (occ <= 10))).all()
 
 
 def test_map_server_stem_with_a_dot_keeps_its_name(tmp_path):
-    # BUG: the stem "office.2026-12-25" writes office.pgm/office.yaml (with_suffix replaces
+    # (was a BUG) the stem "office.2026-12-25" writes office.pgm/office.yaml (with_suffix replaces
     # ".2026-12-25"), overwriting another day's map: save_map guards against exactly this.
     from baywindow.io import write_map_server
 
@@ -474,7 +492,7 @@ def test_map_server_stem_with_a_dot_keeps_its_name(tmp_path):
 
 @pytest.mark.parametrize("blocked", ["pgm", "yaml"])
 def test_map_server_failed_write_leaves_no_partial_files(tmp_path, blocked):
-    # BUG: when the YAML cannot be written (here a folder m.yaml) the new PGM is already in
+    # (was a BUG) when the YAML cannot be written (here a folder m.yaml) the new PGM is already in
     # place: half a pair. (Found too, fixed on outsider-files: a target that could not be
     # replaced left m.<ext>.tmp behind.)
     from baywindow.io import write_map_server
@@ -497,7 +515,7 @@ def _pair(folder: Path, name: str, header: bytes, pixels, **meta_extra) -> Path:
 
 
 def test_read_map_server_takes_a_pgm_with_a_comment(tmp_path):
-    # BUG: a PGM with a header comment (GIMP writes "# CREATOR: GIMP PNM Filter ...", the
+    # (was a BUG) a PGM with a header comment (GIMP writes "# CREATOR: GIMP PNM Filter ...", the
     # Netpbm spec allows it, map_server reads it) is "bad PGM header" to read_map_server.
     from baywindow.io import read_map_server
 
@@ -510,7 +528,7 @@ def test_read_map_server_takes_a_pgm_with_a_comment(tmp_path):
 
 @pytest.mark.parametrize("first", [32, 10, 9, 13])
 def test_read_map_server_first_pixel_of_whitespace_value(tmp_path, first):
-    # BUG: read_map_server splits the header with bytes.split(maxsplit=4), which eats every
+    # (was a BUG) read_map_server splits the header with bytes.split(maxsplit=4), which eats every
     # whitespace byte after maxval, not one: a map whose first pixels are 9, 10, 13 or 32
     # (gray values a scale-mode or hand-edited map holds) is "truncated" (or shifted).
     from baywindow.io import read_map_server
@@ -522,7 +540,7 @@ def test_read_map_server_first_pixel_of_whitespace_value(tmp_path, first):
 
 
 def test_read_map_server_rotated_origin_is_not_silently_ignored(tmp_path):
-    # BUG: an origin yaw (nav2 map YAML origin [x, y, yaw]) is dropped without a word: a map
+    # (was a BUG) an origin yaw (nav2 map YAML origin [x, y, yaw]) is dropped without a word: a map
     # rotated 90 degrees loads unrotated. It should be refused (or applied).
     from baywindow.io import MapServerError, read_map_server
 
@@ -771,7 +789,7 @@ def test_pcd_ply_header_consistency_random(tmp_path):
 
 @pytest.mark.parametrize("field", ["x", "a b", "", "v\nDATA ascii"])
 def test_pcd_rejects_field_names_that_break_the_header(tmp_path, field):
-    # BUG: write_pcd / write_ply take any field name: "x" duplicates a field, "a b" makes
+    # (was a BUG) write_pcd / write_ply take any field name: "x" duplicates a field, "a b" makes
     # FIELDS five names for four SIZEs, "" an empty name, a newline injects header lines.
     from baywindow.io import write_pcd, write_ply
 
@@ -792,7 +810,7 @@ def test_pointcloud_bad_input_and_path(tmp_path):
 
 
 def test_pointcloud_failed_write_leaves_no_tmp(tmp_path):
-    # BUG (fixed on outsider-files): a target that cannot be replaced (a folder named a.pcd)
+    # (was a BUG) a target that cannot be replaced (a folder named a.pcd)
     # left a.pcd.tmp behind.
     from baywindow.io import write_pcd
 
@@ -956,10 +974,10 @@ def test_map_file_foreign_metadata(tmp_path, maps, change, words):
 
 @pytest.mark.parametrize("which", ["small", "sim"])
 def test_map_file_every_flipped_byte(tmp_path, maps, which):
-    # BUG: of the single-byte flips of a small global map file, ~30 % raised zlib.error,
+    # (was a BUG) of the single-byte flips of a small global map file, ~30 % raised zlib.error,
     # NotImplementedError ("zip file version") or tokenize.TokenError from deep inside
     # zipfile/numpy instead of MapFileError.
-    # BUG: a flip in the zip's central directory of a map with hits (the simulated one) can
+    # (was a BUG) a flip in the zip's central directory of a map with hits (the simulated one) can
     # hide the last member, hit_tiles.npy; it is optional, so the map loads without its hits,
     # silently different (3 occupancy cells of 1107 in a demo map).
     from baywindow.io import MapFileError, load_map, maps_equal, save_map
@@ -1069,3 +1087,23 @@ def test_pictures_are_png_of_sensible_size(sim, tmp_path):
         assert 200 <= w <= 5000 and 200 <= h <= 5000, (p, w, h)
         assert raw.rstrip(b"\x00")[-8:-4] == b"IEND"
         assert len(raw) > 5000
+
+
+def test_read_map_server_modes(tmp_path):
+    """``mode: raw`` pixels are percentages (above 100 unknown); ``scale`` classifies free
+    and occupied as ``trinary`` does; any other mode is refused, naming it."""
+    from baywindow.io import MapServerError, read_map_server
+
+    px = [100, 0, 255, 66, 9, 50]  # top row first
+    g = read_map_server(_pair(tmp_path, "raw", b"P5\n3 2\n255\n", px, mode="raw"))
+    f = g.layer("floor_mm")[::-1]
+    assert f[0, 0] > 100 and f[1, 0] > 100  # 100 %, 66 %: occupied
+    assert f[0, 1] == 0 and f[1, 1] == 0  # 0 %, 9 %: free
+    # 255 (no value) and 50 %: unknown, so the known extent ends before the third column
+    assert f.shape == (2, 2)
+    px = [0, 254, 205, 254, 0, 128]
+    a = read_map_server(_pair(tmp_path, "tri", b"P5\n3 2\n255\n", px)).layer("floor_mm")
+    b = read_map_server(_pair(tmp_path, "sc", b"P5\n3 2\n255\n", px, mode="scale"))
+    assert np.array_equal(a, b.layer("floor_mm"))
+    with pytest.raises(MapServerError, match="mode 'fancy'"):
+        read_map_server(_pair(tmp_path, "bad", b"P5\n3 2\n255\n", px, mode="fancy"))

@@ -8,6 +8,7 @@ as unknown rather than free (with a free threshold of 0.196 or more they would l
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,57 +30,120 @@ OCCUPIED_THRESH = 0.65
 FREE_THRESH = 0.1
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
-    tmp = path.with_name(path.name + ".tmp")
+def _pair_paths(path: str | os.PathLike[str]) -> tuple[Path, Path]:
+    """``path.pgm`` and ``path.yaml``: the suffixes added, not put in place of another one
+    ("office.2026-12-25" must not become "office.pgm" and overwrite another day's map); a
+    path that already ends in ``.pgm`` or ``.yaml`` names the pair it belongs to."""
+    base = Path(path)
+    if base.suffix in (".pgm", ".yaml"):
+        base = base.with_suffix("")
+    return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+
+
+def _write_pair(pgm: Path, pgm_data: bytes, yml: Path, yml_data: bytes) -> None:
+    """Write both files of a pair or neither: both are written to temporary files first and
+    then renamed, after checking that neither name is taken by a folder; a failure leaves
+    the old pair (if any) as it was and no temporary file behind."""
+    for path in (pgm, yml):
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
+        if path.is_dir():
+            raise IsADirectoryError(f"{path}: is a folder; the map-server pair is not written")
+    tmps = [pgm.with_name(pgm.name + ".tmp"), yml.with_name(yml.name + ".tmp")]
     try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        tmps[0].write_bytes(pgm_data)
+        tmps[1].write_bytes(yml_data)
+        os.replace(tmps[0], pgm)
+        os.replace(tmps[1], yml)
     finally:  # a write or rename that failed leaves no temporary file behind
-        tmp.unlink(missing_ok=True)
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)
+
+
+def _check_geometry(resolution: object, origin_xy: object) -> tuple[float, float, float]:
+    """``resolution`` (finite, > 0) and ``origin_xy`` (two finite numbers) as floats, or a
+    ValueError naming the bad one."""
+    try:
+        res = float(resolution)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"resolution = {resolution!r}: expected metres, a number") from None
+    if not (math.isfinite(res) and res > 0.0):
+        raise ValueError(f"resolution = {resolution!r}: must be finite and > 0 (metres)")
+    try:
+        ox, oy = (float(v) for v in origin_xy)  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        raise ValueError(f"origin_xy = {origin_xy!r}: expected two numbers (metres)") from None
+    if not (math.isfinite(ox) and math.isfinite(oy)):
+        raise ValueError(f"origin_xy = {origin_xy!r}: must be finite (metres)")
+    return res, ox, oy
 
 
 def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[float, float],
                      path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """Write ``occupancy`` (int8, −1 / 0 / 100, rows along +y) as ``path.pgm`` + ``path.yaml``.
+    """Write ``occupancy`` (rows along +y) as ``path.pgm`` + ``path.yaml``.
+
+    The values are a ROS ``OccupancyGrid``'s: −1 unknown, 0–100 the occupancy in percent.
+    They are written as ``map_saver`` writes them in trinary mode with this pair's
+    thresholds: occupied (pixel 0) from :data:`OCCUPIED_THRESH` (65) up, free (254) up to
+    :data:`FREE_THRESH` (10), unknown (205) between and for −1; so a map server reading the
+    pair gets back the classes written.
 
     Parameters
     ----------
-    occupancy : ndarray, shape (rows, cols), int8
+    occupancy : ndarray, shape (rows, cols)
+        Integers −1 to 100 (any integer or float dtype holding such values).
     resolution : float
-        Cell size, metres.
+        Cell size, metres (finite, > 0).
     origin_xy : (float, float)
         Map position of the lower-left corner of cell ``(0, 0)``, metres.
     path : path-like
-        File name without extension.
+        File name; ``.pgm`` and ``.yaml`` are added (a name ending in either names the pair).
 
     Returns
     -------
     (pgm_path, yaml_path)
+
+    Raises
+    ------
+    ValueError
+        For a grid that is not 2-D or holds no cell, a value that is not an integer from −1
+        to 100 (named), a resolution that is not finite and positive, or an origin that is
+        not finite; nothing is written then.
+    FileNotFoundError, IsADirectoryError
+        For a folder that does not exist, or a target name taken by a folder; nothing is
+        written, an existing pair stays as it was.
     """
     import yaml
 
     occ = np.asarray(occupancy)
     if occ.ndim != 2:
         raise ValueError(f"occupancy has shape {occ.shape}: expected (rows, cols)")
-    base = Path(path)
+    if occ.size == 0:
+        raise ValueError(f"occupancy has shape {occ.shape}: holds no cell")
+    if not (np.issubdtype(occ.dtype, np.integer) or np.issubdtype(occ.dtype, np.floating)):
+        raise ValueError(f"occupancy has dtype {occ.dtype}: expected integers −1 to 100")
+    with np.errstate(invalid="ignore"):
+        bad = ~((occ >= -1) & (occ <= 100) & (occ == np.round(occ)))
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        raise ValueError(f"occupancy[{r}, {c}] = {occ[r, c]!r}: expected −1 (unknown) or an "
+                         f"integer 0–100 (percent); {int(bad.sum())} such cells")
+    res, ox, oy = _check_geometry(resolution, origin_xy)
+    pgm, yml = _pair_paths(path)
     img = _pixels(occ)[::-1]  # row 0 of the image is the top: the largest y
     header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
-    pgm = base.with_suffix(".pgm")
-    yml = base.with_suffix(".yaml")
-    _atomic_write(pgm, header + img.tobytes())
-    meta = {"image": pgm.name, "resolution": float(resolution),
-            "origin": [float(origin_xy[0]), float(origin_xy[1]), 0.0], "negate": 0,
+    meta = {"image": pgm.name, "resolution": res, "origin": [ox, oy, 0.0], "negate": 0,
             "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
-    _atomic_write(yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
+    _write_pair(pgm, header + img.tobytes(), yml,
+                yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
     return pgm, yml
 
 
 def _pixels(occ: np.ndarray) -> np.ndarray:
+    """Occupancy (−1, 0–100) → trinary pixels, as map_saver thresholds them."""
     img = np.full(occ.shape, 205, dtype=np.uint8)
-    img[occ == 0] = 254
-    img[occ == 100] = 0
+    img[(occ >= 0) & (occ <= round(100 * FREE_THRESH))] = 254
+    img[occ >= round(100 * OCCUPIED_THRESH)] = 0
     return img
 
 
@@ -110,17 +174,46 @@ def export_map_server(global_map: GlobalElevationMap, path: str | os.PathLike[st
         band = CellBoxT(box.row0 + r0, box.col0, min(_BAND, box.rows - r0), box.cols,
                          box.resolution)
         img[r0:r0 + band.rows] = _pixels(g.occupancy(band))
-    base = Path(path)
+    pgm, yml = _pair_paths(path)
     header = f"P5\n{box.cols} {box.rows}\n255\n".encode("ascii")
-    pgm = base.with_suffix(".pgm")
-    yml = base.with_suffix(".yaml")
-    _atomic_write(pgm, header + img[::-1].tobytes())
     r = box.resolution
     meta = {"image": pgm.name, "resolution": float(r),
             "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,
             "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
-    _atomic_write(yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
+    _write_pair(pgm, header + img[::-1].tobytes(), yml,
+                yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
     return pgm, yml
+
+
+def _pgm_header(raw: bytes, image: Path) -> tuple[int, int, int, int]:
+    """``(width, height, maxval, offset of the first pixel)`` of a binary PGM (P5): the
+    header's fields separated by whitespace, ``#`` comments to the end of a line anywhere
+    between them, and exactly one whitespace byte after the maxval (the pixels may begin
+    with bytes that look like whitespace)."""
+    if raw[:2] != b"P5":
+        raise MapServerError(f"{image}: not a binary PGM (P5)")
+    fields: list[int] = []
+    i = 2
+    n = len(raw)
+    while len(fields) < 3:
+        while i < n and (raw[i] in b" \t\r\n\v\f" or raw[i] == ord("#")):
+            if raw[i] == ord("#"):
+                while i < n and raw[i] not in b"\r\n":
+                    i += 1
+            else:
+                i += 1
+        j = i
+        while j < n and raw[j] not in b" \t\r\n\v\f#":
+            j += 1
+        try:
+            fields.append(int(raw[i:j]))
+        except ValueError:
+            raise MapServerError(f"{image}: bad PGM header (field {len(fields) + 1}: "
+                                 f"{raw[i:j][:20]!r})") from None
+        i = j
+    if i >= n or raw[i] not in b" \t\r\n\v\f":
+        raise MapServerError(f"{image}: bad PGM header (no whitespace after the maxval)")
+    return fields[0], fields[1], fields[2], i + 1
 
 
 class MapServerError(ValueError):
@@ -139,11 +232,15 @@ def read_map_server(yaml_path: str | os.PathLike[str],
     ``map_resolution``; the other parameters come from ``config`` (a ``GlobalMapConfig``;
     a configured bound is kept, and the image must lie within it).
 
+    The YAML's ``mode`` is read as the map server reads it: ``trinary`` and ``scale`` give
+    the same free and occupied cells (a scaled value between the thresholds is unknown
+    here), ``raw`` pixels are the occupancy in percent (above 100 unknown).
+
     Raises
     ------
     MapServerError
-        On a missing or unparsable file, a PGM that is not 8-bit binary (P5), or an origin off
-        the map's cells.
+        On a missing or unparsable file, a PGM that is not 8-bit binary (P5), an origin off
+        the map's cells or turned (a yaw other than 0), or an unknown mode.
     """
     import yaml
 
@@ -159,27 +256,28 @@ def read_map_server(yaml_path: str | os.PathLike[str],
     try:
         res = float(meta["resolution"])
         ox, oy = float(meta["origin"][0]), float(meta["origin"][1])
+        oyaw = float(meta["origin"][2]) if len(meta["origin"]) > 2 else 0.0
         image = yaml_path.with_name(str(meta["image"]))
         occ_t = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
         free_t = float(meta.get("free_thresh", FREE_THRESH))
         negate = int(meta.get("negate", 0))
+        mode = str(meta.get("mode", "trinary"))
     except (TypeError, KeyError, ValueError, IndexError) as exc:
         raise MapServerError(f"{yaml_path}: missing or bad key: {exc}") from None
     if not (np.isfinite([res, ox, oy]).all() and res > 0.0):
         raise MapServerError(f"{yaml_path}: resolution {res} and origin ({ox}, {oy}) must be "
                              "finite, the resolution > 0")
+    if oyaw != 0.0:
+        raise MapServerError(f"{yaml_path}: origin yaw {oyaw!r}: a rotated image cannot be "
+                             "laid on the map's cells (only yaw 0 is read)")
+    if mode not in ("trinary", "scale", "raw"):
+        raise MapServerError(f"{yaml_path}: mode {mode!r}: expected trinary, scale or raw")
     try:
         raw = image.read_bytes()
     except OSError as exc:
         raise MapServerError(f"{image}: cannot read the image: {exc.strerror}") from None
-    parts = raw.split(maxsplit=4)
-    if len(parts) < 5 or parts[0] != b"P5":
-        raise MapServerError(f"{image}: not a binary PGM (P5)")
-    try:
-        cols, rows, maxval = int(parts[1]), int(parts[2]), int(parts[3])
-    except ValueError:
-        raise MapServerError(f"{image}: bad PGM header") from None
-    pixels = np.frombuffer(parts[4][:cols * rows], dtype=np.uint8)
+    cols, rows, maxval, start = _pgm_header(raw, image)
+    pixels = np.frombuffer(raw[start:start + cols * rows], dtype=np.uint8)
     if maxval != 255 or pixels.size != cols * rows:
         raise MapServerError(f"{image}: truncated or not 8-bit ({pixels.size} of "
                              f"{cols * rows} pixels, maxval {maxval})")
@@ -190,7 +288,11 @@ def read_map_server(yaml_path: str | os.PathLike[str],
                              f"{res} m cell of the map (cells are centred on multiples of the "
                              "resolution)")
     img = pixels.reshape(rows, cols)[::-1].astype(np.float64)  # back to rows along +y
-    p = img / 255.0 if negate else (255.0 - img) / 255.0
+    if mode == "raw":
+        # the pixel is the occupancy in percent; above 100 (255 as a rule) unknown
+        p = np.where(img <= 100.0, img / 100.0, 0.5 * (free_t + occ_t))
+    else:  # trinary and scale classify free and occupied alike; what lies between is unknown
+        p = img / 255.0 if negate else (255.0 - img) / 255.0
     base = (config or GlobalMapConfig()).to_dict()
     base.update(map_resolution=res)
     try:

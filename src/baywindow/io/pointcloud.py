@@ -7,6 +7,7 @@ the header — PCL, Open3D, CloudCompare, ``numpy.fromfile`` — gets the points
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,18 @@ def _atomic(path: Path, data: bytes) -> Path:
     return path
 
 
+def _check_field(field: object) -> str:
+    """The value field's name: a PCD field and PLY property name, letters, digits and
+    underscores, not starting with a digit, and none of x, y, z (ValueError otherwise: a space
+    or a newline would corrupt the header, a duplicate the columns)."""
+    if not isinstance(field, str) or re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", field) is None:
+        raise ValueError(f"field = {field!r}: expected a name of letters, digits and "
+                         "underscores (not starting with a digit)")
+    if field in ("x", "y", "z"):
+        raise ValueError(f"field = {field!r}: x, y and z are the points' own fields")
+    return field
+
+
 def _body(pts: np.ndarray, vals: np.ndarray) -> bytes:
     rec = np.empty(len(pts), dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("v", "<f4")])
     rec["x"], rec["y"], rec["z"], rec["v"] = pts[:, 0], pts[:, 1], pts[:, 2], vals
@@ -65,7 +78,9 @@ def _body(pts: np.ndarray, vals: np.ndarray) -> bytes:
 
 def write_pcd(path: str | os.PathLike[str], points: np.ndarray, values: np.ndarray,
               field: str = "elevation") -> Path:
-    """Write a binary PCD v0.7 file with fields ``x y z <field>`` (float32)."""
+    """Write a binary PCD v0.7 file with fields ``x y z <field>`` (float32). ``field`` is a
+    name of letters, digits and underscores, not x, y or z (ValueError)."""
+    field = _check_field(field)
     pts, vals = _check(points, values)
     n = len(pts)
     header = (f"# .PCD v0.7 - baywindow\nVERSION 0.7\nFIELDS x y z {field}\nSIZE 4 4 4 4\n"
@@ -76,7 +91,10 @@ def write_pcd(path: str | os.PathLike[str], points: np.ndarray, values: np.ndarr
 
 def write_ply(path: str | os.PathLike[str], points: np.ndarray, values: np.ndarray,
               field: str = "elevation") -> Path:
-    """Write a binary little-endian PLY file with vertex properties ``x y z <field>``."""
+    """Write a binary little-endian PLY file with vertex properties ``x y z <field>``
+    (float32). ``field`` is a name of letters, digits and underscores, not x, y or z
+    (ValueError)."""
+    field = _check_field(field)
     pts, vals = _check(points, values)
     header = (f"ply\nformat binary_little_endian 1.0\ncomment baywindow\n"
               f"element vertex {len(pts)}\nproperty float x\nproperty float y\n"
