@@ -55,6 +55,7 @@ MESSAGES = "src/baywindow/viz/messages.py"
 OUTPUTS = "tests/test_outsider_outputs.py::"
 OUTSIDER2 = "tests/test_outsider_replay2.py::"
 OUTSIDER = "tests/test_outsider_replay.py::"
+FILES = "tests/test_outsider_files.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -629,6 +630,40 @@ MUTANTS: list[dict] = [
          original="    if mount is not None and frame_id:",
          replacement="    if False:",
          tests=[OUTSIDER + "test_mount_disagreeing_with_tf_static_is_a_warning"]),
+    dict(name="map server write: percentages not thresholded (only 100 occupied)",
+         file=MAPSERVER,
+         original="    img[occ >= round(100 * OCCUPIED_THRESH)] = 0",
+         replacement="    img[occ == 100] = 0",
+         tests=[FILES + "test_write_map_server_thresholds_percentages_as_map_saver_does"]),
+    dict(name="map server write: the stem's dot taken for a suffix", file=MAPSERVER,
+         original='    return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")',  # noqa: E501
+         replacement='    return base.with_suffix(".pgm"), base.with_suffix(".yaml")',
+         tests=[FILES + "test_map_server_stem_with_a_dot_keeps_its_name"]),
+    dict(name="map server write: the PGM in place before the YAML is written",
+         file=MAPSERVER,
+         original="        tmps[0].write_bytes(pgm_data)\n        tmps[1].write_bytes(yml_data)\n"
+                  "        os.replace(tmps[0], pgm)\n",
+         replacement="        tmps[0].write_bytes(pgm_data)\n        os.replace(tmps[0], pgm)\n"
+                     "        tmps[1].write_bytes(yml_data)\n",
+         tests=[FILES + "test_map_server_pair_is_whole_when_the_yaml_write_fails"]),
+    dict(name="map server read: every whitespace byte after the maxval skipped",
+         file=MAPSERVER,
+         original="    return fields[0], fields[1], fields[2], i + 1",
+         replacement="    while i < n and raw[i] in b\" \\t\\r\\n\\v\\f\":\n        i += 1\n"
+                     "    return fields[0], fields[1], fields[2], i",
+         tests=[FILES + "test_read_map_server_first_pixel_of_whitespace_value"]),
+    dict(name="map server read: the origin's yaw ignored", file=MAPSERVER,
+         original="    if oyaw != 0.0:",
+         replacement="    if False:",
+         tests=[FILES + "test_read_map_server_rotated_origin_is_not_silently_ignored"]),
+    dict(name="load_map: the archive's member count not checked", file=MAPFILE,
+         original="    if listed is not None and listed != len(data):",
+         replacement="    if False:",
+         tests=[FILES + "test_map_file_every_flipped_byte"]),
+    dict(name="point clouds: any field name", file="src/baywindow/io/pointcloud.py",
+         original="    if field in (\"x\", \"y\", \"z\"):",
+         replacement="    if False:",
+         tests=[FILES + "test_pcd_rejects_field_names_that_break_the_header"]),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is

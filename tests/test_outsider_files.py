@@ -1107,3 +1107,27 @@ def test_read_map_server_modes(tmp_path):
     assert np.array_equal(a, b.layer("floor_mm"))
     with pytest.raises(MapServerError, match="mode 'fancy'"):
         read_map_server(_pair(tmp_path, "bad", b"P5\n3 2\n255\n", px, mode="fancy"))
+
+
+def test_map_server_pair_is_whole_when_the_yaml_write_fails(tmp_path, monkeypatch):
+    """A YAML that fails while it is written (a full disk) leaves the old pair as it was,
+    both files, and no temporary file: the new PGM is put in place only once both are
+    written."""
+    from baywindow.io import write_map_server
+
+    old = np.full((2, 3), 100, np.int8)
+    pgm, yml = write_map_server(old, 0.1, (0.0, 0.0), tmp_path / "m")
+    before = (pgm.read_bytes(), yml.read_bytes())
+    real = Path.write_bytes
+
+    def full_disk(self, data):
+        if self.name.endswith(".yaml.tmp"):
+            raise OSError(28, "No space left on device")
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full_disk)
+    with pytest.raises(OSError, match="No space"):
+        write_map_server(np.zeros((4, 4), np.int8), 0.2, (1.0, 1.0), tmp_path / "m")
+    monkeypatch.undo()
+    assert (pgm.read_bytes(), yml.read_bytes()) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pgm", "m.yaml"]
