@@ -13,7 +13,8 @@ The conventions checked are the tools': REP-103/105 frames, nav_msgs/OccupancyGr
 from ``info.origin``, x along a row, values −1/0/100), sensor_msgs/PointCloud2 (fields,
 point_step, row_step, is_dense), grid_map_msgs/GridMap (index (0, 0) at the largest x and y,
 column-major layers labelled ``column_index``, ``row_index``), foxglove.Grid (row-major,
-rows along +y of ``pose``, ``row_stride``/``cell_stride``) and foxglove.FrameTransforms.
+rows along +y of ``pose``, ``row_stride``/``cell_stride``) and the /tf (since session 15 a ROS 2
+tf2_msgs/TFMessage in a file).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ DOC_TOPICS = {  # docs/live-view.md, "Channels" and "MCAP files"
     "/map/floor": ("foxglove.Grid", "protobuf"),
     "/map/ceiling": ("foxglove.Grid", "protobuf"),
     "/map/occupancy": ("foxglove.Grid", "protobuf"),
-    "/tf": ("foxglove.FrameTransforms", "protobuf"),
+    "/tf": ("tf2_msgs/msg/TFMessage", "ros2msg"),  # a file's /tf is ROS 2's (session 15)
     "/pose": ("foxglove.PoseInFrame", "protobuf"),
     "/map": ("nav_msgs/msg/OccupancyGrid", "ros2msg"),
     "/grid_map": ("grid_map_msgs/msg/GridMap", "ros2msg"),
@@ -134,13 +135,17 @@ def tf_table(f: Mcap):
     """``{stamp_ns: {child: (parent, stamp_ns, R, t)}}`` from the file's /tf."""
     table = {}
     for log_time, _, _, msg in f.msgs["/tf"]:
-        table[log_time] = {
-            tr.child_frame_id: (tr.parent_frame_id, tr.timestamp.ToNanoseconds(),
-                                quat_matrix(tr.rotation.x, tr.rotation.y, tr.rotation.z,
-                                            tr.rotation.w),
-                                np.array([tr.translation.x, tr.translation.y,
-                                          tr.translation.z]))
-            for tr in msg.transforms}
+        links = {}
+        for tr in msg.transforms:
+            if hasattr(tr, "header"):  # tf2_msgs/TransformStamped
+                parent, st = tr.header.frame_id, ros_ns(tr.header.stamp)
+                t, q = tr.transform.translation, tr.transform.rotation
+            else:  # foxglove.FrameTransform
+                parent, st = tr.parent_frame_id, tr.timestamp.ToNanoseconds()
+                t, q = tr.translation, tr.rotation
+            links[tr.child_frame_id] = (parent, st, quat_matrix(q.x, q.y, q.z, q.w),
+                                        np.array([t.x, t.y, t.z]))
+        table[log_time] = links
     return table
 
 
@@ -277,7 +282,7 @@ def test_times_monotonic_and_equal_to_stamps(which, request):
             if hasattr(msg, "header"):
                 assert ros_ns(msg.header.stamp) == log_time, topic
             elif topic == "/tf":
-                assert {t.timestamp.ToNanoseconds() for t in msg.transforms} == {log_time}
+                assert {ros_ns(t.header.stamp) for t in msg.transforms} == {log_time}
             elif topic == "/bay_window/panes":
                 assert {e.timestamp.ToNanoseconds() for e in msg.entities} == {log_time}
             else:

@@ -15,6 +15,7 @@ messages with :func:`serialize` and hands the bytes to ``rclpy``'s serialized pu
   :func:`grid_map_layers`.
 * points with per-point values (a scan, the bay window's cells) → ``sensor_msgs/PointCloud2``:
   :func:`point_cloud2_msg`, :func:`bay_window_cells`.
+* frames → ``tf2_msgs/TFMessage``: :func:`tf_message`.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DERIVED", "GRID_MAP_MSGS", "READING", "bay_window_cells", "grid_map_layers",
            "grid_map_msg", "laser_scan_from_msg", "laser_scan_to_msg", "msgdef",
-           "occupancy_grid_msg", "point_cloud2_msg", "serialize", "split_stamp", "typestore"]
+           "occupancy_grid_msg", "point_cloud2_msg", "serialize", "split_stamp", "tf_message",
+           "typestore"]
 
 #: ``grid_map_msgs`` of grid_map's ``ros2`` branch (ANYbotics/grid_map): the ROS 2 definitions,
 #: with the header in ``GridMap`` (the ROS 1 ones keep it in ``GridMapInfo``).
@@ -126,6 +128,24 @@ def _pose(x: float, y: float, z: float = 0.0, yaw: float = 0.0) -> Any:
         position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=float(z)),
         orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(0.5 * yaw),
                                                       w=math.cos(0.5 * yaw)))
+
+
+def tf_message(transforms: Sequence[tuple[str, str, Sequence[float], Sequence[float]]],
+               stamp: float) -> Any:
+    """A ``tf2_msgs/msg/TFMessage`` of ``transforms``, each ``(parent, child, (x, y, z),
+    (qx, qy, qz, qw))`` (metres; a unit quaternion), all stamped ``stamp`` (seconds): what
+    ROS 2 publishes on ``/tf``, for RViz 2 and ``ros2 bag play``."""
+    T = typestore().types
+    out = []
+    for parent, child, xyz, q in transforms:
+        out.append(T["geometry_msgs/msg/TransformStamped"](
+            header=_header(stamp, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](
+                    x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+                rotation=T["geometry_msgs/msg/Quaternion"](
+                    x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))))
+    return T["tf2_msgs/msg/TFMessage"](transforms=out)
 
 
 def _stamp_of(msg: Any) -> float:

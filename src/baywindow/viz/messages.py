@@ -89,21 +89,34 @@ def _transform(fm: Any, stamp: Any, parent: str, child: str, xyz: tuple[float, f
                              rotation=_quat(q))
 
 
+#: One transform of :func:`frame_chain`: parent, child, translation (metres), rotation
+#: quaternion ``(x, y, z, w)``.
+Link = tuple[str, str, tuple[float, float, float], tuple[float, float, float, float]]
+
+
+def frame_chain(map_from_odom: Pose2D, odom_pose: Pose2D, sensor: SensorConfig,
+                motor_angle: float, base_height: float = 0.0) -> list[Link]:
+    """``map → odom → base_link → laser``, each link ``(parent, child, xyz, quaternion)``.
+    ``map`` and ``odom`` lie on the floor, where the grids are; ``base_link`` stands
+    ``base_height`` metres above it (``global_map.base_height``), so that the points in
+    ``base_link`` and ``laser`` meet the floor layer at its heights; ``laser`` is the mount,
+    turned by the motor angle (:func:`laser_rotation`)."""
+    m, o = map_from_odom, odom_pose
+    return [("map", "odom", (m.x, m.y, 0.0), _yaw_q(m.yaw)),
+            ("odom", "base_link", (o.x, o.y, base_height), _yaw_q(o.yaw)),
+            ("base_link", "laser", (sensor.mount_x, sensor.mount_y, sensor.mount_z),
+             laser_rotation(sensor, motor_angle))]
+
+
 def frame_transforms(map_from_odom: Pose2D, odom_pose: Pose2D, sensor: SensorConfig,
                      motor_angle: float, stamp: float, base_height: float = 0.0) -> Any:
-    """``map → odom → base_link → laser`` as one ``foxglove.FrameTransforms``. ``map`` and
-    ``odom`` lie on the floor, where the grids are; ``base_link`` stands ``base_height``
-    metres above it (``global_map.base_height``), so that the points in ``base_link`` and
-    ``laser`` meet the floor layer at its heights."""
+    """:func:`frame_chain` as one ``foxglove.FrameTransforms``."""
     fm = _fm()
     ts = timestamp(stamp)
-    m, o = map_from_odom, odom_pose
     return fm.FrameTransforms(transforms=[
-        _transform(fm, ts, "map", "odom", (m.x, m.y, 0.0), _yaw_q(m.yaw)),
-        _transform(fm, ts, "odom", "base_link", (o.x, o.y, base_height), _yaw_q(o.yaw)),
-        _transform(fm, ts, "base_link", "laser", (sensor.mount_x, sensor.mount_y,
-                                                   sensor.mount_z),
-                   laser_rotation(sensor, motor_angle))])
+        _transform(fm, ts, parent, child, xyz, q)
+        for parent, child, xyz, q in frame_chain(map_from_odom, odom_pose, sensor,
+                                                 motor_angle, base_height)])
 
 
 def pose_in_map(map_pose: Pose2D, stamp: float, base_height: float = 0.0) -> Any:

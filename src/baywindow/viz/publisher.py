@@ -18,7 +18,8 @@ topic                    schema                       what
 ``/pose``                ``foxglove.PoseInFrame``     the robot in ``map``
 ======================== ============================ ========================================
 
-With ``ros2`` (MCAP files) also, CDR-encoded with ``ros2msg`` schemas: ``/map``
+With ``ros2`` (MCAP files) ``/tf`` is a ROS 2 ``tf2_msgs/msg/TFMessage`` instead (Foxglove
+reads it as well), and there are also, CDR-encoded with ``ros2msg`` schemas: ``/map``
 (``nav_msgs/msg/OccupancyGrid``), ``/grid_map`` (``grid_map_msgs/msg/GridMap``, layers
 ``floor``, ``ceiling``), ``/scan/points`` and ``/bay_window/points``
 (``sensor_msgs/msg/PointCloud2``; the cells with fields ``elevation`` and ``kind``, 1 reading,
@@ -70,7 +71,8 @@ SCAN_KEYS = ("tf", "pose", "scan", "scan_points")
 #: the channels of each rate group
 GROUP_KEYS = {g: frozenset(k for k, v in GROUPS.items() if v == g) for g in ("scan", "window",
                                                                             "maps")}
-ROS2_TOPICS = {"map": ("/map", "nav_msgs/msg/OccupancyGrid"),
+ROS2_TOPICS = {"tf": ("/tf", "tf2_msgs/msg/TFMessage"),
+               "map": ("/map", "nav_msgs/msg/OccupancyGrid"),
                "grid_map": ("/grid_map", "grid_map_msgs/msg/GridMap"),
                "scan_points": ("/scan/points", "sensor_msgs/msg/PointCloud2"),
                "window_points": ("/bay_window/points", "sensor_msgs/msg/PointCloud2")}
@@ -161,9 +163,11 @@ class MapPublisher:
                  "derived": C.PointCloudChannel, "panes": C.SceneUpdateChannel,
                  "floor": C.GridChannel, "ceiling": C.GridChannel, "occupancy": C.GridChannel,
                  "tf": C.FrameTransformsChannel, "pose": C.PoseInFrameChannel}
-        self.channels: dict[str, Any] = {k: kinds[k](TOPICS[k], context=context)
-                                         for k in TOPICS}
         self.ros2 = ros2
+        if ros2:  # /tf as ROS 2 has it, which Foxglove reads too (below)
+            del kinds["tf"]
+        self.channels: dict[str, Any] = {k: kinds[k](TOPICS[k], context=context)
+                                         for k in TOPICS if k in kinds}
         if ros2:
             from .. import ros
 
@@ -332,8 +336,14 @@ class MapPublisher:
 
         if want("tf"):
             angle = _mid_angle(motor_angles)
-            self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp,
-                                               self._base_height), stamp)
+            if self.ros2:
+                from .. import ros
+
+                self._log("tf", ros.serialize(ros.tf_message(M.frame_chain(
+                    map_from_odom, pose, sensor, angle, self._base_height), stamp)), stamp)
+            else:
+                self._log("tf", M.frame_transforms(map_from_odom, pose, sensor, angle, stamp,
+                                                   self._base_height), stamp)
         if want("pose"):
             self._log("pose", M.pose_in_map(map_from_odom.compose(pose), stamp,
                                             self._base_height), stamp)
