@@ -2,7 +2,8 @@
 faster, with the sensor lower and higher, and swept faster, each over the same seeds, scored
 as ``baywindow demo office`` scores (``run_office``, without OctoMap). Every rule of the method
 was chosen at the office's 0.25 m/s, 0.5 rad/s, 45 cm and 6.67 s a turn; this shows what a
-robot that is not that one gets. No targets: the figures are reported
+robot that is not that one gets, and what the omnidirectional variant gets on the same drive.
+No targets: the figures are reported
 (docs/experiments.md, "Off the tuned point").
 
     python benchmarks/envelope.py [--seeds 20] [--res 0.1,0.2] [--only NAME ...]
@@ -19,16 +20,19 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 #: name: (speed m/s, turn rate rad/s, sensor above the floor m, seconds a motor turn,
-#: sensor ahead of base_link m)
+#: sensor ahead of base_link m, motor mode)
 VARIANTS = {
-    "as tuned": (0.25, 0.5, 0.45, 6.67, 0.0),
-    "0.5 m/s": (0.5, 0.5, 0.45, 6.67, 0.0),
-    "0.75 m/s": (0.75, 0.5, 0.45, 6.67, 0.0),
-    "1 rad/s turns": (0.25, 1.0, 0.45, 6.67, 0.0),
-    "sensor 30 cm up": (0.25, 0.5, 0.30, 6.67, 0.0),
-    "sensor 50 cm up": (0.25, 0.5, 0.50, 6.67, 0.0),
-    "sensor 20 cm ahead": (0.25, 0.5, 0.45, 6.67, 0.2),
-    "0.5 m/s, 3.33 s a turn": (0.5, 0.5, 0.45, 3.335, 0.0),
+    "as tuned": (0.25, 0.5, 0.45, 6.67, 0.0, "V_WINDOW"),
+    "0.5 m/s": (0.5, 0.5, 0.45, 6.67, 0.0, "V_WINDOW"),
+    "0.75 m/s": (0.75, 0.5, 0.45, 6.67, 0.0, "V_WINDOW"),
+    "1 rad/s turns": (0.25, 1.0, 0.45, 6.67, 0.0, "V_WINDOW"),
+    "sensor 30 cm up": (0.25, 0.5, 0.30, 6.67, 0.0, "V_WINDOW"),
+    "sensor 50 cm up": (0.25, 0.5, 0.50, 6.67, 0.0, "V_WINDOW"),
+    "sensor 20 cm ahead": (0.25, 0.5, 0.45, 6.67, 0.2, "V_WINDOW"),
+    "0.5 m/s, 3.33 s a turn": (0.5, 0.5, 0.45, 3.335, 0.0, "V_WINDOW"),
+    # the omnidirectional variant (session 15): full turns, the omni grids 8 m x 8 m around
+    # the robot (as the omni scenario has them), everything else as tuned
+    "omni, 360°": (0.25, 0.5, 0.45, 6.67, 0.0, "OMNI"),
 }
 FIGURES = ("false_free", "false_free_alone", "free_recall", "occupancy_iou", "false_occupied",
            "unknown_fraction", "ghost_fraction")
@@ -40,12 +44,13 @@ def run_one(job: tuple[str, float, int]) -> tuple[str, float, int, dict]:
     from baywindow.sim.experiments import office_robot_config, run_office, scenario_settings
     from baywindow.sim.office import office
 
-    speed, turn_rate, height, turn_time, ahead = VARIANTS[name]
+    speed, turn_rate, height, turn_time, ahead, mode = VARIANTS[name]
     base = office_robot_config()
     mount_z = round(height - base.global_map.base_height, 9)  # 0.45 - 0.1 is not 0.35
+    local = {"width": 8.0, "length": 8.0} if mode == "OMNI" else {}
     cfg = office_robot_config(global_map={"map_resolution": res},
                               sensor={"mount_z": mount_z, "mount_x": ahead},
-                              motor={"mode": "V_WINDOW", "turn_time": turn_time})
+                              motor={"mode": mode, "turn_time": turn_time}, local_map=local)
     setting = next(s for s in scenario_settings("office") if s.name == f"{res * 100:g} cm")
     setting = dataclasses.replace(setting, config=cfg)
     path = dataclasses.replace(office(seed).path, speed=speed, turn_rate=turn_rate)
