@@ -1131,3 +1131,44 @@ def test_map_server_pair_is_whole_when_the_yaml_write_fails(tmp_path, monkeypatc
     monkeypatch.undo()
     assert (pgm.read_bytes(), yml.read_bytes()) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pgm", "m.yaml"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bounded_map_exports_within_its_bound(tmp_path, seed):
+    """A map with a configured bound (``width``, ``length``) keeps only the cells whose centre
+    lies within it: the scene placed across the bound's +x edge exports an image inside the
+    bound, the readings beyond are counted in ``outside`` and appear nowhere, and those inside
+    read as they are."""
+    import warnings
+
+    from baywindow.io import export_map_server
+
+    res = 0.1
+    rng = np.random.default_rng(seed)
+    width, length = 8.0, 6.0
+    # the scene's patch runs x in [cx - 3, cx + 3]: with cx = 2.5 + u the bound's +x edge
+    # (x = 4) cuts through it, and its wall (x >= cx + 2.03) lies wholly beyond
+    cx, cy = 2.5 + rng.uniform(0, res), rng.uniform(-0.5, 0.5)
+    floor, wall, box, _ = _scene_points(rng, cx, cy, res)
+    floor, wall, box = (p[~_on_border(p, res)] for p in (floor, wall, box))
+    g = _global(res, width=width, length=length)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the once-only warning about readings beyond
+        for pts in (floor, wall, box):
+            g.assign_points(pts)
+    beyond = np.concatenate([floor, wall, box])
+    cells = np.floor(beyond[:, :2] / res + 0.5) * res  # their cells' centres
+    outside = ((np.abs(cells[:, 0]) > width / 2 + 1e-9)
+               | (np.abs(cells[:, 1]) > length / 2 + 1e-9))
+    assert outside.any() and g.outside == int(outside.sum())
+    _, yml = export_map_server(g, tmp_path / "occ")
+    m = RosMap(yml)
+    # the image lies within the bound, to the half cell the cell centres allow
+    assert m.ox >= -width / 2 - res and m.ox + m.cols * res <= width / 2 + res + 1e-9
+    assert m.oy >= -length / 2 - res and m.oy + m.rows * res <= length / 2 + res + 1e-9
+    assert (m.at(wall[:, 0], wall[:, 1]) == -2).all(), "a wall beyond the bound was kept"
+    inside_box = box[~outside[len(floor) + len(wall):]]
+    assert len(inside_box) and (m.at(inside_box[:, 0], inside_box[:, 1]) == 100).all()
+    inside_floor = floor[~outside[:len(floor)]]
+    on_box = m.at(inside_floor[:, 0], inside_floor[:, 1]) == 100
+    assert (m.at(inside_floor[~on_box, 0], inside_floor[~on_box, 1]) == 0).all()
