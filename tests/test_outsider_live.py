@@ -798,7 +798,8 @@ def test_cli_emulate_with_clock_host_drives_the_emulated_robot(runs):
     # (the robot stands) while the mapper moves the window with the real poses; the end line
     # says '… before the first' for every rig query, and ~30 % of the occupied cells are
     # ghosts. Expected: either the emulated robot drives the stream on the host clock too, or
-    # the combination is refused with a clear message.
+    # the combination is refused with a clear message. Fixed on branch outsider-live: `run`
+    # refuses --emulate with clock=host, exit 2, one line naming the run clock.
     o = get(runs, "cli_host_clock")
     if o.rc == 2:
         assert "clock" in o.err and "Traceback" not in o.err, o.err

@@ -763,6 +763,13 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
             odometry = open_odometry(args.odometry, clock="run" if args.emulate else "host")
         except OdometryError as exc:
             raise CliError(str(exc)) from None
+        if args.emulate and odometry.clock != "run":
+            # the emulated robot drives the stream at run seconds (EmulatedRig's trajectory):
+            # host-clock samples would all lie after them and leave it standing at the first
+            odometry.close()
+            raise CliError(f"{args.odometry}: --emulate drives the emulated robot on the run "
+                           "clock (t in seconds since the first scan); clock=host is for "
+                           "hardware", "drop ?clock=host, see docs/odometry.md")
         print(f"baywindow: odometry: listening on {odometry.url} ({odometry.clock} clock)",
               file=sys.stderr, flush=True)
     import logging
