@@ -56,6 +56,8 @@ OUTPUTS = "tests/test_outsider_outputs.py::"
 OUTSIDER2 = "tests/test_outsider_replay2.py::"
 OUTSIDER = "tests/test_outsider_replay.py::"
 FILES = "tests/test_outsider_files.py::"
+LIVE = "src/baywindow/live.py"
+LIVE_T = "tests/test_outsider_live.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -660,6 +662,23 @@ MUTANTS: list[dict] = [
          original="    if listed is not None and listed != len(data):",
          replacement="    if False:",
          tests=[FILES + "test_map_file_every_flipped_byte"]),
+    dict(name="live odometry: a silent stream's pose held however old", file=LIVE,
+         original="            if t > newest + self.hold:",
+         replacement="            if False:",
+         tests=[LIVE_T + "test_library_sender_stopping_while_the_robot_drives"]),
+    dict(name="live odometry: before the first sample, the first pose", file=LIVE,
+         original="            if not self._times or t < self._times[0]:",
+         replacement="            if not self._times:",
+         tests=[LIVE_T + "test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin"]),
+    dict(name="live odometry: a host-clock stream never re-timed", file=LIVE,
+         original="        self._retime(off if abs(off) > CLOCK_TOLERANCE else 0.0, off)",
+         replacement="        pass",
+         tests=[LIVE_T + "test_host_clock_5s_ahead_is_warned"]),
+    dict(name="run_live maps a scan without a pose at the origin", file=LIVE,
+         original="            first, last = odom(scan.stamp), odom(t_last)",
+         replacement="            first, last = (odom(scan.stamp) or Pose2D(), "
+                     "odom(t_last) or Pose2D())",
+         tests=[LIVE_T + "test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin"]),
     dict(name="MCAP /tf: parent and child swapped", file="src/baywindow/ros.py",
          original="            header=_header(stamp, parent), child_frame_id=child,",
          replacement="            header=_header(stamp, child), child_frame_id=parent,",

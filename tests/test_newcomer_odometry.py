@@ -110,7 +110,10 @@ def test_stream_odometry_interpolates_at_the_beams_and_holds_the_ends():
     assert p.x == pytest.approx(0.25) and p.y == pytest.approx(0.1) and p.yaw == pytest.approx(
         0.125)
     assert src(1000.1) == Pose2D(0.5, 0.2, 0.25)  # a sample comes back exactly
-    assert src(1001.0) == Pose2D(1.0, 0.0, 0.5) and src.late == 1
+    assert src(1000.6) == Pose2D(1.0, 0.0, 0.5) and src.late == 1  # held, 0.4 s past
+    with pytest.warns(UserWarning, match="newest sample is 0.80 s old"):
+        assert src(1001.0) is None  # more than hold = 0.5 s past: no pose
+    assert src.stale == 1
     src.feed(0.3, Pose2D(1.0, 0.0, math.pi - 0.1))
     src.feed(0.4, Pose2D(1.0, 0.0, -math.pi + 0.1))
     assert abs(abs(src.pose(0.35).yaw) - math.pi) < 1e-9  # the shorter arc across ±π

@@ -20,6 +20,9 @@ cell farther than one cell (8-neighbourhood) from every true solid cell is a *gh
 The simulator's own ``Mapper`` run of the same drive gives the reference for the ghost rate
 (0 on the drives below) and the map's agreement.
 
+Tests marked ``(was a BUG)`` failed when written; session 15 fixed what they found (a scan
+without a pose is not mapped, a stream on another clock is re-timed, each said once).
+
 Runs are real time (the loop waits for the stream). Scenarios of the selected tests run two at
 a time in threads (the session's first use starts them). The whole file: about 3 minutes.
 """
@@ -342,8 +345,14 @@ def _run_lib(sender: Sender, truth: Callable[[float], tuple[float, float, float]
 
     def on_scan(mapper, scan, angles) -> None:
         stamps.append(scan.stamp - time.time())
+
+    def odometry(t: float):
+        # the first query is the first scan's first beam (host clock): the truth's t = 0.
+        # (Taken here, not in on_scan: since session 15 a scan without a pose is not mapped
+        # and on_scan is not called for it)
         if sender.t_zero is None:
-            sender.t_zero = scan.stamp  # host clock of the first beam: the truth's t = 0
+            sender.t_zero = t
+        return odo(t)
 
     thread = threading.Thread(target=sender.run, args=(port, stop), daemon=True)
     t0 = time.time()
@@ -356,8 +365,9 @@ def _run_lib(sender: Sender, truth: Callable[[float], tuple[float, float, float]
             motor.enable()
             thread.start()
             with Hokuyo(rig.url) as urg:
-                mapper, stats = run_live(urg, motor, MOVING, duration=duration, odometry=odo,
-                                         after_scan=after_scan, on_scan=on_scan)
+                mapper, stats = run_live(urg, motor, MOVING, duration=duration,
+                                         odometry=odometry, after_scan=after_scan,
+                                         on_scan=on_scan)
             motor.disable()
         finally:
             stop.set()
@@ -370,6 +380,10 @@ def _run_lib(sender: Sender, truth: Callable[[float], tuple[float, float, float]
     msgs = [f"{w.category.__name__}: {w.message}" for w in caught
             if w.category.__module__.startswith("baywindow")
             or "baywindow" in (w.filename or "")]
+    # what the stream said, whichever thread's warnings filter caught it (catch_warnings is
+    # process-wide, and pytest's own per-test one runs meanwhile in the main thread)
+    msgs += [f"OdometryWarning: {m}" for m in odo.warnings
+             if not any(m in x for x in msgs)]
     return Outcome(0, summary + "\n", "\n".join(msgs), mapper.global_map.occupancy_at, sender,
                    time.time() - t0, {"stats": stats, "stamp_lead": stamps, "odo": odo})
 
@@ -706,16 +720,20 @@ def test_cli_sender_starting_2s_late_is_reported(runs):
     sample arrives, so the emulated clock races ahead of the stream (7 s of scans in about
     2 s); when the sender starts, every later beam is past its newest sample. The map is
     that of a robot that stood at the origin and then jumped (consistent, no ghosts, since
-    the rig drives the same poses), and the end-of-run line counts nearly every query held."""
+    the rig drives the same poses), and the end-of-run line counted nearly every query held.
+    Since session 15 the scans without a pose are not mapped, and the warning says so."""
     o = get(runs, "late_start_cli")
     assert o.rc == 0
     c = summary_counts(o.out)
-    assert c["late"] > 0, c["line"]
+    # since session 15: the beams before the first sample have no pose, their scans are not
+    # mapped, and it is said while the run goes on
+    assert c["early"] > 0, c["line"]
+    assert "not mapped" in o.out and "no sample yet" in o.err, (o.out, o.err)
 
 
 @uses("lib_late_start")
 def test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin(runs):
-    # BUG: until the first sample arrives, each scan waits `wait` and is then mapped at the
+    # (was a BUG) until the first sample arrives, each scan waits `wait` and is then mapped at the
     # origin (0, 0, 0), a pose the robot never had: the room's walls are drawn shifted by
     # the robot's true start (−2, −1) — ghost cells, and no warning during the run (only the
     # end-of-run counts). Expected: no map from scans without odometry (or at least a warning
@@ -727,7 +745,7 @@ def test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin(runs):
 
 @uses("lib_stop_midrun")
 def test_library_sender_stopping_while_the_robot_drives(runs):
-    # BUG: the sender stops at 3.5 s while the robot drives on; the loop holds the last pose
+    # (was a BUG) the sender stops at 3.5 s while the robot drives on; the loop holds the last pose
     # (as docs/odometry.md says) and keeps folding scans taken 0.5 m … 1.5 m further on into
     # the map at that pose: a third of the occupied cells are ghosts, and nothing is said
     # until the end-of-run line ('… queries after the newest sample (pose held)').
@@ -737,7 +755,10 @@ def test_library_sender_stopping_while_the_robot_drives(runs):
     c = summary_counts(o.out)
     assert c["late"] > 0, c["line"]  # documented: counted
     assert o.err != "", "no warning when the odometry stream stopped"
-    assert_clean_map(o, max_ghosts=0.03)
+    # (fixed in session 15: the scans after the stream went silent are not mapped, so only
+    # the first half of the drive is in the map: fewer occupied cells than a whole run's)
+    assert "stream silent: not mapped" in o.out and o.extra["stats"].skipped > 20, o.out
+    assert_clean_map(o, min_occupied=10, max_ghosts=0.03)
 
 
 @uses("lib_gap_1s")
@@ -766,7 +787,7 @@ def test_host_clock_half_a_second_off(runs):
 
 @uses("lib_ahead_5")
 def test_host_clock_5s_ahead_is_warned(runs):
-    # BUG: a sender whose clock is 5 s ahead of the host: every sample arrives stamped 5 s in
+    # (was a BUG) a sender whose clock is 5 s ahead of the host: every sample arrives stamped 5 s in
     # the future, which the receiver can see on each datagram. Nothing is said; the first 5 s
     # of beams are 'before the first' sample (held at the first pose), then the map lags the
     # robot by 5 s (2.5 m at 0.5 m/s): ~40 % of the occupied cells are ghosts.
@@ -779,7 +800,7 @@ def test_host_clock_5s_ahead_is_warned(runs):
 
 @uses("lib_behind_5")
 def test_host_clock_5s_behind_is_warned_and_the_loop_keeps_up(runs):
-    # BUG: a sender 5 s behind: every beam is newer than every sample, so each query waits
+    # (was a BUG) a sender 5 s behind: every beam is newer than every sample, so each query waits
     # `wait` for one and then holds the newest pose (5 s old). No warning; ~25 % ghosts; and
     # the loop falls seconds behind the sensor (it waits on almost every scan: the scans of
     # a real URG would pile up). Expected: a warning naming the clock offset.
@@ -792,7 +813,7 @@ def test_host_clock_5s_behind_is_warned_and_the_loop_keeps_up(runs):
 
 @uses("cli_host_clock")
 def test_cli_emulate_with_clock_host_drives_the_emulated_robot(runs):
-    # BUG: `baywindow run --emulate --odometry udp://…?clock=host` with a correct sender
+    # (was a BUG) `baywindow run --emulate --odometry udp://…?clock=host` with a correct sender
     # (t = time.time()): the emulated robot is given `odometry.pose(t)` with t in run seconds
     # (0, 0.1, …), which lies before every host-clock sample, so the rig holds the first pose
     # (the robot stands) while the mapper moves the window with the real poses; the end line
@@ -809,7 +830,7 @@ def test_cli_emulate_with_clock_host_drives_the_emulated_robot(runs):
 
 @uses("cli_host_time_as_run")
 def test_cli_host_time_sent_with_clock_run_is_named(runs):
-    # BUG: sending host time (t ≈ 1.7e9) to `--emulate` (clock=run: seconds since the first
+    # (was a BUG) sending host time (t ≈ 1.7e9) to `--emulate` (clock=run: seconds since the first
     # scan): every query is 'before the first' sample, the robot is held at the first pose
     # for the whole run and the map is that of a robot standing. The mistake, a stream
     # 1.7e9 s away from the run clock, is not named; only '206 before the first' hints.
@@ -822,7 +843,7 @@ def test_cli_host_time_sent_with_clock_run_is_named(runs):
 
 @uses("lib_run_time_as_host")
 def test_library_run_time_sent_with_clock_host_is_named(runs):
-    # BUG: sending seconds since start (t ≈ 0 … 5) with clock=host: every beam (t ≈ 1.7e9)
+    # (was a BUG) sending seconds since start (t ≈ 0 … 5) with clock=host: every beam (t ≈ 1.7e9)
     # is after every sample; each waits `wait` and holds the newest pose. Nothing names the
     # mistake; the loop falls ~3.5 s behind the sensor. Expected: a warning that the samples'
     # times are nowhere near the host clock (clock=run?).

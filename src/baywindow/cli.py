@@ -821,8 +821,10 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
     written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
     print(odometry.summary() if odometry is not None
           else "odometry: none (no --odometry): the robot was taken as standing still")
-    print(f"{stats.scans} scans, {stats.targets} motor targets, {mapper.points} points; "
-          f"wrote {len(written)} files to {out}/", flush=True)
+    skipped = (f" ({stats.skipped} not mapped: no odometry pose for them)" if stats.skipped
+               else "")
+    print(f"{stats.scans} scans{skipped}, {stats.targets} motor targets, {mapper.points} "
+          f"points; wrote {len(written)} files to {out}/", flush=True)
     _serve_final(view, mapper, args)
     return 0
 

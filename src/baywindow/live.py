@@ -24,6 +24,7 @@ import math
 import socket
 import threading
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -42,8 +43,8 @@ from .scan import LaserScan
 if TYPE_CHECKING:
     from .sim.scene import Scene
 
-__all__ = ["EmulatedRig", "OdometryError", "StreamOdometry", "SweepController", "UdpOdometry",
-           "open_odometry", "run_live"]
+__all__ = ["EmulatedRig", "OdometryError", "OdometryWarning", "StreamOdometry",
+           "SweepController", "UdpOdometry", "open_odometry", "run_live"]
 
 
 class SweepController:
@@ -187,13 +188,42 @@ class OdometryError(ValueError):
     """An odometry source cannot be opened; the message names the URL and the problem."""
 
 
+class OdometryWarning(UserWarning):
+    """The odometry stream cannot be trusted as it comes: no sample yet, a stream gone
+    silent, or samples stamped on another clock than the one configured. Each cause is said
+    once per stream (:class:`StreamOdometry`)."""
+
+
+#: Seconds: samples whose stamps lie farther than this from their arrival on the host clock
+#: (``clock=host``; the median of the last :data:`CLOCK_SAMPLES`) come from a clock that is
+#: not the host's: they are re-timed by that median offset, with a warning.
+CLOCK_TOLERANCE = 0.25
+#: Seconds: on the run clock only an offset this large is a clock mix-up (host time sent as
+#: run seconds); the run clock's start is the first scan's, which a sender can only guess.
+RUN_CLOCK_TOLERANCE = 1e5
+#: Samples whose median stamp-to-arrival offset decides the clock checks.
+CLOCK_SAMPLES = 25
+
+
 class StreamOdometry:
     """Odometry from a stream of stamped poses, as the callable :func:`run_live` takes.
 
     A transport (:class:`UdpOdometry`, or your own thread) calls :meth:`feed` with each sample;
     ``source(t)`` gives the pose at the loop's time ``t`` (a scan's first or last beam),
-    interpolated between the samples around it. Samples may arrive out of order; a repeated
-    time is dropped.
+    interpolated between the samples around it, or None when the stream has no pose for it:
+    before its first sample, or more than ``hold`` seconds after its newest one (a stream
+    gone silent while the robot may drive on). :func:`run_live` does not map a scan without
+    a pose at both its beams, and each such cause is said once, as an
+    :class:`OdometryWarning`. Samples may arrive out of order; a repeated time is dropped.
+
+    **Clocks.** With ``clock=host`` each sample's stamp is compared with its arrival: when
+    the median offset of the last :data:`CLOCK_SAMPLES` samples passes
+    :data:`CLOCK_TOLERANCE` (a sender's clock not synchronised, or run seconds sent as host
+    time) the samples are re-timed by that offset, keeping their spacing, with a warning
+    naming it. With ``clock=run`` (whose start, the first scan, a sender can only guess, and
+    which an emulator may run faster than real time) only a query more than
+    :data:`RUN_CLOCK_TOLERANCE` from the newest sample (host time sent as run seconds) re-times
+    the samples, as if the newest had just come.
 
     Parameters
     ----------
@@ -202,9 +232,13 @@ class StreamOdometry:
         clock the Hokuyo's scans are stamped with. ``run``: seconds since the first scan (the
         first time ``source(t)`` is asked for is 0), as with ``baywindow run --emulate``.
     wait : float
-        Seconds to wait for a sample at or after the time asked for before holding the latest
-        pose (counted in :attr:`late`) [0.5]. Once a wait ran out, the next queries do not wait
-        until a new sample arrives.
+        Seconds to wait for a sample at or after the time asked for, when one may still come
+        in that time (the newest sample is at most ``wait`` older), before holding the latest
+        pose [0.5]. Once a wait ran out, the next queries do not wait until a new sample
+        arrives.
+    hold : float
+        Seconds past the newest sample up to which its pose is held (counted in
+        :attr:`late`); later queries get None (counted in :attr:`stale`) [0.5].
     keep : float
         Seconds of samples kept before the newest [60].
 
@@ -213,32 +247,57 @@ class StreamOdometry:
     samples : int
         Samples received.
     late : int
-        Queries answered by holding the newest pose because no sample at or after their time
-        came within ``wait`` (or with no sample at all: the origin).
+        Queries answered by holding the newest pose, no sample at or after their time having
+        come within ``wait``.
+    stale : int
+        Queries more than ``hold`` after the newest sample (None: their scans not mapped).
     early : int
-        Queries before the first sample (answered with the first pose).
+        Queries before the first sample, or with no sample at all (None: not mapped).
+    shift : float
+        Seconds subtracted from every sample's stamp (the clock checks above; 0 unless).
+    warnings : list of str
+        What the stream warned about, in order (each cause once), also given as
+        :class:`OdometryWarning`.
     """
 
-    def __init__(self, *, clock: str = "host", wait: float = 0.5, keep: float = 60.0) -> None:
+    def __init__(self, *, clock: str = "host", wait: float = 0.5, hold: float = 0.5,
+                 keep: float = 60.0) -> None:
         if clock not in ("host", "run"):
             raise OdometryError(f"clock = {clock!r}: expected host or run")
         if not (math.isfinite(wait) and wait >= 0.0):
             raise OdometryError(f"wait = {wait!r}: must be ≥ 0 seconds")
-        self.clock, self.wait, self.keep = clock, float(wait), float(keep)
+        if not (math.isfinite(hold) and hold >= 0.0):
+            raise OdometryError(f"hold = {hold!r}: must be ≥ 0 seconds")
+        self.clock, self.wait, self.hold, self.keep = clock, float(wait), float(hold), float(keep)
         self._times: list[float] = []
         self._poses: list[Pose2D] = []
         self._cond = threading.Condition()
         self._origin: float | None = None
         self._fed = 0
         self._fed_at_timeout = -1
+        self._offsets: list[float] = []  # stamp − arrival (host seconds) of the last samples
+        self._said: set[str] = set()
+        self.warnings: list[str] = []
         self.closed = False
-        self.samples = self.late = self.early = 0
+        self.shift = 0.0
+        self.samples = self.late = self.early = self.stale = 0
 
-    def feed(self, t: float, pose: Pose2D) -> None:
-        """Add the sample ``pose`` at stream time ``t`` (seconds)."""
+    def _warn(self, cause: str, message: str) -> None:
+        """Say ``message`` once per ``cause`` for this stream."""
+        if cause not in self._said:
+            self._said.add(cause)
+            self.warnings.append(message)
+            warnings.warn(message, OdometryWarning, stacklevel=3)
+
+    def feed(self, t: float, pose: Pose2D, received: float | None = None) -> None:
+        """Add the sample ``pose`` at stream time ``t`` (seconds), received at host time
+        ``received`` (default now, ``time.time()``)."""
         if not math.isfinite(t):
             raise ValueError(f"odometry time {t!r}: must be finite")
+        arrival = time.time() if received is None else float(received)
         with self._cond:
+            self._check_clock(t - arrival)
+            t -= self.shift
             i = bisect.bisect_left(self._times, t)
             if i < len(self._times) and self._times[i] == t:
                 return
@@ -251,34 +310,111 @@ class StreamOdometry:
             self._fed += 1
             self._cond.notify_all()
 
+    def _check_clock(self, offset: float) -> None:
+        """The clock checks (see the class) with one more sample's stamp − arrival; re-times
+        the kept samples when the shift changes. Under the lock."""
+        self._offsets.append(offset)
+        if len(self._offsets) > CLOCK_SAMPLES:
+            del self._offsets[0]
+        if len(self._offsets) < 5:
+            return
+        if self.clock != "host":
+            return  # the run clock is checked against the queries (lookup)
+        off = float(np.median(self._offsets))
+        self._retime(off if abs(off) > CLOCK_TOLERANCE else 0.0, off)
+
+    def _retime(self, new: float, off: float) -> None:
+        """Make ``new`` the shift (re-timing the kept samples) unless it is within half
+        :data:`CLOCK_TOLERANCE` of the present one; warn the first time it is not 0, naming
+        the offset ``off``. Under the lock."""
+        if abs(new - self.shift) <= 0.5 * CLOCK_TOLERANCE:
+            return
+        delta = new - self.shift
+        self._times = [x - delta for x in self._times]
+        self.shift = new
+        if new == 0.0:
+            return
+        if self.clock == "host" and off < -RUN_CLOCK_TOLERANCE:
+            why = ("they look like seconds since the sender started: send time.time(), or "
+                   "use ?clock=run")
+        elif self.clock == "run":
+            why = ("they look like host time (seconds since 1970): use ?clock=host, or send "
+                   "seconds since the first scan")
+        else:
+            why = "is the sender's clock synchronised with this computer's (chrony, NTP)?"
+        self._warn("clock", f"odometry samples are stamped {abs(off):.3f} s "
+                            f"{'ahead of' if off > 0 else 'behind'} the {self.clock} clock "
+                            f"({why}); they are re-timed by that offset, keeping their "
+                            "spacing")
+
+    def _wait_for(self, t: float) -> None:
+        """Wait up to ``wait`` for a sample at or after ``t`` if one may come in that time.
+        Under the lock."""
+        if (self._times and self._times[-1] >= t) or self._fed == self._fed_at_timeout:
+            return
+        if self._times and t - self._times[-1] > self.wait:
+            return  # the newest is older than a wait: no sample for t comes in time
+        deadline = time.monotonic() + self.wait
+        while not (self._times and self._times[-1] >= t) and not self.closed:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                self._fed_at_timeout = self._fed
+                break
+            self._cond.wait(left)
+
     def pose(self, t: float) -> Pose2D:
-        """The pose at stream time ``t``: waits up to ``wait`` seconds for a sample at or after
-        ``t``, then interpolates (or holds the nearest end of the stream)."""
+        """The pose at stream time ``t``, always one (for a driver that needs one, as the
+        emulated robot does): waits as :meth:`lookup` does, then interpolates, or holds the
+        nearest end of the stream (the origin before any sample). Not counted."""
         with self._cond:
-            if not (self._times and self._times[-1] >= t) and self._fed != self._fed_at_timeout:
-                deadline = time.monotonic() + self.wait
-                while not (self._times and self._times[-1] >= t) and not self.closed:
-                    left = deadline - time.monotonic()
-                    if left <= 0.0:
-                        self._fed_at_timeout = self._fed
-                        break
-                    self._cond.wait(left)
+            self._wait_for(t)
             if not self._times:
-                self.late += 1
                 return Pose2D()
-            if t > self._times[-1]:
-                self.late += 1
-            elif t < self._times[0]:
-                self.early += 1
+            self._check_run(t)
             return pose_on_track(t, self._times, self._poses)
 
-    def __call__(self, t: float) -> Pose2D:
-        """The pose at the loop's time ``t`` (a scan stamp, host clock)."""
+    def _check_run(self, t: float) -> None:
+        """With ``clock=run``, a query ``t`` more than :data:`RUN_CLOCK_TOLERANCE` from the
+        newest sample (host time sent as run seconds, or the other way round) re-times the
+        samples as if the newest had just come. Under the lock, with samples."""
+        newest = self._times[-1]
+        if self.clock == "run" and abs(t - newest) > RUN_CLOCK_TOLERANCE:
+            self._retime(self.shift + newest - t, newest - t)
+
+    def lookup(self, t: float) -> Pose2D | None:
+        """The pose at stream time ``t``, or None where the stream has none: before its first
+        sample, or more than ``hold`` after its newest (see the class). Counted in
+        :attr:`early`, :attr:`late` and :attr:`stale`; the first None of each cause is
+        warned about."""
+        with self._cond:
+            self._wait_for(t)
+            if not self._times or t < self._times[0]:
+                self.early += 1
+                self._warn("early", f"odometry: no sample yet at t = {t:.3f} s "
+                           f"({self.clock} clock): scans are not mapped until the stream "
+                           "has a pose for them")
+                return None
+            self._check_run(t)
+            newest = self._times[-1]
+            if t > newest + self.hold:
+                self.stale += 1
+                self._warn("stale", f"odometry: the stream's newest sample is {t - newest:.2f} s"
+                           f" old at t = {t:.3f} s (more than hold = {self.hold:g} s): scans "
+                           "are not mapped while it is silent")
+                return None
+            if t > newest:
+                self.late += 1
+            return pose_on_track(t, self._times, self._poses)
+
+    def __call__(self, t: float) -> Pose2D | None:
+        """The pose at the loop's time ``t`` (a scan stamp, host clock), or None
+        (:meth:`lookup`)."""
         if self.clock == "run":
             if self._origin is None:
-                self._origin = t
+                with self._cond:
+                    self._origin = t
             t = t - self._origin
-        return self.pose(t)
+        return self.lookup(t)
 
     def close(self) -> None:
         """Stop waiting for samples."""
@@ -289,10 +425,15 @@ class StreamOdometry:
     def summary(self) -> str:
         """One line: what the stream delivered."""
         out = f"odometry: {self.samples} samples"
+        if self.shift:
+            out += f", re-timed by {-self.shift:+.3f} s (another clock)"
         if self.late:
             out += f", {self.late} queries after the newest sample (pose held)"
+        if self.stale:
+            out += (f", {self.stale} more than {self.hold:g} s after it (stream silent: not "
+                    "mapped)")
         if self.early:
-            out += f", {self.early} before the first"
+            out += f", {self.early} before the first (not mapped)"
         return out
 
     def __enter__(self) -> StreamOdometry:
@@ -313,7 +454,7 @@ class UdpOdometry(StreamOdometry):
     host, port : str, int
         Address to listen on (port 0: any free port, see :attr:`address`).
     **kwargs
-        ``clock``, ``wait``, ``keep`` of :class:`StreamOdometry`.
+        ``clock``, ``wait``, ``hold``, ``keep`` of :class:`StreamOdometry`.
 
     Raises
     ------
@@ -351,6 +492,7 @@ class UdpOdometry(StreamOdometry):
         while not self.closed:
             try:
                 data = self._sock.recv(65536)
+                arrival = time.time()
             except TimeoutError:
                 continue
             except OSError:
@@ -361,7 +503,7 @@ class UdpOdometry(StreamOdometry):
                     continue
                 try:
                     t, x, y, yaw = (float(v) for v in line.replace(",", " ").split())
-                    self.feed(t, Pose2D(x, y, yaw))
+                    self.feed(t, Pose2D(x, y, yaw), arrival)
                 except ValueError:
                     self.bad += 1
 
@@ -378,7 +520,8 @@ class UdpOdometry(StreamOdometry):
 
 def open_odometry(url: str, *, clock: str | None = None) -> StreamOdometry:
     """An odometry source from a URL: ``udp://HOST:PORT`` (:class:`UdpOdometry`), with the
-    options ``?clock=host|run&wait=SECONDS``. ``clock`` sets the default time base.
+    options ``?clock=host|run&wait=SECONDS&hold=SECONDS`` (:class:`StreamOdometry`).
+    ``clock`` sets the default time base.
 
     Raises
     ------
@@ -395,32 +538,45 @@ def open_odometry(url: str, *, clock: str | None = None) -> StreamOdometry:
     if port is None or not parts.hostname:
         raise OdometryError(f"{url}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5601")
     opts = {k: v[-1] for k, v in parse_qs(parts.query).items()}
-    unknown = set(opts) - {"clock", "wait"}
+    unknown = set(opts) - {"clock", "wait", "hold"}
     if unknown:
         raise OdometryError(f"{url}: unknown option {', '.join(sorted(unknown))} (options: "
-                            "clock, wait)")
-    try:
-        wait = float(opts.get("wait", 0.5))
-    except ValueError:
-        wait = math.nan
-    if not (math.isfinite(wait) and wait >= 0.0):
-        raise OdometryError(f"{url}: wait = {opts['wait']!r}: expected seconds ≥ 0")
+                            "clock, wait, hold)")
+    secs = {}
+    for key in ("wait", "hold"):
+        try:
+            secs[key] = float(opts.get(key, 0.5))
+        except ValueError:
+            secs[key] = math.nan
+        if not (math.isfinite(secs[key]) and secs[key] >= 0.0):
+            raise OdometryError(f"{url}: {key} = {opts[key]!r}: expected seconds ≥ 0")
     clock = opts.get("clock", clock or "host")
     if clock not in ("host", "run"):
         raise OdometryError(f"{url}: clock = {clock!r}: expected host or run")
-    return UdpOdometry(parts.hostname, port, clock=clock, wait=wait)
+    return UdpOdometry(parts.hostname, port, clock=clock, wait=secs["wait"], hold=secs["hold"])
 
 
 @dataclass
 class LiveStats:
-    """What a live run did."""
+    """What a live run did.
+
+    Attributes
+    ----------
+    scans : int
+        Scans received.
+    targets : int
+        Motor targets sent.
+    skipped : int
+        Scans not mapped: the odometry had no pose at their first or last beam.
+    """
 
     scans: int = 0
     targets: int = 0
+    skipped: int = 0
 
 
 def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration: float,
-             odometry: Callable[[float], Pose2D] | None = None,
+             odometry: Callable[[float], Pose2D | None] | None = None,
              after_scan: Callable[[], None] | None = None,
              progress: Callable[[int], None] | None = None,
              on_scan: Callable[[Mapper, LaserScan, tuple[float, float]], None] | None = None
@@ -433,7 +589,9 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
 
     ``odometry(t)`` gives the robot's pose in its odometry frame at time ``t`` (host clock,
     the scans' stamps), e.g. a :class:`StreamOdometry`; it is asked at each scan's first and
-    last beam. Without it the robot is taken as standing at the origin. The motor angle at a
+    last beam. It may answer None where it has no pose: that scan is not mapped (counted in
+    :attr:`LiveStats.skipped`; ``on_scan`` is not called for it). Without it the robot is
+    taken as standing at the origin. The motor angle at a
     scan's last beam is read as the scan arrives; its first beam takes the previous reading
     (linear in between). ``on_scan(mapper, scan, motor_angles)`` is called right after each
     scan is mapped, with the :class:`~baywindow.Mapper`, the scan and the motor angles it
@@ -459,7 +617,7 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
     stats.targets += 1
     prev = ctrl.angle
     t0 = None
-    odom = odometry or (lambda _t: Pose2D())
+    odom: Callable[[float], Pose2D | None] = odometry or (lambda _t: Pose2D())
     scans: Iterator[LaserScan] = scanner.scans()
     try:
         for scan in scans:
@@ -467,9 +625,13 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
             t0 = scan.stamp if t0 is None else t0
             t_last = scan.stamp + (len(scan) - 1) * scan.time_increment
             motor_angles = (prev, angle)
-            mapper.process(scan, motor_angles, odom(scan.stamp), odom(t_last))
-            if on_scan is not None:
-                on_scan(mapper, scan, motor_angles)
+            first, last = odom(scan.stamp), odom(t_last)
+            if first is None or last is None:
+                stats.skipped += 1  # no pose for it: a map from a guessed pose would smear
+            else:
+                mapper.process(scan, motor_angles, first, last)
+                if on_scan is not None:
+                    on_scan(mapper, scan, motor_angles)
             prev = angle
             stats.scans += 1
             if ctrl.update():
