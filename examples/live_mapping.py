@@ -75,8 +75,11 @@ def main() -> int:
     write_map_server(g.occupancy(), g.resolution, (g.x0 - g.resolution / 2,
                                                    g.y0 - g.resolution / 2), out / "occupancy")
     occ = g.occupancy()
-    print(f"{stats.scans} scans: {int((occ == 0).sum())} free and {int((occ == 100).sum())} "
-          f"occupied cells; maps in {out}/")
+    print(f"{stats.scans} scans ({stats.skipped} without an odometry pose, not mapped): "
+          f"{int((occ == 0).sum())} free and {int((occ == 100).sum())} occupied cells; maps "
+          f"in {out}/")
+    if odometry:
+        print(odometry.summary())
     return 0
 
 
