@@ -1172,3 +1172,39 @@ def test_bounded_map_exports_within_its_bound(tmp_path, seed):
     inside_floor = floor[~outside[:len(floor)]]
     on_box = m.at(inside_floor[:, 0], inside_floor[:, 1]) == 100
     assert (m.at(inside_floor[~on_box, 0], inside_floor[~on_box, 1]) == 0).all()
+
+
+def test_read_map_server_image_paths_and_bad_headers(tmp_path):
+    """(Session 15's review.) The YAML's image path may be absolute or in a subfolder, as
+    the map server takes it; a PGM of negative size or a maxval other than 255 is a
+    MapServerError that says so, not a numpy error or 'truncated'."""
+    from baywindow.io import MapServerError, read_map_server
+
+    px = bytes([0, 254, 205, 254, 0, 254])
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "m.pgm").write_bytes(b"P5\n3 2\n255\n" + px)
+    base = {"resolution": 0.1, "origin": [-0.05, -0.05, 0.0], "negate": 0,
+            "occupied_thresh": 0.65, "free_thresh": 0.196}
+    for i, image in enumerate(("sub/m.pgm", str(tmp_path / "sub" / "m.pgm"))):
+        y = tmp_path / f"m{i}.yaml"
+        y.write_text(yaml.safe_dump({**base, "image": image}))
+        assert (read_map_server(y).layer("floor_mm")[::-1][0, 0]) > 100
+    for header, match in ((b"P5\n-3 -2\n255\n", "size"), (b"P5\n3 2\n100\n", "maxval 100")):
+        (tmp_path / "bad.pgm").write_bytes(header + px)
+        y = tmp_path / "bad.yaml"
+        y.write_text(yaml.safe_dump({**base, "image": "bad.pgm"}))
+        with pytest.raises(MapServerError, match=match):
+            read_map_server(y)
+
+
+def test_read_map_server_raw_thresholds_are_the_writers(tmp_path):
+    """Raw percentages at the thresholds read as write_map_server wrote them: 65 occupied,
+    10 free (map_saver's inclusive rule), with the pair's own thresholds."""
+    from baywindow.io import read_map_server
+
+    px = [65, 10, 64, 11]  # top row first
+    y = _pair(tmp_path, "r", b"P5\n2 2\n255\n", px, mode="raw", occupied_thresh=0.65,
+              free_thresh=0.1)
+    f = read_map_server(y).layer("floor_mm")[::-1]
+    assert f[0, 0] > 100 and f[0, 1] == 0  # 65 %: occupied, 10 %: free
+    assert f.shape == (1, 2)  # 64 % and 11 %: unknown, the bottom row outside the known extent

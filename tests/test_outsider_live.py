@@ -739,7 +739,7 @@ def test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin(runs):
     # end-of-run counts). Expected: no map from scans without odometry (or at least a warning
     # when the run maps at the origin because no sample came).
     o = get(runs, "lib_late_start")
-    assert o.err != "", "no warning while scans were mapped without odometry"
+    assert "no sample yet" in o.err, "no warning while scans were mapped without odometry"
     assert_clean_map(o, max_ghosts=0.0)
 
 
@@ -754,7 +754,7 @@ def test_library_sender_stopping_while_the_robot_drives(runs):
     o = get(runs, "lib_stop_midrun")
     c = summary_counts(o.out)
     assert c["late"] > 0, c["line"]  # documented: counted
-    assert o.err != "", "no warning when the odometry stream stopped"
+    assert "newest sample is" in o.err, "no warning when the odometry stream stopped"
     # (fixed in session 15: the scans after the stream went silent are not mapped, so only
     # the first half of the drive is in the map: fewer occupied cells than a whole run's)
     assert "stream silent: not mapped" in o.out and o.extra["stats"].skipped > 20, o.out
@@ -776,10 +776,11 @@ def test_library_1s_gap_in_the_stream(runs):
 
 @uses("lib_ahead_0.5", "lib_behind_0.5")
 def test_host_clock_half_a_second_off(runs):
-    """A robot computer 0.5 s ahead or behind (no NTP). Observed: at 0.5 m/s the map lags
-    or leads 25 cm, a cell: a few ghost cells (2/57 ahead, 4/61 behind in the probe), no
-    warning; the counters show 1 early / 2 held queries. Behind, the loop waits `wait` on
-    every beam and runs 0.5 s behind the sensor."""
+    """A robot computer 0.5 s ahead or behind (no NTP). Observed when written: at 0.5 m/s
+    the map lagged or led 25 cm, a cell: a few ghost cells (2/57 ahead, 4/61 behind), no
+    warning. Since session 15 a stream 0.5 s ahead is re-timed (and warned about); one 0.5 s
+    behind is re-timed only if even its least delayed sample is more than max(wait, hold) =
+    0.5 s behind, which is borderline here: either way the map stays within the bound."""
     for name in ("lib_ahead_0.5", "lib_behind_0.5"):
         o = get(runs, name)
         assert_clean_map(o, max_ghosts=0.10)
@@ -794,7 +795,7 @@ def test_host_clock_5s_ahead_is_warned(runs):
     # Expected: a warning naming the clock offset (docs/odometry.md: clock=host needs the
     # clocks synchronised), not a silently smeared map.
     o = get(runs, "lib_ahead_5")
-    assert "clock" in o.err, f"no warning; summary: {o.out.strip()}"
+    assert "ahead of the host clock" in o.err, f"no warning; summary: {o.out.strip()}"
     assert_clean_map(o, max_ghosts=0.10)
 
 
@@ -805,7 +806,7 @@ def test_host_clock_5s_behind_is_warned_and_the_loop_keeps_up(runs):
     # the loop falls seconds behind the sensor (it waits on almost every scan: the scans of
     # a real URG would pile up). Expected: a warning naming the clock offset.
     o = get(runs, "lib_behind_5")
-    assert "clock" in o.err, f"no warning; summary: {o.out.strip()}"
+    assert "behind the host clock" in o.err, f"no warning; summary: {o.out.strip()}"
     lag = -min(o.extra["stamp_lead"])
     assert lag < 1.0, f"the loop fell {lag:.1f} s behind the sensor"
     assert_clean_map(o, max_ghosts=0.10)
@@ -848,7 +849,7 @@ def test_library_run_time_sent_with_clock_host_is_named(runs):
     # mistake; the loop falls ~3.5 s behind the sensor. Expected: a warning that the samples'
     # times are nowhere near the host clock (clock=run?).
     o = get(runs, "lib_run_time_as_host")
-    assert "clock" in o.err, f"no warning; summary: {o.out.strip()}"
+    assert "seconds since the sender started" in o.err, f"no warning; summary: {o.out.strip()}"
     lag = -min(o.extra["stamp_lead"])
     assert lag < 1.0, f"the loop fell {lag:.1f} s behind the sensor"
 

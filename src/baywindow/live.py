@@ -10,8 +10,9 @@ URG emulator and a virtual EPOS2 on a simulated scene, in lockstep on one emulat
 the whole live path runs with no device attached and faster than real time; given a
 trajectory, the emulated robot drives it.
 
-Odometry reaches :func:`run_live` as a callable ``odometry(t) → Pose2D``. :class:`StreamOdometry`
-is such a callable fed with stamped poses from any transport; :class:`UdpOdometry` receives
+Odometry reaches :func:`run_live` as a callable ``odometry(t) → Pose2D | None`` (None: no pose
+for that time, the scan is not mapped). :class:`StreamOdometry` is such a callable fed with
+stamped poses from any transport; :class:`UdpOdometry` receives
 them as ``t x y yaw`` text lines over UDP (:func:`open_odometry` opens ``udp://HOST:PORT``).
 The pose at each scan's first and last beam is interpolated between the samples around it
 (:func:`baywindow.motion.pose_on_track`).
@@ -216,10 +217,12 @@ class StreamOdometry:
     a pose at both its beams, and each such cause is said once, as an
     :class:`OdometryWarning`. Samples may arrive out of order; a repeated time is dropped.
 
-    **Clocks.** With ``clock=host`` each sample's stamp is compared with its arrival: when
-    the median offset of the last :data:`CLOCK_SAMPLES` samples passes
-    :data:`CLOCK_TOLERANCE` (a sender's clock not synchronised, or run seconds sent as host
-    time) the samples are re-timed by that offset, keeping their spacing, with a warning
+    **Clocks.** With ``clock=host`` each sample's stamp is compared with its arrival (when
+    :meth:`feed` is given it, as :class:`UdpOdometry` does): when the least delayed of the
+    last :data:`CLOCK_SAMPLES` samples is stamped more than :data:`CLOCK_TOLERANCE` ahead of
+    its arrival, or more than ``max(wait, hold)`` behind (a sender's clock not synchronised,
+    or run seconds sent as host time; a synchronised stream merely delayed is left as it
+    is), the samples are re-timed by that offset, keeping their spacing, with a warning
     naming it. With ``clock=run`` (whose start, the first scan, a sender can only guess, and
     which an emulator may run faster than real time) only a query more than
     :data:`RUN_CLOCK_TOLERANCE` from the newest sample (host time sent as run seconds) re-times
@@ -278,25 +281,35 @@ class StreamOdometry:
         self._offsets: list[float] = []  # stamp − arrival (host seconds) of the last samples
         self._said: set[str] = set()
         self.warnings: list[str] = []
+        self._unsaid: list[str] = []
         self.closed = False
         self.shift = 0.0
         self.samples = self.late = self.early = self.stale = 0
 
     def _warn(self, cause: str, message: str) -> None:
-        """Say ``message`` once per ``cause`` for this stream."""
+        """Note ``message`` once per ``cause`` for this stream; it is warned about by
+        :meth:`_say` on the thread that asks for poses (a warning raised on the transport's
+        thread, turned into an error by a warnings filter, would end the receiver)."""
         if cause not in self._said:
             self._said.add(cause)
             self.warnings.append(message)
-            warnings.warn(message, OdometryWarning, stacklevel=3)
+            self._unsaid.append(message)
+
+    def _say(self) -> None:
+        """Warn about what :meth:`_warn` noted (outside the lock)."""
+        while self._unsaid:
+            warnings.warn(self._unsaid.pop(0), OdometryWarning, stacklevel=4)
 
     def feed(self, t: float, pose: Pose2D, received: float | None = None) -> None:
-        """Add the sample ``pose`` at stream time ``t`` (seconds), received at host time
-        ``received`` (default now, ``time.time()``)."""
+        """Add the sample ``pose`` at stream time ``t`` (seconds). With ``received``, the host
+        time (``time.time()``) it arrived at, as :class:`UdpOdometry` gives it, a
+        ``clock=host`` stream's stamps are checked against their arrival (see the class);
+        without, they are taken as they are (a track fed from a log, a simulation)."""
         if not math.isfinite(t):
             raise ValueError(f"odometry time {t!r}: must be finite")
-        arrival = time.time() if received is None else float(received)
         with self._cond:
-            self._check_clock(t - arrival)
+            if received is not None and self.clock == "host":
+                self._check_clock(t - float(received))
             t -= self.shift
             i = bisect.bisect_left(self._times, t)
             if i < len(self._times) and self._times[i] == t:
@@ -311,24 +324,33 @@ class StreamOdometry:
             self._cond.notify_all()
 
     def _check_clock(self, offset: float) -> None:
-        """The clock checks (see the class) with one more sample's stamp − arrival; re-times
-        the kept samples when the shift changes. Under the lock."""
+        """The host clock's check with one more sample's stamp − arrival (see the class):
+        that offset is the sender's clock error less the sample's delay, so the largest of
+        the last :data:`CLOCK_SAMPLES` (the least delayed) estimates the error. Ahead by
+        more than :data:`CLOCK_TOLERANCE` is another clock; behind, only by more than
+        ``max(wait, hold)`` (a delayed stream of a synchronised sender is behind by its delay
+        and is right as it is). Once re-timed, the shift stays until the error falls below
+        half those bounds (no flicker at the threshold). Under the lock."""
         self._offsets.append(offset)
         if len(self._offsets) > CLOCK_SAMPLES:
             del self._offsets[0]
         if len(self._offsets) < 5:
             return
-        if self.clock != "host":
-            return  # the run clock is checked against the queries (lookup)
-        off = float(np.median(self._offsets))
-        self._retime(off if abs(off) > CLOCK_TOLERANCE else 0.0, off)
+        err = max(self._offsets)
+        behind = max(self.wait, self.hold, CLOCK_TOLERANCE)
+        if err > CLOCK_TOLERANCE or (self.shift > 0.0 and err > 0.5 * CLOCK_TOLERANCE):
+            target = err
+        elif err < -behind or (self.shift < 0.0 and err < -0.5 * behind):
+            target = err
+        else:
+            target = 0.0
+        if (target == 0.0) != (self.shift == 0.0) or abs(target - self.shift) > CLOCK_TOLERANCE:
+            self._retime(target, err)
 
     def _retime(self, new: float, off: float) -> None:
-        """Make ``new`` the shift (re-timing the kept samples) unless it is within half
-        :data:`CLOCK_TOLERANCE` of the present one; warn the first time it is not 0, naming
-        the offset ``off``. Under the lock."""
-        if abs(new - self.shift) <= 0.5 * CLOCK_TOLERANCE:
-            return
+        """Make ``new`` the shift, re-timing the kept samples (all by the same amount: their
+        order stays); note the first time it is not 0, naming the offset ``off``. Under the
+        lock."""
         delta = new - self.shift
         self._times = [x - delta for x in self._times]
         self.shift = new
@@ -346,6 +368,11 @@ class StreamOdometry:
                             f"{'ahead of' if off > 0 else 'behind'} the {self.clock} clock "
                             f"({why}); they are re-timed by that offset, keeping their "
                             "spacing")
+
+    def _clock_unsure(self) -> bool:
+        """Whether the host clock's check has too few samples yet to say (a stream that looks
+        silent may be one on another clock). Under the lock."""
+        return self.clock == "host" and 0 < len(self._offsets) < 5
 
     def _wait_for(self, t: float) -> None:
         """Wait up to ``wait`` for a sample at or after ``t`` if one may come in that time.
@@ -366,12 +393,15 @@ class StreamOdometry:
         """The pose at stream time ``t``, always one (for a driver that needs one, as the
         emulated robot does): waits as :meth:`lookup` does, then interpolates, or holds the
         nearest end of the stream (the origin before any sample). Not counted."""
-        with self._cond:
-            self._wait_for(t)
-            if not self._times:
-                return Pose2D()
-            self._check_run(t)
-            return pose_on_track(t, self._times, self._poses)
+        try:
+            with self._cond:
+                self._wait_for(t)
+                if not self._times:
+                    return Pose2D()
+                self._check_run(t)
+                return pose_on_track(t, self._times, self._poses)
+        finally:
+            self._say()
 
     def _check_run(self, t: float) -> None:
         """With ``clock=run``, a query ``t`` more than :data:`RUN_CLOCK_TOLERANCE` from the
@@ -386,25 +416,34 @@ class StreamOdometry:
         sample, or more than ``hold`` after its newest (see the class). Counted in
         :attr:`early`, :attr:`late` and :attr:`stale`; the first None of each cause is
         warned about."""
-        with self._cond:
-            self._wait_for(t)
-            if not self._times or t < self._times[0]:
-                self.early += 1
+        try:
+            with self._cond:
+                return self._lookup(t)
+        finally:
+            self._say()
+
+    def _lookup(self, t: float) -> Pose2D | None:
+        self._wait_for(t)
+        if self._times:
+            self._check_run(t)
+        if not self._times or t < self._times[0]:
+            self.early += 1
+            if not self._clock_unsure():
                 self._warn("early", f"odometry: no sample yet at t = {t:.3f} s "
                            f"({self.clock} clock): scans are not mapped until the stream "
                            "has a pose for them")
-                return None
-            self._check_run(t)
-            newest = self._times[-1]
-            if t > newest + self.hold:
-                self.stale += 1
-                self._warn("stale", f"odometry: the stream's newest sample is {t - newest:.2f} s"
-                           f" old at t = {t:.3f} s (more than hold = {self.hold:g} s): scans "
+            return None
+        newest = self._times[-1]
+        if t > newest + self.hold:
+            self.stale += 1
+            if not self._clock_unsure():
+                self._warn("stale", f"odometry: the stream's newest sample is {t - newest:.2f} "
+                           f"s old at t = {t:.3f} s (more than hold = {self.hold:g} s): scans "
                            "are not mapped while it is silent")
-                return None
-            if t > newest:
-                self.late += 1
-            return pose_on_track(t, self._times, self._poses)
+            return None
+        if t > newest:
+            self.late += 1
+        return pose_on_track(t, self._times, self._poses)
 
     def __call__(self, t: float) -> Pose2D | None:
         """The pose at the loop's time ``t`` (a scan stamp, host clock), or None
@@ -504,7 +543,7 @@ class UdpOdometry(StreamOdometry):
                 try:
                     t, x, y, yaw = (float(v) for v in line.replace(",", " ").split())
                     self.feed(t, Pose2D(x, y, yaw), arrival)
-                except ValueError:
+                except Exception:  # a bad line (or a warnings filter) must not end it
                     self.bad += 1
 
     def summary(self) -> str:

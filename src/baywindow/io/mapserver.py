@@ -41,9 +41,11 @@ def _pair_paths(path: str | os.PathLike[str]) -> tuple[Path, Path]:
 
 
 def _write_pair(pgm: Path, pgm_data: bytes, yml: Path, yml_data: bytes) -> None:
-    """Write both files of a pair or neither: both are written to temporary files first and
-    then renamed, after checking that neither name is taken by a folder; a failure leaves
-    the old pair (if any) as it was and no temporary file behind."""
+    """Write a pair: both files to temporary files first, then renamed, the YAML last, after
+    checking that neither name is taken by a folder. A failure before the renames (a full
+    disk, a folder in the way) leaves the old pair as it was and no temporary file behind;
+    only a rename failing, or the process dying, between the two renames leaves the new PGM
+    beside the old YAML."""
     for path in (pgm, yml):
         if not path.parent.is_dir():
             raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
@@ -111,7 +113,8 @@ def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[
         not finite; nothing is written then.
     FileNotFoundError, IsADirectoryError
         For a folder that does not exist, or a target name taken by a folder; nothing is
-        written, an existing pair stays as it was.
+        written, an existing pair stays as it was (the two files are renamed into place last,
+        the YAML after the PGM).
     """
     import yaml
 
@@ -213,6 +216,8 @@ def _pgm_header(raw: bytes, image: Path) -> tuple[int, int, int, int]:
         i = j
     if i >= n or raw[i] not in b" \t\r\n\v\f":
         raise MapServerError(f"{image}: bad PGM header (no whitespace after the maxval)")
+    if fields[0] <= 0 or fields[1] <= 0:
+        raise MapServerError(f"{image}: bad PGM header (size {fields[0]} × {fields[1]})")
     return fields[0], fields[1], fields[2], i + 1
 
 
@@ -257,7 +262,9 @@ def read_map_server(yaml_path: str | os.PathLike[str],
         res = float(meta["resolution"])
         ox, oy = float(meta["origin"][0]), float(meta["origin"][1])
         oyaw = float(meta["origin"][2]) if len(meta["origin"]) > 2 else 0.0
-        image = yaml_path.with_name(str(meta["image"]))
+        image = Path(str(meta["image"]))
+        if not image.is_absolute():  # relative to the YAML's folder, as the map server has it
+            image = yaml_path.parent / image
         occ_t = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
         free_t = float(meta.get("free_thresh", FREE_THRESH))
         negate = int(meta.get("negate", 0))
@@ -277,10 +284,12 @@ def read_map_server(yaml_path: str | os.PathLike[str],
     except OSError as exc:
         raise MapServerError(f"{image}: cannot read the image: {exc.strerror}") from None
     cols, rows, maxval, start = _pgm_header(raw, image)
+    if maxval != 255:
+        raise MapServerError(f"{image}: maxval {maxval}: only 8-bit images with maxval 255 "
+                             "are read (as map_saver writes them)")
     pixels = np.frombuffer(raw[start:start + cols * rows], dtype=np.uint8)
-    if maxval != 255 or pixels.size != cols * rows:
-        raise MapServerError(f"{image}: truncated or not 8-bit ({pixels.size} of "
-                             f"{cols * rows} pixels, maxval {maxval})")
+    if pixels.size != cols * rows:
+        raise MapServerError(f"{image}: truncated ({pixels.size} of {cols * rows} pixels)")
     col0 = (ox + 0.5 * res) / res
     row0 = (oy + 0.5 * res) / res
     if abs(col0 - round(col0)) > 0.01 or abs(row0 - round(row0)) > 0.01:
@@ -289,17 +298,21 @@ def read_map_server(yaml_path: str | os.PathLike[str],
                              "resolution)")
     img = pixels.reshape(rows, cols)[::-1].astype(np.float64)  # back to rows along +y
     if mode == "raw":
-        # the pixel is the occupancy in percent; above 100 (255 as a rule) unknown
-        p = np.where(img <= 100.0, img / 100.0, 0.5 * (free_t + occ_t))
+        # the pixel is the occupancy in percent (above 100, 255 as a rule, unknown), read
+        # with the thresholds inclusive, as write_map_server and map_saver write them
+        pct = np.where(img <= 100.0, img, np.nan)
+        with np.errstate(invalid="ignore"):
+            occupied, free = pct >= 100.0 * occ_t, pct <= 100.0 * free_t
     else:  # trinary and scale classify free and occupied alike; what lies between is unknown
         p = img / 255.0 if negate else (255.0 - img) / 255.0
+        occupied, free = p > occ_t, p < free_t
     base = (config or GlobalMapConfig()).to_dict()
     base.update(map_resolution=res)
     try:
         g = GlobalElevationMap(GlobalMapConfig.from_dict(base))
         floor = np.full((rows, cols), UNKNOWN_MM, dtype=np.int16)
-        floor[p < free_t] = 0
-        floor[p > occ_t] = round(1000 * g.config.obstacle_threshold) + 1
+        floor[free] = 0
+        floor[occupied] = round(1000 * g.config.obstacle_threshold) + 1
         g.write_layer("floor_mm", floor, CellBox(round(row0), round(col0), rows, cols, res))
     except ValueError as exc:
         raise MapServerError(f"{yaml_path}: {exc}") from None
