@@ -58,6 +58,7 @@ OUTSIDER = "tests/test_outsider_replay.py::"
 FILES = "tests/test_outsider_files.py::"
 LIVE = "src/baywindow/live.py"
 LIVE_T = "tests/test_outsider_live.py::"
+ODO_T = "tests/test_live_odometry.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -679,6 +680,23 @@ MUTANTS: list[dict] = [
          replacement="            first, last = (odom(scan.stamp) or Pose2D(), "
                      "odom(t_last) or Pose2D())",
          tests=[LIVE_T + "test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin"]),
+    dict(name="live odometry: a delayed stream taken for a clock behind", file=LIVE,
+         original="        behind = max(self.wait, self.hold, CLOCK_TOLERANCE)",
+         replacement="        behind = CLOCK_TOLERANCE",
+         tests=[ODO_T + "test_a_synchronised_but_delayed_stream_is_not_re_timed"]),
+    dict(name="live odometry: no hysteresis at the clock threshold", file=LIVE,
+         original="        if err > CLOCK_TOLERANCE or (self.shift > 0.0 and err > 0.5 * CLOCK_TOLERANCE):",  # noqa: E501
+         replacement="        if err > CLOCK_TOLERANCE:",
+         tests=[ODO_T + "test_the_shift_does_not_flicker_at_the_threshold"]),
+    dict(name="live odometry: the run clock checked only for the rig", file=LIVE,
+         original="        if self._times:\n            self._check_run(t)\n",
+         replacement="",
+         tests=[ODO_T + "test_host_time_sent_on_the_run_clock_is_re_timed_from_the_mapping_loop"]),
+    dict(name="live odometry: a log's track checked against the host clock", file=LIVE,
+         original="            if received is not None and self.clock == \"host\":",
+         replacement="            received = time.time() if received is None else received\n"
+                     "            if self.clock == \"host\":",
+         tests=[ODO_T + "test_a_track_fed_without_arrival_times_is_taken_as_it_is"]),
     dict(name="MCAP /tf: parent and child swapped", file="src/baywindow/ros.py",
          original="            header=_header(stamp, parent), child_frame_id=child,",
          replacement="            header=_header(stamp, child), child_frame_id=parent,",

@@ -74,6 +74,16 @@ def test_the_shift_does_not_flicker_at_the_threshold():
         shifts.append(src.shift)
     changes = sum(1 for a, b in itertools.pairwise(shifts) if a != b)
     assert changes == 1 and src.shift == pytest.approx(0.28, abs=0.01)
+    # a clock right at the threshold: its least delayed sample 5 ms over it for half a second,
+    # then 5 ms under it, and so on: still one re-timing, kept
+    src = StreamOdometry(clock="host")
+    shifts = []
+    for k in range(50 * 20):
+        true_t = T0 + k / 50.0
+        delay = 0.0 if (k // 25) % 2 == 0 else 0.01
+        src.feed(true_t + 0.255, drive(true_t - T0), received=true_t + delay)
+        shifts.append(src.shift)
+    assert sum(1 for a, b in itertools.pairwise(shifts) if a != b) == 1
 
 
 def test_run_seconds_sent_as_host_time_are_re_timed_and_named():
