@@ -147,3 +147,22 @@ def test_silence_and_start_are_said_once_each_and_not_spent_on_a_clock_check():
     assert sum("newest sample" in w for w in src.warnings) == 1
     assert src.stale == 3 and not math.isnan(src.shift)  # (the first while the clock was
     # unsure: not mapped, not said)
+
+
+@pytest.mark.parametrize("url, words", [
+    ("udp://127.0.0.1:99999", "port must be a number from 0 to 65535"),
+    ("udp://127.0.0.1:0?clock=host&clock=run", "clock given more than once"),
+    ("udp://127.0.0.1:0?hold=-1", "hold = '-1'"),
+])
+def test_odometry_url_mistakes_are_named(url, words):
+    from baywindow.live import OdometryError, open_odometry
+
+    with pytest.raises(OdometryError, match=words):
+        open_odometry(url)
+
+
+def test_open_odometry_takes_hold():
+    from baywindow.live import open_odometry
+
+    with open_odometry("udp://127.0.0.1:0?hold=1.5&wait=0.2") as src:
+        assert (src.hold, src.wait, src.clock) == (1.5, 0.2, "host")

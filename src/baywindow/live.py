@@ -573,10 +573,15 @@ def open_odometry(url: str, *, clock: str | None = None) -> StreamOdometry:
     try:
         port = parts.port
     except ValueError:
-        port = None
+        raise OdometryError(f"{url}: the port must be a number from 0 to 65535, e.g. "
+                            "udp://127.0.0.1:5601") from None
     if port is None or not parts.hostname:
         raise OdometryError(f"{url}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5601")
-    opts = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+    given = parse_qs(parts.query)
+    twice = sorted(k for k, v in given.items() if len(v) > 1)
+    if twice:
+        raise OdometryError(f"{url}: option {', '.join(twice)} given more than once")
+    opts = {k: v[-1] for k, v in given.items()}
     unknown = set(opts) - {"clock", "wait", "hold"}
     if unknown:
         raise OdometryError(f"{url}: unknown option {', '.join(sorted(unknown))} (options: "
