@@ -392,16 +392,15 @@ class StreamOdometry:
     def pose(self, t: float) -> Pose2D:
         """The pose at stream time ``t``, always one (for a driver that needs one, as the
         emulated robot does): waits as :meth:`lookup` does, then interpolates, or holds the
-        nearest end of the stream (the origin before any sample). Not counted."""
-        try:
-            with self._cond:
-                self._wait_for(t)
-                if not self._times:
-                    return Pose2D()
-                self._check_run(t)
-                return pose_on_track(t, self._times, self._poses)
-        finally:
-            self._say()
+        nearest end of the stream (the origin before any sample). Not counted; what it
+        notes is warned about by the next :meth:`lookup` (the caller may be a driver's thread,
+        which a warning turned into an error would end)."""
+        with self._cond:
+            self._wait_for(t)
+            if not self._times:
+                return Pose2D()
+            self._check_run(t)
+            return pose_on_track(t, self._times, self._poses)
 
     def _check_run(self, t: float) -> None:
         """With ``clock=run``, a query ``t`` more than :data:`RUN_CLOCK_TOLERANCE` from the
