@@ -1,6 +1,7 @@
 """Mutation check: does a behaviour test kill each hand-made mutant of the core?
 
-Each mutant of :data:`MUTANTS` replaces one exact snippet of one source file. The script copies
+Each mutant of :data:`MUTANTS` replaces one exact snippet of one source file (and must still
+compile: one that does not is an error, not a kill). The script copies
 the repository (its tracked and untracked, not ignored, files) to two scratch directories,
 and in each, mutant after mutant: writes the mutated file, clears the numba caches the change
 can reach, runs the mutant's killing tests with ``-x -q`` and the twin comparisons deselected
@@ -59,6 +60,8 @@ FILES = "tests/test_outsider_files.py::"
 LIVE = "src/baywindow/live.py"
 LIVE_T = "tests/test_outsider_live.py::"
 ODO_T = "tests/test_live_odometry.py::"
+HOKUYO = "src/baywindow/hw/hokuyo.py"
+WRAPS = "tests/test_outsider_wraps.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
 T_SHIFT = "tests/test_shift_projection.py"
@@ -603,10 +606,8 @@ MUTANTS: list[dict] = [
          replacement="    if False:",
          tests=[OUTSIDER2 + "test_motor_in_degrees_warns_for_every_bag"]),
     dict(name="unstamped motor angles less the scans' delay from their first beam", file=BAG,
-         original="                            [rec[0] for rec in scans], [_last_beam(rec) for "
-                  "rec in scans],",
-         replacement="                            [rec[0] for rec in scans], [rec[0] for rec in "
-                     "scans],",
+         original="    scan_ends = [_last_beam(rec) for rec in scans]",
+         replacement="    scan_ends = [rec[0] for rec in scans]",
          tests=[OUTSIDER2 + "test_joint_clock_far_off_with_true_receive_times"]),
     dict(name="per-message compressed MCAP read by the fast path", file=BAG,
          original="        return None  # rosbag2 compressed every message: rosbags decompresses "
@@ -664,16 +665,16 @@ MUTANTS: list[dict] = [
          replacement="    if False:",
          tests=[FILES + "test_map_file_every_flipped_byte"]),
     dict(name="live odometry: a silent stream's pose held however old", file=LIVE,
-         original="            if t > newest + self.hold:",
-         replacement="            if False:",
+         original="        if t > newest + self.hold:",
+         replacement="        if False:",
          tests=[LIVE_T + "test_library_sender_stopping_while_the_robot_drives"]),
     dict(name="live odometry: before the first sample, the first pose", file=LIVE,
-         original="            if not self._times or t < self._times[0]:",
-         replacement="            if not self._times:",
+         original="        if not self._times or t < self._times[0]:",
+         replacement="        if not self._times:",
          tests=[LIVE_T + "test_library_sender_starting_2s_late_does_not_map_scans_at_the_origin"]),
     dict(name="live odometry: a host-clock stream never re-timed", file=LIVE,
-         original="        self._retime(off if abs(off) > CLOCK_TOLERANCE else 0.0, off)",
-         replacement="        pass",
+         original="            self._retime(target, err)",
+         replacement="            pass",
          tests=[LIVE_T + "test_host_clock_5s_ahead_is_warned"]),
     dict(name="run_live maps a scan without a pose at the origin", file=LIVE,
          original="            first, last = odom(scan.stamp), odom(t_last)",
@@ -697,6 +698,18 @@ MUTANTS: list[dict] = [
          replacement="            received = time.time() if received is None else received\n"
                      "            if self.clock == \"host\":",
          tests=[ODO_T + "test_a_track_fed_without_arrival_times_is_taken_as_it_is"]),
+    dict(name="Hokuyo: the sensor clock's drift not followed", file=HOKUYO,
+         original="            return t + self._follow_host(t), step, \"ok\"",
+         replacement="            return t, step, \"ok\"",
+         tests=[WRAPS + "test_hokuyo_stamps_stay_on_host_time_for_hours"]),
+    dict(name="Hokuyo: a long idle's wraps not counted", file=HOKUYO,
+         original="            step = delta + max(0, round((elapsed_ms - delta) / _WRAP)) * _WRAP",
+         replacement="            step = delta",
+         tests=[WRAPS + "test_hokuyo_a_long_idle_between_streams_is_no_clock_jump"]),
+    dict(name="Hokuyo: an emulator off real time slewed as drift", file=HOKUYO,
+         original="            self._off_real_time = True\n            return 0.0",
+         replacement="            pass",
+         tests=["tests/test_hokuyo.py::test_ten_minutes_of_clean_stream"]),
     dict(name="MCAP /tf: parent and child swapped", file="src/baywindow/ros.py",
          original="            header=_header(stamp, parent), child_frame_id=child,",
          replacement="            header=_header(stamp, child), child_frame_id=parent,",
@@ -777,8 +790,14 @@ def try_mutant(copy: Path, m: dict, timeout: float) -> Outcome:
     path = copy / m["file"]
     text = path.read_text(encoding="utf-8")
     t0 = time.perf_counter()
+    mutated = text.replace(m["original"], m["replacement"], 1)
+    try:  # a mutant that does not compile would be "killed" by any test that imports it
+        compile(mutated, str(path), "exec")
+    except SyntaxError as exc:
+        return Outcome(m["name"], m["file"], m["tests"], "error", 0.0,
+                       f"the mutant does not compile: {exc.msg} (line {exc.lineno})")
     try:
-        path.write_text(text.replace(m["original"], m["replacement"], 1), encoding="utf-8")
+        path.write_text(mutated, encoding="utf-8")
         clear_caches(copy, m)
         try:
             run = subprocess.run([sys.executable, "-m", "pytest", *PYTEST_FLAGS, *m["tests"]],

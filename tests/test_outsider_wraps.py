@@ -8,8 +8,8 @@ Counters (from docs/hardware.md, docs/design.md and the code):
 * the bay window's uint8 0.25 s ticks after a moving epoch (saturating at 47.75 s);
 * float64 Unix seconds (MAX_STAMP 1e12).
 
-Clocks are started near their wraps rather than run for hours. Tests marked ``# BUG:`` fail on
-purpose (no xfail).
+Clocks are started near their wraps rather than run for hours. Tests marked ``(was a BUG)``
+failed when written; session 15 fixed what they found.
 """
 
 from __future__ import annotations
@@ -101,29 +101,90 @@ def test_hokuyo_stamps_are_continuous_across_the_wrap_off_real_time():
 
 
 def test_hokuyo_stamps_follow_host_time_when_the_sensor_clock_drifts():
-    # BUG: the 24-bit counter is mapped to host time by one offset, fixed at the first scan
-    # (Hokuyo._stamp: t = unwrapped_ms / 1000 + offset). A sensor crystal that runs slow or fast
-    # against the host (tens of ppm on real units) makes the stamps walk away from host time
-    # without bound: 50 ppm is 0.84 s per counter wrap (4.66 h), past StreamOdometry's
-    # hold = 0.5 s with clock=host. Here the host runs 0.1 % faster than the sensor, scaled
-    # up so a 6 s stream shows it: arrival − stamp grows by ≈ 6 ms (expected: < 1 ms, the
-    # stamps kept on host pacing as docs/hardware.md's "mapped to host seconds" suggests).
+    # (was a BUG) the 24-bit counter was mapped to host time by one offset, fixed at the
+    # first scan (Hokuyo._stamp: t = unwrapped_ms / 1000 + offset). A sensor crystal that runs
+    # slow or fast against the host (tens of ppm on real units) made the stamps walk away from
+    # host time without bound: 50 ppm is 0.84 s per counter wrap (4.66 h), past
+    # StreamOdometry's hold = 0.5 s with clock=host. Since session 15 the stamps are slewed
+    # back once they drift more than DRIFT_DEADBAND (20 ms) from host time, at most
+    # DRIFT_SLEW (2 ms) a scan, and keep the sensor's spacing within it. Here the host runs
+    # 1 % faster than the sensor, scaled up so a 10 s stream shows it: uncorrected, arrival −
+    # stamp would grow by 100 ms.
+    pytest.importorskip("serial")
+    from baywindow.hw.hokuyo import DRIFT_DEADBAND, DRIFT_SCANS
+    from baywindow.hw.urg_emulator import URGEmulator
+
+    clock = _ShiftedClock(rate=1.01)
+    with URGEmulator(_source, realtime=True, clock_start_ms=W24 - 2000) as emu:
+        urg = _hokuyo(emu.url, clock)
+        got = [(s.stamp, clock.wall()) for s in urg.scans(count=99)]
+        urg.close()
+    st = np.array([s for s, _ in got])
+    lag = np.array([a - s for s, a in got])[1:]
+    ref = lag[:DRIFT_SCANS - 1].min()
+    assert np.all(np.diff(st) > 0.09)  # monotonic, slewed smoothly
+    assert lag[:DRIFT_SCANS - 1].max() - ref > 0.6 * DRIFT_SCANS * 0.001  # the drift, unjudged
+    # held near the deadband: the least delayed of the last DRIFT_SCANS judges the drift, so
+    # at 1 ms a scan it lags by DRIFT_SCANS ms (at a real sensor's tens of ppm, microseconds)
+    assert lag[-10:].min() - ref < DRIFT_DEADBAND + DRIFT_SCANS * 0.001 + 0.01, \
+        "stamps left host time"
+
+
+@pytest.mark.parametrize("ppm", [50.0, -50.0, 1000.0, -5000.0])
+def test_hokuyo_stamps_stay_on_host_time_for_hours(ppm):
+    """The stamp mapping alone, on synthetic clocks (no device, no waiting): 14 hours of scans
+    at 10 Hz (three counter wraps) from a sensor whose clock runs ``ppm`` off the host's, with
+    0–8 ms of delivery delay. The stamps stay within the deadband and the window's lag of host
+    time, are monotonic, and never step by more than the slew."""
+    import random
+
+    from baywindow.hw.hokuyo import DRIFT_DEADBAND, DRIFT_SCANS, DRIFT_SLEW, Hokuyo
+
+    urg = Hokuyo("socket://127.0.0.1:9", connect=False)
+    rng = random.Random(int(ppm))
+    now = {"t": 0.0}
+    urg._clock = lambda: now["t"]
+    urg._wallclock = lambda: 1.8e9 + now["t"]
+    urg._reset_clock()
+    n = 14 * 36000
+    stamps = np.empty(n)
+    lag = np.empty(n)
+    for k in range(n):
+        true_t = 0.1 * k
+        ms = int(W24 - 3000 + true_t * 1000.0 * (1.0 + ppm * 1e-6)) % W24
+        now["t"] = true_t + 0.008 * rng.random()
+        t, _step, kind = urg._stamp(ms)
+        assert kind in ("first", "ok")
+        stamps[k] = t
+        lag[k] = 1.8e9 + now["t"] - t
+    steps = np.diff(stamps)
+    sensor_step = 0.1 * (1.0 + ppm * 1e-6)
+    assert steps.min() > 0.0
+    assert np.abs(steps - sensor_step).max() <= DRIFT_SLEW + 2e-3  # (+ a ms of rounding)
+    bound = DRIFT_DEADBAND + DRIFT_SCANS * abs(sensor_step - 0.1) + 0.01
+    assert np.abs(lag - np.median(lag[:DRIFT_SCANS])).max() < bound, (
+        f"{ppm} ppm: stamps {np.abs(lag - np.median(lag[:DRIFT_SCANS])).max():.3f} s off")
+    assert urg.stats["clock_jumps"] == 0
+
+
+def test_hokuyo_a_small_drift_keeps_the_sensors_spacing():
+    """A drift within the deadband (0.1 % for 6 s: 6 ms) is left alone: the stamps keep the
+    sensor's 0.1 s exactly."""
     pytest.importorskip("serial")
     from baywindow.hw.urg_emulator import URGEmulator
 
     clock = _ShiftedClock(rate=1.001)
     with URGEmulator(_source, realtime=True, clock_start_ms=W24 - 2000) as emu:
         urg = _hokuyo(emu.url, clock)
-        got = [(s.stamp, clock.wall()) for s in urg.scans(count=60)]
+        st = np.array([s.stamp for s in urg.scans(count=60)])
         urg.close()
-    lag = np.array([a - s for s, a in got])[1:]
-    growth = np.median(lag[-5:]) - np.median(lag[:5])
-    assert abs(growth) < 0.001, f"stamps drifted {growth * 1000:.1f} ms from host time in 6 s"
+    assert np.allclose(np.diff(st), 0.1, atol=1e-6)
 
 
 @pytest.mark.parametrize("idle", [3 * 3600.0, W24 / 1000.0])
 def test_hokuyo_a_long_idle_between_streams_is_no_clock_jump(idle):
-    # BUG: docs/hardware.md: "A stamp is plausible if it lies ahead of the previous one by no
+    # (was a BUG, fixed in session 15: the wraps are counted from the host's elapsed time)
+    # docs/hardware.md: "A stamp is plausible if it lies ahead of the previous one by no
     # more than the host time that has passed since, plus 5 s. Any other stamp is a clock
     # jump". After a stream idle of 3 h (or one whole counter period, 4.66 h) with the sensor
     # powered, its next stamp is exactly that plausible step, yet Hokuyo._stamp refuses any

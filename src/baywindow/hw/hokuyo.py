@@ -21,7 +21,11 @@ The reader's guarantees (docs/hardware.md):
   step forward (more than the host time elapsed since the previous stamp plus 5 s) is a clock
   jump: the scan gets an estimated stamp, and if the next stamp confirms the new clock, the
   mapping continues from it (a sensor clock restart); otherwise the old mapping stays (one bad
-  stamp). Counted in ``clock_jumps``.
+  stamp). Counted in ``clock_jumps``. After an idle of more than half a wrap the wraps are
+  counted from the host's elapsed time. The sensor clock's drift against the host is followed:
+  once the stamps are more than :data:`DRIFT_DEADBAND` off host time they are slewed back
+  (:meth:`Hokuyo._follow_host`), unless the clock runs more than :data:`MAX_DRIFT` off the
+  host's rate (an emulator off real time).
 * **Books that add up.** In a stream, every scan the sensor sent is delivered (``scans``) or
   counted in ``dropped`` = ``bad_checksum`` + ``short`` (a damaged reply: bad checksum or
   characters, cut short, missing lines) + ``lost`` (scans of which nothing usable arrived,
@@ -53,6 +57,18 @@ __all__ = ["Hokuyo", "HokuyoDisconnected", "HokuyoError", "HokuyoMissingDependen
 
 #: a stamp more than this beyond the host time elapsed since the previous one is a clock jump
 STAMP_SLACK_MS = 5000
+#: Scans over which the sensor clock's drift against the host is judged: the least delayed
+#: of them (the smallest arrival − stamp) against the least delayed of the first as many.
+DRIFT_SCANS = 25
+#: Seconds the stamps may drift from host time before they are slewed back (0.02: below it
+#: they keep the sensor's own spacing, exactly).
+DRIFT_DEADBAND = 0.02
+#: Most seconds a stamp is moved per scan while slewing back (2 % of a 0.1 s scan).
+DRIFT_SLEW = 0.002
+#: A sensor clock that runs faster or slower than the host by more than this (a fraction) is
+#: no drifting resonator but a clock off real time (an emulator run faster than real time):
+#: its stamps keep its own spacing, unslewed.
+MAX_DRIFT = 0.02
 #: most lines in one reply (a GD/MD of all 1081 steps of any URG is 53 data lines)
 MAX_REPLY_LINES = 200
 _WRAP = 1 << 24
@@ -455,6 +471,10 @@ class Hokuyo:
         self._last_host = 0.0              # host monotonic time it arrived
         self._offset = 0.0                 # host seconds = unwrapped ms / 1000 + offset
         self._cand: tuple[int, float, float] | None = None  # a jump awaiting confirmation
+        self._gaps: list[float] = []       # arrival − stamp of the last DRIFT_SCANS scans, s
+        self._gap_ref: float | None = None  # the least of the first DRIFT_SCANS
+        self._ref_u = 0                    # the unwrapped ms when it was taken
+        self._off_real_time = False        # a clock far off the host's rate: not followed
 
     def _stamp(self, ms: int) -> tuple[float, int | None, str]:
         """Map a 24-bit stamp to host time (seconds): ``(t, step_ms, kind)``. ``kind`` is
@@ -468,11 +488,20 @@ class Hokuyo:
             return self._offset, None, "first"
         delta = (ms - self._last_ms) % _WRAP
         elapsed_ms = (host - self._last_host) * 1000.0
-        if delta <= elapsed_ms + STAMP_SLACK_MS and elapsed_ms < (1 << 23) - STAMP_SLACK_MS:
+        if elapsed_ms < (1 << 23) - STAMP_SLACK_MS:
+            step, plausible = delta, delta <= elapsed_ms + STAMP_SLACK_MS
+        else:
+            # more than half a wrap since the previous stamp (a stream idle for hours): the
+            # host's elapsed time tells how many wraps passed; the sensor must have run on
+            # with it (to the slack, and a part in a thousand of drift)
+            step = delta + max(0, round((elapsed_ms - delta) / _WRAP)) * _WRAP
+            plausible = abs(step - elapsed_ms) <= STAMP_SLACK_MS + 1e-3 * elapsed_ms
+        if plausible:
             self._cand = None
             self._last_ms, self._last_host = ms, host
-            self._last_u += delta
-            return self._last_u / 1000.0 + self._offset, delta, "ok"
+            self._last_u += step
+            t = self._last_u / 1000.0 + self._offset
+            return t + self._follow_host(t), step, "ok"
         self.stats["clock_jumps"] += 1
         t_last = self._last_u / 1000.0 + self._offset
         t_est = t_last + max(elapsed_ms / 1000.0, self.scan_time)
@@ -483,10 +512,47 @@ class Hokuyo:
                 self._cand = None
                 self._last_ms, self._last_u, self._last_host = ms, d2, host
                 self._offset = c_t
+                # a new clock: its drift judged anew
+                self._gaps, self._gap_ref, self._off_real_time = [], None, False
                 return d2 / 1000.0 + c_t, None, "restart"
             t_est = max(t_est, c_t + self.scan_time)
         self._cand = (ms, host, t_est)
         return t_est, None, "jump"
+
+    def _follow_host(self, t: float) -> float:
+        """Keep the stamps on host time when the sensor's clock runs at another rate (its
+        resonator against the host's: tens of ppm make a second in a few hours, past what the
+        odometry's hold accepts): ``t`` is a stamp just mapped, at its arrival. The least
+        delayed arrival − stamp of the last :data:`DRIFT_SCANS` scans is compared with that
+        of the first as many; while they differ by more than :data:`DRIFT_DEADBAND` the offset
+        is moved towards it by at most :data:`DRIFT_SLEW` a scan (stamps stay monotonic and
+        smooth; within the deadband they keep the sensor's own spacing exactly). A clock
+        more than :data:`MAX_DRIFT` off the host's rate is not followed at all (an emulator
+        off real time keeps its own spacing). Returns the move, seconds."""
+        if self._off_real_time:
+            return 0.0
+        gaps = self._gaps
+        gaps.append(self._wallclock() - t)
+        if len(gaps) > DRIFT_SCANS:
+            del gaps[0]
+        if len(gaps) < DRIFT_SCANS:
+            return 0.0
+        least = min(gaps)
+        if self._gap_ref is None:
+            self._gap_ref, self._ref_u = least, self._last_u
+            return 0.0
+        err = least - self._gap_ref  # > 0: the stamps fall behind host time
+        if abs(err) <= DRIFT_DEADBAND:
+            return 0.0
+        sensor_s = (self._last_u - self._ref_u) / 1000.0
+        if abs(err) > MAX_DRIFT * max(sensor_s, 1e-3) + DRIFT_DEADBAND + DRIFT_SLEW:
+            # far more than any resonator drifts: a clock off real time, left as it runs
+            self._off_real_time = True
+            return 0.0
+        move = max(-DRIFT_SLEW, min(DRIFT_SLEW, err - math.copysign(DRIFT_DEADBAND, err)))
+        self._offset += move
+        self._gaps = [g - move for g in gaps]
+        return move
 
     # ------------------------------------------------------------------ scans
     def _values(self, lines: list[bytes], width: int) -> np.ndarray:
