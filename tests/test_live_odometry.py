@@ -166,3 +166,18 @@ def test_open_odometry_takes_hold():
 
     with open_odometry("udp://127.0.0.1:0?hold=1.5&wait=0.2") as src:
         assert (src.hold, src.wait, src.clock) == (1.5, 0.2, "host")
+
+
+def test_two_motor_angles_as_an_array_say_to_pass_a_tuple():
+    """(The wraps round's side note.) ``Mapper.process`` takes per-beam angles as an array and
+    the first and last beam's as a tuple; an array of two says so."""
+    import numpy as np
+
+    from baywindow import Config, Mapper
+    from baywindow.scan import LaserScan
+
+    scan = LaserScan(ranges=np.full(10, 2.0), angle_min=-1.0, angle_increment=0.2,
+                     time_increment=1e-4, range_min=0.02, range_max=5.6, stamp=0.0,
+                     scan_time=0.1)
+    with pytest.raises(ValueError, match=r"shape \(2,\): expected \(10,\).*tuple"):
+        Mapper(Config()).process(scan, np.array([0.0, 0.1]), Pose2D(), Pose2D())

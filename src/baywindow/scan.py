@@ -279,7 +279,10 @@ def _motor_args(n: int, motor_angle: float | np.ndarray, motor_angle_end: float 
             raise ValueError("motor_angle_end goes with a scalar motor_angle, not a per-beam array")
         motor = np.ascontiguousarray(motor_angle, dtype=np.float64)
         if motor.shape != (n,):
-            raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected ({n},)")
+            hint = (": the angles at the first and the last beam go as a tuple (start, end)"
+                    if motor.shape == (2,) else "")
+            raise ValueError(f"per-beam motor angles have shape {motor.shape}: expected "
+                             f"({n},){hint}")
         finite, lo, hi = _motor_span(motor)
         if not finite:
             raise ValueError("per-beam motor angles must be finite")
