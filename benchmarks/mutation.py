@@ -49,6 +49,7 @@ COMMON = "src/baywindow/grids/_common.py"
 TILES = "src/baywindow/grids/tiles.py"
 MAPSERVER = "src/baywindow/io/mapserver.py"
 MAPFILE = "src/baywindow/io/mapfile.py"
+ATOMIC = "src/baywindow/io/_atomic.py"
 BATCH = "src/baywindow/batch.py"
 BAG = "src/baywindow/io/bag.py"
 PUBLISHER = "src/baywindow/viz/publisher.py"
@@ -483,8 +484,8 @@ MUTANTS: list[dict] = [
                 + "test_a_map_server_pair_of_another_resolution_reads_at_its_own"]),
     dict(name="map server export: the extent's origin, not the box's",
          file=MAPSERVER,
-         original='            "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,',
-         replacement='            "origin": [g.x0 - 0.5 * r, g.y0 - 0.5 * r, 0.0], "negate": 0,',
+         original="    return _save_pair(path, img, r, (box.x0 - 0.5 * r, box.y0 - 0.5 * r))",
+         replacement="    return _save_pair(path, img, r, (g.x0 - 0.5 * r, g.y0 - 0.5 * r))",
          tests=[EDGES
                 + "test_a_sub_box_exports_with_its_own_origin"]),
     dict(name="version-2 file: the origin's rows and columns swapped",
@@ -527,10 +528,12 @@ MUTANTS: list[dict] = [
          replacement='        s = StampedMap.of(m, end, source="")',
          tests=[EDGES
                 + "test_readings_beyond_the_bound_are_counted_through_a_file_and_a_merge"]),
-    dict(name="save_map puts .npz in place of another suffix", file=MAPFILE,
-         original='        path = path.with_name(path.name + ".npz")',
-         replacement='        path = path.with_suffix(".npz")',
-         tests=[EDGES + "test_a_map_file_keeps_every_part_of_its_name"]),
+    dict(name="a file's suffix put in place of another (save_map, the map-server pair)",
+         file=ATOMIC,
+         original="    return p.with_name(p.name + suffix)",
+         replacement="    return p.with_suffix(suffix)",
+         tests=[EDGES + "test_a_map_file_keeps_every_part_of_its_name",
+                FILES + "test_map_server_stem_with_a_dot_keeps_its_name"]),
     dict(name="clear_older_than keeps a forgotten column's floor reach",
          file=BAY,
          original="        self.floor_reach[~(self.flags & K.FILLED).any(axis=0)] = 0",
@@ -639,16 +642,11 @@ MUTANTS: list[dict] = [
          original="    img[occ >= round(100 * OCCUPIED_THRESH)] = 0",
          replacement="    img[occ == 100] = 0",
          tests=[FILES + "test_write_map_server_thresholds_percentages_as_map_saver_does"]),
-    dict(name="map server write: the stem's dot taken for a suffix", file=MAPSERVER,
-         original='    return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")',  # noqa: E501
-         replacement='    return base.with_suffix(".pgm"), base.with_suffix(".yaml")',
-         tests=[FILES + "test_map_server_stem_with_a_dot_keeps_its_name"]),
-    dict(name="map server write: the PGM in place before the YAML is written",
-         file=MAPSERVER,
-         original="        tmps[0].write_bytes(pgm_data)\n        tmps[1].write_bytes(yml_data)\n"
-                  "        os.replace(tmps[0], pgm)\n",
-         replacement="        tmps[0].write_bytes(pgm_data)\n        os.replace(tmps[0], pgm)\n"
-                     "        tmps[1].write_bytes(yml_data)\n",
+    dict(name="a pair's first file renamed into place before the second is written",
+         file=ATOMIC,
+         original="                    content(fh)\n        for tmp, (path, _) in zip(tmps, files, "
+                  "strict=True):\n            os.replace(tmp, path)\n",
+         replacement="                    content(fh)\n            os.replace(tmp, _)\n",
          tests=[FILES + "test_map_server_pair_is_whole_when_the_yaml_write_fails"]),
     dict(name="map server read: every whitespace byte after the maxval skipped",
          file=MAPSERVER,

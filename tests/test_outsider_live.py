@@ -542,6 +542,12 @@ def assert_clean_map(o: Outcome, *, min_occupied: int = 25, max_ghosts: float = 
     assert g / n <= max_ghosts, f"{g} of {n} occupied cells are more than a cell from any solid"
 
 
+def assert_keeps_up(o: Outcome) -> None:
+    """The live loop stayed within a second of the sensor (a library run's mapped scans)."""
+    lag = -min(o.extra["stamp_lead"])
+    assert lag < 1.0, f"the loop fell {lag:.1f} s behind the sensor"
+
+
 def agreement(o: Outcome, ref: Outcome) -> tuple[float, float, float]:
     """(agreement on cells both know, occupied IoU there, the reference's occupied cells
     that ``o`` has occupied within a cell). The last is coverage more than error: the live
@@ -807,8 +813,7 @@ def test_host_clock_5s_behind_is_warned_and_the_loop_keeps_up(runs):
     # a real URG would pile up). Expected: a warning naming the clock offset.
     o = get(runs, "lib_behind_5")
     assert "behind the host clock" in o.err, f"no warning; summary: {o.out.strip()}"
-    lag = -min(o.extra["stamp_lead"])
-    assert lag < 1.0, f"the loop fell {lag:.1f} s behind the sensor"
+    assert_keeps_up(o)
     assert_clean_map(o, max_ghosts=0.10)
 
 
@@ -850,8 +855,7 @@ def test_library_run_time_sent_with_clock_host_is_named(runs):
     # times are nowhere near the host clock (clock=run?).
     o = get(runs, "lib_run_time_as_host")
     assert "seconds since the sender started" in o.err, f"no warning; summary: {o.out.strip()}"
-    lag = -min(o.extra["stamp_lead"])
-    assert lag < 1.0, f"the loop fell {lag:.1f} s behind the sensor"
+    assert_keeps_up(o)
 
 
 # --- bad URLs ------------------------------------------------------------------------------------

@@ -149,6 +149,16 @@ def tf_table(f: Mcap):
     return table
 
 
+def every_frame_reaches_map(f: Mcap, tfs) -> None:
+    """Every frame a message of ``f`` is in reaches ``map`` through ``tfs`` at its stamp."""
+    for _topic, ms in f.msgs.items():
+        for log_time, _, _, msg in ms:
+            frame = (msg.header.frame_id if hasattr(msg, "header") else
+                     getattr(msg, "frame_id", None))
+            if frame:
+                to_frame(tfs, log_time, frame, np.zeros((1, 3)))
+
+
 def to_frame(tfs, stamp, frame, points, target="map"):
     """``points`` (N, 3) in ``frame`` → ``target`` through the /tf message logged at
     ``stamp``, every transform on the way stamped ``stamp``."""
@@ -511,12 +521,7 @@ def test_tf_tree(which, request):
             _, _, R, t = links[child]
             assert t[2] == pytest.approx(z, abs=1e-12) and np.allclose(R[:, 2], [0, 0, 1])
     # every frame a message is in reaches map at that message's stamp
-    for _topic, ms in f.msgs.items():
-        for log_time, _, _, msg in ms:
-            frame = (msg.header.frame_id if hasattr(msg, "header") else
-                     getattr(msg, "frame_id", None))
-            if frame:
-                to_frame(tfs, log_time, frame, np.zeros((1, 3)))
+    every_frame_reaches_map(f, tfs)
     # /pose is map → base_link composed
     for (log_time, _, _, pose) in f.msgs["/pose"]:
         assert pose.frame_id == "map"
@@ -713,12 +718,7 @@ def test_record_mcap_channels_and_frames(recorded):
              for ch in f.summary.channels.values()}
     assert {t: s for t, (s, _) in DOC_TOPICS.items()} == found
     tfs = tf_table(f)
-    for _topic, ms in f.msgs.items():
-        for log_time, _, _, msg in ms:
-            frame = (msg.header.frame_id if hasattr(msg, "header") else
-                     getattr(msg, "frame_id", None))
-            if frame:
-                to_frame(tfs, log_time, frame, np.zeros((1, 3)))
+    every_frame_reaches_map(f, tfs)
     # the pose is the bag's odometry (no correction in this run) at some time of the scan
     xs = np.array([v[0] for _, v in sorted(odom.items())])
     ks = np.array(sorted(odom))

@@ -289,7 +289,12 @@ class StreamOdometry:
     def _warn(self, cause: str, message: str) -> None:
         """Note ``message`` once per ``cause`` for this stream; it is warned about by
         :meth:`_say` on the thread that asks for poses (a warning raised on the transport's
-        thread, turned into an error by a warnings filter, would end the receiver)."""
+        thread, turned into an error by a warnings filter, would end the receiver). Nothing
+        is noted while the host clock's check has too few samples to judge the stream (one
+        that looks silent may be on another clock): the cause is said at a later query.
+        Under the lock."""
+        if self._clock_unsure():
+            return
         if cause not in self._said:
             self._said.add(cause)
             self.warnings.append(message)
@@ -427,18 +432,15 @@ class StreamOdometry:
             self._check_run(t)
         if not self._times or t < self._times[0]:
             self.early += 1
-            if not self._clock_unsure():
-                self._warn("early", f"odometry: no sample yet at t = {t:.3f} s "
-                           f"({self.clock} clock): scans are not mapped until the stream "
-                           "has a pose for them")
+            self._warn("early", f"odometry: no sample yet at t = {t:.3f} s ({self.clock} "
+                       "clock): scans are not mapped until the stream has a pose for them")
             return None
         newest = self._times[-1]
         if t > newest + self.hold:
             self.stale += 1
-            if not self._clock_unsure():
-                self._warn("stale", f"odometry: the stream's newest sample is {t - newest:.2f} "
-                           f"s old at t = {t:.3f} s (more than hold = {self.hold:g} s): scans "
-                           "are not mapped while it is silent")
+            self._warn("stale", f"odometry: the stream's newest sample is {t - newest:.2f} s "
+                       f"old at t = {t:.3f} s (more than hold = {self.hold:g} s): scans are "
+                       "not mapped while it is silent")
             return None
         if t > newest:
             self.late += 1

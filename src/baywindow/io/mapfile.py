@@ -29,6 +29,7 @@ import numpy as np
 
 from ..grids import MapState, map_class, map_kinds
 from ..grids.contract import UnknownMapKindError
+from ._atomic import with_suffix_added, write_atomically
 
 __all__ = ["FORMAT", "VERSION", "MapFileError", "load_map", "maps_equal", "save_map"]
 
@@ -93,21 +94,11 @@ def save_map(m: object, path: str | os.PathLike[str]) -> Path:
                          "map file's metadata")
     meta = {"format": FORMAT, "version": VERSION, "kind": state.kind, "config": state.config,
             "scalars": state.scalars}
-    path = Path(path)
-    if path.suffix != ".npz":
-        # added, not put in place of another suffix: "office.2026-12-25" must not become
-        # "office.npz" and overwrite another day's map
-        path = path.with_name(path.name + ".npz")
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        # Any: savez_compressed's stub would match a ``**dict`` of arrays to its bool
-        # ``allow_pickle`` too; every value here is an ndarray
-        entries: dict[str, Any] = {_META: np.array(json.dumps(meta)), **state.arrays}
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **entries)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    path = with_suffix_added(path, ".npz")
+    # Any: savez_compressed's stub would match a ``**dict`` of arrays to its bool
+    # ``allow_pickle`` too; every value here is an ndarray
+    entries: dict[str, Any] = {_META: np.array(json.dumps(meta)), **state.arrays}
+    write_atomically((path, lambda fh: np.savez_compressed(fh, **entries)))
     return path
 
 

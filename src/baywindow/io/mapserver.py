@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._atomic import with_suffix_added, write_atomically
+
 if TYPE_CHECKING:
     from ..config import GlobalMapConfig
     from ..grids import GlobalElevationMap
@@ -30,36 +32,24 @@ OCCUPIED_THRESH = 0.65
 FREE_THRESH = 0.1
 
 
-def _pair_paths(path: str | os.PathLike[str]) -> tuple[Path, Path]:
-    """``path.pgm`` and ``path.yaml``: the suffixes added, not put in place of another one
-    ("office.2026-12-25" must not become "office.pgm" and overwrite another day's map); a
-    path that already ends in ``.pgm`` or ``.yaml`` names the pair it belongs to."""
-    base = Path(path)
-    if base.suffix in (".pgm", ".yaml"):
-        base = base.with_suffix("")
-    return base.with_name(base.name + ".pgm"), base.with_name(base.name + ".yaml")
+def _save_pair(path: str | os.PathLike[str], img: np.ndarray, resolution: float,
+               origin: tuple[float, float]) -> tuple[Path, Path]:
+    """Write the trinary pixels ``img`` (rows along +y: flipped here, row 0 of the image is
+    the top) as ``path.pgm`` + ``path.yaml`` with the resolution and the origin (the lower-left
+    corner of the first cell), the suffixes added (a path that already ends in ``.pgm`` or
+    ``.yaml`` names the pair it belongs to). The PGM is renamed into place first, the YAML
+    last (:func:`~baywindow.io._atomic.write_atomically`)."""
+    import yaml
 
-
-def _write_pair(pgm: Path, pgm_data: bytes, yml: Path, yml_data: bytes) -> None:
-    """Write a pair: both files to temporary files first, then renamed, the YAML last, after
-    checking that neither name is taken by a folder. A failure before the renames (a full
-    disk, a folder in the way) leaves the old pair as it was and no temporary file behind;
-    only a rename failing, or the process dying, between the two renames leaves the new PGM
-    beside the old YAML."""
-    for path in (pgm, yml):
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
-        if path.is_dir():
-            raise IsADirectoryError(f"{path}: is a folder; the map-server pair is not written")
-    tmps = [pgm.with_name(pgm.name + ".tmp"), yml.with_name(yml.name + ".tmp")]
-    try:
-        tmps[0].write_bytes(pgm_data)
-        tmps[1].write_bytes(yml_data)
-        os.replace(tmps[0], pgm)
-        os.replace(tmps[1], yml)
-    finally:  # a write or rename that failed leaves no temporary file behind
-        for tmp in tmps:
-            tmp.unlink(missing_ok=True)
+    pgm = with_suffix_added(path, ".pgm", ".yaml")
+    yml = with_suffix_added(path, ".yaml", ".pgm")
+    header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
+    meta = {"image": pgm.name, "resolution": float(resolution),
+            "origin": [float(origin[0]), float(origin[1]), 0.0], "negate": 0,
+            "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
+    write_atomically((pgm, header + img[::-1].tobytes()),
+                     (yml, yaml.safe_dump(meta, sort_keys=False).encode("utf-8")))
+    return pgm, yml
 
 
 def _check_geometry(resolution: object, origin_xy: object) -> tuple[float, float, float]:
@@ -116,8 +106,6 @@ def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[
         written, an existing pair stays as it was (the two files are renamed into place last,
         the YAML after the PGM).
     """
-    import yaml
-
     occ = np.asarray(occupancy)
     if occ.ndim != 2:
         raise ValueError(f"occupancy has shape {occ.shape}: expected (rows, cols)")
@@ -132,14 +120,7 @@ def write_map_server(occupancy: np.ndarray, resolution: float, origin_xy: tuple[
         raise ValueError(f"occupancy[{r}, {c}] = {occ[r, c]!r}: expected −1 (unknown) or an "
                          f"integer 0–100 (percent); {int(bad.sum())} such cells")
     res, ox, oy = _check_geometry(resolution, origin_xy)
-    pgm, yml = _pair_paths(path)
-    img = _pixels(occ)[::-1]  # row 0 of the image is the top: the largest y
-    header = f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii")
-    meta = {"image": pgm.name, "resolution": res, "origin": [ox, oy, 0.0], "negate": 0,
-            "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
-    _write_pair(pgm, header + img.tobytes(), yml,
-                yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
-    return pgm, yml
+    return _save_pair(path, _pixels(occ), res, (ox, oy))
 
 
 def _pixels(occ: np.ndarray) -> np.ndarray:
@@ -164,8 +145,6 @@ def export_map_server(global_map: GlobalElevationMap, path: str | os.PathLike[st
     -------
     (pgm_path, yaml_path)
     """
-    import yaml
-
     from ..grids.tiles import CellBox as CellBoxT
 
     g = global_map
@@ -177,15 +156,8 @@ def export_map_server(global_map: GlobalElevationMap, path: str | os.PathLike[st
         band = CellBoxT(box.row0 + r0, box.col0, min(_BAND, box.rows - r0), box.cols,
                          box.resolution)
         img[r0:r0 + band.rows] = _pixels(g.occupancy(band))
-    pgm, yml = _pair_paths(path)
-    header = f"P5\n{box.cols} {box.rows}\n255\n".encode("ascii")
     r = box.resolution
-    meta = {"image": pgm.name, "resolution": float(r),
-            "origin": [box.x0 - 0.5 * r, box.y0 - 0.5 * r, 0.0], "negate": 0,
-            "occupied_thresh": OCCUPIED_THRESH, "free_thresh": FREE_THRESH, "mode": "trinary"}
-    _write_pair(pgm, header + img[::-1].tobytes(), yml,
-                yaml.safe_dump(meta, sort_keys=False).encode("utf-8"))
-    return pgm, yml
+    return _save_pair(path, img, r, (box.x0 - 0.5 * r, box.y0 - 0.5 * r))
 
 
 def _pgm_header(raw: bytes, image: Path) -> tuple[int, int, int, int]:

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._atomic import write_atomically
+
 __all__ = ["map_points", "write_pcd", "write_ply"]
 
 
@@ -47,14 +49,7 @@ def _check(points: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def _atomic(path: Path, data: bytes) -> Path:
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:  # a write or rename that failed leaves no temporary file behind
-        tmp.unlink(missing_ok=True)
+    write_atomically((path, data))
     return path
 
 
