@@ -729,6 +729,90 @@ def _scan_source(url: str) -> contextlib.AbstractContextManager[ScanSource]:
     return Hokuyo(url)
 
 
+class _StopRequest:
+    """SIGINT (Ctrl-C) and SIGTERM during a live run. The first ends the run after the scan
+    being mapped, as if its duration were up: the maps are written. A second one aborts at
+    once (``KeyboardInterrupt``): the maps are not written, the last checkpoint stands.
+    Installed only in the main thread (where Python runs signal handlers)."""
+
+    def __init__(self) -> None:
+        #: "Ctrl-C" or "SIGTERM" once a signal asked the run to stop, else None.
+        self.signal_name: str | None = None
+
+    def requested(self) -> bool:
+        return self.signal_name is not None
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[None]:
+        import signal
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def handler(signum: int, _frame: object) -> None:
+            if self.signal_name is not None:
+                raise KeyboardInterrupt
+            self.signal_name = "Ctrl-C" if signum == signal.SIGINT else "SIGTERM"
+            print(f"\nbaywindow: {self.signal_name}: stopping after this scan and writing the "
+                  "maps (again to abort without writing them)", file=sys.stderr, flush=True)
+
+        old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, h in old.items():
+                signal.signal(sig, h)
+
+
+class _Checkpoints:
+    """The global map saved to ``path`` every ``every`` seconds of scan time during a live run
+    (none with 0), so that a crash, a ``kill -9`` or a power cut keeps it. :func:`save_map`
+    writes a temporary file and renames it over the old one: a reader sees the previous
+    checkpoint or the new one, never a part. A checkpoint holds the global map as the last
+    integration left it (the window's readings of at most ``integrate_every`` seconds are not
+    in it yet). A save that fails (a full disk) is said once and the run goes on."""
+
+    def __init__(self, path: Path, every: float, save) -> None:
+        self.path, self.every, self._save = path, every, save
+        self._next: float | None = None
+        self.written = 0
+        self.failed = 0
+
+    def after_scan(self, mapper, stamp: float) -> None:
+        if self.every <= 0.0:
+            return
+        if self._next is None:
+            self._next = stamp + self.every
+            return
+        if stamp < self._next:
+            return
+        self._next = stamp + self.every
+        try:
+            self._save(mapper.global_map, self.path)
+        except OSError as exc:
+            if not self.failed:
+                print(f"baywindow: checkpoint {self.path}: {exc} (mapping goes on; the maps "
+                      "are written again at the end)", file=sys.stderr, flush=True)
+            self.failed += 1
+        else:
+            self.written += 1
+
+
+@contextlib.contextmanager
+def _abort_note(out: Path, checkpoints: _Checkpoints) -> Iterator[None]:
+    """Say what is left when a second signal aborts a live run."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        kept = (f"the last checkpoint is {checkpoints.path}" if checkpoints.written
+                else "no checkpoint was written yet")
+        print(f"baywindow: aborted: the maps were not written to {out}/; {kept}",
+              file=sys.stderr, flush=True)
+        raise
+
+
 def _run(args: argparse.Namespace) -> int:
     with _live_view(args) as view:
         return _run_mapping(args, view)
@@ -739,7 +823,7 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
     for mod in ("can", "serial"):
         require_module(mod, "baywindow run")
 
-    from .live import EmulatedRig, OdometryError, open_odometry, run_live
+    from .live import EmulatedRig, LiveStats, OdometryError, open_odometry, run_live
 
     config = _load_config(args.config)
     if args.emulate and not args.config:  # the rig's sensor sits 40 cm up, as in the demo
@@ -756,6 +840,19 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         if not sep or not interface or not channel:
             raise CliError(f"--can {args.can}: expected INTERFACE:CHANNEL",
                            "e.g. socketcan:can0")
+    if not (math.isfinite(args.checkpoint) and args.checkpoint >= 0.0):
+        raise CliError(f"--checkpoint {args.checkpoint}: expected seconds ≥ 0",
+                       "0 writes the maps only at the end")
+    record = None
+    if args.record:
+        import importlib.util
+
+        if importlib.util.find_spec("rosbags") is None:  # main names the extra
+            raise ModuleNotFoundError("No module named 'rosbags'", name="rosbags")
+        record = Path(args.record)
+        if record.exists():
+            raise CliError(f"--record {record}: exists already",
+                           "remove it or give another folder")
     out = _out_folder(args.out)
     odometry = None
     if args.odometry:
@@ -776,10 +873,29 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
 
     for name in ("canopen", "can"):  # their warnings would be a second line; the error says it
         logging.getLogger(name).setLevel(logging.CRITICAL)
-    rig = network = None
+    from .io import save_map
+    from .mapper import Mapper
+
+    # the configuration the run maps with (with --emulate's mount and --integrate-every):
+    # what 'baywindow replay --config' of a --record bag needs to map it the same
+    config.to_yaml(out / "config.yaml")
+
+    rig = network = recorder = None
     url, node_id = args.hokuyo, args.node_id
     interface, _, channel = (args.can or "virtual:").partition(":")
     bar = _Progress(int(args.duration / SCAN_TIME) + 1, "run", args.no_progress)
+    # the run's maps belong to this function: what was mapped before a failure is kept
+    mapper, stats = Mapper(config), LiveStats()
+    stop = _StopRequest()
+    view_hook = _on_scan(view, args)
+    checkpoints = _Checkpoints(out / "global_map.npz", args.checkpoint, save_map)
+
+    def on_scan(m: Mapper, scan, motor_angles) -> None:
+        if view_hook is not None:
+            view_hook(m, scan, motor_angles)
+        checkpoints.after_scan(m, scan.stamp)
+
+    failure: Exception | None = None
     try:
         if args.emulate:
             from .sim.scene import closed_room
@@ -797,10 +913,16 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         with _sweep_motor(network, node_id, config) as motor:
             _compile_note()
             with _scan_source(url) as scanner:
-                mapper, stats = run_live(scanner, motor, config, duration=args.duration,
-                                         odometry=odometry, progress=bar,
-                                         after_scan=rig.scan_done if rig else None,
-                                         on_scan=_on_scan(view, args))
+                if record is not None:
+                    from .io.bag import BagRecorder
+
+                    recorder = BagRecorder(record, storage="mcap")
+                with stop.installed(), _abort_note(out, checkpoints):
+                    run_live(scanner, motor, config, duration=args.duration,
+                             odometry=odometry, progress=bar,
+                             after_scan=rig.scan_done if rig else None, on_scan=on_scan,
+                             mapper=mapper, stats=stats, should_stop=stop.requested,
+                             recorder=recorder)
     except Exception as exc:
         if isinstance(exc, ModuleNotFoundError) or not _hardware_error(exc):
             raise  # a missing extra is main's to say
@@ -808,23 +930,38 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         where = {"scan source": f"Hokuyo {url}",
                  "sweep motor": f"EPOS2 node {node_id} on {interface}:{channel}"}.get(
                      role or "", "hardware")
-        raise CliError(f"{where}: {_one_line(exc)}", "check the device's cable, power and "
-                       "settings; --emulate tries the same run without devices") from None
+        failure = CliError(f"{where}: {_one_line(exc)}", "check the device's cable, power "
+                           "and settings; --emulate tries the same run without devices")
     finally:
         bar.close()
+        if recorder is not None:
+            recorder.close()  # a complete bag, however the run ended
         if network is not None:
             network.disconnect()
         if rig is not None:
             rig.close()
         if odometry is not None:
             odometry.close()
+    if failure is not None and mapper.scans == 0:
+        raise failure  # nothing was mapped: nothing to keep
+    if failure is not None:
+        mapper.integrate()  # run_live's last integration, which the failure skipped
     written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
     print(odometry.summary() if odometry is not None
           else "odometry: none (no --odometry): the robot was taken as standing still")
     skipped = (f" ({stats.skipped} not mapped: no odometry pose for them)" if stats.skipped
                else "")
-    print(f"{stats.scans} scans{skipped}, {stats.targets} motor targets, {mapper.points} "
-          f"points; wrote {len(written)} files to {out}/", flush=True)
+    ended = (f"stopped by {stop.signal_name} after " if stop.signal_name
+             else "stopped by the failure below after " if failure is not None else "")
+    print(f"{ended}{stats.scans} scans{skipped}, {stats.targets} motor targets, "
+          f"{mapper.points} points; wrote {len(written)} files to {out}/"
+          + (f"; {checkpoints.written} checkpoints" if checkpoints.written else ""), flush=True)
+    if recorder is not None:
+        print(f"recorded {recorder.frames} scans into {record}/ (baywindow replay {record} "
+              "maps them to the same maps)", flush=True)
+    if failure is not None:
+        raise CliError(f"{failure}; the maps of the {mapper.scans} scans mapped before it "
+                       f"are in {out}/", failure.hint)
     _serve_final(view, mapper, args)
     return 0
 
@@ -991,6 +1128,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="against the URG emulator and a virtual EPOS2 in a simulated room "
                         "(odometry then drives the emulated robot, clock=run)")
     p.add_argument("--out", default="out/run", help="output folder (created if missing)")
+    p.add_argument("--checkpoint", type=float, default=60.0, metavar="S",
+                   help="write the global map to OUT/global_map.npz every S seconds of scans "
+                        "while mapping, so that a crash or a power cut keeps it (0: only at "
+                        "the end)")
+    p.add_argument("--record", metavar="BAG",
+                   help="also record the run's scans, motor angles and odometry into a ROS 2 "
+                        "bag folder (MCAP storage; ros extra) that 'baywindow replay' maps to "
+                        "the same maps")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_live_options(p, pacing=False)
     p.set_defaults(func=_run)

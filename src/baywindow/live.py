@@ -42,6 +42,7 @@ from .motion.sweep import sweep_limits
 from .scan import LaserScan
 
 if TYPE_CHECKING:
+    from .io.bag import BagRecorder
     from .sim.scene import Scene
 
 __all__ = ["EmulatedRig", "OdometryError", "OdometryWarning", "StreamOdometry",
@@ -624,8 +625,10 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
              odometry: Callable[[float], Pose2D | None] | None = None,
              after_scan: Callable[[], None] | None = None,
              progress: Callable[[int], None] | None = None,
-             on_scan: Callable[[Mapper, LaserScan, tuple[float, float]], None] | None = None
-             ) -> tuple[Mapper, LiveStats]:
+             on_scan: Callable[[Mapper, LaserScan, tuple[float, float]], None] | None = None,
+             mapper: Mapper | None = None, stats: LiveStats | None = None,
+             should_stop: Callable[[], bool] | None = None,
+             recorder: BagRecorder | None = None) -> tuple[Mapper, LiveStats]:
     """Map live for ``duration`` seconds of sensor time.
 
     ``scanner`` is any :class:`~baywindow.hw.contracts.ScanSource` and ``motor`` any
@@ -645,6 +648,20 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
     hook). The global map integrates every
     ``config.global_map.integrate_every`` seconds.
 
+    **What survives a run that ends early.** ``should_stop()`` is asked after every scan; when
+    it returns True the run ends there as if its duration were up (the last integration
+    included): a signal handler that sets a flag stops a run this way with nothing lost. Pass
+    your own ``mapper`` (a :class:`~baywindow.Mapper` of ``config``) and ``stats`` to keep
+    what was mapped when the run raises (a device that fails mid-run): the exception leaves
+    them as they were after the last whole scan, and the maps then need one
+    :meth:`~baywindow.Mapper.integrate` to hold the window's last readings.
+
+    **Recording.** With a ``recorder`` (a :class:`~baywindow.io.bag.BagRecorder`) every mapped
+    scan is recorded with its motor angles and odometry, and mapped as the bag holds it
+    (float32 ranges, nanosecond stamps, the yaw through a quaternion:
+    :func:`~baywindow.io.bag.ros_roundtrip`), so ``baywindow replay`` of the bag makes the
+    same maps, bit for bit. The caller closes the recorder.
+
     Raises
     ------
     TypeError
@@ -656,13 +673,19 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
     """
     require_members(scanner, ScanSource, "scanner")
     ctrl = SweepController(motor, config)
-    mapper = Mapper(config)
-    stats = LiveStats()
+    if mapper is None:
+        mapper = Mapper(config)
+    elif mapper.config != config:
+        raise ValueError("mapper: its configuration is not the run's config; make it with "
+                         "Mapper(config)")
+    stats = LiveStats() if stats is None else stats
     ctrl.start()
     stats.targets += 1
     prev = ctrl.angle
     t0 = None
     odom: Callable[[float], Pose2D | None] = odometry or (lambda _t: Pose2D())
+    if recorder is not None:
+        from .io.bag import ros_roundtrip
     scans: Iterator[LaserScan] = scanner.scans()
     try:
         for scan in scans:
@@ -674,6 +697,10 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
             if first is None or last is None:
                 stats.skipped += 1  # no pose for it: a map from a guessed pose would smear
             else:
+                if recorder is not None:
+                    # mapped as the bag holds it, so a replay of the bag maps the same
+                    recorder.write(scan, motor_angles, first, last)
+                    scan, _t0, _t1, first, last = ros_roundtrip(scan, first, last)
                 mapper.process(scan, motor_angles, first, last)
                 if on_scan is not None:
                     on_scan(mapper, scan, motor_angles)
@@ -686,6 +713,8 @@ def run_live(scanner: ScanSource, motor: SweepMotor, config: Config, *, duration
             if after_scan is not None:
                 after_scan()
             if scan.stamp - t0 >= duration - 1e-9:
+                break
+            if should_stop is not None and should_stop():
                 break
     finally:
         close = getattr(scans, "close", None)

@@ -33,8 +33,8 @@ from ..motion import interpolate_pose, value_on_track
 from ..ros import split_stamp
 from ..scan import LaserScan
 
-__all__ = ["MOTOR_JOINT", "BagError", "BagReport", "decode_message", "read_bag", "ros_roundtrip",
-           "write_bag"]
+__all__ = ["MOTOR_JOINT", "BagError", "BagRecorder", "BagReport", "decode_message", "read_bag",
+           "ros_roundtrip", "write_bag"]
 
 MOTOR_JOINT = "sweep_motor"
 
@@ -88,6 +88,216 @@ def ros_roundtrip(scan: LaserScan, odom_first: Pose2D, odom_last: Pose2D
     return s, stamp, t_last, pose(odom_first), pose(odom_last)
 
 
+class BagRecorder:
+    """Record ``(scan, motor_angles, odom_first, odom_last)`` frames, one at a time, into a ROS 2
+    bag (a folder) or, with ``ros1``, a ROS 1 ``.bag`` file: what :func:`write_bag` writes, for
+    a run that records as it goes (``baywindow run --record``). Use it as a context manager,
+    or call :meth:`close`: the bag is complete (a ROS 2 bag's ``metadata.yaml`` is written)
+    only then.
+
+    The motor angle and the odometry are recorded at the first and the last beam of every
+    scan, the odometry on ``odom_topic`` or, with ``odometry_on_tf``, as ``odom → base_link``
+    on ``/tf``. A scan is recorded as the messages hold it: float32 fields, nanosecond stamps,
+    each pose's yaw through a quaternion (:func:`ros_roundtrip` gives the same values back, so
+    a run that maps those maps exactly as a replay of the bag does).
+
+    Parameters
+    ----------
+    path : path-like
+        The bag folder (ROS 2) or ``.bag`` file (ROS 1); it must not exist.
+    ros1 : bool
+        A ROS 1 bag.
+    scan_topic, joint_topic, odom_topic : str
+        The topics.
+    odometry_on_tf : bool
+        The odometry as ``odom → base_link`` on ``/tf`` instead of ``nav_msgs/Odometry``.
+    joint_name : str
+        The motor's joint.
+    other_joints : tuple of str
+        Joints listed before the motor's in every ``JointState`` (at position 0), as a robot's
+        wheels are.
+    odometry : bool
+        False records no odometry.
+    map_from_odom : sequence of (float, Pose2D)
+        ``(time, transform)`` pairs, a localiser's corrections: to ``/tf`` as ``map → odom``,
+        each before the first scan at or after its time.
+    storage : str
+        A ROS 2 bag's storage: ``"sqlite3"`` or ``"mcap"`` (the default of ROS 2 since Iron); a
+        ROS 1 bag has its own.
+
+    Raises
+    ------
+    FileExistsError
+        If ``path`` exists already (nothing is written).
+    ValueError
+        An unknown ``storage``.
+    ImportError
+        Without rosbags (the ``ros`` extra).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, ros1: bool = False,
+                 scan_topic: str = "/scan", joint_topic: str = "/joint_states",
+                 odom_topic: str = "/odom", odometry_on_tf: bool = False,
+                 joint_name: str = MOTOR_JOINT, other_joints: tuple[str, ...] = (),
+                 odometry: bool = True, map_from_odom: Sequence[tuple[float, Pose2D]] = (),
+                 storage: str = "sqlite3") -> None:
+        _rosbags()
+        from rosbags.typesys import Stores, get_typestore
+
+        if storage not in ("sqlite3", "mcap"):
+            raise ValueError(f"storage = {storage!r}: expected 'sqlite3' or 'mcap'")
+        path = Path(path)
+        if path.exists():
+            raise FileExistsError(f"{path}: exists already; remove it or choose another name")
+        self.path = path
+        self.ros1 = ros1
+        self.joint_name = joint_name
+        self.other_joints = tuple(other_joints)
+        self.odometry_on_tf = odometry_on_tf
+        #: Frames recorded so far.
+        self.frames = 0
+        store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+        if "tf2_msgs/msg/TFMessage" not in store.types:  # the ROS 1 store lacks it
+            from rosbags.typesys import get_types_from_msg
+            store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
+                                              "tf2_msgs/msg/TFMessage"))
+        self._types = store.types
+        writer: Any  # rosbag1's or rosbag2's Writer: the same calls
+        if ros1:
+            from rosbags.rosbag1 import Writer as Writer1
+            writer = Writer1(path)
+            self._serialize = store.serialize_ros1
+        else:
+            from rosbags.rosbag2 import StoragePlugin
+            from rosbags.rosbag2 import Writer as Writer2
+            writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP
+                             if storage == "mcap" else StoragePlugin.SQLITE3)
+            self._serialize = store.serialize_cdr
+        writer.open()
+        self._writer: Any = writer
+        try:
+            self._c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan",
+                                                 typestore=store)
+            self._c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
+                                                  typestore=store)
+            self._c_tf = None
+            if odometry_on_tf or map_from_odom:
+                self._c_tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage",
+                                                   typestore=store)
+            if not odometry:
+                self._c_odom = None
+            elif odometry_on_tf:
+                self._c_odom = self._c_tf
+            else:
+                self._c_odom = writer.add_connection(odom_topic, "nav_msgs/msg/Odometry",
+                                                     typestore=store)
+        except BaseException:
+            writer.close()
+            raise
+        self._corrections = sorted(map_from_odom, key=lambda c: c[0])
+        self._last_ns = -1
+
+    def _header(self, t: float, frame: str) -> Any:
+        T = self._types
+        sec, nsec = split_stamp(t)
+        if self.ros1:
+            return T["std_msgs/msg/Header"](seq=0, stamp=T["builtin_interfaces/msg/Time"](
+                sec=sec, nanosec=nsec), frame_id=frame)
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=sec, nanosec=nsec), frame_id=frame)
+
+    def _odom_msg(self, t: float, p: Pose2D) -> Any:
+        g = self._types
+        z, w = _quat_yaw(p.yaw)
+        pose = g["geometry_msgs/msg/Pose"](
+            position=g["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0),
+            orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w))
+        zero = g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+        return g["nav_msgs/msg/Odometry"](
+            header=self._header(t, "odom"), child_frame_id="base_link",
+            pose=g["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
+                                                           covariance=np.zeros(36)),
+            twist=g["geometry_msgs/msg/TwistWithCovariance"](
+                twist=g["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                covariance=np.zeros(36)))
+
+    def _transform(self, t: float, parent: str, child: str, o: Pose2D) -> Any:
+        T = self._types
+        z, w = _quat_yaw(o.yaw)
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=self._header(t, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w)))
+
+    def _log_time(self, t: float) -> int:
+        # logged in the order received, as a live recorder does: never before the last
+        self._last_ns = max(int(round(t * 1e9)), self._last_ns + 1)
+        return self._last_ns
+
+    def write(self, scan: LaserScan, motor_angles: np.ndarray | tuple[float, float],
+              odom_first: Pose2D, odom_last: Pose2D) -> None:
+        """Record one scan, the motor angle at its first and last beam (``motor_angles`` per
+        beam or ``(first, last)``, radians) and the odometry there.
+
+        Raises
+        ------
+        ValueError
+            After :meth:`close`.
+        """
+        if self._writer is None:
+            raise ValueError(f"{self.path}: the recorder is closed")
+        T = self._types
+        w, ser = self._writer, self._serialize
+        # the poses go into the messages as given: their yaw makes one trip through a
+        # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
+        s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
+        while self._corrections and self._corrections[0][0] <= t1:
+            tc, corr = self._corrections.pop(0)
+            w.write(self._c_tf, self._log_time(tc), ser(
+                T["tf2_msgs/msg/TFMessage"](transforms=[self._transform(tc, "map", "odom",
+                                                                         corr)]),
+                "tf2_msgs/msg/TFMessage"))
+        motor = motor_angles
+        m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
+        n = len(s)
+        msg = T["sensor_msgs/msg/LaserScan"](
+            header=self._header(t0, "laser"), angle_min=s.angle_min,
+            angle_max=s.angle_min + (n - 1) * s.angle_increment,
+            angle_increment=s.angle_increment, time_increment=s.time_increment,
+            scan_time=s.scan_time, range_min=s.range_min, range_max=s.range_max,
+            ranges=s.ranges.astype(np.float32), intensities=np.zeros(0, np.float32))
+        w.write(self._c_scan, self._log_time(t0), ser(msg, "sensor_msgs/msg/LaserScan"))
+        for t, ang, o in ((t0, m0, odom_first), (t1, m1, odom_last)):
+            js = T["sensor_msgs/msg/JointState"](
+                header=self._header(t, "base_link"), name=[*self.other_joints, self.joint_name],
+                position=np.array([0.0] * len(self.other_joints) + [float(ang)]),
+                velocity=np.zeros(0), effort=np.zeros(0))
+            w.write(self._c_joint, self._log_time(t), ser(js, "sensor_msgs/msg/JointState"))
+            if self._c_odom is None:
+                pass
+            elif self.odometry_on_tf:
+                w.write(self._c_odom, self._log_time(t), ser(
+                    T["tf2_msgs/msg/TFMessage"](transforms=[self._transform(
+                        t, "odom", "base_link", o)]), "tf2_msgs/msg/TFMessage"))
+            else:
+                w.write(self._c_odom, self._log_time(t),
+                        ser(self._odom_msg(t, o), "nav_msgs/msg/Odometry"))
+        self.frames += 1
+
+    def close(self) -> None:
+        """Finish the bag (a ROS 2 bag's ``metadata.yaml``); a second call does nothing."""
+        if self._writer is not None:
+            writer, self._writer = self._writer, None
+            writer.close()
+
+    def __enter__(self) -> BagRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
 def write_bag(path: str | os.PathLike[str],
               frames: Iterable[tuple[LaserScan, np.ndarray | tuple[float, float], Pose2D,
                                      Pose2D]],
@@ -98,138 +308,21 @@ def write_bag(path: str | os.PathLike[str],
               map_from_odom: Sequence[tuple[float, Pose2D]] = (),
               storage: str = "sqlite3") -> Path:
     """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
-    or, with ``ros1``, a ROS 1 ``.bag`` file. ``motor_angles`` is per beam or ``(first, last)``;
-    the motor angle and the odometry are recorded at the first and the last beam, the odometry
-    on ``odom_topic`` or, with ``odometry_on_tf``, as ``odom → base_link`` on ``/tf``.
-
-    ``joint_name`` names the motor's joint; ``other_joints`` are listed before it in every
-    ``JointState`` (at position 0), as a robot's wheels are. ``odometry`` False records none.
-    ``map_from_odom`` — ``(time, transform)`` pairs, a localiser's corrections — goes to
-    ``/tf`` as ``map → odom``, each before the first scan at or after its time.
-    ``storage`` is a ROS 2 bag's storage: ``"sqlite3"`` or ``"mcap"`` (the default of ROS 2
-    since Iron); a ROS 1 bag has its own.
+    or, with ``ros1``, a ROS 1 ``.bag`` file (:class:`BagRecorder`, whose parameters these
+    are); return the path.
 
     Raises
     ------
     FileExistsError
         If ``path`` exists already (nothing is written).
     """
-    _rosbags()
-    from rosbags.typesys import Stores, get_typestore
-
-    if storage not in ("sqlite3", "mcap"):
-        raise ValueError(f"storage = {storage!r}: expected 'sqlite3' or 'mcap'")
-    path = Path(path)
-    if path.exists():
-        raise FileExistsError(f"{path}: exists already; remove it or choose another name")
-    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    if "tf2_msgs/msg/TFMessage" not in store.types:  # the ROS 1 store lacks it
-        from rosbags.typesys import get_types_from_msg
-        store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms",
-                                          "tf2_msgs/msg/TFMessage"))
-    T = store.types
-    Time = T["builtin_interfaces/msg/Time"]
-    Header = T["std_msgs/msg/Header"]
-
-    def header(t: float, frame: str) -> Any:
-        sec, nsec = split_stamp(t)
-        if ros1:
-            return Header(seq=0, stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
-        return Header(stamp=Time(sec=sec, nanosec=nsec), frame_id=frame)
-
-    def odom_msg(t: float, p: Pose2D) -> Any:
-        g = T
-        z, w = _quat_yaw(p.yaw)
-        pose = g["geometry_msgs/msg/Pose"](
-            position=g["geometry_msgs/msg/Point"](x=p.x, y=p.y, z=0.0),
-            orientation=g["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w))
-        zero = g["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-        return g["nav_msgs/msg/Odometry"](
-            header=header(t, "odom"), child_frame_id="base_link",
-            pose=g["geometry_msgs/msg/PoseWithCovariance"](pose=pose,
-                                                           covariance=np.zeros(36)),
-            twist=g["geometry_msgs/msg/TwistWithCovariance"](
-                twist=g["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
-                covariance=np.zeros(36)))
-
-    writer: Any  # rosbag1's or rosbag2's Writer: the same calls
-    if ros1:
-        from rosbags.rosbag1 import Writer as Writer1
-        writer = Writer1(path)
-        serialize = store.serialize_ros1
-    else:
-        from rosbags.rosbag2 import StoragePlugin
-        from rosbags.rosbag2 import Writer as Writer2
-        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP
-                         if storage == "mcap" else StoragePlugin.SQLITE3)
-        serialize = store.serialize_cdr
-    with writer:
-        c_scan = writer.add_connection(scan_topic, "sensor_msgs/msg/LaserScan", typestore=store)
-        c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
-                                        typestore=store)
-        c_tf = None
-        if odometry_on_tf or map_from_odom:
-            c_tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
-        if not odometry:
-            c_odom = None
-        elif odometry_on_tf:
-            c_odom = c_tf
-        else:
-            c_odom = writer.add_connection(odom_topic, "nav_msgs/msg/Odometry",
-                                           typestore=store)
-        corrections = sorted(map_from_odom, key=lambda c: c[0])
-
-        def transform(t: float, parent: str, child: str, o: Pose2D) -> Any:
-            z, w = _quat_yaw(o.yaw)
-            return T["geometry_msgs/msg/TransformStamped"](
-                header=header(t, parent), child_frame_id=child,
-                transform=T["geometry_msgs/msg/Transform"](
-                    translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
-                    rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w)))
-        last_ns = -1
-
-        def log_time(t: float) -> int:
-            # logged in the order received, as a live recorder does: never before the last
-            nonlocal last_ns
-            last_ns = max(int(round(t * 1e9)), last_ns + 1)
-            return last_ns
-
+    with BagRecorder(path, ros1=ros1, scan_topic=scan_topic, joint_topic=joint_topic,
+                     odom_topic=odom_topic, odometry_on_tf=odometry_on_tf,
+                     joint_name=joint_name, other_joints=other_joints, odometry=odometry,
+                     map_from_odom=map_from_odom, storage=storage) as rec:
         for scan, motor, odom_first, odom_last in frames:
-            # the poses go into the messages as given: their yaw makes one trip through a
-            # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
-            s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
-            while corrections and corrections[0][0] <= t1:
-                tc, corr = corrections.pop(0)
-                writer.write(c_tf, log_time(tc), serialize(
-                    T["tf2_msgs/msg/TFMessage"](transforms=[transform(tc, "map", "odom",
-                                                                       corr)]),
-                    "tf2_msgs/msg/TFMessage"))
-            m0, m1 = (motor[0], motor[-1]) if not isinstance(motor, tuple) else motor
-            n = len(s)
-            msg = T["sensor_msgs/msg/LaserScan"](
-                header=header(t0, "laser"), angle_min=s.angle_min,
-                angle_max=s.angle_min + (n - 1) * s.angle_increment,
-                angle_increment=s.angle_increment, time_increment=s.time_increment,
-                scan_time=s.scan_time, range_min=s.range_min, range_max=s.range_max,
-                ranges=s.ranges.astype(np.float32), intensities=np.zeros(0, np.float32))
-            writer.write(c_scan, log_time(t0), serialize(msg, "sensor_msgs/msg/LaserScan"))
-            for t, ang, o in ((t0, m0, odom_first), (t1, m1, odom_last)):
-                js = T["sensor_msgs/msg/JointState"](
-                    header=header(t, "base_link"), name=[*other_joints, joint_name],
-                    position=np.array([0.0] * len(other_joints) + [float(ang)]),
-                    velocity=np.zeros(0), effort=np.zeros(0))
-                writer.write(c_joint, log_time(t), serialize(js, "sensor_msgs/msg/JointState"))
-                if c_odom is None:
-                    pass
-                elif odometry_on_tf:
-                    writer.write(c_odom, log_time(t), serialize(
-                        T["tf2_msgs/msg/TFMessage"](transforms=[transform(t, "odom",
-                                                                          "base_link", o)]),
-                        "tf2_msgs/msg/TFMessage"))
-                else:
-                    writer.write(c_odom, log_time(t),
-                                 serialize(odom_msg(t, o), "nav_msgs/msg/Odometry"))
-    return path
+            rec.write(scan, motor, odom_first, odom_last)
+    return rec.path
 
 
 # ------------------------------------------------------------------ fast message decoding

@@ -1,0 +1,237 @@
+"""A live run that ends early or badly keeps what it mapped, and a recorded run replays to the
+same maps (`baywindow run --checkpoint`, `--record`, Ctrl-C / SIGTERM, a device failing
+mid-run; docs/hardware.md, "When a run ends early")."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("canopen")
+pytest.importorskip("serial")
+
+from baywindow import Config, Mapper, Pose2D, cli
+from baywindow.io import load_map, maps_equal
+from baywindow.live import EmulatedRig, LiveStats, run_live
+from baywindow.sim import closed_room
+
+CFG = Config.from_dict({"sensor": {"mount_z": 0.4}})
+
+
+def _known(g) -> int:
+    """The global map's cells known to the occupancy grid (free or occupied)."""
+    return int((g.occupancy() != -1).sum())
+
+
+def _drive(t: float) -> Pose2D:
+    """A robot that drives an arc in the closed room: forward at 0.25 m/s, turning 0.2 rad/s,
+    starting at an offset that is no cell centre."""
+    yaw = 0.3 + 0.2 * t
+    return Pose2D(-0.63 + 1.25 * (math.sin(yaw) - math.sin(0.3)),
+                  -0.41 - 1.25 * (math.cos(yaw) - math.cos(0.3)), yaw)
+
+
+@contextlib.contextmanager
+def _rig_and_motor(cfg: Config, name: str, trajectory=None):
+    import canopen
+
+    from baywindow.hw.epos2 import Epos2
+    from baywindow.hw.hokuyo import Hokuyo
+    from baywindow.motion.sweep import sweep_limits
+
+    lo, hi = (math.degrees(v) for v in sweep_limits(cfg))
+    with EmulatedRig(closed_room(), cfg, channel=f"{name}-{os.getpid()}",
+                     trajectory=trajectory) as rig:
+        net = canopen.Network()
+        net.connect(interface="virtual", channel=rig.channel)
+        try:
+            motor = Epos2(net, rig.node_id, limits_deg=(lo, hi))
+            motor.enable()
+            with Hokuyo(rig.url) as urg:
+                yield rig, motor, urg
+        finally:
+            net.disconnect()
+
+
+def _odometry(trajectory):
+    """The odometry on the scans' (host) clock: the trajectory from the first scan on."""
+    first: list[float] = []
+
+    def odom(t: float) -> Pose2D:
+        if not first:
+            first.append(t)
+        return trajectory(t - first[0])
+    return odom
+
+
+def test_a_recorded_drive_replays_to_the_same_maps_bit_for_bit(tmp_path):
+    pytest.importorskip("rosbags")
+    from baywindow.io.bag import BagRecorder
+
+    with _rig_and_motor(CFG, "record", _drive) as (rig, motor, urg), \
+            BagRecorder(tmp_path / "bag", storage="mcap") as rec:
+        mapper, stats = run_live(urg, motor, CFG, duration=6.0, odometry=_odometry(_drive),
+                                 after_scan=rig.scan_done, recorder=rec)
+    assert rec.frames == stats.scans == mapper.scans > 50
+    assert math.hypot(mapper.pose.x - _drive(0).x, mapper.pose.y - _drive(0).y) > 1.0
+    CFG.to_yaml(tmp_path / "config.yaml")
+    assert cli.main(["replay", str(tmp_path / "bag"), "--config", str(tmp_path / "config.yaml"),
+                     "--out", str(tmp_path / "replay"), "--no-progress"]) == 0
+    replayed = load_map(tmp_path / "replay" / "global_map.npz")
+    assert _known(replayed) > 200
+    assert maps_equal(replayed, mapper.global_map)
+    assert maps_equal(load_map(tmp_path / "replay" / "local_map.npz"), mapper.local)
+
+
+def test_without_a_recorder_the_same_drive_maps_within_float_rounding_of_it(tmp_path):
+    """Recording changes what is mapped only by the messages' rounding: the occupancy of the
+    two runs agrees in all but a handful of cells."""
+    pytest.importorskip("rosbags")
+    from baywindow.io.bag import BagRecorder
+
+    grids = []
+    for rec in (None, tmp_path / "bag"):
+        with _rig_and_motor(CFG, "compare", _drive) as (rig, motor, urg), \
+                (BagRecorder(rec) if rec else contextlib.nullcontext()) as r:
+            mapper, _ = run_live(urg, motor, CFG, duration=4.0, odometry=_odometry(_drive),
+                                 after_scan=rig.scan_done, recorder=r)
+        grids.append(mapper.global_map)
+    box = grids[0].extent
+    a, b = (g.occupancy(box=box) for g in grids)
+    assert (a == 0).sum() > 200
+    assert np.mean(a != b) < 0.01
+
+
+def test_a_run_that_fails_mid_way_leaves_the_scans_it_mapped_in_the_callers_mapper():
+    from baywindow.hw.contracts import MotorFault
+
+    mapper, stats = Mapper(CFG), LiveStats()
+    with _rig_and_motor(CFG, "fault") as (rig, motor, urg):
+        def after_scan():
+            if stats.scans == 12:
+                rig.drive.inject_fault(0x8611)
+            rig.scan_done()
+
+        with pytest.raises(MotorFault):
+            run_live(urg, motor, CFG, duration=10.0, after_scan=after_scan, mapper=mapper,
+                     stats=stats)
+    assert 12 <= mapper.scans == stats.scans < 30
+    mapper.integrate()
+    assert _known(mapper.global_map) > 100
+
+
+def test_should_stop_ends_the_run_after_the_scan_and_integrates():
+    with _rig_and_motor(CFG, "stop") as (rig, motor, urg):
+        stats = LiveStats()
+        mapper, _ = run_live(urg, motor, CFG, duration=60.0, after_scan=rig.scan_done,
+                             stats=stats, should_stop=lambda: stats.scans >= 7)
+    assert mapper.scans == stats.scans == 7
+    assert mapper._last_integration == mapper._last_stamp  # the run's last integration
+
+
+def test_a_mapper_of_another_configuration_is_refused():
+    with _rig_and_motor(CFG, "other") as (_rig, motor, urg), \
+            pytest.raises(ValueError, match="configuration"):
+        run_live(urg, motor, CFG, duration=1.0, mapper=Mapper(Config()))
+
+
+def test_the_cli_writes_the_maps_when_the_sensor_fails_mid_run(tmp_path, monkeypatch, capsys):
+    from baywindow.hw.hokuyo import HokuyoDisconnected
+
+    real = cli._scan_source
+
+    @contextlib.contextmanager
+    def failing(url):
+        with real(url) as urg:
+            class Source:
+                def scans(self):
+                    for k, scan in enumerate(urg.scans()):
+                        if k == 25:
+                            raise HokuyoDisconnected(f"{url}: the device is gone")
+                        yield scan
+            yield Source()
+
+    monkeypatch.setattr(cli, "_scan_source", failing)
+    rc = cli.main(["run", "--emulate", "--duration", "30", "--out", str(tmp_path / "out"),
+                   "--no-progress"])
+    out, err = capsys.readouterr()
+    assert rc == 2
+    assert "the device is gone" in err and "25 scans mapped before it" in err
+    assert "Traceback" not in err
+    assert "stopped by the failure below after 25 scans" in out
+    g = load_map(tmp_path / "out" / "global_map.npz")
+    assert _known(g) > 100
+    assert (tmp_path / "out" / "occupancy.yaml").exists()
+
+
+def test_the_cli_refuses_a_record_folder_that_exists_and_a_negative_checkpoint(tmp_path,
+                                                                              capsys):
+    (tmp_path / "bag").mkdir()
+    assert cli.main(["run", "--emulate", "--record", str(tmp_path / "bag"),
+                     "--out", str(tmp_path / "o")]) == 2
+    assert "exists already" in capsys.readouterr().err
+    assert cli.main(["run", "--emulate", "--checkpoint", "-1", "--out", str(tmp_path / "o")]) == 2
+    assert "--checkpoint -1" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()  # refused before anything was made
+
+
+def _baywindow() -> list[str]:
+    return [sys.executable, "-c", "import sys; from baywindow.cli import main; "
+            "sys.exit(main(sys.argv[1:]))"]
+
+
+def _start_long_run(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, Path]:
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([*_baywindow(), "run", "--emulate", "--duration", "3600",
+                             "--checkpoint", "1", "--out", str(out), "--no-progress", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 120.0
+    while not (out / "global_map.npz").exists():  # the first checkpoint: mapping runs
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"no checkpoint: {proc.communicate()}")
+        time.sleep(0.1)
+    return proc, out
+
+
+@pytest.mark.parametrize("sig, name", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")])
+def test_a_signal_stops_the_run_and_the_maps_are_written(tmp_path, sig, name):
+    pytest.importorskip("rosbags")
+    proc, out = _start_long_run(tmp_path, "--record", str(tmp_path / "bag"))
+    checkpoint = load_map(out / "global_map.npz")  # a whole file, while the run writes
+    assert _known(checkpoint) > 0
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 0, stderr
+    assert f"{name}: stopping after this scan" in stderr
+    assert f"stopped by {name} after" in stdout
+    assert "Traceback" not in stderr
+    scans = int(stdout.split(f"stopped by {name} after ")[1].split()[0])
+    final = load_map(out / "global_map.npz")
+    assert _known(final) >= _known(checkpoint)
+    assert (out / "occupancy.pgm").exists() and (out / "local_map.npz").exists()
+    assert not list(out.glob("*.tmp*"))
+    assert f"recorded {scans} scans" in stdout
+    assert (tmp_path / "bag" / "metadata.yaml").exists()  # the bag was finished
+
+
+def test_a_second_signal_aborts_and_the_last_checkpoint_stands(tmp_path):
+    proc, out = _start_long_run(tmp_path)
+    proc.send_signal(signal.SIGINT)  # two kinds: two signals of one kind may arrive as one
+    proc.send_signal(signal.SIGTERM)
+    _stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "aborted: the maps were not written" in stderr
+    assert "the last checkpoint is" in stderr and "global_map.npz" in stderr
+    assert _known(load_map(out / "global_map.npz")) > 0
+    assert not (out / "occupancy.pgm").exists()
