@@ -235,3 +235,15 @@ def test_a_second_signal_aborts_and_the_last_checkpoint_stands(tmp_path):
     assert "the last checkpoint is" in stderr and "global_map.npz" in stderr
     assert _known(load_map(out / "global_map.npz")) > 0
     assert not (out / "occupancy.pgm").exists()
+
+
+def test_a_checkpoint_that_cannot_be_written_is_said_once_and_the_run_goes_on(tmp_path,
+                                                                              capsys):
+    out = tmp_path / "out"
+    (out / "global_map.npz").mkdir(parents=True)  # the checkpoint's place is taken
+    rc = cli.main(["run", "--emulate", "--duration", "4", "--checkpoint", "0.5",
+                   "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert err.count("baywindow: checkpoint") == 1 and "mapping goes on" in err
+    assert rc == 2 and "is a folder" in err.splitlines()[-1]  # the end's own write says it
+    assert (out / "occupancy.pgm").exists()  # the files before it were written

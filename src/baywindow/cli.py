@@ -768,36 +768,64 @@ class _StopRequest:
 
 class _Checkpoints:
     """The global map saved to ``path`` every ``every`` seconds of scan time during a live run
-    (none with 0), so that a crash, a ``kill -9`` or a power cut keeps it. :func:`save_map`
-    writes a temporary file and renames it over the old one: a reader sees the previous
-    checkpoint or the new one, never a part. A checkpoint holds the global map as the last
-    integration left it (the window's readings of at most ``integrate_every`` seconds are not
-    in it yet). A save that fails (a full disk) is said once and the run goes on."""
+    (none with 0), so that a crash, a ``kill -9`` or a power cut keeps it.
+
+    The mapping thread only copies the map's state (``get_state()``, milliseconds); a thread
+    compresses and writes it, so a building-sized map (a fifth of a second to save) does not
+    hold up the scans. :func:`save_map` writes a temporary file and renames it over the old
+    one: a reader sees the previous checkpoint or the new one, never a part. A checkpoint
+    holds the global map as the last integration left it (the window's readings of at most
+    ``integrate_every`` seconds are not in it yet); one that is due while the last is still
+    being written waits for the next turn. A save that fails (a full disk) is said once and
+    the run goes on. :meth:`finish` waits for the last write (before the run's own files)."""
 
     def __init__(self, path: Path, every: float, save) -> None:
         self.path, self.every, self._save = path, every, save
         self._next: float | None = None
+        self._thread = None
+        self._error: OSError | None = None
         self.written = 0
         self.failed = 0
 
     def after_scan(self, mapper, stamp: float) -> None:
+        self._report()
         if self.every <= 0.0:
             return
         if self._next is None:
             self._next = stamp + self.every
             return
-        if stamp < self._next:
+        if stamp < self._next or (self._thread is not None and self._thread.is_alive()):
             return
+        import threading
+
         self._next = stamp + self.every
+        state = mapper.global_map.get_state()  # a copy: the map goes on changing
+        # not a daemon: an abort waits for the rename rather than leave a temporary file
+        self._thread = threading.Thread(target=self._write, args=(state,),
+                                        name="baywindow-checkpoint")
+        self._thread.start()
+
+    def _write(self, state) -> None:
         try:
-            self._save(mapper.global_map, self.path)
+            self._save(state, self.path)
         except OSError as exc:
-            if not self.failed:
-                print(f"baywindow: checkpoint {self.path}: {exc} (mapping goes on; the maps "
-                      "are written again at the end)", file=sys.stderr, flush=True)
-            self.failed += 1
+            self._error = exc
         else:
             self.written += 1
+
+    def _report(self) -> None:
+        exc, self._error = self._error, None
+        if exc is None:
+            return
+        if not self.failed:
+            print(f"baywindow: checkpoint {self.path}: {exc} (mapping goes on; the maps are "
+                  "written again at the end)", file=sys.stderr, flush=True)
+        self.failed += 1
+
+    def finish(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+        self._report()
 
 
 @contextlib.contextmanager
@@ -806,6 +834,7 @@ def _abort_note(out: Path, checkpoints: _Checkpoints) -> Iterator[None]:
     try:
         yield
     except KeyboardInterrupt:
+        checkpoints.finish()
         kept = (f"the last checkpoint is {checkpoints.path}" if checkpoints.written
                 else "no checkpoint was written yet")
         print(f"baywindow: aborted: the maps were not written to {out}/; {kept}",
@@ -942,6 +971,7 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
             rig.close()
         if odometry is not None:
             odometry.close()
+    checkpoints.finish()  # its last write, before the run's own files
     if failure is not None and mapper.scans == 0:
         raise failure  # nothing was mapped: nothing to keep
     if failure is not None:

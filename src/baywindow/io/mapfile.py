@@ -71,8 +71,10 @@ def save_map(m: object, path: str | os.PathLike[str]) -> Path:
 
     Parameters
     ----------
-    m : map
-        Any map of a registered kind (:func:`~baywindow.grids.map_kinds`).
+    m : map or MapState
+        Any map of a registered kind (:func:`~baywindow.grids.map_kinds`), or the
+        :class:`~baywindow.grids.MapState` of one (its ``get_state()``, a copy: what a thread
+        saves while the map goes on changing).
     path : path-like
         Target file.
 
@@ -88,7 +90,12 @@ def save_map(m: object, path: str | os.PathLike[str]) -> Path:
     ValueError
         If one of its array names is ``"meta"`` (reserved for the metadata).
     """
-    state = _state_of(m)
+    state = _state_of(m) if not isinstance(m, MapState) else m
+    if isinstance(m, MapState):
+        try:
+            map_class(state.kind)
+        except UnknownMapKindError as exc:
+            raise TypeError(f"cannot save a MapState of kind {state.kind!r}: {exc}") from None
     if _META in state.arrays:
         raise ValueError(f"a {state.kind} state names an array {_META!r}: that name holds a "
                          "map file's metadata")
