@@ -62,6 +62,8 @@ LIVE = "src/baywindow/live.py"
 LIVE_T = "tests/test_outsider_live.py::"
 ODO_T = "tests/test_live_odometry.py::"
 HOKUYO = "src/baywindow/hw/hokuyo.py"
+CLI = "src/baywindow/cli.py"
+SURVIVES = "tests/test_live_survives.py::"
 WRAPS = "tests/test_outsider_wraps.py::"
 T_BAY = "tests/test_bay_window.py"
 T_MOTION = "tests/test_motion.py"
@@ -716,6 +718,34 @@ MUTANTS: list[dict] = [
          original="    if field in (\"x\", \"y\", \"z\"):",
          replacement="    if False:",
          tests=[FILES + "test_pcd_rejects_field_names_that_break_the_header"]),
+    # ------------------------------------------------------------ a live run that ends early
+    dict(name="live: a recorded scan mapped as it came, not as the bag holds it", file=LIVE,
+         original="                    scan, _t0, _t1, first, last = ros_roundtrip(scan, first, "
+                  "last)",
+         replacement="                    pass",
+         tests=[SURVIVES + "test_a_recorded_drive_replays_to_the_same_maps_bit_for_bit"]),
+    dict(name="live: should_stop never asked", file=LIVE,
+         original="            if should_stop is not None and should_stop():\n                break",
+         replacement="            pass",
+         tests=[SURVIVES + "test_should_stop_ends_the_run_after_the_scan_and_integrates"]),
+    dict(name="run: a mid-run failure writes no maps", file=CLI,
+         original="    if failure is not None and mapper.scans == 0:",
+         replacement="    if failure is not None:",
+         tests=[SURVIVES + "test_the_cli_writes_the_maps_when_the_sensor_fails_mid_run"]),
+    dict(name="run: a failure's maps miss the window's last readings", file=CLI,
+         original="        mapper.integrate()  # run_live's last integration, which the failure "
+                  "skipped",
+         replacement="        pass",
+         tests=[SURVIVES + "test_the_cli_writes_the_maps_when_the_sensor_fails_mid_run"]),
+    dict(name="run: the first signal aborts", file=CLI,
+         original="            if self.signal_name is not None:\n                raise "
+                  "KeyboardInterrupt",
+         replacement="            if True:\n                raise KeyboardInterrupt",
+         tests=[SURVIVES + "test_a_signal_stops_the_run_and_the_maps_are_written"]),
+    dict(name="run: checkpoints never due", file=CLI,
+         original="        if stamp < self._next or (self._thread is not None",
+         replacement="        if True or (self._thread is not None",
+         tests=[SURVIVES + "test_checkpoints_are_written_while_the_run_maps"]),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is

@@ -161,6 +161,14 @@ def test_the_cli_writes_the_maps_when_the_sensor_fails_mid_run(tmp_path, monkeyp
             yield Source()
 
     monkeypatch.setattr(cli, "_scan_source", failing)
+    written = []
+    real_write = cli._write_outputs
+
+    def write_outputs(mapper, *args, **kwargs):
+        written.append((mapper._last_integration, mapper._last_stamp))
+        return real_write(mapper, *args, **kwargs)
+
+    monkeypatch.setattr(cli, "_write_outputs", write_outputs)
     rc = cli.main(["run", "--emulate", "--duration", "30", "--out", str(tmp_path / "out"),
                    "--no-progress"])
     out, err = capsys.readouterr()
@@ -171,6 +179,18 @@ def test_the_cli_writes_the_maps_when_the_sensor_fails_mid_run(tmp_path, monkeyp
     g = load_map(tmp_path / "out" / "global_map.npz")
     assert _known(g) > 100
     assert (tmp_path / "out" / "occupancy.yaml").exists()
+    # the window's last readings were folded in: the maps hold the last scan mapped
+    (integrated, last), = written
+    assert integrated == last
+
+
+def test_checkpoints_are_written_while_the_run_maps(tmp_path, capsys):
+    rc = cli.main(["run", "--emulate", "--duration", "3", "--checkpoint", "0.5",
+                   "--out", str(tmp_path / "out"), "--no-progress"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    n = int(out.split(" checkpoints")[0].rsplit("; ", 1)[1])
+    assert 4 <= n <= 6  # 3 s of scans, one every 0.5 s after the first (or skipped if busy)
 
 
 def test_the_cli_refuses_a_record_folder_that_exists_and_a_negative_checkpoint(tmp_path,

@@ -99,7 +99,7 @@ def stop_motor(theta, t0, t1):
 
 def write_bag2(out, robot, *, ros=2, storage="sqlite3", stamp_at="first", joint_offset=0.0,
                joint_rate=10.0, joint_map=None, odom_rate=50.0, odom=True, crop=None,
-               compression=None, receipt=False):
+               compression=None, receipt=False, scan_delay=0.005):
     """Write ``robot``'s run as a bag at ``out`` and return its path.
 
     stamp_at : "first" or "last"
@@ -115,8 +115,10 @@ def write_bag2(out, robot, *, ros=2, storage="sqlite3", stamp_at="first", joint_
     compression : str, optional
         ROS 1: "bz2" or "lz4"; ROS 2: "file" or "message" (zstd).
     receipt : bool
-        The bag's receive times as on a robot (a scan 5 ms after its last beam, the others
-        1 ms after they happened, whatever their stamps say); else the header stamps.
+        The bag's receive times as on a robot (a scan ``scan_delay`` after its last beam, the
+        others 1 ms after they happened, whatever their stamps say); else the header stamps.
+    scan_delay : float
+        Seconds from a scan's last beam to its receipt (with ``receipt``).
     """
     M = _Msgs(ros)
     sen = robot.sensor
@@ -130,7 +132,7 @@ def write_bag2(out, robot, *, ros=2, storage="sqlite3", stamp_at="first", joint_
         t_first = stamp + i0 * tinc
         t_last = t_first + (len(ranges) - 1) * tinc
         t = T0 + (t_first if stamp_at == "first" else t_last)
-        recv = T0 + t_last + 0.005 if receipt else t
+        recv = T0 + t_last + scan_delay if receipt else t
         amin = float(sen.angle_min) + i0 * inc
         msgs.append((recv, "/scan", "sensor_msgs/msg/LaserScan", M.T["sensor_msgs/msg/LaserScan"](
             header=M.header(t, "laser"), angle_min=amin,
@@ -463,6 +465,25 @@ def test_joint_clock_offset_from_the_laser(offset, driving, tmp_path, capsys):
     assert "warning" in err and "clock looks off the laser's" in err, err
     said = float(re.search(r"by about ([+-][0-9.]+) s", err).group(1))
     assert said == pytest.approx(offset, abs=0.01), err  # (less the 4 ms transport gap)
+
+
+@pytest.mark.parametrize("scan_delay", [0.0375, 0.15])
+def test_a_laser_whose_scans_arrive_late_is_no_motor_clock_offset(scan_delay, driving,
+                                                                  tmp_path, capsys):
+    """A URG's scan reaches the bag the rest of its mirror's turn after its last beam, and more
+    over a slow serial line (37.5 ms, 150 ms), while the motor's samples arrive within a
+    millisecond: the clocks agree, so nothing is said (37.5 ms was said to be a motor clock
+    0.036 s off, from a round of outsider tests on batch)."""
+    bag = write_bag2(tmp_path / "bag", driving, receipt=True, scan_delay=scan_delay)
+    rc, _out, err = replay(bag, tmp_path / "o", capsys)
+    assert rc == 0 and "warning" not in err, err
+    # a motor clock 50 ms ahead is still said, and by about as much, behind such a laser
+    bag = write_bag2(tmp_path / "off", driving, receipt=True, scan_delay=scan_delay,
+                     joint_offset=0.05)
+    rc, _out, err = replay(bag, tmp_path / "o2", capsys)
+    assert rc == 0 and "clock looks off the laser's" in err, err
+    said = float(re.search(r"by about ([+-][0-9.]+) s", err).group(1))
+    assert said == pytest.approx(0.05, abs=0.01), err
 
 
 def test_joint_clock_far_off_with_true_receive_times(driving, tmp_path, capsys):

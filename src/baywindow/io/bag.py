@@ -877,8 +877,9 @@ def _last_beam(rec: Sequence[Any]) -> float:
     return float(stamp) + max(len(ranges) - 1, 0) * _beam_step(ainc, t_inc, scan_time)
 
 
-#: How far (seconds) the motor samples' delay from stamp to receipt may differ from the scans'
-#: (from their last beam) before :func:`read_bag` says the two clocks disagree.
+#: Seconds: a motor sample received this much before its stamp, or this much later after its
+#: stamp than the scans after their last beam, makes :func:`read_bag` say the motor's clock
+#: is off the laser's (a scan received later than the motor's samples is its transport).
 CLOCK_TOLERANCE = 0.03
 
 
@@ -887,8 +888,9 @@ def _check_clocks(rep: BagReport, topic: str, stamps: list[float], received: lis
                   scan_received: list[float]) -> None:
     """Warn where a recorder's receive times show the stamps wrong: scans received sooner
     after their stamp than their beams take (stamped at the last beam, not the first), or the
-    motor samples' delay from stamp to receipt unlike the scans' (the motor's clock off the
-    laser's). Nothing to say where the receive times are the stamps (a synthetic bag's)."""
+    motor samples received before their stamps or later after them than the scans after
+    their last beam (the motor's clock off the laser's, :data:`CLOCK_TOLERANCE`). Nothing to
+    say where the receive times are the stamps (a synthetic bag's)."""
     ss, se, sr = (np.asarray(v, dtype=np.float64) for v in (scan_stamps, scan_ends,
                                                              scan_received))
     if not ss.size or float(np.median(np.abs(sr - ss))) < 1e-6:
@@ -904,13 +906,23 @@ def _check_clocks(rep: BagReport, topic: str, stamps: list[float], received: lis
     js, jr = np.asarray(stamps, dtype=np.float64), np.asarray(received, dtype=np.float64)
     if not js.size or float(np.median(np.abs(jr - js))) < 1e-6:
         return
-    gap = float(np.median(jr - js)) - float(np.median(sr - se))
-    if abs(gap) > CLOCK_TOLERANCE:
+    # A scan reaches the bag some time after its last beam (the rest of the mirror's turn,
+    # the serial line: 5 to 200 ms), a motor sample within milliseconds of its stamp. So a
+    # motor sample received *sooner* after its stamp than a scan after its last beam says
+    # nothing; one received before its stamp (the motor's clock ahead), or later than the
+    # scans (behind), does.
+    jd = float(np.median(jr - js))
+    gap = jd - float(np.median(sr - se))
+    if jd < -CLOCK_TOLERANCE:
         rep.warnings.append(
-            f"the {topic} messages reach the bag {1e3 * abs(gap):.0f} ms "
-            f"{'later' if gap > 0 else 'sooner'} after their stamps than the scans after "
-            "their last beam: the motor's clock looks off the laser's by about "
-            f"{-gap:+.3f} s, and the motor angles are taken at the wrong time")
+            f"the {topic} messages reach the bag {1e3 * -jd:.0f} ms before their stamps: "
+            f"the motor's clock looks off the laser's by about {-jd:+.3f} s, and the motor "
+            "angles are taken at the wrong time")
+    elif gap > CLOCK_TOLERANCE:
+        rep.warnings.append(
+            f"the {topic} messages reach the bag {1e3 * gap:.0f} ms later after their stamps "
+            "than the scans after their last beam: the motor's clock looks off the laser's "
+            f"by about {-gap:+.3f} s, and the motor angles are taken at the wrong time")
 
 
 def _joint_clock(rep: BagReport, topic: str, stamps: list[float], received: list[float],
