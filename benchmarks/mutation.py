@@ -725,7 +725,8 @@ MUTANTS: list[dict] = [
          replacement="                    pass",
          tests=[SURVIVES + "test_a_recorded_drive_replays_to_the_same_maps_bit_for_bit"]),
     dict(name="live: should_stop never asked", file=LIVE,
-         original="            if should_stop is not None and should_stop():\n                break",
+         original="            if should_stop is not None and should_stop():\n"
+                  "                break",
          replacement="            pass",
          tests=[SURVIVES + "test_should_stop_ends_the_run_after_the_scan_and_integrates"]),
     dict(name="run: a mid-run failure writes no maps", file=CLI,

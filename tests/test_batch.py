@@ -211,11 +211,31 @@ def test_a_manifest_lists_recordings_and_names_what_is_wrong(tmp_path):
                       ("recordings:\n  - path: a\n    topics: {laser: /s}\n", "'laser'"),
                       ("recordings:\n  - initial_pose: [0, 0, 0]\n", "'path' is missing"),
                       ("recordings:\n  - path: a\n    base_frame: 3\n", "base_frame = 3"),
-                      ("robots: []\n", "one key 'recordings'"), ("[1, 2\n", "cannot read")):
+                      ("robots: []\n", "one key 'recordings'"), ("[1, 2\n", "cannot read"),
+                      # the same recording twice, however written (the batch outsider round:
+                      # it was mapped twice, "merged 2 of 2")
+                      ("recordings:\n  - a.bag\n  - path: ./a.bag\n", "is recording 1 again")):
         (tmp_path / "bad.yaml").write_text(text)
         with pytest.raises(ManifestError, match=r"bad\.yaml") as exc:
             load_manifest(tmp_path / "bad.yaml")
         assert why in str(exc.value), str(exc.value)
+
+
+def test_a_scheduler_address_that_refuses_is_said_at_once(fleet, tmp_path, capsys):
+    import socket
+
+    with socket.socket() as sock:  # a port nobody listens on
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    with pytest.raises(ConnectionRefusedError, match=f"127.0.0.1:{port} refused"):
+        map_recordings([fleet[1][0]], scheduler=f"tcp://127.0.0.1:{port}")
+    from baywindow import cli
+
+    assert cli.main(["batch", fleet[1][0].path, "--scheduler", f"127.0.0.1:{port}",
+                     "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot reach it" in err and "refused" in err
+    assert "timed out" not in err.lower()  # Dask alone retries it for 30 s and says so
 
 
 @pytest.mark.parametrize("ros1", [False, True])

@@ -129,6 +129,7 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
         raise ManifestError(f"manifest {p}: expected one key 'recordings' holding a list of "
                             "entries (path, initial_pose, topics, joint, base_frame, standing)")
     out = []
+    seen: dict[str, int] = {}  # a recording's real path → its entry
     for k, entry in enumerate(data["recordings"]):
         where = f"manifest {p}, recording {k + 1}"
         if isinstance(entry, str):
@@ -177,6 +178,11 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
                 raise ManifestError(f"{where}: standing = {entry['standing']!r}: expected "
                                     "true or false")
             kw["standing"] = entry["standing"]
+        key = os.path.normcase(os.path.realpath(kw["path"]))
+        if key in seen:
+            raise ManifestError(f"{where}: {entry['path']!r} is recording {seen[key] + 1} "
+                                "again: list each recording once")
+        seen[key] = k
         out.append(Recording(**kw))
     return out
 
@@ -385,6 +391,28 @@ class BatchResult:
         return out
 
 
+def _refused(address: str) -> None:
+    """Raise ``ConnectionRefusedError`` at once where a ``tcp://HOST:PORT`` scheduler address
+    refuses a connection (Dask would retry it for its 30 s connect timeout, then say "timed
+    out"). Any other answer, and other schemes, are left to Dask."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return
+    if parts.scheme != "tcp" or not host or port is None:
+        return
+    try:
+        socket.create_connection((host, port), timeout=5.0).close()
+    except ConnectionRefusedError:
+        raise ConnectionRefusedError(f"{host}:{port} refused the connection") from None
+    except OSError:
+        return  # unreachable, a timeout: Dask says it
+
+
 def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     """A dask.distributed client: of a running scheduler, or of a new local cluster (closed
     by the caller with the client)."""
@@ -397,6 +425,7 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
         if workers is not None:
             raise ValueError("give workers or scheduler, not both: a running cluster has "
                              "its own workers")
+        _refused(scheduler)
         return Client(scheduler), None
     n = 1 if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
