@@ -747,6 +747,11 @@ MUTANTS: list[dict] = [
          original="        if stamp < self._next or (self._thread is not None",
          replacement="        if True or (self._thread is not None",
          tests=[SURVIVES + "test_checkpoints_are_written_while_the_run_maps"]),
+    dict(name="live view: a large map's grids every second", file=PUBLISHER,
+         original="            if self.map_cells is not None and cells:",
+         replacement="            if False:",
+         tests=["tests/test_live_view.py::"
+                "test_a_large_maps_grids_come_less_often_and_are_still_the_maps"]),
 ]
 
 #: numba caches a kernel next to its source, and one compiled into another file's kernel is

@@ -435,3 +435,47 @@ def test_the_live_views_worker_sends_the_cells_and_grids_of_the_last_scan(tmp_pa
     grid = message_class(base64.b64encode(schema.data).decode(), "foxglove.Grid").FromString(
         message.data)
     np.testing.assert_array_equal(grid_cells(grid, "occupancy"), g.occupancy())
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_a_large_maps_grids_come_less_often_and_are_still_the_maps(tmp_path, big):
+    """The grids cost and weigh in proportion to the map's known extent: a building's map
+    (here 640 000 cells: 160 m × 160 m at 20 cm) is published every
+    cells / map_cells seconds, not every second; a room's at map_rate. The last grid sent is
+    still the map's."""
+    import foxglove
+
+    from baywindow.viz import MapPublisher
+    from baywindow.viz.publisher import MAP_CELLS
+
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(str(tmp_path / "w.mcap"), context=ctx)
+    pub = MapPublisher(ctx, clock="stamp", scan_rate=None, window_rate=None, map_rate=1.0)
+    mapper = Mapper(CFG)
+    if big:  # known cells far off: a building's map, what the robot mapped of it long ago
+        r = mapper.global_map.resolution
+        xs, ys = np.meshgrid(np.arange(-80.0, 80.0, r) + 0.37 * r,
+                             np.arange(-80.0, 80.0, r) + 0.41 * r)
+        mapper.global_map.assign_points(np.column_stack(
+            [xs.ravel(), ys.ravel(), np.full(xs.size, 1.0)]), stamp=0.0)
+    for scan, motor, o0, o1 in frames(12.0, seed=3):
+        mapper.process(scan, motor, o0, o1)
+        pub.publish(mapper, scan, motor)
+    writer.close()
+    _summary, msgs = mcap_messages(tmp_path / "w.mcap")
+    grids = [m for _s, c, m in msgs if c.topic == "/map/occupancy"]
+    box = mapper.global_map.extent
+    cells = box.rows * box.cols
+    if big:
+        assert cells > 2 * MAP_CELLS
+        period = cells / MAP_CELLS
+        assert len(grids) == pytest.approx(12.0 / period + 1, abs=1)
+    else:
+        assert cells < MAP_CELLS and len(grids) in (12, 13)
+    schema, message = next((s, m) for s, c, m in reversed(msgs) if c.topic == "/map/occupancy")
+    grid = message_class(base64.b64encode(schema.data).decode(), "foxglove.Grid").FromString(
+        message.data)
+    # the last one sent: the map as it was then (the scans after it only add near the robot)
+    sent = grid_cells(grid, "occupancy")
+    now = mapper.global_map.occupancy(box)
+    assert sent.shape == now.shape and np.mean(sent == now) > 0.98

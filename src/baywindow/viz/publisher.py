@@ -27,15 +27,16 @@ reads it as well), and there are also, CDR-encoded with ``ros2msg`` schemas: ``/
 
 **Rates.** Each group of channels is published at most at its rate: the scan, frames and pose
 at ``scan_rate``, the bay window at ``window_rate``, the grids (the costliest: the whole known
-map is read) at ``map_rate``. A live view counts in wall-clock seconds, so its cost per second
-is bounded however fast the mapping runs; a recorder counts in scan time, so a file is the
-same however fast it was made. Only the channels someone listens to are built. A live view
-builds and sends the messages on a worker thread that wakes on its own clock (ten times a
-second); after a scan the mapping thread only keeps a reference to the scan's inputs and, when
-the bay window or the grids are due, copies the few arrays of them that the listened-to
-channels need. The SDK's send queue is per client and drops the oldest message for a client
-that cannot keep up, so a slow viewer never blocks the mapping. ``batch``'s live view also has
-``/paths`` (``foxglove.SceneUpdate``, :meth:`MapPublisher.publish_paths`).
+map is read) at ``map_rate``, and no more than ``map_cells`` grid cells a second
+(:data:`MAP_CELLS`): a building's map comes less often. A live view counts in wall-clock
+seconds, so its cost per second is bounded however fast the mapping runs; a recorder counts in
+scan time, so a file is the same however fast it was made. Only the channels someone listens to
+are built. A live view builds and sends the messages on a worker thread that wakes on its own
+clock (ten times a second); after a scan the mapping thread only keeps a reference to the
+scan's inputs and, when the bay window or the grids are due, copies the few arrays of them that
+the listened-to channels need. The SDK's send queue is per client and drops the oldest message
+for a client that cannot keep up, so a slow viewer never blocks the mapping. ``batch``'s live
+view also has ``/paths`` (``foxglove.SceneUpdate``, :meth:`MapPublisher.publish_paths`).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from ..grids import GlobalElevationMap, SlidingBayWindowMap
 from ..ros import READING, bay_window_cells
 from . import messages as M
 
-__all__ = ["LiveView", "MapPublisher", "McapRecorder", "Pacer"]
+__all__ = ["MAP_CELLS", "LiveView", "MapPublisher", "McapRecorder", "Pacer"]
 
 TOPICS = {"scan": "/scan", "readings": "/bay_window/readings", "derived": "/bay_window/derived",
           "panes": "/bay_window/panes", "floor": "/map/floor", "ceiling": "/map/ceiling",
@@ -76,6 +77,12 @@ ROS2_TOPICS = {"tf": ("/tf", "tf2_msgs/msg/TFMessage"),
                "grid_map": ("/grid_map", "grid_map_msgs/msg/GridMap"),
                "scan_points": ("/scan/points", "sensor_msgs/msg/PointCloud2"),
                "window_points": ("/bay_window/points", "sensor_msgs/msg/PointCloud2")}
+
+
+#: Grid cells a second the live view and the MCAP files publish at most (the grids of a map
+#: whose known extent holds more come less often than ``map_rate``): 250 000, a 50 m × 50 m
+#: floor at 10 cm once a second, about 2.3 MB of Foxglove grids.
+MAP_CELLS = 250_000.0
 
 
 def _foxglove() -> Any:
@@ -135,6 +142,12 @@ class MapPublisher:
         The rates count wall-clock seconds (``time.monotonic``) or scan time.
     scan_rate, window_rate, map_rate : float or None
         Most messages per second of each group (see the module); None publishes every scan.
+    map_cells : float or None
+        Most grid cells a second (:data:`MAP_CELLS`, the default): a map whose known extent
+        holds more is published less often than ``map_rate``, every ``cells / map_cells``
+        seconds, so that the grids' cost and bandwidth stay bounded however large the
+        building (a 200 m × 100 m floor at 10 cm is 2 million cells, 18 MB of grids: every
+        8 s). None: ``map_rate`` alone.
     ros2 : bool
         Also the ROS 2 channels (needs ``rosbags``).
     threaded : bool
@@ -146,12 +159,19 @@ class MapPublisher:
 
     def __init__(self, context: Any, *, clock: str = "wall", scan_rate: float | None = 10.0,
                  window_rate: float | None = 2.0, map_rate: float | None = 1.0,
-                 ros2: bool = False, threaded: bool = False) -> None:
+                 map_cells: float | None = MAP_CELLS, ros2: bool = False,
+                 threaded: bool = False) -> None:
         fg = _foxglove()
         from foxglove import channels as C
 
         if clock not in ("wall", "stamp"):
             raise ValueError(f"clock = {clock!r}: expected 'wall' or 'stamp'")
+        if map_cells is not None and not (isinstance(map_cells, int | float)
+                                          and not isinstance(map_cells, bool)
+                                          and math.isfinite(map_cells) and map_cells > 0):
+            raise ValueError(f"map_cells = {map_cells!r}: expected cells a second > 0, or "
+                             "None")
+        self.map_cells = None if map_cells is None else float(map_cells)
         self.clock = clock
         self._context = context
         self._wall = clock == "wall"
@@ -262,7 +282,11 @@ class MapPublisher:
         if self._due("window", now):
             self._window(mapper.local, stamp, force=False)
         if self._due("maps", now):
-            self._grids(mapper.global_map, stamp, force=False)
+            cells = self._grids(mapper.global_map, stamp, force=False)
+            if self.map_cells is not None and cells:
+                # a large map's grids come less often: at most map_cells cells a second
+                self._last["maps"] = now + max(0.0, cells / self.map_cells
+                                               - self.periods["maps"])
         last, periods = self._last, self.periods
         self._next_due = min(last["window"] + periods["window"],
                              last["maps"] + periods["maps"]) - 1e-9
@@ -404,11 +428,14 @@ class MapPublisher:
                 pts, {"elevation": elev, "kind": kind.astype(np.float32)}, stamp=stamp,
                 frame_id="base_link")), stamp)
 
-    def _grids(self, global_map: Any, stamp: float, force: bool, sync: bool = False) -> None:
+    def _grids(self, global_map: Any, stamp: float, force: bool, sync: bool = False) -> int:
+        """Read the grids the listened-to channels need over the map's extent, and leave
+        their messages to the worker (or build them now); return the cells read (0: nobody
+        listens)."""
         want = [k for k in ("floor", "ceiling", "occupancy", "map", "grid_map")
                 if self._want(k, force)]
         if not want:
-            return
+            return 0
         # read here, only what the wanted channels need: the raw floor one cell wider (the
         # occupancy looks at each cell's 3 × 3 block), the raw ceiling; the rest is done on
         # a copy, in the worker
@@ -422,6 +449,7 @@ class MapPublisher:
             ceiling_mm = global_map.layer("ceiling_mm", box)
         self._run("maps", partial(self._send_grids, global_map.config, box, floor_mm,
                                   ceiling_mm, want, stamp, hits), sync)
+        return int(box.rows * box.cols)
 
     def _send_grids(self, config: Any, box: Any, floor_mm: np.ndarray | None,
                     ceiling_mm: np.ndarray | None, want: list[str], stamp: float,
@@ -545,6 +573,9 @@ class LiveView:
         Address to listen on: ``127.0.0.1`` this machine only, ``0.0.0.0`` every interface.
     scan_rate, window_rate, map_rate : float
         Messages per second, at most (see :class:`MapPublisher`), wall clock.
+    map_cells : float or None
+        Grid cells per second, at most (:class:`MapPublisher`): a large map's grids come
+        less often.
     backlog : int
         Messages queued per client before the oldest is dropped.
 
@@ -555,12 +586,13 @@ class LiveView:
     """
 
     def __init__(self, port: int = 8765, host: str = "127.0.0.1", *, scan_rate: float = 10.0,
-                 window_rate: float = 2.0, map_rate: float = 1.0, backlog: int = 64) -> None:
+                 window_rate: float = 2.0, map_rate: float = 1.0,
+                 map_cells: float | None = MAP_CELLS, backlog: int = 64) -> None:
         fg = _foxglove()
         self.context = fg.Context()
         self.publisher = MapPublisher(self.context, clock="wall", scan_rate=scan_rate,
                                       window_rate=window_rate, map_rate=map_rate,
-                                      threaded=True)
+                                      map_cells=map_cells, threaded=True)
         try:
             self.server = fg.start_server(name="baywindow", host=host, port=port,
                                           context=self.context,
@@ -633,6 +665,9 @@ class McapRecorder:
         The file; it must not exist.
     scan_rate, window_rate, map_rate : float or None
         Messages per second of scan time; ``scan_rate`` None (the default) keeps every scan.
+    map_cells : float or None
+        Grid cells per second of scan time, at most (:class:`MapPublisher`): a large map's
+        grids come less often, so that an hour's file of a building stays bounded.
     ros2 : bool
         Also the ROS 2 messages (needs ``rosbags``).
 
@@ -644,7 +679,7 @@ class McapRecorder:
 
     def __init__(self, path: str | os.PathLike[str], *, scan_rate: float | None = None,
                  window_rate: float | None = 2.0, map_rate: float | None = 1.0,
-                 ros2: bool = True) -> None:
+                 map_cells: float | None = MAP_CELLS, ros2: bool = True) -> None:
         fg = _foxglove()
         path = os.fspath(path)
         if os.path.exists(path):
@@ -655,7 +690,7 @@ class McapRecorder:
         try:
             self.publisher = MapPublisher(self.context, clock="stamp", scan_rate=scan_rate,
                                           window_rate=window_rate, map_rate=map_rate,
-                                          ros2=ros2)
+                                          map_cells=map_cells, ros2=ros2)
         except BaseException:
             self.writer.close()
             raise
