@@ -747,6 +747,16 @@ MUTANTS: list[dict] = [
          original="        if stamp < self._next or (self._thread is not None",
          replacement="        if True or (self._thread is not None",
          tests=[SURVIVES + "test_checkpoints_are_written_while_the_run_maps"]),
+    dict(name="run: a second signal cuts the Mapper's call in two", file=CLI,
+         original="                if self.busy:\n                    self.deferred = True\n"
+                  "                    return\n",
+         replacement="",
+         tests=[SURVIVES + "test_a_second_signal_inside_the_mappers_call_aborts_only_after_it"]),
+    dict(name="run: the maps lost with a folder removed while mapping", file=CLI,
+         original="        out.mkdir(parents=True, exist_ok=True)\n"
+                  "        written = _write_outputs(",
+         replacement="        written = _write_outputs(",
+         tests=["tests/test_outsider_longrun.py::test_output_folder_removed_during_run[0]"]),
     dict(name="live view: a large map's grids every second", file=PUBLISHER,
          original="            if self.map_cells is not None and cells:",
          replacement="            if False:",

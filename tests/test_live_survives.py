@@ -245,16 +245,16 @@ def test_a_signal_stops_the_run_and_the_maps_are_written(tmp_path, sig, name):
     assert (tmp_path / "bag" / "metadata.yaml").exists()  # the bag was finished
 
 
-def test_a_second_signal_aborts_and_the_last_checkpoint_stands(tmp_path):
+def test_a_second_signal_aborts_with_the_global_map_saved(tmp_path):
     proc, out = _start_long_run(tmp_path)
     proc.send_signal(signal.SIGINT)  # two kinds: two signals of one kind may arrive as one
     proc.send_signal(signal.SIGTERM)
     _stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
-    assert "aborted: the maps were not written" in stderr
-    assert "the last checkpoint is" in stderr and "global_map.npz" in stderr
-    assert _known(load_map(out / "global_map.npz")) > 0
+    assert "aborted: only the global map was written" in stderr and "global_map.npz" in stderr
+    assert _known(load_map(out / "global_map.npz")) > 0  # whole: saved between two scans
     assert not (out / "occupancy.pgm").exists()
+    assert not list(out.glob("*.tmp"))
 
 
 def test_a_checkpoint_that_cannot_be_written_is_said_once_and_the_run_goes_on(tmp_path,
@@ -265,5 +265,32 @@ def test_a_checkpoint_that_cannot_be_written_is_said_once_and_the_run_goes_on(tm
                    "--out", str(out), "--no-progress"])
     err = capsys.readouterr().err
     assert err.count("baywindow: checkpoint") == 1 and "mapping goes on" in err
-    assert rc == 2 and "is a folder" in err.splitlines()[-1]  # the end's own write says it
-    assert (out / "occupancy.pgm").exists()  # the files before it were written
+    last = err.splitlines()[-1]  # the end's own write says it, and what was lost
+    assert rc == 2 and "could not be written" in last and "is a folder" in last, last
+
+
+def test_a_second_signal_inside_the_mappers_call_aborts_only_after_it(monkeypatch):
+    """The abort never cuts a Mapper call in two (its maps must stay whole to be saved): a
+    second signal that comes while ``process`` runs takes effect when it has returned."""
+    from baywindow.mapper import Mapper as Base
+
+    stop = cli._StopRequest()
+    mapper = cli._guarded_mapper(CFG, stop)
+    done = []
+
+    def process(self, *args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # the first: stop after this scan
+        time.sleep(0.05)
+        os.kill(os.getpid(), signal.SIGTERM)  # the second, mid-call
+        time.sleep(0.05)
+        done.append(stop.deferred)  # the call went on to its end
+        return 0
+
+    monkeypatch.setattr(Base, "process", process)
+    with stop.installed(), pytest.raises(KeyboardInterrupt):
+        mapper.process(None, (0.0, 0.0), Pose2D(), Pose2D())
+    assert done == [True] and stop.signal_name == "Ctrl-C"
+    stop.busy = False
+    with stop.installed(), pytest.raises(KeyboardInterrupt):  # between calls: at once
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1.0)

@@ -289,8 +289,10 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     from .io import export_map_server, map_points, save_map, write_pcd, write_ply
 
     g = mapper.global_map
-    out = list(export_map_server(g, folder / "occupancy"))
-    out.append(save_map(g, folder / "global_map.npz"))
+    # the global map first: every other file can be made from it (baywindow export), so a
+    # disk that fills up part-way keeps the one that matters
+    out = [save_map(g, folder / "global_map.npz")]
+    out.extend(export_map_server(g, folder / "occupancy"))
     out.append(save_map(mapper.local, folder / "local_map.npz"))
     pts, vals = map_points(mapper.local)
     out.append(write_pcd(folder / "local.pcd", pts, vals))
@@ -731,13 +733,19 @@ def _scan_source(url: str) -> contextlib.AbstractContextManager[ScanSource]:
 
 class _StopRequest:
     """SIGINT (Ctrl-C) and SIGTERM during a live run. The first ends the run after the scan
-    being mapped, as if its duration were up: the maps are written. A second one aborts at
-    once (``KeyboardInterrupt``): the maps are not written, the last checkpoint stands.
-    Installed only in the main thread (where Python runs signal handlers)."""
+    being mapped, as if its duration were up: the maps are written. A second one aborts
+    (``KeyboardInterrupt``) — never inside the Mapper's ``process`` or ``integrate`` (while
+    :attr:`busy`, it waits for the call to end), so the global map is whole and is saved
+    before the process ends. Installed only in the main thread (where Python runs signal
+    handlers)."""
 
     def __init__(self) -> None:
         #: "Ctrl-C" or "SIGTERM" once a signal asked the run to stop, else None.
         self.signal_name: str | None = None
+        #: The Mapper is inside a call that changes the maps (:class:`_GuardedMapper`).
+        self.busy = False
+        #: A second signal came while busy: abort when the call ends.
+        self.deferred = False
 
     def requested(self) -> bool:
         return self.signal_name is not None
@@ -753,6 +761,9 @@ class _StopRequest:
 
         def handler(signum: int, _frame: object) -> None:
             if self.signal_name is not None:
+                if self.busy:
+                    self.deferred = True
+                    return
                 raise KeyboardInterrupt
             self.signal_name = "Ctrl-C" if signum == signal.SIGINT else "SIGTERM"
             print(f"\nbaywindow: {self.signal_name}: stopping after this scan and writing the "
@@ -807,6 +818,7 @@ class _Checkpoints:
 
     def _write(self, state) -> None:
         try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)  # removed while mapping
             self._save(state, self.path)
         except OSError as exc:
             self._error = exc
@@ -828,16 +840,46 @@ class _Checkpoints:
         self._report()
 
 
+def _guarded_mapper(config: Config, stop: _StopRequest):
+    """A :class:`~baywindow.Mapper` whose ``process`` and ``integrate`` a second signal does
+    not interrupt (:class:`_StopRequest`): it aborts right after the call instead."""
+    from .mapper import Mapper
+
+    class _GuardedMapper(Mapper):
+        def process(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return self._guarded(super().process, *args, **kwargs)
+
+        def integrate(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+            return self._guarded(super().integrate, *args, **kwargs)
+
+        def _guarded(self, call, *args, **kwargs):  # type: ignore[no-untyped-def]
+            stop.busy = True
+            try:
+                out = call(*args, **kwargs)
+            finally:
+                stop.busy = False
+            if stop.deferred:
+                raise KeyboardInterrupt
+            return out
+
+    return _GuardedMapper(config)
+
+
 @contextlib.contextmanager
-def _abort_note(out: Path, checkpoints: _Checkpoints) -> Iterator[None]:
-    """Say what is left when a second signal aborts a live run."""
+def _abort_note(out: Path, checkpoints: _Checkpoints, mapper, save) -> Iterator[None]:
+    """When a second signal aborts a live run: the global map saved (whole: the abort comes
+    between the Mapper's calls) where the checkpoints go, and what is left said."""
     try:
         yield
     except KeyboardInterrupt:
         checkpoints.finish()
-        kept = (f"the last checkpoint is {checkpoints.path}" if checkpoints.written
-                else "no checkpoint was written yet")
-        print(f"baywindow: aborted: the maps were not written to {out}/; {kept}",
+        if mapper.scans:
+            save(mapper.global_map, checkpoints.path)  # a third signal: the old file stays
+            kept = (f"only the global map was written, to {checkpoints.path} (as the last "
+                    "integration left it)")
+        else:
+            kept = "nothing was mapped"
+        print(f"baywindow: aborted: {kept}; the other files were not written to {out}/",
               file=sys.stderr, flush=True)
         raise
 
@@ -869,6 +911,9 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         if not sep or not interface or not channel:
             raise CliError(f"--can {args.can}: expected INTERFACE:CHANNEL",
                            "e.g. socketcan:can0")
+    if not args.duration > 0.0:  # (NaN fails it too); inf: until stopped
+        raise CliError(f"--duration {args.duration}: expected seconds > 0",
+                       "inf maps until Ctrl-C")
     if not (math.isfinite(args.checkpoint) and args.checkpoint >= 0.0):
         raise CliError(f"--checkpoint {args.checkpoint}: expected seconds ≥ 0",
                        "0 writes the maps only at the end")
@@ -912,10 +957,11 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
     rig = network = recorder = None
     url, node_id = args.hokuyo, args.node_id
     interface, _, channel = (args.can or "virtual:").partition(":")
-    bar = _Progress(int(args.duration / SCAN_TIME) + 1, "run", args.no_progress)
+    bar = _Progress(int(args.duration / SCAN_TIME) + 1 if math.isfinite(args.duration)
+                    else None, "run", args.no_progress)
     # the run's maps belong to this function: what was mapped before a failure is kept
-    mapper, stats = Mapper(config), LiveStats()
     stop = _StopRequest()
+    mapper, stats = _guarded_mapper(config, stop), LiveStats()
     view_hook = _on_scan(view, args)
     checkpoints = _Checkpoints(out / "global_map.npz", args.checkpoint, save_map)
 
@@ -946,7 +992,7 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
                     from .io.bag import BagRecorder
 
                     recorder = BagRecorder(record, storage="mcap")
-                with stop.installed(), _abort_note(out, checkpoints):
+                with stop.installed(), _abort_note(out, checkpoints, mapper, save_map):
                     run_live(scanner, motor, config, duration=args.duration,
                              odometry=odometry, progress=bar,
                              after_scan=rig.scan_done if rig else None, on_scan=on_scan,
@@ -959,8 +1005,14 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         where = {"scan source": f"Hokuyo {url}",
                  "sweep motor": f"EPOS2 node {node_id} on {interface}:{channel}"}.get(
                      role or "", "hardware")
-        failure = CliError(f"{where}: {_one_line(exc)}", "check the device's cable, power "
-                           "and settings; --emulate tries the same run without devices")
+        # the driver's message often names the device itself: say it once
+        said = _one_line(exc)
+        for prefix in (f"{url}: ", f"EPOS2 node {node_id} "):
+            if said.startswith(prefix):
+                said = said[len(prefix):]
+        failure = CliError(f"{where}: {said}", "check the device's cable and power"
+                           if mapper.scans else "check the device's cable, power and "
+                           "settings; --emulate tries the same run without devices")
     finally:
         bar.close()
         if recorder is not None:
@@ -976,7 +1028,16 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
         raise failure  # nothing was mapped: nothing to keep
     if failure is not None:
         mapper.integrate()  # run_live's last integration, which the failure skipped
-    written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
+    if not out.is_dir():  # removed while mapping (a clean-up, a re-plugged stick)
+        print(f"baywindow: {out}/ is gone: made again for the maps", file=sys.stderr)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
+    except OSError as exc:
+        kept = (f"the last checkpoint, {checkpoints.written} written, is {checkpoints.path} "
+                "if it is still there" if checkpoints.written else "no checkpoint was written")
+        raise CliError(f"the maps of {mapper.scans} scans could not be written to {out}/: "
+                       f"{_one_line(exc)}", kept) from None
     print(odometry.summary() if odometry is not None
           else "odometry: none (no --odometry): the robot was taken as standing still")
     skipped = (f" ({stats.skipped} not mapped: no odometry pose for them)" if stats.skipped

@@ -270,7 +270,10 @@ class Hokuyo:
                     port.timeout = 0
                     chunk += port.read(4096)
             except Exception as exc:  # SerialException, OSError, TypeError of a closed port
-                raise HokuyoDisconnected(f"{self.url}: read failed: {exc}") from None
+                detail = str(exc) or type(exc).__name__
+                if not detail.startswith("read failed"):  # (pyserial's own words, often)
+                    detail = f"read failed: {detail}"
+                raise HokuyoDisconnected(f"{self.url}: {detail}") from None
             if chunk:
                 buf += chunk
 

@@ -39,6 +39,8 @@ def write_atomically(*files: tuple[Path, Content]) -> None:
         A file's folder does not exist (named, not the temporary file).
     IsADirectoryError
         A file's name is a folder.
+    OSError
+        Writing failed (a full disk): its ``filename`` is the file's, not the temporary one's.
     """
     for path, _ in files:
         if not path.parent.is_dir():
@@ -47,12 +49,17 @@ def write_atomically(*files: tuple[Path, Content]) -> None:
             raise IsADirectoryError(f"{path}: is a folder; not written")
     tmps = [path.with_name(path.name + ".tmp") for path, _ in files]
     try:
-        for tmp, (_, content) in zip(tmps, files, strict=True):
-            if isinstance(content, bytes):
-                tmp.write_bytes(content)
-            else:
-                with open(tmp, "wb") as fh:
-                    content(fh)
+        for tmp, (path, content) in zip(tmps, files, strict=True):
+            try:
+                if isinstance(content, bytes):
+                    tmp.write_bytes(content)
+                else:
+                    with open(tmp, "wb") as fh:
+                        content(fh)
+            except OSError as exc:  # a full disk says only "No space left on device"
+                if exc.errno is not None and exc.filename in (None, str(tmp)):
+                    exc.filename = str(path)  # (one without an errno keeps its message)
+                raise
         for tmp, (path, _) in zip(tmps, files, strict=True):
             os.replace(tmp, path)
     finally:  # a write or rename that failed leaves no temporary file behind
