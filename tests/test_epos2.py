@@ -340,6 +340,29 @@ def test_the_planner_ends_at_rest_on_the_goal_within_its_limits(p, goal, v, vmax
     assert np.all(np.abs(vel[1:-1]) <= max(abs(v), vmax) * 1.01 + 1e-6)
 
 
+def test_an_hour_of_set_points_keeps_the_recent_motion_and_no_more():
+    """A sweep of an hour, a set-point every 3.3 s, each replanned mid-motion: the trajectory
+    keeps only the last seconds of segments (it kept every one: an emulated run got slower
+    and larger by the hour), and the motion of the last ten seconds is exactly the one the
+    whole history gives."""
+    from baywindow.hw.epos2_emulator import Trajectory
+
+    full = Trajectory(0.0, -60.0)
+    kept = Trajectory(0.0, -60.0)
+    full.KEEP = math.inf  # the history whole, for the reference
+    t, goal = 0.0, 60.0
+    for _ in range(1100):
+        p, v = kept.state(t)
+        assert (p, v) == full.state(t)
+        for tr in (full, kept):
+            tr.replan(t, Trajectory.plan(t, p, v, goal, 54.0, 180.0, 180.0))
+        t += 3.3
+        goal = -goal
+    assert len(full.segs) > 3000 and len(kept.segs) <= 24  # ten seconds of segments
+    recent = np.linspace(t - 10.0 + 3.3, t + 5.0, 400)
+    np.testing.assert_array_equal(kept.position(recent), full.position(recent))
+
+
 # ---------------------------------------------------------------- issue 18.7: the drive's errors
 @pytest.mark.parametrize("can", ["socketcan:baywindow-no-such-can", "nosuchinterface:can0"])
 def test_a_bus_that_cannot_be_opened_is_named(can):

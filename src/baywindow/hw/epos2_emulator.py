@@ -114,9 +114,21 @@ class Trajectory:
         dt = np.maximum(t - seg[i, 0], 0.0)
         return seg[i, 1] + seg[i, 2] * dt + 0.5 * seg[i, 3] * dt * dt
 
+    #: Seconds of past motion a replan keeps: a query asks about the last scan's beams, not
+    #: the hour before (the segments of every set-point kept made each query walk them all,
+    #: slower and larger hour after hour of an emulated run).
+    KEEP = 10.0
+
     def replan(self, t: float, segs: list[tuple[float, float, float, float]]) -> None:
-        """Keep the motion before ``t`` and follow ``segs`` (starting at ``t``) from then."""
-        self.segs = [s for s in self.segs if s[0] < t] + segs
+        """Keep the motion before ``t`` and follow ``segs`` (starting at ``t``) from then;
+        of the motion more than :attr:`KEEP` seconds before ``t`` only the segment that held
+        then stays (an older time reads as that segment's start)."""
+        kept = [s for s in self.segs if s[0] < t]
+        first = 0
+        for k, seg in enumerate(kept):
+            if seg[0] <= t - self.KEEP:
+                first = k
+        self.segs = kept[first:] + segs
 
     @staticmethod
     def stop(t: float, p: float, v: float, dec: float) -> list[tuple[float, float, float, float]]:
