@@ -1214,7 +1214,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--integrate-every", type=float, default=None,
                    help="seconds between integrations into the global map (default: "
                         "global_map.integrate_every of the configuration, 0.5)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds of scans")
+    p.add_argument("--duration", type=float, default=30.0,
+                   help="seconds of scans (inf: until Ctrl-C or SIGTERM, which end the run "
+                        "and write the maps)")
     p.add_argument("--emulate", action="store_true",
                    help="against the URG emulator and a virtual EPOS2 in a simulated room "
                         "(odometry then drives the emulated robot, clock=run)")
