@@ -294,3 +294,27 @@ def test_a_second_signal_inside_the_mappers_call_aborts_only_after_it(monkeypatc
     with stop.installed(), pytest.raises(KeyboardInterrupt):  # between calls: at once
         os.kill(os.getpid(), signal.SIGINT)
         time.sleep(1.0)
+
+
+def test_a_recording_that_fails_stops_the_recording_not_the_run(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("rosbags")
+    from baywindow.io.bag import BagRecorder
+
+    real = BagRecorder.write
+    calls = []
+
+    def write(self, *args):
+        calls.append(1)
+        if len(calls) == 20:
+            raise OSError(28, "No space left on device")
+        return real(self, *args)
+
+    monkeypatch.setattr(BagRecorder, "write", write)
+    rc = cli.main(["run", "--emulate", "--duration", "4", "--out", str(tmp_path / "out"),
+                   "--record", str(tmp_path / "bag"), "--no-progress"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert err.count("the recording stops here, the mapping goes on") == 1
+    assert "recorded 19 scans" in out and "before the recording failed" in out
+    assert "41 scans" in out  # all of them mapped
+    assert _known(load_map(tmp_path / "out" / "global_map.npz")) > 100

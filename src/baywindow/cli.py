@@ -865,6 +865,38 @@ def _guarded_mapper(config: Config, stop: _StopRequest):
     return _GuardedMapper(config)
 
 
+class _Recording:
+    """``run --record``'s :class:`~baywindow.io.bag.BagRecorder`, whose failure (a full disk)
+    ends the recording, said once, and not the run: the maps matter more than the bag."""
+
+    def __init__(self, recorder) -> None:
+        self._rec = recorder
+        self.failed: OSError | None = None
+
+    @property
+    def frames(self) -> int:
+        return int(self._rec.frames)
+
+    def write(self, *args) -> None:
+        if self.failed is not None:
+            return
+        try:
+            self._rec.write(*args)
+        except OSError as exc:
+            self.failed = exc
+            print(f"baywindow: --record {self._rec.path}: {_one_line(exc)}; the recording "
+                  "stops here, the mapping goes on", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        try:
+            self._rec.close()
+        except OSError as exc:
+            if self.failed is None:
+                self.failed = exc
+                print(f"baywindow: --record {self._rec.path}: cannot finish it: "
+                      f"{_one_line(exc)}", file=sys.stderr, flush=True)
+
+
 @contextlib.contextmanager
 def _abort_note(out: Path, checkpoints: _Checkpoints, mapper, save) -> Iterator[None]:
     """When a second signal aborts a live run: the global map saved (whole: the abort comes
@@ -991,7 +1023,7 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
                 if record is not None:
                     from .io.bag import BagRecorder
 
-                    recorder = BagRecorder(record, storage="mcap")
+                    recorder = _Recording(BagRecorder(record, storage="mcap"))
                 with stop.installed(), _abort_note(out, checkpoints, mapper, save_map):
                     run_live(scanner, motor, config, duration=args.duration,
                              odometry=odometry, progress=bar,
@@ -1047,9 +1079,12 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
     print(f"{ended}{stats.scans} scans{skipped}, {stats.targets} motor targets, "
           f"{mapper.points} points; wrote {len(written)} files to {out}/"
           + (f"; {checkpoints.written} checkpoints" if checkpoints.written else ""), flush=True)
-    if recorder is not None:
+    if recorder is not None and recorder.failed is None:
         print(f"recorded {recorder.frames} scans into {record}/ (baywindow replay {record} "
               "maps them to the same maps)", flush=True)
+    elif recorder is not None:
+        print(f"recorded {recorder.frames} scans into {record}/ before the recording failed: "
+              f"{_one_line(recorder.failed)}", flush=True)
     if failure is not None:
         raise CliError(f"{failure}; the maps of the {mapper.scans} scans mapped before it "
                        f"are in {out}/", failure.hint)
