@@ -313,8 +313,9 @@ def test_a_recording_that_fails_stops_the_recording_not_the_run(tmp_path, monkey
     rc = cli.main(["run", "--emulate", "--duration", "4", "--out", str(tmp_path / "out"),
                    "--record", str(tmp_path / "bag"), "--no-progress"])
     out, err = capsys.readouterr()
-    assert rc == 0, err
+    assert rc == 2, err  # asked for, not done: said at the end, after the maps
     assert err.count("the recording stops here, the mapping goes on") == 1
     assert "recorded 19 scans" in out and "before the recording failed" in out
     assert "41 scans" in out  # all of them mapped
+    assert "the recording stopped after 19 scans" in err.splitlines()[-1]
     assert _known(load_map(tmp_path / "out" / "global_map.npz")) > 100

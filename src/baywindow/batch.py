@@ -129,7 +129,7 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
         raise ManifestError(f"manifest {p}: expected one key 'recordings' holding a list of "
                             "entries (path, initial_pose, topics, joint, base_frame, standing)")
     out = []
-    seen: dict[str, int] = {}  # a recording's real path → its entry
+    seen: dict[tuple, int] = {}  # a recording (its real path, topics, …) → its entry
     for k, entry in enumerate(data["recordings"]):
         where = f"manifest {p}, recording {k + 1}"
         if isinstance(entry, str):
@@ -178,12 +178,16 @@ def load_manifest(path: str | os.PathLike[str]) -> list[Recording]:
                 raise ManifestError(f"{where}: standing = {entry['standing']!r}: expected "
                                     "true or false")
             kw["standing"] = entry["standing"]
-        key = os.path.normcase(os.path.realpath(kw["path"]))
+        rec = Recording(**kw)
+        # the same bag with the same topics, joint and frame (another laser of the same
+        # robot, on its own topics, is another recording)
+        key = (os.path.normcase(os.path.realpath(rec.path)),
+               *(v for f, v in vars(rec).items() if f not in ("path", "initial_pose")))
         if key in seen:
             raise ManifestError(f"{where}: {entry['path']!r} is recording {seen[key] + 1} "
-                                "again: list each recording once")
+                                "again, with the same topics: list each recording once")
         seen[key] = k
-        out.append(Recording(**kw))
+        out.append(rec)
     return out
 
 

@@ -45,6 +45,7 @@ import json
 import math
 import os
 import re
+import shutil
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -114,17 +115,21 @@ class _Progress:
     def __call__(self, done: int, *_ignored) -> None:
         if self.disable:
             return
-        if self.bar is None:
-            from tqdm import tqdm
+        try:
+            if self.bar is None:
+                from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, initial=done, desc=self.desc, unit="scan",
-                            leave=False, file=sys.stderr)
-        else:
-            self.bar.update(done - self.bar.n)
+                self.bar = tqdm(total=self.total, initial=done, desc=self.desc, unit="scan",
+                                leave=False, file=sys.stderr)
+            else:
+                self.bar.update(done - self.bar.n)
+        except (OSError, ValueError):  # stderr gone (a closed pipe): no bar, the work goes on
+            self.disable = True
 
     def close(self) -> None:
         if self.bar is not None:
-            self.bar.close()
+            with contextlib.suppress(OSError, ValueError):
+                self.bar.close()
 
 
 def _out_folder(path: str) -> Path:
@@ -742,13 +747,25 @@ class _StopRequest:
     def __init__(self) -> None:
         #: "Ctrl-C" or "SIGTERM" once a signal asked the run to stop, else None.
         self.signal_name: str | None = None
-        #: The Mapper is inside a call that changes the maps (:class:`_GuardedMapper`).
-        self.busy = False
+        #: How deep the run is in calls a signal must not cut (the Mapper's that change the
+        #: maps, the devices' and the recorder's clean-up): a second signal then waits.
+        self.busy = 0
         #: A second signal came while busy: abort when the call ends.
         self.deferred = False
 
     def requested(self) -> bool:
         return self.signal_name is not None
+
+    @contextlib.contextmanager
+    def holding(self) -> Iterator[None]:
+        """A call a second signal must not cut in two: it aborts when the call ends."""
+        self.busy += 1
+        try:
+            yield
+        finally:
+            self.busy -= 1
+        if self.deferred and not self.busy:
+            raise KeyboardInterrupt
 
     @contextlib.contextmanager
     def installed(self) -> Iterator[None]:
@@ -766,8 +783,12 @@ class _StopRequest:
                     return
                 raise KeyboardInterrupt
             self.signal_name = "Ctrl-C" if signum == signal.SIGINT else "SIGTERM"
-            print(f"\nbaywindow: {self.signal_name}: stopping after this scan and writing the "
-                  "maps (again to abort without writing them)", file=sys.stderr, flush=True)
+            try:  # (stderr may be a pipe the same Ctrl-C closed: `run ... 2>&1 | tee log`)
+                print(f"\nbaywindow: {self.signal_name}: stopping after this scan and writing "
+                      "the maps (again to abort, with only the global map written)",
+                      file=sys.stderr, flush=True)
+            except (OSError, ValueError):
+                pass
 
         old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
@@ -794,7 +815,7 @@ class _Checkpoints:
         self.path, self.every, self._save = path, every, save
         self._next: float | None = None
         self._thread = None
-        self._error: OSError | None = None
+        self._error: Exception | None = None
         self.written = 0
         self.failed = 0
 
@@ -820,7 +841,7 @@ class _Checkpoints:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)  # removed while mapping
             self._save(state, self.path)
-        except OSError as exc:
+        except Exception as exc:  # said on the mapping thread (a thread's would be a traceback)
             self._error = exc
         else:
             self.written += 1
@@ -835,7 +856,7 @@ class _Checkpoints:
         self.failed += 1
 
     def finish(self) -> None:
-        if self._thread is not None:
+        if self._thread is not None and self._thread.is_alive():  # (not started: an abort)
             self._thread.join()
         self._report()
 
@@ -853,14 +874,8 @@ def _guarded_mapper(config: Config, stop: _StopRequest):
             return self._guarded(super().integrate, *args, **kwargs)
 
         def _guarded(self, call, *args, **kwargs):  # type: ignore[no-untyped-def]
-            stop.busy = True
-            try:
-                out = call(*args, **kwargs)
-            finally:
-                stop.busy = False
-            if stop.deferred:
-                raise KeyboardInterrupt
-            return out
+            with stop.holding():  # (nested: process calls integrate)
+                return call(*args, **kwargs)
 
     return _GuardedMapper(config)
 
@@ -906,13 +921,19 @@ def _abort_note(out: Path, checkpoints: _Checkpoints, mapper, save) -> Iterator[
     except KeyboardInterrupt:
         checkpoints.finish()
         if mapper.scans:
-            save(mapper.global_map, checkpoints.path)  # a third signal: the old file stays
-            kept = (f"only the global map was written, to {checkpoints.path} (as the last "
-                    "integration left it)")
+            try:  # a third signal: the old file stays (the write is atomic)
+                checkpoints.path.parent.mkdir(parents=True, exist_ok=True)
+                save(mapper.global_map, checkpoints.path)
+                mapper.config.to_yaml(out / "config.yaml")
+                kept = (f"only the global map was written, to {checkpoints.path} (as the "
+                        "last integration left it)")
+            except OSError as exc:
+                kept = f"the global map could not be written either: {_one_line(exc)}"
         else:
             kept = "nothing was mapped"
-        print(f"baywindow: aborted: {kept}; the other files were not written to {out}/",
-              file=sys.stderr, flush=True)
+        with contextlib.suppress(OSError, ValueError):
+            print(f"baywindow: aborted: {kept}; the other files were not written to {out}/",
+                  file=sys.stderr, flush=True)
         raise
 
 
@@ -982,10 +1003,6 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
     from .io import save_map
     from .mapper import Mapper
 
-    # the configuration the run maps with (with --emulate's mount and --integrate-every):
-    # what 'baywindow replay --config' of a --record bag needs to map it the same
-    config.to_yaml(out / "config.yaml")
-
     rig = network = recorder = None
     url, node_id = args.hokuyo, args.node_id
     interface, _, channel = (args.can or "virtual:").partition(":")
@@ -1002,94 +1019,124 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
             view_hook(m, scan, motor_angles)
         checkpoints.after_scan(m, scan.stamp)
 
-    failure: Exception | None = None
-    try:
-        if args.emulate:
-            from .sim.scene import closed_room
-
-            rig = EmulatedRig(closed_room(), config, channel=f"baywindow-run-{os.getpid()}",
-                              trajectory=odometry.pose if odometry else None)
-            url, interface, channel, node_id = rig.url, "virtual", rig.channel, rig.node_id
-        network = canopen.Network()
+    # signals end the run, or abort it, from here to the last file written
+    with stop.installed(), _abort_note(out, checkpoints, mapper, save_map):
+        failure: Exception | None = None
         try:
-            network.connect(interface=interface, channel=channel)
-        except Exception as exc:
-            raise CliError(f"CAN bus {interface}:{channel}: cannot open it: {exc}",
-                           "is the adapter plugged in and the interface up? e.g. ip link set "
-                           "can0 up type can bitrate 1000000") from None
-        with _sweep_motor(network, node_id, config) as motor:
-            _compile_note()
-            with _scan_source(url) as scanner:
-                if record is not None:
-                    from .io.bag import BagRecorder
+            if args.emulate:
+                from .sim.scene import closed_room
 
-                    recorder = _Recording(BagRecorder(record, storage="mcap"))
-                with stop.installed(), _abort_note(out, checkpoints, mapper, save_map):
+                rig = EmulatedRig(closed_room(), config,
+                                  channel=f"baywindow-run-{os.getpid()}",
+                                  trajectory=odometry.pose if odometry else None)
+                url, interface, channel, node_id = (rig.url, "virtual", rig.channel,
+                                                    rig.node_id)
+            network = canopen.Network()
+            try:
+                network.connect(interface=interface, channel=channel)
+            except Exception as exc:
+                raise CliError(f"CAN bus {interface}:{channel}: cannot open it: {exc}",
+                               "is the adapter plugged in and the interface up? e.g. ip link "
+                               "set can0 up type can bitrate 1000000") from None
+            with _sweep_motor(network, node_id, config) as motor:
+                _compile_note()
+                with _scan_source(url) as scanner:
+                    if record is not None:
+                        from .io.bag import BagRecorder
+
+                        recorder = _Recording(BagRecorder(record, storage="mcap"))
                     run_live(scanner, motor, config, duration=args.duration,
                              odometry=odometry, progress=bar,
                              after_scan=rig.scan_done if rig else None, on_scan=on_scan,
                              mapper=mapper, stats=stats, should_stop=stop.requested,
                              recorder=recorder)
-    except Exception as exc:
-        if isinstance(exc, ModuleNotFoundError) or not _hardware_error(exc):
-            raise  # a missing extra is main's to say
-        role = getattr(exc, "role", None) or _library_role(exc)
-        where = {"scan source": f"Hokuyo {url}",
-                 "sweep motor": f"EPOS2 node {node_id} on {interface}:{channel}"}.get(
-                     role or "", "hardware")
-        # the driver's message often names the device itself: say it once
-        said = _one_line(exc)
-        for prefix in (f"{url}: ", f"EPOS2 node {node_id} "):
-            if said.startswith(prefix):
-                said = said[len(prefix):]
-        failure = CliError(f"{where}: {said}", "check the device's cable and power"
-                           if mapper.scans else "check the device's cable, power and "
-                           "settings; --emulate tries the same run without devices")
-    finally:
-        bar.close()
-        if recorder is not None:
-            recorder.close()  # a complete bag, however the run ended
-        if network is not None:
-            network.disconnect()
-        if rig is not None:
-            rig.close()
-        if odometry is not None:
-            odometry.close()
-    checkpoints.finish()  # its last write, before the run's own files
-    if failure is not None and mapper.scans == 0:
-        raise failure  # nothing was mapped: nothing to keep
-    if failure is not None:
-        mapper.integrate()  # run_live's last integration, which the failure skipped
+        except Exception as exc:
+            if isinstance(exc, ModuleNotFoundError) or not _hardware_error(exc):
+                raise  # a missing extra is main's to say
+            role = getattr(exc, "role", None) or _library_role(exc)
+            where = {"scan source": f"Hokuyo {url}",
+                     "sweep motor": f"EPOS2 node {node_id} on {interface}:{channel}"}.get(
+                         role or "", "hardware")
+            # the driver's message often names the device itself: say it once
+            said = _one_line(exc)
+            for prefix in (f"{url}: ", f"EPOS2 node {node_id} "):
+                if said.startswith(prefix):
+                    said = said[len(prefix):]
+            failure = CliError(f"{where}: {said}", "check the device's cable and power"
+                               if mapper.scans else "check the device's cable, power and "
+                               "settings; --emulate tries the same run without devices")
+        finally:
+            with stop.holding():  # a second signal waits for the clean-up: a finished bag
+                bar.close()
+                if recorder is not None:
+                    recorder.close()  # a complete bag, however the run ended
+                    if recorder.frames == 0 and record is not None:
+                        shutil.rmtree(record, ignore_errors=True)  # ours, empty: not kept
+                for closing in (network.disconnect if network is not None else None,
+                                rig.close if rig is not None else None,
+                                odometry.close if odometry is not None else None):
+                    if closing is not None:
+                        with contextlib.suppress(Exception):  # each of them, whatever
+                            closing()
+        checkpoints.finish()  # its last write, before the run's own files
+        if failure is not None and mapper.scans == 0:
+            raise failure  # nothing was mapped: nothing to keep
+        if failure is not None:
+            mapper.integrate()  # run_live's last integration, which the failure skipped
+        written = _write_run_outputs(mapper, config, out, checkpoints,
+                                     "live run" + (" (emulated)" if rig else ""))
+        print(odometry.summary() if odometry is not None
+              else "odometry: none (no --odometry): the robot was taken as standing still")
+        skipped = (f" ({stats.skipped} not mapped: no odometry pose for them)" if stats.skipped
+                   else "")
+        ended = (f"stopped by {stop.signal_name} after " if stop.signal_name
+                 else "stopped by the failure below after " if failure is not None else "")
+        print(f"{ended}{stats.scans} scans{skipped}, {stats.targets} motor targets, "
+              f"{mapper.points} points; wrote {len(written)} files to {out}/"
+              + (f"; {checkpoints.written} checkpoints" if checkpoints.written else ""),
+              flush=True)
+        if recorder is not None and recorder.failed is None and recorder.frames:
+            print(f"recorded {recorder.frames} scans into {record}/ (baywindow replay "
+                  f"{record} --config {out / 'config.yaml'} maps them to the same maps)",
+                  flush=True)
+        elif recorder is not None and recorder.failed is not None:
+            print(f"recorded {recorder.frames} scans into {record}/ before the recording "
+                  f"failed: {_one_line(recorder.failed)}", flush=True)
+        if failure is not None:
+            raise CliError(f"{failure}; the maps of the {mapper.scans} scans mapped before it "
+                           f"are in {out}/", failure.hint)
+        if recorder is not None and recorder.failed is not None:  # asked for, not done
+            raise CliError(f"--record {record}: the recording stopped after {recorder.frames} "
+                           f"scans ({_one_line(recorder.failed)}); the maps of all "
+                           f"{mapper.scans} are in {out}/")
+    if stop.signal_name == "SIGTERM":  # a service stopped: nobody is left to stop the server
+        if view is not None:
+            print("baywindow: not serving the final maps: the run was stopped by SIGTERM",
+                  file=sys.stderr, flush=True)
+        return 0
+    _serve_final(view, mapper, args)
+    return 0
+
+
+def _write_run_outputs(mapper, config: Config, out: Path, checkpoints: _Checkpoints,
+                       title: str) -> list[Path]:
+    """A live run's files: the outputs, and the configuration it mapped with (with
+    ``--emulate``'s mount and ``--integrate-every``: what ``baywindow replay --config`` of a
+    ``--record`` bag needs to map it the same); the folder made again if it went while
+    mapping; a failed write one line naming the file."""
     if not out.is_dir():  # removed while mapping (a clean-up, a re-plugged stick)
-        print(f"baywindow: {out}/ is gone: made again for the maps", file=sys.stderr)
+        with contextlib.suppress(OSError, ValueError):  # (stderr a closed pipe: the maps first)
+            print(f"baywindow: {out}/ is gone: made again for the maps", file=sys.stderr)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        written = _write_outputs(mapper, out, "live run" + (" (emulated)" if rig else ""))
+        written = _write_outputs(mapper, out, title)
+        config.to_yaml(out / "config.yaml")
     except OSError as exc:
         kept = (f"the last checkpoint, {checkpoints.written} written, is {checkpoints.path} "
                 "if it is still there" if checkpoints.written else "no checkpoint was written")
         raise CliError(f"the maps of {mapper.scans} scans could not be written to {out}/: "
                        f"{_one_line(exc)}", kept) from None
-    print(odometry.summary() if odometry is not None
-          else "odometry: none (no --odometry): the robot was taken as standing still")
-    skipped = (f" ({stats.skipped} not mapped: no odometry pose for them)" if stats.skipped
-               else "")
-    ended = (f"stopped by {stop.signal_name} after " if stop.signal_name
-             else "stopped by the failure below after " if failure is not None else "")
-    print(f"{ended}{stats.scans} scans{skipped}, {stats.targets} motor targets, "
-          f"{mapper.points} points; wrote {len(written)} files to {out}/"
-          + (f"; {checkpoints.written} checkpoints" if checkpoints.written else ""), flush=True)
-    if recorder is not None and recorder.failed is None:
-        print(f"recorded {recorder.frames} scans into {record}/ (baywindow replay {record} "
-              "maps them to the same maps)", flush=True)
-    elif recorder is not None:
-        print(f"recorded {recorder.frames} scans into {record}/ before the recording failed: "
-              f"{_one_line(recorder.failed)}", flush=True)
-    if failure is not None:
-        raise CliError(f"{failure}; the maps of the {mapper.scans} scans mapped before it "
-                       f"are in {out}/", failure.hint)
-    _serve_final(view, mapper, args)
-    return 0
+    return [*written, out / "config.yaml"]
 
 
 def _config(args: argparse.Namespace) -> int:
