@@ -1,7 +1,7 @@
-"""Review 16: reproductions of bugs found in the session's `baywindow run` changes (Ctrl-C,
-SIGTERM, --checkpoint, --record), the manifest duplicate check and the Mapper guard. Each
-test states what docs/hardware.md (or the code's docstring) promises and fails where the
-code does not do it. None fixes anything."""
+"""Review 16: bugs an independent review found in the session's `baywindow run` changes
+(Ctrl-C, SIGTERM, --checkpoint, --record), the manifest duplicate check and the Mapper guard,
+each written as what docs/hardware.md (or the code's docstring) promises; every one failed
+before its fix. The docstrings say what happened then."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def _run_script(tmp_path: Path, body: str, *argv: str, timeout: float = 240.0
 # 1. the signal handlers are gone before the recorder closes and the final files are written
 
 
-def test_review16_a_second_signal_during_the_final_writes_kills_the_run(tmp_path):
+def test_review16_a_second_signal_during_the_final_writes_aborts_with_the_global_map(tmp_path):
     """docs/hardware.md: "A second signal aborts: the global map alone is saved to
     OUT/global_map.npz ..., exit code 130". `_StopRequest.installed()` is left as soon as
     run_live returns, so a SIGTERM that comes while the maps are written (seconds, for a
@@ -69,7 +69,7 @@ def test_review16_a_second_signal_during_the_final_writes_kills_the_run(tmp_path
     assert (out / "global_map.npz").exists()
 
 
-def test_review16_a_ctrl_c_while_the_recorder_closes_leaves_the_bag_unfinished(tmp_path):
+def test_review16_a_ctrl_c_while_the_recorder_closes_leaves_the_bag_finished(tmp_path):
     """docs/hardware.md: "The bag is finished (its metadata.yaml written) however the run
     ends, short of a kill -9 or a power cut". `recorder.close()` runs in _run_mapping's
     `finally`, after the handlers were restored: a Ctrl-C then (the second of an impatient
@@ -97,7 +97,7 @@ def test_review16_a_ctrl_c_while_the_recorder_closes_leaves_the_bag_unfinished(t
 # 2. a recorder that fails (its disk full: the bag is what fills it) loses the run's maps
 
 
-def test_review16_a_recorder_write_failing_mid_run_loses_the_maps(tmp_path, capsys,
+def test_review16_a_recorder_write_failing_mid_run_keeps_the_maps(tmp_path, capsys,
                                                                   monkeypatch):
     """A device failure mid-run writes the maps of the scans mapped before it (exit 2); a
     `--record` bag whose disk fills (an hours-long bag is what fills it; the maps may go to
@@ -123,7 +123,7 @@ def test_review16_a_recorder_write_failing_mid_run_loses_the_maps(tmp_path, caps
     assert (out / "global_map.npz").exists(), f"the maps of 20 scans were lost: {err}"
 
 
-def test_review16_a_recorder_close_failing_loses_the_maps(tmp_path):
+def test_review16_a_recorder_close_failing_keeps_the_maps(tmp_path):
     """The same at the end: `recorder.close()` (it writes the MCAP summary and the
     metadata.yaml) is the first thing of the `finally`; if it raises (a full disk), the
     network, rig and odometry are not closed and the maps are never written."""
@@ -148,7 +148,7 @@ def test_review16_a_recorder_close_failing_loses_the_maps(tmp_path):
 # 3. the abort's save does not make a removed output folder again
 
 
-def test_review16_an_abort_after_the_output_folder_was_removed_saves_nothing(tmp_path,
+def test_review16_an_abort_after_the_output_folder_was_removed_saves_the_global_map(tmp_path,
                                                                             capsys,
                                                                             monkeypatch):
     """docs/hardware.md: a removed output folder "is made again" (the end's writes and the
@@ -183,7 +183,7 @@ def test_review16_an_abort_after_the_output_folder_was_removed_saves_nothing(tmp
 # 4. the guard's busy flag is cleared by the nested integrate() inside process()
 
 
-def test_review16_the_guard_is_off_inside_process_after_its_nested_integrate():
+def test_review16_the_guard_stays_on_inside_process_after_its_nested_integrate():
     """`_guarded_mapper`: `process` and `integrate` are both guarded, and `process` calls
     `self.integrate()` (the guarded one): its `finally` sets `busy = False` while the outer
     `process` is still running. With a map_pose that re-anchors (`_set_map_from_odom` calls
@@ -223,7 +223,7 @@ def test_review16_the_guard_is_off_inside_process_after_its_nested_integrate():
 # 5. the manifest's duplicate check keys on the path alone
 
 
-def test_review16_one_bag_listed_twice_with_other_topics_is_refused(tmp_path):
+def test_review16_one_bag_listed_twice_with_other_topics_is_two_recordings(tmp_path):
     """`load_manifest` refuses a recording "listed twice" by its real path alone; one bag of
     a robot with two swept lasers (two scan topics, two joints) is two recordings, and is
     refused now (it was mapped as two until this session)."""
@@ -248,7 +248,7 @@ def test_review16_one_bag_listed_twice_with_other_topics_is_refused(tmp_path):
 # 6. with --foxglove, the SIGTERM that ends the run does not end the process
 
 
-def test_review16_sigterm_ends_a_foxglove_run_but_the_process_serves_on(tmp_path):
+def test_review16_sigterm_ends_a_foxglove_run_and_the_process(tmp_path):
     """docs/hardware.md: SIGTERM (`systemctl stop`) ends the run, the maps are written and
     "the exit code is 0 ... systemd counts 0 as a clean stop". With `--foxglove`,
     `_serve_final` then serves the final maps "until interrupted" — by another signal, which
@@ -310,7 +310,7 @@ def test_review16_a_failure_before_the_first_scan_writes_nothing(tmp_path, monke
     assert not bag.exists() and left == [], (bag.exists(), left)
 
 
-def test_review16_ctrl_c_with_stderr_a_closed_pipe_loses_the_maps(tmp_path):
+def test_review16_ctrl_c_with_stderr_a_closed_pipe_keeps_the_maps(tmp_path):
     """`baywindow run --duration inf 2>&1 | tee run.log`, then Ctrl-C: the terminal sends
     SIGINT to tee as well, which dies, so the handler's "stopping after this scan" print
     raises BrokenPipeError — from inside the signal handler, i.e. wherever the main thread
