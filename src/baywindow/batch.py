@@ -434,9 +434,14 @@ def _client(workers: int | None, scheduler: str | None) -> tuple[Any, Any]:
     n = 1 if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"workers = {n!r}: expected a whole number ≥ 1")
-    # no dashboard; the scheduler's HTTP routes on a free port (8787 may be taken)
+    # no dashboard; the scheduler's HTTP routes on a free port (8787 may be taken); the
+    # cluster's own logs silenced: at its close a worker's heartbeat can race the scheduler's
+    # end and log a traceback (seen in CI) — what fails is said per recording, not logged
+    import logging
+
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"})
+                           dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                           silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
