@@ -892,11 +892,9 @@ def damaged(fleet, tmp_path_factory):
 def test_damaged_recording_reports_not_raises(fleet, damaged, name):
     rec = Recording(str(damaged[name]), initial_pose=Pose2D(*fleet["drives"]["alpha"].initial_pose))
     r = map_recording(rec, fleet["config"])
-    # a truncated file may still map what it holds (docs do not say); corrupt data must not be
-    # taken as good data silently
-    if name in ("cut", "cut1") and r.error is None:
-        assert r.scans > 0
-        pytest.skip(f"{name}: mapped the part that was there ({r.scans} scans), no error")
+    # a truncated file (cut, cut1) is reported too, not mapped in part: corrupt data must not
+    # be taken as good data silently (the round first skipped a truncated file that mapped;
+    # neither does)
     assert r.error is not None, (name, r.scans, r.report)
     assert "\n" not in r.error and "Traceback" not in r.error, r.error
     assert r.state is None

@@ -532,6 +532,17 @@ def _collect(it, box, limit):
         box["error"] = e
 
 
+def _stream_until_it_ends(Hokuyo, peer):
+    """The driver on ``peer``, streaming on a thread until the stream ends (at most 30 s):
+    ``(urg, {"scans", "error"}, thread)``."""
+    box = {"scans": [], "error": None}
+    urg = Hokuyo(peer.url, timeout=0.2)
+    t = threading.Thread(target=_collect, args=(urg.scans(), box, 10 ** 6), daemon=True)
+    t.start()
+    t.join(30)
+    return urg, box, t
+
+
 def test_own_peer_starts_and_streams():
     """Our peer is a valid SCIP 2.0 device: the driver opens it (PP into info) and streams."""
     Hokuyo = _hokuyo()
@@ -562,12 +573,8 @@ def test_sensor_goes_silent_mid_stream_is_a_typed_bounded_error():
     from baywindow.hw import HardwareError
     from baywindow.hw.hokuyo import HokuyoTimeout
     peer = ScipPeer(fail=("silent", 20))
-    box = {"scans": [], "error": None}
     try:
-        urg = Hokuyo(peer.url, timeout=0.2)
-        t = threading.Thread(target=_collect, args=(urg.scans(), box, 10 ** 6), daemon=True)
-        t.start()
-        t.join(30)
+        _urg, box, t = _stream_until_it_ends(Hokuyo, peer)
         assert not t.is_alive(), "the stream hung on a silent sensor"
         assert isinstance(box["error"], HokuyoTimeout), repr(box["error"])
         assert isinstance(box["error"], HardwareError)
@@ -584,12 +591,8 @@ def test_sensor_vanishes_mid_reply_is_disconnected_and_reopen_recovers():
     Hokuyo = _hokuyo()
     from baywindow.hw.hokuyo import HokuyoDisconnected
     peer = ScipPeer(fail=("close", 15))
-    box = {"scans": [], "error": None}
     try:
-        urg = Hokuyo(peer.url, timeout=0.2)
-        t = threading.Thread(target=_collect, args=(urg.scans(), box, 10 ** 6), daemon=True)
-        t.start()
-        t.join(30)
+        urg, box, t = _stream_until_it_ends(Hokuyo, peer)
         assert not t.is_alive()
         assert isinstance(box["error"], HokuyoDisconnected), repr(box["error"])
         assert len(box["scans"]) == 15

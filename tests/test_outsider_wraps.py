@@ -330,10 +330,7 @@ def test_obstacle_unseen_for_a_whole_wrap_is_kept_at_most_obstacle_memory_longer
         cell = [[2.0, 0.0]]
         assert g.occupancy_at(cell)[0] == 100
         for dt, expect_kept in ((WRAP16, True), (WRAP16 + mem + 0.2, False)):
-            h = GlobalElevationMap.from_state(g.get_state()) if hasattr(
-                GlobalElevationMap, "from_state") else None
-            if h is None:
-                pytest.skip("no state round trip to copy a map")
+            h = GlobalElevationMap.from_state(g.get_state())  # a copy of the map
             h.clear_scan(fan(4.0), Pose2D(), mount, 0.0, stamp=t_hit + dt)
             kept = h.occupancy_at(cell)[0] == 100
             assert kept == expect_kept, (t_hit, dt, h.occupancy_at(cell))

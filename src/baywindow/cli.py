@@ -132,6 +132,15 @@ class _Progress:
                 self.bar.close()
 
 
+def _require_rosbags() -> None:
+    """Before a verb writes a ROS bag: without rosbags, the error :func:`main` names the
+    ``ros`` extra for (checked before anything is started or written)."""
+    import importlib.util
+
+    if importlib.util.find_spec("rosbags") is None:
+        raise ModuleNotFoundError("No module named 'rosbags'", name="rosbags")
+
+
 def _out_folder(path: str) -> Path:
     out = Path(path)
     if out.exists() and not out.is_dir():
@@ -442,10 +451,7 @@ def _record(args: argparse.Namespace) -> int:
     if not bag.parent.is_dir():
         raise CliError(f"{bag}: folder {bag.parent} does not exist", "create it first")
     mcap = _check_mcap_target(args.mcap)
-    import importlib.util
-
-    if importlib.util.find_spec("rosbags") is None:
-        raise ModuleNotFoundError("No module named 'rosbags'", name="rosbags")
+    _require_rosbags()
     if bag.exists():
         import shutil
 
@@ -972,10 +978,7 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
                        "0 writes the maps only at the end")
     record = None
     if args.record:
-        import importlib.util
-
-        if importlib.util.find_spec("rosbags") is None:  # main names the extra
-            raise ModuleNotFoundError("No module named 'rosbags'", name="rosbags")
+        _require_rosbags()
         record = Path(args.record)
         if record.exists():
             raise CliError(f"--record {record}: exists already",
