@@ -266,7 +266,10 @@ def test_a_checkpoint_that_cannot_be_written_is_said_once_and_the_run_goes_on(tm
     err = capsys.readouterr().err
     assert err.count("baywindow: checkpoint") == 1 and "mapping goes on" in err
     last = err.splitlines()[-1]  # the end's own write says it, and what was lost
-    assert rc == 2 and "could not be written" in last and "is a folder" in last, last
+    assert rc == 2 and "could not all be written" in last and "is a folder" in last, last
+    # the one file in the way costs only itself: the others are written, whole
+    assert (out / "occupancy.pgm").is_file() and (out / "config.yaml").is_file()
+    load_map(out / "local_map.npz")  # whole
 
 
 def test_a_second_signal_inside_the_mappers_call_aborts_only_after_it(monkeypatch):

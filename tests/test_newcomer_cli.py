@@ -249,6 +249,8 @@ def test_bench_runs_without_the_source_trees_reference(monkeypatch, capsys):
     from baywindow import bench
 
     monkeypatch.setattr(bench, "load_reference", lambda: None)  # as outside a clone
+    # (the OctoMap rows need no reference: test_bench.py runs them)
+    monkeypatch.setattr(bench, "octomap_rows", lambda quick: [])
     assert bench.main(quick=True) == 0
     out, err = capsys.readouterr()
     assert "| insert, one 682-point scan | 10 cm |" in out

@@ -299,27 +299,54 @@ def _demo_settings(args: argparse.Namespace, names: list[str], out: Path, record
 
 def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     """The outputs of a run: pictures (with matplotlib), the occupancy map as a map-server
-    pair, the maps as map files, the local map and the global floor as point clouds."""
+    pair, the maps as map files, the local map and the global floor as point clouds.
+
+    Every file is tried, the global map first: every other file can be made from it
+    (``baywindow export``), so a disk that fills up part-way keeps the one that matters, and
+    one file that cannot be written (a folder of its name in the way) costs only that file.
+    The first failure is raised after the others were tried, as an ``OSError`` whose message
+    also counts the files not written."""
     from .io import export_map_server, map_points, save_map, write_pcd, write_ply
 
     g = mapper.global_map
-    # the global map first: every other file can be made from it (baywindow export), so a
-    # disk that fills up part-way keeps the one that matters
-    out = [save_map(g, folder / "global_map.npz")]
-    out.extend(export_map_server(g, folder / "occupancy"))
-    out.append(save_map(mapper.local, folder / "local_map.npz"))
-    pts, vals = map_points(mapper.local)
-    out.append(write_pcd(folder / "local.pcd", pts, vals))
-    out.append(write_ply(folder / "local.ply", pts, vals))
-    pts, vals = map_points(g, "floor")
-    out.append(write_pcd(folder / "global_floor.pcd", pts, vals, field="height"))
+    out: list[Path] = []
+    failed: list[OSError] = []
+
+    def attempt(write) -> None:
+        try:
+            made = write()
+        except OSError as exc:
+            failed.append(exc)
+            return
+        out.extend(made if isinstance(made, list) else [made])
+
+    attempt(lambda: save_map(g, folder / "global_map.npz"))
+    attempt(lambda: list(export_map_server(g, folder / "occupancy")))
+    attempt(lambda: save_map(mapper.local, folder / "local_map.npz"))
+    local_pts, local_vals = map_points(mapper.local)
+    attempt(lambda: write_pcd(folder / "local.pcd", local_pts, local_vals))
+    attempt(lambda: write_ply(folder / "local.ply", local_pts, local_vals))
+    floor_pts, floor_vals = map_points(g, "floor")
+    attempt(lambda: write_pcd(folder / "global_floor.pcd", floor_pts, floor_vals,
+                              field="height"))
     try:
         from .io import plot
-        out.append(plot.plot_local(mapper.local, folder / "local.png", title=f"{title} — local"))
-        out.append(plot.plot_global(g, folder / "global.png", truth=truth, pose=mapper.pose,
-                                    window=6.0, title=f"{title} — global"))
-    except ImportError as exc:
+
+        attempt(lambda: plot.plot_local(mapper.local, folder / "local.png",
+                                        title=f"{title} — local"))
+        attempt(lambda: plot.plot_global(g, folder / "global.png", truth=truth,
+                                         pose=mapper.pose, window=6.0,
+                                         title=f"{title} — global"))
+    except ImportError as exc:  # no matplotlib: the maps without their pictures
         print(f"baywindow: no pictures: {exc}", file=sys.stderr)
+    if failed:
+        first = failed[0]
+        if len(failed) == 1:
+            raise first
+        more = f" (and {len(failed) - 1} more files not written)"
+        if first.errno is None or first.strerror is None:
+            raise OSError(f"{first}{more}") from first
+        raise OSError(first.errno, first.strerror + more, first.filename) from first
     return out
 
 
@@ -1130,16 +1157,24 @@ def _write_run_outputs(mapper, config: Config, out: Path, checkpoints: _Checkpoi
     if not out.is_dir():  # removed while mapping (a clean-up, a re-plugged stick)
         with contextlib.suppress(OSError, ValueError):  # (stderr a closed pipe: the maps first)
             print(f"baywindow: {out}/ is gone: made again for the maps", file=sys.stderr)
+    failure: OSError | None = None
+    written: list[Path] = []
     try:
         out.mkdir(parents=True, exist_ok=True)
         written = _write_outputs(mapper, out, title)
-        config.to_yaml(out / "config.yaml")
     except OSError as exc:
+        failure = exc
+    try:  # also when a map failed: a --record bag's replay needs it
+        config.to_yaml(out / "config.yaml")
+        written.append(out / "config.yaml")
+    except OSError as exc:
+        failure = failure or exc
+    if failure is not None:
         kept = (f"the last checkpoint, {checkpoints.written} written, is {checkpoints.path} "
                 "if it is still there" if checkpoints.written else "no checkpoint was written")
-        raise CliError(f"the maps of {mapper.scans} scans could not be written to {out}/: "
-                       f"{_one_line(exc)}", kept) from None
-    return [*written, out / "config.yaml"]
+        raise CliError(f"the maps of {mapper.scans} scans could not all be written to "
+                       f"{out}/: {_one_line(failure)}", kept) from None
+    return written
 
 
 def _config(args: argparse.Namespace) -> int:
