@@ -1,4 +1,4 @@
-"""The long drive (issue 13): a 262 m drive through a 120 m × 60 m building at the URG's real
+"""The long drive (issue 13): a 264 m drive through a 120 m × 60 m building at the URG's real
 rate, mapped by the real Mapper (office robot configuration). Prints the per-scan time of the
 first and last tenth (median of Mapper.process), memory against the area seen, and the
 navigation figures; ``--json`` writes them too.

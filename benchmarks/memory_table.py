@@ -7,6 +7,7 @@ compared here as 1000 bytes (the smaller reading, so the comparison does not fav
 from __future__ import annotations
 
 from baywindow import GlobalElevationMap, GlobalMapConfig, LocalMapConfig, SlidingBayWindowMap
+from baywindow.grids.tiles import TILE, TILE_SHIFT
 
 # dissertation table 4: local map, 3 m × 3 m panes (transform / approximation method), KB
 TABLE4 = {0.2: (16, 10.2, 6.93), 0.1: (31, 35.58, 23.85), 0.05: (61, 135.18, 90.09),
@@ -26,11 +27,18 @@ def local_rows():
 
 
 def global_rows():
+    """Per resolution: the square's cells a side, the first release's fixed grid of three
+    int16 layers over it (6 bytes a cell), today's tiles over the same square seen whole (10
+    bytes a cell: the hit layer's 4 more), and table 5's KB."""
     rows = []
     for res, (cells, kb) in TABLE5.items():
-        g = GlobalElevationMap(GlobalMapConfig(map_resolution=res))
-        assert g.rows == cells
-        rows.append((res, cells, g.nbytes, kb))
+        g = GlobalElevationMap(GlobalMapConfig(map_resolution=res, width=20.0, length=20.0))
+        b = g.bound  # the dissertation's square, as the map's bound
+        assert b.rows == b.cols == cells, (res, b.rows, cells)
+        span = (((b.row0 + b.rows - 1) >> TILE_SHIFT) - (b.row0 >> TILE_SHIFT) + 1,
+                ((b.col0 + b.cols - 1) >> TILE_SHIFT) - (b.col0 >> TILE_SHIFT) + 1)
+        tiles_nb = span[0] * span[1] * TILE * TILE * 10
+        rows.append((res, cells, cells * cells * 6, span, tiles_nb, kb))
     return rows
 
 
@@ -45,11 +53,13 @@ def main() -> None:
               f"| {lean / (kb_s * 1000):.1%} |")
     print()
     print("Global map (20 m × 20 m) — dissertation table 5")
-    print("| resolution | cells | baywindow, floor + ceiling + stamp | table 5 | ratio |")
-    print("|---|---|---|---|---|")
-    for res, cells, nb, kb in global_rows():
-        print(f"| {res * 100:g} cm | {cells}×{cells} | {nb / 1000:.2f} KB | {kb} KB "
-              f"| {nb / (kb * 1000):.1%} |")
+    print("| resolution | cells | first release: floor + ceiling + stamp | ratio | tiles over "
+          "the square seen whole (+ hits) | ratio | table 5 |")
+    print("|---|---|---|---|---|---|---|")
+    for res, cells, dense, span, tiles_nb, kb in global_rows():
+        print(f"| {res * 100:g} cm | {cells}×{cells} | {dense / 1000:.2f} KB "
+              f"| {dense / (kb * 1000):.1%} | {span[0]} × {span[1]} tiles, "
+              f"{tiles_nb / 1000:.0f} KB | {tiles_nb / (kb * 1000):.0%} | {kb} KB |")
 
 
 if __name__ == "__main__":

@@ -86,3 +86,78 @@ def test_motor_stamps_on_another_clock_are_timed_by_receipt(offset):
     rep = BagReport("b")
     assert _joint_clock(rep, "/joint_states", true, joints_r, scans, ends, scans_r) == true
     assert rep.warnings == []
+
+
+@pytest.mark.parametrize("mounting", ["vertical", "horizontal"])
+def test_a_recorded_bag_places_its_scans_through_tf_as_the_mapper_does(tmp_path, mounting):
+    """With ``sensor``, write_bag records the mount as a robot's robot_state_publisher would
+    (``base_link → laser_mount`` static, ``laser_mount → laser`` at each motor sample): a ROS
+    tool that composes those transforms (by hand here, read with rosbags' own reader) puts
+    each scan's first and last beams where :func:`baywindow.scan.scan_to_points` does; and a
+    replay whose configuration says another mount is warned."""
+    import numpy as np
+
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    from baywindow import LaserScan, Pose2D, SensorConfig
+    from baywindow.io.bag import read_bag, write_bag
+    from baywindow.scan import scan_to_points
+
+    sensor = SensorConfig(mount_x=0.12, mount_y=-0.05, mount_z=0.41, mounting=mounting)
+    rng = np.random.default_rng(7)
+    frames = []
+    for k in range(4):
+        ranges = rng.uniform(0.5, 4.0, 682)
+        scan = LaserScan(ranges=ranges, angle_min=-2.0862, angle_increment=0.00613592,
+                         time_increment=0.1 / 1024, scan_time=0.1, range_min=0.02,
+                         range_max=5.6, stamp=10.0 + 0.1 * k)
+        m0, m1 = -0.9 + 0.3 * k, -0.9 + 0.3 * k + 0.05
+        frames.append((scan, (m0, m1), Pose2D(0.1 * k, 0, 0), Pose2D(0.1 * k + 0.01, 0, 0)))
+    bag = write_bag(tmp_path / "b", frames, sensor=sensor)
+
+    static, moving = {}, {}
+    scans = []
+    with AnyReader([bag]) as reader:
+        for conn, _t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic in ("/tf", "/tf_static"):
+                for tr in msg.transforms:
+                    stamp = tr.header.stamp.sec + 1e-9 * tr.header.stamp.nanosec
+                    key = (tr.header.frame_id, tr.child_frame_id)
+                    v, q = tr.transform.translation, tr.transform.rotation
+                    value = ((v.x, v.y, v.z), (q.x, q.y, q.z, q.w))
+                    if conn.topic == "/tf_static":
+                        static[key] = value
+                    else:
+                        moving.setdefault(key, []).append((stamp, value))
+            elif conn.topic == "/scan":
+                scans.append(msg)
+    assert set(static) == {("base_link", "laser_mount")}
+    assert set(moving) == {("laser_mount", "laser")}
+    mount_t, mount_q = static[("base_link", "laser_mount")]
+    assert mount_t == pytest.approx((0.12, -0.05, 0.41)) and mount_q == (0, 0, 0, 1)
+
+    def rotate(q, v):
+        x, y, z, w = q
+        u = np.array([x, y, z])
+        v = np.asarray(v, float)
+        return v + 2 * w * np.cross(u, v) + 2 * np.cross(u, np.cross(u, v))
+
+    samples = moving[("laser_mount", "laser")]
+    assert len(samples) == 2 * len(frames)
+    for k, ((scan, (m0, m1), _o0, _o1), msg) in enumerate(zip(frames, scans, strict=True)):
+        ours = scan_to_points(scan, sensor, m0, m1)  # every beam valid: one point a beam
+        for beam, (_stamp, (_t, q)) in ((0, samples[2 * k]), (681, samples[2 * k + 1])):
+            a = msg.angle_min + beam * msg.angle_increment
+            r = float(msg.ranges[beam])
+            in_laser = (r * math.cos(a), r * math.sin(a), 0.0)
+            by_tf = np.asarray(mount_t) + rotate(q, in_laser)
+            assert by_tf == pytest.approx(ours[beam], abs=1e-4), (k, beam)
+
+    report = BagReport(str(bag))
+    assert len(list(read_bag(bag, mount=(0.0, 0.0, 0.0), report=report))) == len(frames)
+    assert any("'laser'" in w and "0.410" in w for w in report.warnings), report.warnings
+    report = BagReport(str(bag))
+    assert len(list(read_bag(bag, mount=(0.12, -0.05, 0.41), report=report))) == len(frames)
+    assert not any("mount" in w for w in report.warnings), report.warnings

@@ -200,6 +200,23 @@ def test_export_validates_before_writing_anything(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["local.npz"]
 
 
+def test_export_names_a_dated_map_server_pair_as_it_would_write_it(tmp_path):
+    """A name with a dot in it (``office.2026-12-25``) keeps it: the missing folder's error
+    names the file export would write, and in a folder that exists the pair is written so."""
+    from baywindow import GlobalElevationMap, GlobalMapConfig
+    from baywindow.io import save_map
+
+    g = save_map(GlobalElevationMap(GlobalMapConfig()), tmp_path / "g.npz")
+    err = one_line(cli("export", str(g), "--map-server",
+                       str(tmp_path / "ms" / "office.2026-12-25")), "does not exist")
+    assert "office.2026-12-25.pgm" in err and "office.pgm" not in err, err
+    (tmp_path / "ms").mkdir()
+    res = cli("export", str(g), "--map-server", str(tmp_path / "ms" / "office.2026-12-25"))
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in (tmp_path / "ms").iterdir()) == [
+        "office.2026-12-25.pgm", "office.2026-12-25.yaml"]
+
+
 def test_unit_warnings_print_as_one_line(tmp_path):
     cfg = tmp_path / "cm.yaml"
     cfg.write_text("sensor:\n  mount_z: 40\n")

@@ -487,7 +487,7 @@ def _record(args: argparse.Namespace) -> int:
     sim = Simulation(st.scene, st.config, st.path, sensor=URG04LX(noise=st.noise))
     frames = ((f.scan, f.motor_angles, f.odom_first, f.odom_last)
               for f in sim.frames(st.duration))
-    path = write_bag(bag, frames, ros1=args.ros1)
+    path = write_bag(bag, frames, ros1=args.ros1, sensor=st.config.sensor)
     print(f"recorded {args.scenario}: {st.name} into {path}")
     if mcap is not None:
         _record_mcap(path, mcap, st.config)
@@ -652,11 +652,13 @@ def _write_map_outputs(g, folder: Path, title: str) -> list[Path]:
 def _export(args: argparse.Namespace) -> int:
     from .grids.tiles import CellBox
     from .io import MapFileError, export_map_server, load_map, map_points, write_pcd, write_ply
+    from .io._atomic import with_suffix_added
 
     targets = [Path(p) for p in (args.pcd, args.ply) if p]
     if args.map_server:
         stem = Path(args.map_server)
-        targets += [stem.with_suffix(".pgm"), stem.with_suffix(".yaml")]
+        targets += [with_suffix_added(stem, ".pgm", ".yaml"),
+                    with_suffix_added(stem, ".yaml", ".pgm")]
     if not targets and not args.mcap:
         raise CliError(f"{args.mapfile}: nothing to write",
                        "give --pcd, --ply, --map-server or --mcap")
@@ -959,7 +961,7 @@ def _abort_note(out: Path, checkpoints: _Checkpoints, mapper, save) -> Iterator[
                 save(mapper.global_map, checkpoints.path)
                 mapper.config.to_yaml(out / "config.yaml")
                 kept = (f"only the global map was written, to {checkpoints.path} (as the "
-                        "last integration left it)")
+                        "last integration left it), and config.yaml beside it")
             except OSError as exc:
                 kept = f"the global map could not be written either: {_one_line(exc)}"
         else:
@@ -1074,7 +1076,8 @@ def _run_mapping(args: argparse.Namespace, view) -> int:
                     if record is not None:
                         from .io.bag import BagRecorder
 
-                        recorder = _Recording(BagRecorder(record, storage="mcap"))
+                        recorder = _Recording(BagRecorder(record, storage="mcap",
+                                                          sensor=config.sensor))
                     run_live(scanner, motor, config, duration=args.duration,
                              odometry=odometry, progress=bar,
                              after_scan=rig.scan_done if rig else None, on_scan=on_scan,
@@ -1260,7 +1263,8 @@ def _parser() -> argparse.ArgumentParser:
                         "and ROS 2 OccupancyGrid, GridMap, PointCloud2 (viz and ros extras)")
     p.set_defaults(func=_record)
     p = verb("replay", "map a ROS 1 or ROS 2 bag: scans, the motor's joint and odometry")
-    p.add_argument("bag", help="a ROS 2 bag folder or a ROS 1 .bag file")
+    p.add_argument("bag", help="a ROS 2 bag folder (or its .mcap or .db3 file) or a ROS 1 "
+                               ".bag file")
     p.add_argument("--config", help="YAML configuration (default: the built-in defaults, "
                                     "see 'baywindow config')")
     p.add_argument("--out", default="out/replay", help="output folder (created if missing)")
@@ -1279,8 +1283,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="the robot stood still: map a bag that has no odometry")
     p.add_argument("--integrate-every", type=float, default=None,
                    help="seconds between integrations into the global map (default: "
-                        "global_map.integrate_every of the configuration, 0.5; 0 on a moving "
-                        "robot clears more floor)")
+                        "global_map.integrate_every of the configuration, 0.5; with "
+                        "clearing: window, 0 on a moving robot clears more floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_live_options(p, pacing=True)
     p.set_defaults(func=_replay)
@@ -1330,7 +1334,7 @@ def _parser() -> argparse.ArgumentParser:
                                     "set your sensor mount)")
     p.add_argument("--odometry", metavar="URL",
                    help="odometry source: udp://HOST:PORT receiving 't x y yaw' lines "
-                        "(options ?clock=host|run&wait=S; docs/odometry.md)")
+                        "(options ?clock=host|run&wait=S&hold=S; docs/odometry.md)")
     p.add_argument("--integrate-every", type=float, default=None,
                    help="seconds between integrations into the global map (default: "
                         "global_map.integrate_every of the configuration, 0.5)")

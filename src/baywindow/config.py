@@ -317,9 +317,12 @@ class GlobalMapConfig(_Section):
         ``integrate_every`` itself. **On a moving robot** this decides how much floor is
         cleared: the local map only holds what lies in front of the robot now, so floor seen
         between two integrations that has left the window by the next one never reaches the
-        global map. Driving 5 m at 0.5 m/s through the simulated closed room, 0.5 s leaves
-        332 cells free, 0.1 s and 0 leave 470 (with about the same obstacles): use 0 (or about 0.1)
-        on a robot that drives; 0.5 loses nothing on a standing one.
+        global map. With ``clearing: window`` (free space from the window's field of view,
+        at each integration), driving 5 m at 0.5 m/s through the simulated closed room, 0.5 s
+        leaves 332 cells free, 0.1 s and 0 leave 470 (with about the same obstacles): there
+        use 0 (or about 0.1) on a robot that drives. With the default ``clearing: rays``
+        (each scan's fan clears as it comes) the same drive leaves 753 free at 0.5 s and 754
+        at 0, so the choice matters little; 0 still keeps the obstacles freshest.
     """
 
     SECTION: ClassVar[str] = "global_map"

@@ -197,8 +197,8 @@ class OdometryWarning(UserWarning):
 
 
 #: Seconds: samples whose stamps lie farther than this from their arrival on the host clock
-#: (``clock=host``; the median of the last :data:`CLOCK_SAMPLES`) come from a clock that is
-#: not the host's: they are re-timed by that median offset, with a warning.
+#: (``clock=host``; the least delayed of the last :data:`CLOCK_SAMPLES`) come from a clock
+#: that is not the host's: they are re-timed by that offset, with a warning.
 CLOCK_TOLERANCE = 0.25
 #: Seconds: on the run clock only an offset this large is a clock mix-up (host time sent as
 #: run seconds); the run clock's start is the first scan's, which a sender can only guess.

@@ -24,7 +24,7 @@ import struct
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from ..geometry import Pose2D, _derived, wrap_angle
 from ..motion import interpolate_pose, value_on_track
 from ..ros import split_stamp
 from ..scan import LaserScan
+
+if TYPE_CHECKING:
+    from ..config import SensorConfig
 
 __all__ = ["MOTOR_JOINT", "BagError", "BagRecorder", "BagReport", "decode_message", "read_bag",
            "ros_roundtrip", "write_bag"]
@@ -124,6 +127,13 @@ class BagRecorder:
     storage : str
         A ROS 2 bag's storage: ``"sqlite3"`` or ``"mcap"`` (the default of ROS 2 since Iron); a
         ROS 1 bag has its own.
+    sensor : SensorConfig, optional
+        The sensor's mount, recorded as a robot's ``robot_state_publisher`` would: on
+        ``/tf_static`` ``base_link → laser_mount`` (the mount's translation), and on ``/tf``
+        ``laser_mount → laser`` at every motor sample (``Rz(motor) · Rx(−90°)``, or
+        ``Ry(motor)`` for the horizontal mounting), so that ROS tools can place the scans and
+        :func:`read_bag` can warn when a replay's configuration puts the sensor elsewhere.
+        Without it the bag holds no transform of the sensor.
 
     Raises
     ------
@@ -140,7 +150,7 @@ class BagRecorder:
                  odom_topic: str = "/odom", odometry_on_tf: bool = False,
                  joint_name: str = MOTOR_JOINT, other_joints: tuple[str, ...] = (),
                  odometry: bool = True, map_from_odom: Sequence[tuple[float, Pose2D]] = (),
-                 storage: str = "sqlite3") -> None:
+                 storage: str = "sqlite3", sensor: SensorConfig | None = None) -> None:
         _rosbags()
         from rosbags.typesys import Stores, get_typestore
 
@@ -181,9 +191,15 @@ class BagRecorder:
             self._c_joint = writer.add_connection(joint_topic, "sensor_msgs/msg/JointState",
                                                   typestore=store)
             self._c_tf = None
-            if odometry_on_tf or map_from_odom:
+            if odometry_on_tf or map_from_odom or sensor is not None:
                 self._c_tf = writer.add_connection("/tf", "tf2_msgs/msg/TFMessage",
                                                    typestore=store)
+            self._sensor = sensor
+            self._c_tf_static = None
+            if sensor is not None:
+                self._c_tf_static = writer.add_connection("/tf_static",
+                                                          "tf2_msgs/msg/TFMessage",
+                                                          typestore=store)
             if not odometry:
                 self._c_odom = None
             elif odometry_on_tf:
@@ -230,6 +246,24 @@ class BagRecorder:
                 translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
                 rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w)))
 
+    def _tf3(self, t: float, parent: str, child: str, xyz: tuple[float, float, float],
+             q: tuple[float, float, float, float]) -> Any:
+        T = self._types
+        return T["geometry_msgs/msg/TransformStamped"](
+            header=self._header(t, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3])))
+
+    def _laser_rotation(self, motor: float) -> tuple[float, float, float, float]:
+        """``laser_mount → laser`` at motor angle ``motor`` (radians), as ``(x, y, z, w)``."""
+        h = 0.5 * float(motor)
+        assert self._sensor is not None
+        if self._sensor.mounting == "horizontal":
+            return (0.0, math.sin(h), 0.0, math.cos(h))  # Ry(motor)
+        r = math.sqrt(0.5)  # Rz(motor) · Rx(−90°)
+        return _qmul((0.0, 0.0, math.sin(h), math.cos(h)), (-r, 0.0, 0.0, r))
+
     def _log_time(self, t: float) -> int:
         # logged in the order received, as a live recorder does: never before the last
         self._last_ns = max(int(round(t * 1e9)), self._last_ns + 1)
@@ -252,6 +286,14 @@ class BagRecorder:
         # the poses go into the messages as given: their yaw makes one trip through a
         # quaternion, as in ros_roundtrip (the round-tripped poses would make two)
         s, t0, t1, _o0, _o1 = ros_roundtrip(scan, odom_first, odom_last)
+        if self._c_tf_static is not None and self.frames == 0:
+            sensor = self._sensor
+            assert sensor is not None
+            mount = (sensor.mount_x, sensor.mount_y, sensor.mount_z)
+            w.write(self._c_tf_static, self._log_time(t0), ser(
+                T["tf2_msgs/msg/TFMessage"](transforms=[self._tf3(
+                    t0, "base_link", "laser_mount", mount, (0.0, 0.0, 0.0, 1.0))]),
+                "tf2_msgs/msg/TFMessage"))
         while self._corrections and self._corrections[0][0] <= t1:
             tc, corr = self._corrections.pop(0)
             w.write(self._c_tf, self._log_time(tc), ser(
@@ -274,6 +316,11 @@ class BagRecorder:
                 position=np.array([0.0] * len(self.other_joints) + [float(ang)]),
                 velocity=np.zeros(0), effort=np.zeros(0))
             w.write(self._c_joint, self._log_time(t), ser(js, "sensor_msgs/msg/JointState"))
+            if self._sensor is not None:
+                w.write(self._c_tf, self._log_time(t), ser(
+                    T["tf2_msgs/msg/TFMessage"](transforms=[self._tf3(
+                        t, "laser_mount", "laser", (0.0, 0.0, 0.0),
+                        self._laser_rotation(ang))]), "tf2_msgs/msg/TFMessage"))
             if self._c_odom is None:
                 pass
             elif self.odometry_on_tf:
@@ -306,7 +353,7 @@ def write_bag(path: str | os.PathLike[str],
               odometry_on_tf: bool = False, joint_name: str = MOTOR_JOINT,
               other_joints: tuple[str, ...] = (), odometry: bool = True,
               map_from_odom: Sequence[tuple[float, Pose2D]] = (),
-              storage: str = "sqlite3") -> Path:
+              storage: str = "sqlite3", sensor: SensorConfig | None = None) -> Path:
     """Record ``(scan, motor_angles, odom_first, odom_last)`` frames into a ROS 2 bag (a folder)
     or, with ``ros1``, a ROS 1 ``.bag`` file (:class:`BagRecorder`, whose parameters these
     are); return the path.
@@ -319,7 +366,7 @@ def write_bag(path: str | os.PathLike[str],
     with BagRecorder(path, ros1=ros1, scan_topic=scan_topic, joint_topic=joint_topic,
                      odom_topic=odom_topic, odometry_on_tf=odometry_on_tf,
                      joint_name=joint_name, other_joints=other_joints, odometry=odometry,
-                     map_from_odom=map_from_odom, storage=storage) as rec:
+                     map_from_odom=map_from_odom, storage=storage, sensor=sensor) as rec:
         for scan, motor, odom_first, odom_last in frames:
             rec.write(scan, motor, odom_first, odom_last)
     return rec.path
