@@ -86,6 +86,7 @@ T_CLEAR_HAND = [f"{T_CLEAR}::test_floor_beams_clear_their_ray_to_a_cell_before_t
                 f"{T_CLEAR}::test_a_ray_clears_a_cell_only_through_its_central_half"]
 T_DROPS = [f"{T_CLEAR}::test_drop_offs_in_front_of_a_driving_robot_are_never_free"]
 T_FOV = ["tests/test_fov_by_hand.py"]
+SCENES = "tests/test_outsider_scenes.py::"
 
 #: The mutants. Plain dicts, so that the list is easy to extend (see the module docstring).
 MUTANTS: list[dict] = [
@@ -332,6 +333,33 @@ MUTANTS: list[dict] = [
          replacement="        if not (v == UNKNOWN_MM or v > thr_mm or v < 0):\n"
                      "            # free (or a drop)",
          tests=[f"{T_CLEAR}::test_a_ray_above_the_floor_never_clears_a_drop"]),
+    dict(name="fan: drops marked only where the beam ran drop_below deep", file=KK,
+         original="    d = oz / -slope + DROP_EDGE  # past where the beam went under the floor's plane",  # noqa: E501
+         replacement="    d = (oz + drop_below) / -slope",
+         tests=[f"{T_CLEAR}::test_a_drop_is_marked_from_where_its_beam_went_under_the_floor",
+                f"{SCENES}test_stairs_and_hole_cells_are_never_free"]),
+    dict(name="fan: a pair that falls into a hole clears it", file=KK,
+         original="        if points[p if far == n else n, 2] - points[far, 2] > DIP:\n"
+                  "            continue",
+         replacement="        if points[p if far == n else n, 2] - points[far, 2] > 1e9:\n"
+                     "            continue",
+         tests=[f"{T_CLEAR}::test_two_floor_hits_with_a_fall_between_them_show_no_floor"]),
+    dict(name="fan: a face falling under the floor does not shadow", file=KK,
+         original="            if rise > FACE_DIP and rise > abs(rng[m] - rng[n]):\n"
+                  "                steep = True",
+         replacement="            if rise > FACE_DIP and rise > abs(rng[m] - rng[n]) + 1e9:\n"
+                     "                steep = True",
+         tests=[f"{T_CLEAR}::test_a_face_falling_under_the_floor_shadows_the_plane_from_where_its_beam_went_under",
+                f"{SCENES}test_stairs_and_hole_cells_are_never_free"]),
+    dict(name="fan: a ramp down taken for a face under the floor", file=KK,
+         original="            return False  # the floor under the plane is there: a ramp or a shallow pit",  # noqa: E501
+         replacement="            pass",
+         tests=[f"{T_CLEAR}::test_a_face_falling_under_the_floor_shadows_the_plane_from_where_its_beam_went_under",
+                f"{SCENES}test_gentle_ramps_come_out_free"]),
+    dict(name="occupancy: a free cell beside a drop stays free", file=GM,
+         original="            edge |= pd[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]",
+         replacement="            pass",
+         tests=[f"{T_CLEAR}::test_a_free_cell_beside_a_drop_is_unknown_in_the_occupancy"]),
     dict(name="fan: no check of the gap between floor hits", file=KK,
          original="        if R - near > resolution + 2.0 * spacing:",
          replacement="        if R - near > 1e9:",

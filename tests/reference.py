@@ -618,6 +618,10 @@ HIT_SLACK = (0.02, 0.02)  # metres, fraction of the range
 FACE_RUN = 3  # neighbouring band hits either side whose mean range is a face's
 FACE_SLACK_MIN = 0.01  # metres: the least slack of a face's mean range
 WEDGE_MM = 1  # a wedge's fill: free, but no beam's evidence
+FACE_DIP = 0.02  # metres: a floor hit this far under the plane on a steep rise is on a face
+FACE_GAP = 0.05  # metres before such a face where its own short hits lie
+DIP = 0.03  # metres: a farther floor hit this much lower than its neighbour shows a hole
+DROP_EDGE = 0.01  # metres past where a drop's beam went under the floor: its marks begin
 RETRACT_CELLS = 1  # the block around a hit in a fill that goes back to unknown
 PASS_BELOW = 0.03  # metres
 PASS_MIN_SQUARES = 3
@@ -749,14 +753,35 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     floor[retract & wedge_cells] = UNKNOWN_MM
     hits[retract & wedge_cells] &= 0xFFFF  # their rays' squares go with the fill
 
-    # (1) shadows
+    # (1) shadows; a floor hit more than FACE_DIP under the plane with a neighbouring floor hit
+    # (within FACE_RUN beams, only floor hits between) higher by more than FACE_DIP and than
+    # their ranges differ lies on a face falling under the floor: it shadows as a drop does
+    face_below = np.zeros(len(pts), dtype=bool)
+    for n in np.flatnonzero(is_floor & (z < -FACE_DIP)):
+        for sgn in (-1, 1):
+            for m in range(n + sgn, n + sgn * (FACE_RUN + 1), sgn):
+                if not (0 <= m < len(pts)) or half[m] != half[n] or not is_floor[m]:
+                    break
+                rise = z[m] - z[n]
+                if rise > FACE_DIP and rise > abs(ranges[m] - ranges[n]):
+                    face_below[n] = True
+        if face_below[n] and oz > 0:
+            # unless the floor under the plane is seen between where its beam crossed the
+            # plane and FACE_GAP before it: a ramp down, a shallow pit
+            x_c = ranges[n] * oz / (oz - z[n])
+            floor_there = (is_floor & (half == half[n]) & (z < -0.5 * FACE_DIP)
+                           & (ranges > x_c) & (ranges < ranges[n] - FACE_GAP))
+            face_below[n] = not floor_there.any()
+    if not oz > 0:
+        face_below[:] = False
+    sub = is_drop | face_below
     shadow = [np.inf, np.inf]
     with np.errstate(divide="ignore", invalid="ignore"):
         starts = np.where(in_band, ranges - margin,
-                          np.where(is_drop, ranges * oz / (oz - z) - margin if oz > 0 else 0.0,
+                          np.where(sub, ranges * oz / (oz - z) - margin if oz > 0 else 0.0,
                                    np.inf))
     for hp in (0, 1):
-        mine = (in_band | is_drop) & (half == hp)
+        mine = (in_band | sub) & (half == hp)
         if mine.any():
             shadow[hp] = float(starts[mine].min())
 
@@ -854,6 +879,8 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
         spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
         if R - near > resolution + 2.0 * spacing:
             continue  # a gap in the floor hits: a drop no beam went into
+        if pts[p if far == n else n, 2] - pts[far, 2] > DIP:
+            continue  # the farther one fell: a hole between them
         d0, d1 = max(near - margin, 0.0), min(R - margin, shadow[half[n]])
         if d1 > d0:
             intervals.append((d0, d1, half[n]))
@@ -902,16 +929,18 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
 
 
 def _mark_drop(pts, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step, sv):
-    """Mark the cells where beam ``n`` ran deeper than ``drop_below`` under the floor with its
-    depth there, unless they hold a floor reading above 0 mm (a wedge's fill, WEDGE_MM, is
-    free like 0 mm) or a deeper drop; the changes made."""
+    """Mark the cells from DROP_EDGE past where beam ``n`` (deeper than ``drop_below``) went
+    under the floor's plane with its depth there, at least ``drop_below`` deep, unless they
+    hold a floor reading above 0 mm (a wedge's fill, WEDGE_MM, is free like 0 mm) or a deeper
+    drop; the changes made."""
     if not R > 0.0:
         return 0
     u = ((pts[n, 0] - ox) / R, (pts[n, 1] - oy) / R)
     slope = (pts[n, 2] - oz) / R
-    ds = _walk((oz + drop_below) / -slope, R, step, inclusive=True)
+    ds = _walk(oz / -slope + DROP_EDGE, R, step, inclusive=True)
     row, col, _, _, inside = _cells(ox + ds * u[0], oy + ds * u[1], c0, r0, inv_r, floor.shape)
-    mm = np.maximum(np.round((oz + slope * ds) * 1000.0), -32767.0).astype(np.int64)
+    depth = np.minimum(np.round((oz + slope * ds) * 1000.0), -round(drop_below * 1000.0))
+    mm = np.maximum(depth, -32767.0).astype(np.int64)
     changes = 0
     for i, j, v in zip(row[inside], col[inside], mm[inside], strict=True):
         old = int(floor[i, j])

@@ -138,6 +138,72 @@ def test_a_drop_shadows_from_where_its_beam_went_under_the_floor():
     assert all(states[x] == -1 for x in states if x >= 3.1), states
 
 
+def test_a_drop_is_marked_from_where_its_beam_went_under_the_floor():
+    """Session 17 (an outsider's loading dock): the beams of the pit above crossed the floor's
+    plane at 1.22–1.59 m, and past that nothing can be floor at the floor's height; the cells
+    from there on are drops — not only from where the beams ran 0.1 m deep (1.49 m on), which
+    left the 27 cm before unknown for other planes' rays, along the edge, to free."""
+    g = _gmap()
+    pit = [(r, -0.4) for r in np.arange(2.3, 3.0, 0.05)]
+    _clear(g, _fan(np.arange(0.02, 1.2, 0.05), hits=pit))
+    states = _row_states(g)
+    first_under = 2.3 * SENSOR_Z / (SENSOR_Z + 0.4)  # 1.218 m
+    deep = 2.3 * (SENSOR_Z + 0.1) / (SENSOR_Z + 0.4)  # 1.488 m
+    assert all(states[x] == 100 for x in states if first_under + 0.06 <= x <= deep), states
+    # the depth written is a bound: the beam's own where deeper, the threshold where it ran
+    # shallower (at least that deep)
+    assert layer_at(g, "floor_mm", 1.3, 0.0) == -100
+    assert layer_at(g, "floor_mm", 2.0, 0.0) < -100
+
+
+def test_two_floor_hits_with_a_fall_between_them_show_no_floor():
+    """A floor hit 5 cm lower than its neighbour 8 cm nearer (a hole's far wall seen past its
+    near rim) shows no floor between them; 2 cm lower (a ramp, the noise) it does."""
+    states = {}
+    for fall in (0.02, 0.05):
+        g = _gmap()
+        _clear(g, _fan(np.arange(0.02, 2.0, 0.05), hits=[(2.08, -fall)]))
+        # (the pair 1.97 → 2.08 m alone clears the cell 1.9 m out through its central half:
+        # this fan's margin is a cell)
+        states[fall] = occ_at(g, 1.9, 0.0)
+    assert states == {0.02: 0, 0.05: -1}, states
+
+
+def test_a_face_falling_under_the_floor_shadows_the_plane_from_where_its_beam_went_under():
+    """Floor hits on a vertical face 2.5 m out, from the floor's height to 7 cm under it (the
+    far wall of a hole whose inside no beam met, its top read a few cm short): the beam to the
+    deepest crossed the floor's plane at 2.16 m, and no pair of the face's hits clears the
+    stretch in front of the face (on main a pair of them cleared the cell 2.4 m out, over the
+    hole). A ramp down, whose floor the beams below meet, is not such a face."""
+    face = [(2.5, 0.0), (2.47, -0.025), (2.5, -0.05), (2.49, -0.07)]
+    g = _gmap()
+    _clear(g, _fan(np.arange(0.02, 1.5, 0.05), hits=face))
+    states = _row_states(g)
+    assert all(states[x] == -1 for x in states if 2.1 <= x <= 2.6), states
+    # a ramp down from 1.5 m (4.5 cm a metre), its floor seen by the beams below: cleared on
+    ramp = [(r, -0.045 * (r - 1.5)) for r in np.arange(1.5, 3.0, 0.05)]
+    g = _gmap()
+    _clear(g, _fan(np.arange(0.02, 1.5, 0.05), hits=ramp))
+    states = _row_states(g)
+    assert all(states[x] == 0 for x in states if 0.1 <= x <= 2.8), states
+
+
+def test_a_free_cell_beside_a_drop_is_unknown_in_the_occupancy():
+    """Session 17 (an outsider's stairs): a free cell with a drop across one of its sides may
+    hold part of the drop (a ray along the edge crossed its floor's part): unknown, even with
+    every neighbour known; a drop only at its corner leaves it free."""
+    g = _gmap()
+    for x in np.arange(1.0, 2.45, 0.1):  # a block of free cells (a ray's), 5 rows
+        for y in (-0.2, -0.1, 0.0, 0.1, 0.2):
+            _set(g, "floor_mm", x, y, 0)
+    _set(g, "floor_mm", 1.5, 0.1, -300)  # a drop across a side of the cell at (1.5, 0)
+    _set(g, "floor_mm", 1.9, -0.1, -300)  # a drop at the corners of (1.8, 0) and (2.0, 0)
+    states = _row_states(g)
+    assert states[1.5] == -1 and occ_at(g, 1.5, 0.1) == 100
+    assert occ_at(g, 1.9, 0.0) == -1  # across the second drop's side
+    assert states[1.8] == 0 and states[2.0] == 0 and states[1.2] == 0, states
+
+
 def test_a_ray_clears_a_cell_only_through_its_central_half():
     g = _gmap()
     # a ray along y = 0.04 crosses the row of cells centred at y = 0 off their centres

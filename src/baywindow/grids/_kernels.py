@@ -613,14 +613,76 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
     return n_set
 
 
+#: Metres: two neighbouring floor hits of a plane whose farther one lies more than this lower
+#: than the nearer show no floor between them (:func:`fan_clear`): the farther beam fell into
+#: something between — a hole's far wall a few centimetres down, seen past its near rim. Along
+#: a floor, or a ramp down, two neighbours lie within a centimetre or so of each other
+#: (range noise; 1 cm over 22 cm is 2.6°).
+DIP = 0.03
+#: Metres: a floor hit this far under the floor's plane or farther, with a neighbouring floor
+#: hit of its half-plane (within :data:`FACE_RUN` beams) more than this higher and higher by
+#: more than their ranges differ (steeper than 45°), lies on a face that falls away under the
+#: floor — a hole's far wall, its top read as floor (:func:`_face_below`): its beam shadows
+#: the half-plane from where it went under the plane, as a drop's does. The floor's own
+#: range noise puts a hit 2 cm under the plane rarely (4σ at 4 m for the URG 45 cm up), and
+#: a ramp's neighbouring hits lie nearly level.
+FACE_DIP = 0.02
+#: Metres before a face under the floor within which :func:`_face_below` does not look for the
+#: floor's hits (those are the face's own, read short).
+FACE_GAP = 0.05
+
+
+@njit(cache=True)
+def _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold, x_c):
+    """Whether floor hit ``n`` (under the floor's plane, which its beam crossed at ``x_c``
+    metres) lies on a face that falls away under the floor: a neighbouring floor hit of its
+    half-plane, within :data:`FACE_RUN` beams and no other hit between, more than
+    :data:`FACE_DIP` higher and higher by more than their horizontal ranges differ — and no
+    floor hit of the half-plane under the plane by half that between ``x_c`` and the face
+    (:data:`FACE_GAP` before it): a ramp down, or a shallow pit's far wall, has its floor
+    there, seen by the beams below; a hole has none."""
+    h = points[n, 2]
+    steep = False
+    for sgn in (-1, 1):
+        m = n + sgn
+        while 0 <= m < n_points and abs(m - n) <= FACE_RUN and not steep:
+            hm = points[m, 2]
+            if half[m] != half[n] or not (-drop_below < hm <= obstacle_threshold):
+                break
+            rise = hm - h
+            if rise > FACE_DIP and rise > abs(rng[m] - rng[n]):
+                steep = True
+            m += sgn
+    if not steep:
+        return False
+    for m in range(n_points):
+        hm = points[m, 2]
+        if (half[m] == half[n] and -drop_below < hm < -0.5 * FACE_DIP
+                and x_c < rng[m] < rng[n] - FACE_GAP):
+            return False  # the floor under the plane is there: a ramp or a shallow pit
+    return True
+
+
+#: Metres past where a drop's beam went under the floor's plane that :func:`_mark_drop` starts
+#: marking the drop (the floor's edge lies there, whatever the range noise: the crossing is
+#: the beam's direction's, not its range's).
+DROP_EDGE = 0.01
+
+
 @njit(cache=True)
 def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below, step,
                stamp_value):
-    """Along the beam of hit ``n`` (under the floor), mark every cell where the beam ran deeper
-    than ``drop_below`` under the floor's plane as a drop: its floor takes the beam's depth
-    there unless it holds a deeper one or a floor reading above the ground's (> 0 mm: what
+    """Along the beam of hit ``n`` (more than ``drop_below`` under the floor), mark every cell
+    from :data:`DROP_EDGE` past where the beam went under the floor's plane as a drop: no
+    floor is at the floor's height there (the beam passed), and what lies under it is
+    deeper than the beam, which ended deeper than ``drop_below``. Its floor takes the beam's
+    depth there, or ``−drop_below`` where the beam ran shallower (a bound: at least that
+    deep), unless it holds a deeper one or a floor reading above the ground's (> 0 mm: what
     the integration or a low hit wrote) — a wedge's fill (:data:`WEDGE_MM`) is free, no
-    beam's evidence, and takes the drop as a ray's free cell (0 mm) does. Returns the cells
+    beam's evidence, and takes the drop as a ray's free cell (0 mm) does. Until session 17
+    the marks began only where the beam ran ``drop_below`` deep (44 cm past a dock's edge
+    seen from 2 m, the URG 45 cm up), and rays of other planes, along the edge, freed the
+    cells between (an outsider's dock, tests/test_outsider_scenes.py). Returns the cells
     changed."""
     rows = floor.shape[0]
     cols = floor.shape[1]
@@ -630,7 +692,8 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
     ux = (points[n, 0] - ox) / R
     uy = (points[n, 1] - oy) / R
     slope = (h - oz) / R  # height change per metre
-    d = (oz + drop_below) / -slope  # where the beam is drop_below under the floor
+    d = oz / -slope + DROP_EDGE  # past where the beam went under the floor's plane
+    shallowest = -round(drop_below * 1000.0)
     n_set = 0
     while d <= R:
         depth = oz + slope * d
@@ -638,7 +701,7 @@ def _mark_drop(points, n, R, ox, oy, oz, floor, stamp, c0, r0, inv_r, drop_below
         d += step
         if row < 0:
             continue
-        mm = max(round(depth * 1000.0), -32767.0)
+        mm = max(min(round(depth * 1000.0), shallowest), -32767.0)
         v = floor[row, col]
         if v != UNKNOWN_MM and ((v > 0 and v != WEDGE_MM) or v <= mm):
             continue  # an obstacle, or a deeper drop already
@@ -896,6 +959,13 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                     stamp[row, col] = stamp_value
         elif h <= -drop_below:
             start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0
+        elif h < -FACE_DIP and oz > 0.0 and _face_below(
+                points, n, n_points, rng, half, drop_below, obstacle_threshold,
+                R * oz / (oz - h)):
+            # a floor hit under the floor's plane on a face that falls away (a hole's far
+            # wall): its beam ran under the floor from where it crossed the plane, as a
+            # drop's did, so the plane's floor is not known from there on
+            start = R * oz / (oz - h) - margin
         else:
             continue
         if start < shadow[hp]:
@@ -965,6 +1035,11 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
         near = rng[p] + rng[n] - R
         spacing = R * R * angle_increment / oz if oz > 0.0 else 0.0
         if R - near > resolution + 2.0 * spacing:
+            continue
+        # the farther hit fell from the nearer by more than a floor's noise or a ramp's: the
+        # farther beam went into something between them (a hole's far wall a few cm down,
+        # seen past its near rim: session 17, an outsider's hole): no floor is shown there
+        if points[p if far == n else n, 2] - points[far, 2] > DIP:
             continue
         d0 = max(near - margin, 0.0)
         d1 = min(R - margin, shadow[hp])

@@ -73,7 +73,11 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
     shows at least :data:`GUARD_SQUARES` of the 4 squares along each side of it that does not
     face a free cell crossed (its corners are not asked: a cell whose obstacle and unknown
     touch it only at its corners stays free). A side facing a drop (``drops``, a mask of
-    ``occ``'s shape) is never shown: a ray shows the band empty, not the floor there.
+    ``occ``'s shape) is never shown: a ray shows the band empty, not the floor there — and so
+    (session 17) a free cell with a drop across one of its sides becomes unknown whatever
+    touches it: where the floor ends between the two is not known, and a ray along the edge
+    crossed only the floor's part of the cell (an outsider's stairs: a cell 38 % over the
+    drop, every neighbour known).
 
     The first is the edge of what was seen beside an obstacle: an obstacle that fills only part
     of a cell (a desk's edge, a bin's rim, a wall's end, 2 cm into the cell) leaves the rest
@@ -108,6 +112,10 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
             crossed = sum((sq >> b) & 1 for b in bits)
             shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)
         edge &= ~shown
+    if drops is not None:
+        pd = _pad(drops)
+        for dr, dc, _bits in _SIDES:
+            edge |= pd[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
     occ[free & (edge | between)] = UNKNOWN
 
 
