@@ -7,6 +7,8 @@ sequential by nature (the neighbour filter walks the cloud in scan order).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 RESIDUAL_SCALE = 65534.0
@@ -758,12 +760,19 @@ def fan_clear(points, origin, direction, floor, stamp, hits, x0, y0, resolution,
     # their ranges differ lies on a face falling under the floor: it shadows as a drop does
     face_below = np.zeros(len(pts), dtype=bool)
     for n in np.flatnonzero(is_floor & (z < -FACE_DIP)):
+        drop_h = oz - z[n]
+        if not ranges[n] > drop_h:
+            continue  # steeper than 45°: the noise is the hit's height there
+        slant = math.hypot(ranges[n], drop_h)
+        slack_h = max(HIT_SLACK[0], HIT_SLACK[1] * slant) * drop_h / slant
+        if not z[n] < -max(FACE_DIP, 1.5 * slack_h):
+            continue
         for sgn in (-1, 1):
             for m in range(n + sgn, n + sgn * (FACE_RUN + 1), sgn):
                 if not (0 <= m < len(pts)) or half[m] != half[n] or not is_floor[m]:
                     break
                 rise = z[m] - z[n]
-                if rise > FACE_DIP and rise > abs(ranges[m] - ranges[n]):
+                if rise > FACE_DIP + slack_h and rise > abs(ranges[m] - ranges[n]):
                     face_below[n] = True
         if face_below[n] and oz > 0:
             # unless the floor under the plane is seen between where its beam crossed the

@@ -1,6 +1,6 @@
 # baywindow default configuration: the parameters of the dissertation's section 4.2, plus
 # what baywindow adds (compensation, gap_repair, max_range, merge_within, obstacle_threshold,
-# base_height, integrate_every, the sensor mount).
+# drop_threshold, base_height, clearing, integrate_every, obstacle_memory, the sensor mount).
 #
 # Load it with baywindow.Config.from_yaml("this-file.yaml"); baywindow.Config.default() loads
 # the copy installed with the package; `baywindow config --write my_robot.yaml` writes this

@@ -305,23 +305,26 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     (``baywindow export``), so a disk that fills up part-way keeps the one that matters, and
     one file that cannot be written (a folder of its name in the way) costs only that file.
     The first failure is raised after the others were tried, as an ``OSError`` whose message
-    also counts the files not written."""
+    also counts the files not written (a map-server pair counts two: it is written whole or
+    not at all)."""
     from .io import export_map_server, map_points, save_map, write_pcd, write_ply
 
     g = mapper.global_map
     out: list[Path] = []
     failed: list[OSError] = []
+    lost = [0]  # files not written (a map-server pair is written whole or not at all)
 
-    def attempt(write) -> None:
+    def attempt(write, files: int = 1) -> None:
         try:
             made = write()
         except OSError as exc:
             failed.append(exc)
+            lost[0] += files
             return
         out.extend(made if isinstance(made, list) else [made])
 
     attempt(lambda: save_map(g, folder / "global_map.npz"))
-    attempt(lambda: list(export_map_server(g, folder / "occupancy")))
+    attempt(lambda: list(export_map_server(g, folder / "occupancy")), files=2)
     attempt(lambda: save_map(mapper.local, folder / "local_map.npz"))
     local_pts, local_vals = map_points(mapper.local)
     attempt(lambda: write_pcd(folder / "local.pcd", local_pts, local_vals))
@@ -341,9 +344,9 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
         print(f"baywindow: no pictures: {exc}", file=sys.stderr)
     if failed:
         first = failed[0]
-        if len(failed) == 1:
+        if lost[0] == 1:
             raise first
-        more = f" (and {len(failed) - 1} more files not written)"
+        more = f" (and {lost[0] - 1} more files not written)"
         if first.errno is None or first.strerror is None:
             raise OSError(f"{first}{more}") from first
         raise OSError(first.errno, first.strerror + more, first.filename) from first

@@ -633,15 +633,28 @@ FACE_GAP = 0.05
 
 
 @njit(cache=True)
-def _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold, x_c):
-    """Whether floor hit ``n`` (under the floor's plane, which its beam crossed at ``x_c``
-    metres) lies on a face that falls away under the floor: a neighbouring floor hit of its
-    half-plane, within :data:`FACE_RUN` beams and no other hit between, more than
-    :data:`FACE_DIP` higher and higher by more than their horizontal ranges differ — and no
+def _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold, x_c, oz):
+    """Whether floor hit ``n`` (under the floor's plane, which its beam from ``oz`` metres up
+    crossed at ``x_c`` metres) lies on a face that falls away under the floor: its beam less
+    steep than 45° (near the nadir the range noise moves a hit up and down, not out), the hit
+    under the plane by more than :data:`FACE_DIP` and 1.5 times the height one reading's
+    :data:`HIT_SLACK` (2σ) moves it, a neighbouring floor hit of its half-plane, within
+    :data:`FACE_RUN` beams and no other hit between, higher by more than :data:`FACE_DIP`
+    and that height slack and by more than their horizontal ranges differ — and no
     floor hit of the half-plane under the plane by half that between ``x_c`` and the face
     (:data:`FACE_GAP` before it): a ramp down, or a shallow pit's far wall, has its floor
     there, seen by the beams below; a hole has none."""
     h = points[n, 2]
+    R = rng[n]
+    drop_h = oz - h
+    if not R > drop_h:
+        return False  # steeper than 45°: near the nadir the range noise is all height
+    # the height one reading's slack (HIT_SLACK, 2σ) moves the hit: more than that under the
+    # plane, and more than that under its neighbour, or it may be the noise
+    slack_h = max(HIT_SLACK[0], HIT_SLACK[1] * math.sqrt(R * R + drop_h * drop_h)) * drop_h / \
+        math.sqrt(R * R + drop_h * drop_h)
+    if not h < -max(FACE_DIP, 1.5 * slack_h):
+        return False
     steep = False
     for sgn in (-1, 1):
         m = n + sgn
@@ -650,7 +663,7 @@ def _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold, 
             if half[m] != half[n] or not (-drop_below < hm <= obstacle_threshold):
                 break
             rise = hm - h
-            if rise > FACE_DIP and rise > abs(rng[m] - rng[n]):
+            if rise > FACE_DIP + slack_h and rise > abs(rng[m] - rng[n]):
                 steep = True
             m += sgn
     if not steep:
@@ -961,7 +974,7 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
             start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0
         elif h < -FACE_DIP and oz > 0.0 and _face_below(
                 points, n, n_points, rng, half, drop_below, obstacle_threshold,
-                R * oz / (oz - h)):
+                R * oz / (oz - h), oz):
             # a floor hit under the floor's plane on a face that falls away (a hole's far
             # wall): its beam ran under the floor from where it crossed the plane, as a
             # drop's did, so the plane's floor is not known from there on

@@ -197,9 +197,11 @@ class BagRecorder:
             self._sensor = sensor
             self._c_tf_static = None
             if sensor is not None:
-                self._c_tf_static = writer.add_connection("/tf_static",
-                                                          "tf2_msgs/msg/TFMessage",
-                                                          typestore=store)
+                # latched, as tf2's static broadcaster publishes it: a listener that starts
+                # after the first message (RViz on `ros2 bag play`) still gets it
+                self._c_tf_static = writer.add_connection(
+                    "/tf_static", "tf2_msgs/msg/TFMessage", typestore=store,
+                    **({"latching": 1} if ros1 else {"offered_qos_profiles": _latched_qos()}))
             if not odometry:
                 self._c_odom = None
             elif odometry_on_tf:
@@ -343,6 +345,25 @@ class BagRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _latched_qos() -> list[Any]:
+    """The QoS a ROS 2 bag records for a latched topic (``/tf_static``): reliable,
+    transient-local, as tf2's static broadcaster offers it (what rosbags' own converter gives a
+    ROS 1 latched topic)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    never = QosTime(2147483647, 4294967295)
+    return [Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
+                never, never, QosLiveliness.AUTOMATIC, never,
+                avoid_ros_namespace_conventions=False)]
 
 
 def write_bag(path: str | os.PathLike[str],
