@@ -619,13 +619,12 @@ def _pass_through(points, n0, n1, rng, ox, oy, oz, floor, stamp, hits, c0, r0, i
 #: a floor, or a ramp down, two neighbours lie within a centimetre or so of each other
 #: (range noise; 1 cm over 22 cm is 2.6°).
 DIP = 0.03
-#: Metres: a floor hit this far under the floor's plane or farther, with a neighbouring floor
-#: hit of its half-plane (within :data:`FACE_RUN` beams) more than this higher and higher by
-#: more than their ranges differ (steeper than 45°), lies on a face that falls away under the
-#: floor — a hole's far wall, its top read as floor (:func:`_face_below`): its beam shadows
-#: the half-plane from where it went under the plane, as a drop's does. The floor's own
-#: range noise puts a hit 2 cm under the plane rarely (4σ at 4 m for the URG 45 cm up), and
-#: a ramp's neighbouring hits lie nearly level.
+#: Metres: the least depth under the floor's plane, and the least rise to a neighbouring floor
+#: hit (each with one reading's height slack on top), of a floor hit on a face that falls away
+#: under the floor — a hole's far wall, its top read as floor (:func:`_face_below`): its beam
+#: shadows the half-plane from where it went under the plane, as a drop's does. The floor's
+#: own range noise puts a hit 2 cm under the plane rarely (4σ at 4 m for the URG 45 cm up),
+#: and a ramp's neighbouring hits lie nearly level.
 FACE_DIP = 0.02
 #: Metres before a face under the floor within which :func:`_face_below` does not look for the
 #: floor's hits (those are the face's own, read short).
@@ -779,16 +778,19 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
     beam in the band, so from ``R − margin`` on the plane's band is not known empty (the space
     behind it, under a tabletop or a seat, or beyond a low step, is in its shadow); a hit
     deeper than ``drop_below`` under the floor (a drop) shadows from ``margin`` before its beam
-    went under the floor, and along it the cells where the beam ran deeper than ``drop_below``
-    under the floor's plane are marked as drops (no floor can be there: the beam passed). Each
-    half-plane is known empty only out to its first shadow. The
+    went under the floor, and along it the cells from :data:`DROP_EDGE` past that crossing
+    are marked as drops (no floor can be at the floor's height there: the beam passed; session
+    17); so does a floor hit on a face falling under the floor (:func:`_face_below`: a hole's
+    far wall). Each half-plane is known empty only out to its first shadow. The
     beams that reached the floor (hits from ``−drop_below`` to ``obstacle_threshold`` high)
     passed over everything nearer, but show the floor only where they hit it: two neighbouring
     floor hits (consecutive points of one half-plane, no miss between them) at ranges
     ``R₁ < R₂`` clear the farther one's ray from ``R₁ − margin`` to ``R₂ − margin`` or to the
     half-plane's first shadow,
     whichever is nearer — if they lie no farther apart than a cell plus twice the plane's
-    floor-hit spacing there (``R₂²·angle_increment / oz``). A wider gap between the floor hits
+    floor-hit spacing there (``R₂²·angle_increment / oz``), and the farther lies no more than
+    :data:`DIP` lower than the nearer (session 17: a hole between them). A wider gap between
+    the floor hits
     (a drop no beam of the plane went into, seen past by a hit on its far wall) is never
     cleared; nor is the floor past a beam that hit anything else. The pairs' intervals of a
     half-plane that overlap or touch, in beam order, are cleared as one ray along the line of
