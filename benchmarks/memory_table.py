@@ -7,7 +7,7 @@ compared here as 1000 bytes (the smaller reading, so the comparison does not fav
 from __future__ import annotations
 
 from baywindow import GlobalElevationMap, GlobalMapConfig, LocalMapConfig, SlidingBayWindowMap
-from baywindow.grids.tiles import TILE, TILE_SHIFT
+from baywindow.grids.tiles import TILE
 
 # dissertation table 4: local map, 3 m × 3 m panes (transform / approximation method), KB
 TABLE4 = {0.2: (16, 10.2, 6.93), 0.1: (31, 35.58, 23.85), 0.05: (61, 135.18, 90.09),
@@ -35,8 +35,7 @@ def global_rows():
         g = GlobalElevationMap(GlobalMapConfig(map_resolution=res, width=20.0, length=20.0))
         b = g.bound  # the dissertation's square, as the map's bound
         assert b.rows == b.cols == cells, (res, b.rows, cells)
-        span = (((b.row0 + b.rows - 1) >> TILE_SHIFT) - (b.row0 >> TILE_SHIFT) + 1,
-                ((b.col0 + b.cols - 1) >> TILE_SHIFT) - (b.col0 >> TILE_SHIFT) + 1)
+        span = b.tile_span
         tiles_nb = span[0] * span[1] * TILE * TILE * 10
         rows.append((res, cells, cells * cells * 6, span, tiles_nb, kb))
     return rows

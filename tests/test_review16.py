@@ -36,6 +36,20 @@ def _run_script(tmp_path: Path, body: str, *argv: str, timeout: float = 240.0
                           text=True, timeout=timeout, env=env)
 
 
+def _at_scan_20(action: str) -> str:
+    """A script body for :func:`_run_script`: ``action`` (lines of code) runs as the run's
+    20th scan is done, in the checkpoints' per-scan hook."""
+    action = textwrap.indent(textwrap.dedent(action).strip("\n"), " " * 8)
+    return ("calls = [0]\n"
+            "real_after = cli._Checkpoints.after_scan\n"
+            "def after_scan(self, mapper, stamp):\n"
+            "    calls[0] += 1\n"
+            "    if calls[0] == 20:\n"
+            f"{action}\n"
+            "    return real_after(self, mapper, stamp)\n"
+            "cli._Checkpoints.after_scan = after_scan\n")
+
+
 # --------------------------------------------------------------------------------------------
 # 1. the signal handlers are gone before the recorder closes and the final files are written
 
@@ -46,22 +60,16 @@ def test_review16_a_second_signal_during_the_final_writes_aborts_with_the_global
     run_live returns, so a SIGTERM that comes while the maps are written (seconds, for a
     building) meets SIGTERM's default action: the process dies (-15), no global map saved."""
     out = tmp_path / "out"
-    body = """
-    calls = [0]
-    real_after = cli._Checkpoints.after_scan
-    def after_scan(self, mapper, stamp):
-        calls[0] += 1
-        if calls[0] == 20:
-            os.kill(os.getpid(), signal.SIGINT)   # the first: stop after this scan
-        return real_after(self, mapper, stamp)
-    cli._Checkpoints.after_scan = after_scan
+    body = _at_scan_20("""
+        os.kill(os.getpid(), signal.SIGINT)   # the first: stop after this scan
+    """) + textwrap.dedent("""
     real_write = cli._write_outputs
     def write_outputs(*a, **k):
         os.kill(os.getpid(), signal.SIGTERM)      # the second, as the maps are written
         time.sleep(0.5)
         return real_write(*a, **k)
     cli._write_outputs = write_outputs
-    """
+    """)
     r = _run_script(tmp_path, body, "run", "--emulate", "--duration", "inf", "--checkpoint",
                     "0", "--out", str(out), "--no-progress")
     assert "Ctrl-C: stopping after this scan" in r.stderr, r.stderr
@@ -258,16 +266,9 @@ def test_review16_sigterm_ends_a_foxglove_run_and_the_process(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    body = """
-    calls = [0]
-    real_after = cli._Checkpoints.after_scan
-    def after_scan(self, mapper, stamp):
-        calls[0] += 1
-        if calls[0] == 20:
-            os.kill(os.getpid(), signal.SIGTERM)   # systemctl stop
-        return real_after(self, mapper, stamp)
-    cli._Checkpoints.after_scan = after_scan
-    """
+    body = _at_scan_20("""
+        os.kill(os.getpid(), signal.SIGTERM)   # systemctl stop
+    """)
     try:
         r = _run_script(tmp_path, body, "run", "--emulate", "--duration", "inf",
                         "--checkpoint", "0", "--foxglove", "--port", str(port), "--out",
@@ -318,20 +319,13 @@ def test_review16_ctrl_c_with_stderr_a_closed_pipe_keeps_the_maps(tmp_path):
     hardware error), and main() returns 0 for a BrokenPipeError: exit 0, and none of the
     maps written (the docs: Ctrl-C writes the same files as a finished run)."""
     out = tmp_path / "out"
-    body = """
-    calls = [0]
-    real_after = cli._Checkpoints.after_scan
-    def after_scan(self, mapper, stamp):
-        calls[0] += 1
-        if calls[0] == 20:
-            r, w = os.pipe()
-            os.close(r)            # tee is gone: the pipe has no reader
-            os.dup2(w, 1)
-            os.dup2(w, 2)
-            os.kill(os.getpid(), signal.SIGINT)
-        return real_after(self, mapper, stamp)
-    cli._Checkpoints.after_scan = after_scan
-    """
+    body = _at_scan_20("""
+        r, w = os.pipe()
+        os.close(r)            # tee is gone: the pipe has no reader
+        os.dup2(w, 1)
+        os.dup2(w, 2)
+        os.kill(os.getpid(), signal.SIGINT)
+    """)
     r = _run_script(tmp_path, body, "run", "--emulate", "--duration", "inf", "--checkpoint",
                     "0", "--out", str(out), "--no-progress")
     assert (out / "global_map.npz").exists(), (r.returncode, sorted(os.listdir(out)))

@@ -279,3 +279,12 @@ def test_integrating_a_window_anywhere_allocates_only_what_it_touches():
     ext = g.extent
     assert abs(ext.x0 - 512_345.6) < 6 and abs(ext.y0 - 4_012_345.6) < 6
     assert (g.occupancy() == 100).any()
+
+
+def test_a_boxs_tile_span_counts_the_tiles_its_cells_fall_in():
+    """Tiles are 32 × 32 cells from index 0 (negative indices in tiles −1, −2, …): by hand."""
+    assert CellBox(0, 0, 32, 32, 0.1).tile_span == (1, 1)
+    assert CellBox(0, 0, 33, 32, 0.1).tile_span == (2, 1)
+    assert CellBox(-1, 31, 2, 2, 0.1).tile_span == (2, 2)   # rows −1, 0; columns 31, 32
+    assert CellBox(-50, -50, 101, 101, 0.2).tile_span == (4, 4)  # the 20 m square at 20 cm
+    assert CellBox(5, 5, 0, 3, 0.1).tile_span == (0, 0)

@@ -267,9 +267,8 @@ def run(quick: bool = True) -> list[Row]:
         # the dissertation's 20 m square, as a bound (table 5), in tiles
         g = GlobalElevationMap(GlobalMapConfig(map_resolution=gres, width=20.0, length=20.0))
         t = median_time(lambda g=g: g.integrate(local, Pose2D(0.3, 0.2, 0.1)), rep, 20)
-        b = g.bound  # the whole square, once seen, in tiles of 32 × 32 cells, 10 bytes a cell
-        span = [((b.row0 + b.rows - 1) >> 5) - (b.row0 >> 5) + 1,
-                ((b.col0 + b.cols - 1) >> 5) - (b.col0 >> 5) + 1]
+        # the whole square, once seen, in tiles of 32 × 32 cells, 10 bytes a cell
+        span = g.bound.tile_span
         nb = span[0] * span[1] * 32 * 32 * 10
         mem = (f"{g.nbytes / 1e3:.0f} KB touched; the square seen whole {nb / 1e3:.0f} KB = "
                f"{nb / (TABLE5[gres] * 1e3):.1%} of table 5")

@@ -312,14 +312,15 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
     g = mapper.global_map
     out: list[Path] = []
     failed: list[OSError] = []
-    lost = [0]  # files not written (a map-server pair is written whole or not at all)
+    lost = 0  # files not written (a map-server pair is written whole or not at all)
 
     def attempt(write, files: int = 1) -> None:
+        nonlocal lost
         try:
             made = write()
         except OSError as exc:
             failed.append(exc)
-            lost[0] += files
+            lost += files
             return
         out.extend(made if isinstance(made, list) else [made])
 
@@ -344,9 +345,9 @@ def _write_outputs(mapper, folder: Path, title: str, truth=None) -> list[Path]:
         print(f"baywindow: no pictures: {exc}", file=sys.stderr)
     if failed:
         first = failed[0]
-        if lost[0] == 1:
+        if lost == 1:
             raise first
-        more = f" (and {lost[0] - 1} more files not written)"
+        more = f" (and {lost - 1} more files not written)"
         if first.errno is None or first.strerror is None:
             raise OSError(f"{first}{more}") from first
         raise OSError(first.errno, first.strerror + more, first.filename) from first

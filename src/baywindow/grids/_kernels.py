@@ -650,8 +650,8 @@ def _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold, 
         return False  # steeper than 45°: near the nadir the range noise is all height
     # the height one reading's slack (HIT_SLACK, 2σ) moves the hit: more than that under the
     # plane, and more than that under its neighbour, or it may be the noise
-    slack_h = max(HIT_SLACK[0], HIT_SLACK[1] * math.sqrt(R * R + drop_h * drop_h)) * drop_h / \
-        math.sqrt(R * R + drop_h * drop_h)
+    slant = math.sqrt(R * R + drop_h * drop_h)
+    slack_h = max(HIT_SLACK[0], HIT_SLACK[1] * slant) * drop_h / slant
     if not h < -max(FACE_DIP, 1.5 * slack_h):
         return False
     steep = False
@@ -974,13 +974,15 @@ def fan_clear(points, n_points, ox, oy, oz, fx, fy, floor, stamp, hits, x0, y0, 
                     stamp[row, col] = stamp_value
         elif h <= -drop_below:
             start = R * oz / (oz - h) - margin if oz > 0.0 else 0.0
-        elif h < -FACE_DIP and oz > 0.0 and _face_below(
-                points, n, n_points, rng, half, drop_below, obstacle_threshold,
-                R * oz / (oz - h), oz):
+        elif h < -FACE_DIP and oz > 0.0:
             # a floor hit under the floor's plane on a face that falls away (a hole's far
             # wall): its beam ran under the floor from where it crossed the plane, as a
             # drop's did, so the plane's floor is not known from there on
-            start = R * oz / (oz - h) - margin
+            x_c = R * oz / (oz - h)
+            if not _face_below(points, n, n_points, rng, half, drop_below, obstacle_threshold,
+                               x_c, oz):
+                continue
+            start = x_c - margin
         else:
             continue
         if start < shadow[hp]:

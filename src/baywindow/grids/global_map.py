@@ -101,21 +101,21 @@ def _guard_edges(occ: np.ndarray, free_squares: np.ndarray | None = None,
     between = ((po[..., 1:-1, :-2] & po[..., 1:-1, 2:]) | (po[..., :-2, 1:-1] & po[..., 2:, 1:-1])
                | (po[..., :-2, :-2] & po[..., 2:, 2:]) | (po[..., :-2, 2:] & po[..., 2:, :-2]))
     edge = near_obst & near_unknown
+    pdrop = None if drops is None else _pad(drops)
     if free_squares is not None:
         sq = free_squares.astype(np.uint16, copy=False)  # (2 bytes a cell: a map's bands)
         pnf = _pad(~free)
-        pdrop = _pad(np.zeros(occ.shape, dtype=bool) if drops is None else drops)
         shown = np.ones(occ.shape, dtype=bool)
         for dr, dc, bits in _SIDES:
             faces = pnf[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
-            drop = pdrop[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
-            crossed = sum((sq >> b) & 1 for b in bits)
-            shown &= ~faces | ((crossed >= GUARD_SQUARES) & ~drop)
+            ok = sum((sq >> b) & 1 for b in bits) >= GUARD_SQUARES
+            if pdrop is not None:
+                ok &= ~pdrop[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+            shown &= ~faces | ok
         edge &= ~shown
-    if drops is not None:
-        pd = _pad(drops)
+    if pdrop is not None:  # a drop across a side: unknown whatever else touches the cell
         for dr, dc, _bits in _SIDES:
-            edge |= pd[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+            edge |= pdrop[..., 1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
     occ[free & (edge | between)] = UNKNOWN
 
 

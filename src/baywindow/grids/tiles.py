@@ -128,6 +128,15 @@ class CellBox:
         c1 = min(self.col0 + self.cols, other.col0 + other.cols)
         return CellBox(r0, c0, max(r1 - r0, 0), max(c1 - c0, 0), self.resolution)
 
+    @property
+    def tile_span(self) -> tuple[int, int]:
+        """``(tile rows, tile columns)``: how many tiles of :data:`TILE` × :data:`TILE` cells
+        the box's cells fall in (a box seen whole takes that many tiles; 0 × 0 when empty)."""
+        if self.empty:
+            return (0, 0)
+        return (((self.row0 + self.rows - 1) >> TILE_SHIFT) - (self.row0 >> TILE_SHIFT) + 1,
+                ((self.col0 + self.cols - 1) >> TILE_SHIFT) - (self.col0 >> TILE_SHIFT) + 1)
+
     def grow(self, cells: int) -> CellBox:
         """The box with ``cells`` more on every side."""
         return CellBox(self.row0 - cells, self.col0 - cells, self.rows + 2 * cells,

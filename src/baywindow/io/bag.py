@@ -240,13 +240,8 @@ class BagRecorder:
                 covariance=np.zeros(36)))
 
     def _transform(self, t: float, parent: str, child: str, o: Pose2D) -> Any:
-        T = self._types
         z, w = _quat_yaw(o.yaw)
-        return T["geometry_msgs/msg/TransformStamped"](
-            header=self._header(t, parent), child_frame_id=child,
-            transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=o.x, y=o.y, z=0.0),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w)))
+        return self._tf3(t, parent, child, (o.x, o.y, 0.0), (0.0, 0.0, z, w))
 
     def _tf3(self, t: float, parent: str, child: str, xyz: tuple[float, float, float],
              q: tuple[float, float, float, float]) -> Any:
